@@ -1,1 +1,14 @@
-//! features
+//! Local geometric descriptors and correspondences between clouds in descriptor space.
+//!
+//! - [`compute_fpfh`]: Fast Point Feature Histograms (Rusu et al., ICRA 2009), 33 bins, with
+//!   exactly Open3D's pair features, binning and weighting, so parameters transfer.
+//! - [`match_features`]: nearest neighbour in feature space, optionally mutual.
+
+mod correspondences;
+mod fpfh;
+
+pub use correspondences::{Correspondence, match_features};
+pub use fpfh::{FPFH_BINS, Fpfh, FpfhParams, compute_fpfh, pair_features};
+
+#[cfg(test)]
+mod tests;
