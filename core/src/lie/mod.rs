@@ -12,11 +12,13 @@
 //! The pose *error* used for covariances is not the se(3) tangent: see [`pose_error`].
 
 mod covariance;
+mod matrix;
 mod pose_error;
 mod se3;
 mod so3;
 
 pub use covariance::{Covariance6, CovarianceError};
+pub use matrix::{RIGID_TOLERANCE, RigidMatrixError, isometry_from_matrix};
 pub use pose_error::{apply_pose_error, pose_error, rotation_angle_between, translation_between};
 pub use se3::{se3_adjoint, se3_exp, se3_hat, se3_left_jacobian, se3_log, se3_vee};
 pub use so3::{

@@ -1,0 +1,150 @@
+//! One pass over the source cloud at a given pose: correspondences, quality figures and the
+//! Gauss–Newton normal equations. ICP iterates it; every other method calls it once at the end.
+
+use nalgebra::{Isometry3, Matrix6, Point3, Vector3, Vector6};
+use rayon::prelude::*;
+
+use crate::cloud::SpatialIndex;
+
+/// The residual a correspondence contributes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ResidualKind {
+    /// `r = T p − q` (3 rows per pair).
+    PointToPoint,
+    /// `r = n_qᵀ (T p − q)` (1 row per pair; needs target normals).
+    PointToPlane,
+}
+
+/// Figures and normal equations of an alignment, in DESIGN §2 error coordinates
+/// (`T(δ) = (exp(δω^) R, t + δt)`), so `J = ∂r/∂δ` with
+///
+/// ```text
+/// point-to-point: J = [ I₃, −(R p)^ ]        point-to-plane: J = [ nᵀ, ((R p) × n)ᵀ ]
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct AlignmentStats {
+    /// Source points in the pass.
+    pub source_points: usize,
+    /// Pairs within the correspondence distance.
+    pub inliers: usize,
+    /// `inliers / source_points` (0 for an empty source).
+    pub fitness: f64,
+    /// RMS point-to-point distance of the inlier pairs (m).
+    pub inlier_rmse_m: f64,
+    /// `H = Σ JᵀJ` over inliers.
+    pub hessian: Matrix6<f64>,
+    /// `g = Σ Jᵀ r` over inliers.
+    pub gradient: Vector6<f64>,
+    /// `Σ ‖r‖²` of the chosen residual (m²).
+    pub residual_sq_sum: f64,
+    /// Residual rows (1 or 3 per inlier).
+    pub residual_rows: usize,
+}
+
+#[derive(Clone)]
+struct Partial {
+    inliers: usize,
+    dist_sq_sum: f64,
+    h: Matrix6<f64>,
+    g: Vector6<f64>,
+    r_sq: f64,
+    rows: usize,
+}
+
+impl Partial {
+    fn zero() -> Self {
+        Self { inliers: 0, dist_sq_sum: 0.0, h: Matrix6::zeros(), g: Vector6::zeros(), r_sq: 0.0, rows: 0 }
+    }
+    fn add(&mut self, o: &Self) {
+        self.inliers += o.inliers;
+        self.dist_sq_sum += o.dist_sq_sum;
+        self.h += o.h;
+        self.g += o.g;
+        self.r_sq += o.r_sq;
+        self.rows += o.rows;
+    }
+}
+
+/// Fixed chunking: partial sums are added in chunk order, so the result does not depend on the
+/// number of threads.
+const CHUNK: usize = 256;
+
+/// Adds the robust-weighted point-to-point terms of one pair to `acc` (shared with FGR).
+pub(crate) fn add_point_to_point(acc_h: &mut Matrix6<f64>, acc_g: &mut Vector6<f64>, a: &Vector3<f64>, r: &Vector3<f64>, weight: f64) {
+    // J = [I, −a^];  JᵀJ = [[I, −a^], [a^, −a^a^]];  Jᵀr = [r; a × r]
+    let a_hat = crate::lie::so3_hat(a);
+    let mut jtj = Matrix6::identity();
+    jtj.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-a_hat));
+    jtj.fixed_view_mut::<3, 3>(3, 0).copy_from(&a_hat);
+    jtj.fixed_view_mut::<3, 3>(3, 3).copy_from(&(-(a_hat * a_hat)));
+    *acc_h += weight * jtj;
+    let ar = a.cross(r);
+    *acc_g += weight * Vector6::new(r.x, r.y, r.z, ar.x, ar.y, ar.z);
+}
+
+/// Runs one pass at `target_from_source`: each source point is paired with its nearest target
+/// point if closer than `max_distance_m`. `PointToPlane` needs `target_normals`; without them
+/// the pass falls back to point-to-point.
+pub fn evaluate_alignment(
+    source: &[Point3<f64>],
+    target_points: &[Point3<f64>],
+    target_normals: Option<&[Vector3<f64>]>,
+    target_index: &SpatialIndex,
+    target_from_source: &Isometry3<f64>,
+    max_distance_m: f64,
+    kind: ResidualKind,
+) -> AlignmentStats {
+    let max_sq = max_distance_m * max_distance_m;
+    let rotation = target_from_source.rotation.to_rotation_matrix();
+    let t = target_from_source.translation.vector;
+    let normals = match kind {
+        ResidualKind::PointToPlane => target_normals,
+        ResidualKind::PointToPoint => None,
+    };
+    let partials: Vec<Partial> = source
+        .par_chunks(CHUNK)
+        .map(|chunk| {
+            let mut acc = Partial::zero();
+            for p in chunk {
+                let a = rotation * p.coords;
+                let x = Point3::from(a + t);
+                let Some(nb) = target_index.nearest(&x) else { continue };
+                if nb.distance_sq > max_sq {
+                    continue;
+                }
+                acc.inliers += 1;
+                acc.dist_sq_sum += nb.distance_sq;
+                let diff = x - target_points[nb.index];
+                if let Some(ns) = normals {
+                    let n = ns[nb.index];
+                    let r = n.dot(&diff);
+                    let an = a.cross(&n);
+                    let j = Vector6::new(n.x, n.y, n.z, an.x, an.y, an.z);
+                    acc.h += j * j.transpose();
+                    acc.g += j * r;
+                    acc.r_sq += r * r;
+                    acc.rows += 1;
+                } else {
+                    add_point_to_point(&mut acc.h, &mut acc.g, &a, &diff, 1.0);
+                    acc.r_sq += diff.norm_squared();
+                    acc.rows += 3;
+                }
+            }
+            acc
+        })
+        .collect();
+    let mut total = Partial::zero();
+    for p in &partials {
+        total.add(p);
+    }
+    AlignmentStats {
+        source_points: source.len(),
+        inliers: total.inliers,
+        fitness: if source.is_empty() { 0.0 } else { total.inliers as f64 / source.len() as f64 },
+        inlier_rmse_m: if total.inliers == 0 { 0.0 } else { (total.dist_sq_sum / total.inliers as f64).sqrt() },
+        hessian: total.h,
+        gradient: total.g,
+        residual_sq_sum: total.r_sq,
+        residual_rows: total.rows,
+    }
+}

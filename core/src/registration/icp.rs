@@ -1,0 +1,138 @@
+//! Iterative closest point, point-to-point and point-to-plane (Besl & McKay 1992; Chen &
+//! Medioni 1992), solved by Gauss–Newton on SE(3).
+
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3, Vector6};
+
+use super::alignment::{AlignmentStats, ResidualKind, evaluate_alignment};
+use super::error::require_positive;
+use super::{RegistrationError, RegistrationResult, Termination, geometric_covariance};
+use crate::cloud::SpatialIndex;
+use crate::lie::so3_exp;
+
+/// Which ICP cost.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum IcpVariant {
+    /// Σ ‖T p − q‖².
+    PointToPoint,
+    /// Σ (n_qᵀ (T p − q))²; needs target normals.
+    PointToPlane,
+}
+
+/// ICP settings; defaults are Open3D's `ICPConvergenceCriteria`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IcpParams {
+    /// Pairs farther apart than this (m) are ignored.
+    pub max_correspondence_m: f64,
+    /// Iteration budget (30).
+    pub max_iterations: usize,
+    /// Stop when fitness changes by less than this between iterations (1e-6).
+    pub relative_fitness: f64,
+    /// … and the inlier RMSE by less than this (m, 1e-6). Open3D calls both "relative" but
+    /// compares absolute differences; so do we, so that noise-free data, whose RMSE shrinks
+    /// geometrically toward 0, still converges.
+    pub relative_rmse: f64,
+    /// The cost.
+    pub variant: IcpVariant,
+}
+
+impl IcpParams {
+    /// Open3D's defaults with the given correspondence distance and cost.
+    pub fn new(max_correspondence_m: f64, variant: IcpVariant) -> Self {
+        Self { max_correspondence_m, max_iterations: 30, relative_fitness: 1e-6, relative_rmse: 1e-6, variant }
+    }
+}
+
+/// The ICP result together with the statistics of its final pass (for reuse by callers).
+#[derive(Debug, Clone)]
+pub struct IcpOutcome {
+    /// The estimate.
+    pub result: RegistrationResult,
+    /// The last alignment pass, at `result.target_from_source`.
+    pub stats: AlignmentStats,
+}
+
+/// Refines `init` by ICP. `target_normals` are required for point-to-plane.
+///
+/// Each iteration pairs every source point with its nearest target point (one k-d tree query),
+/// solves `H δ = −g` (DESIGN §2 coordinates) and applies `R ← exp(δω^) R, t ← t + δt`. It stops
+/// when fitness and RMSE change by less than their thresholds (as Open3D does), or
+/// after `max_iterations`. The covariance comes from the final pass (see
+/// [`geometric_covariance`]).
+pub fn icp(
+    source: &[Point3<f64>],
+    target_points: &[Point3<f64>],
+    target_normals: Option<&[Vector3<f64>]>,
+    target_index: &SpatialIndex,
+    init: &Isometry3<f64>,
+    params: &IcpParams,
+) -> Result<IcpOutcome, RegistrationError> {
+    require_positive("max correspondence distance", params.max_correspondence_m)?;
+    let kind = match params.variant {
+        IcpVariant::PointToPoint => ResidualKind::PointToPoint,
+        IcpVariant::PointToPlane => {
+            if target_normals.is_none() {
+                return Err(RegistrationError::Cloud {
+                    role: super::CloudRole::Target,
+                    source: crate::cloud::CloudError::MissingNormals,
+                });
+            }
+            ResidualKind::PointToPlane
+        }
+    };
+    let mut pose = *init;
+    let mut previous: Option<(f64, f64)> = None;
+    let mut iterations = 0;
+    let (stats, termination) = loop {
+        let stats =
+            evaluate_alignment(source, target_points, target_normals, target_index, &pose, params.max_correspondence_m, kind);
+        if stats.inliers < 6 {
+            return Err(RegistrationError::TooFewCorrespondences { stage: "ICP", found: stats.inliers, needed: 6 });
+        }
+        if let Some((fit, rmse)) = previous
+            && (stats.fitness - fit).abs() < params.relative_fitness
+            && (stats.inlier_rmse_m - rmse).abs() < params.relative_rmse
+        {
+            break (stats, Termination::Converged);
+        }
+        if iterations == params.max_iterations {
+            break (stats, Termination::MaxIterations);
+        }
+        previous = Some((stats.fitness, stats.inlier_rmse_m));
+        let Some(step) = solve_step(&stats) else {
+            return Err(RegistrationError::Degenerate { stage: "ICP", detail: "normal equations are singular".into() });
+        };
+        pose = apply_step(&pose, &step);
+        iterations += 1;
+    };
+    Ok(IcpOutcome {
+        result: RegistrationResult {
+            target_from_source: pose,
+            fitness: stats.fitness,
+            inlier_rmse_m: stats.inlier_rmse_m,
+            iterations,
+            termination,
+            covariance: geometric_covariance(&stats),
+        },
+        stats,
+    })
+}
+
+/// Solves `(H + εI) δ = −g`; the tiny ridge keeps unobservable directions (a plane's in-plane
+/// motion) from blowing up the step while leaving observable ones untouched.
+pub(crate) fn solve_step(stats: &AlignmentStats) -> Option<Vector6<f64>> {
+    let ridge = 1e-12 * stats.hessian.trace().max(f64::MIN_POSITIVE);
+    let h = stats.hessian + nalgebra::Matrix6::identity() * ridge;
+    let step = h.cholesky()?.solve(&(-stats.gradient));
+    step.iter().all(|v| v.is_finite()).then_some(step)
+}
+
+/// `(exp(δω^) R, t + δt)`.
+pub(crate) fn apply_step(pose: &Isometry3<f64>, step: &Vector6<f64>) -> Isometry3<f64> {
+    let dr = UnitQuaternion::from_rotation_matrix(&so3_exp(&Vector3::new(step[3], step[4], step[5])));
+    let mut rotation = dr * pose.rotation;
+    rotation.renormalize();
+    Isometry3::from_parts(
+        Translation3::from(pose.translation.vector + Vector3::new(step[0], step[1], step[2])),
+        rotation,
+    )
+}

@@ -1,0 +1,327 @@
+//! The registration pipeline: down-sample → normals → FPFH → global estimate → ICP refinement,
+//! with the parameters of the paper's Open3D baselines and a timing per stage.
+//!
+//! Stage timings are wall-clock profiling figures (`std::time::Instant`), not time stamps; they
+//! never feed back into the estimate, so the pipeline stays deterministic for a seed.
+
+use std::time::Instant;
+
+use nalgebra::{Isometry3, Point3};
+
+use super::fgr::{FgrParams, fgr};
+use super::icp::{IcpParams, IcpVariant, icp};
+use super::ransac::{RansacParams, ransac};
+use super::{CloudRole, RegistrationError, RegistrationResult, ResidualKind, Termination, evaluate_alignment, geometric_covariance};
+use crate::cloud::{NormalsParams, PointCloud, SpatialIndex, estimate_normals, voxel_downsample};
+use crate::features::{FpfhParams, Fpfh, compute_fpfh, match_features};
+
+/// A registration method of `spirit register` (and the paper's ablation names).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, clap::ValueEnum, serde::Serialize)]
+pub enum Method {
+    /// Point-to-point ICP from the initial pose.
+    #[value(name = "icp-point")]
+    #[serde(rename = "icp-point")]
+    IcpPoint,
+    /// Point-to-plane ICP from the initial pose.
+    #[value(name = "icp-plane")]
+    #[serde(rename = "icp-plane")]
+    IcpPlane,
+    /// RANSAC over FPFH correspondences (RG; RP on a partition).
+    #[value(name = "ransac")]
+    #[serde(rename = "ransac")]
+    Ransac,
+    /// Fast Global Registration (FG; FP on a partition).
+    #[value(name = "fgr")]
+    #[serde(rename = "fgr")]
+    Fgr,
+    /// RANSAC, then point-to-plane ICP.
+    #[value(name = "ransac+icp")]
+    #[serde(rename = "ransac+icp")]
+    RansacIcp,
+    /// FGR, then point-to-plane ICP.
+    #[value(name = "fgr+icp")]
+    #[serde(rename = "fgr+icp")]
+    FgrIcp,
+}
+
+impl Method {
+    /// Every method, in the order tables list them.
+    pub const ALL: [Self; 6] = [Self::IcpPoint, Self::IcpPlane, Self::Ransac, Self::Fgr, Self::RansacIcp, Self::FgrIcp];
+
+    /// The name the CLI uses.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::IcpPoint => "icp-point",
+            Self::IcpPlane => "icp-plane",
+            Self::Ransac => "ransac",
+            Self::Fgr => "fgr",
+            Self::RansacIcp => "ransac+icp",
+            Self::FgrIcp => "fgr+icp",
+        }
+    }
+
+    /// True for methods that start from a given pose rather than search globally.
+    pub fn is_local(self) -> bool {
+        matches!(self, Self::IcpPoint | Self::IcpPlane)
+    }
+
+    fn needs_features(self) -> bool {
+        !self.is_local()
+    }
+}
+
+/// Every parameter of the pipeline. [`PipelineParams::for_voxel`] gives Open3D-like defaults.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PipelineParams {
+    /// Voxel edge for down-sampling (m).
+    pub voxel_m: f64,
+    /// Normal estimation neighbourhood (2 × voxel, 30).
+    pub normals: NormalsParams,
+    /// FPFH neighbourhood (5 × voxel, 100).
+    pub fpfh: FpfhParams,
+    /// Mutual filter on feature matches for RANSAC (FGR always uses mutual matches).
+    pub mutual_filter: bool,
+    /// RANSAC settings.
+    pub ransac: RansacParams,
+    /// FGR settings.
+    pub fgr: FgrParams,
+    /// ICP correspondence distance (2 × voxel, the paper's refinement threshold 2ν).
+    pub icp_max_correspondence_m: f64,
+    /// ICP iteration budget.
+    pub icp_max_iterations: usize,
+}
+
+impl PipelineParams {
+    /// Defaults scaled by the voxel size (m).
+    pub fn for_voxel(voxel_m: f64) -> Self {
+        Self {
+            voxel_m,
+            normals: NormalsParams { radius_m: 2.0 * voxel_m, max_nn: 30 },
+            fpfh: FpfhParams { radius_m: 5.0 * voxel_m, max_nn: 100 },
+            mutual_filter: false,
+            ransac: RansacParams::for_voxel(voxel_m),
+            fgr: FgrParams::for_voxel(voxel_m),
+            icp_max_correspondence_m: 2.0 * voxel_m,
+            icp_max_iterations: 30,
+        }
+    }
+}
+
+/// Wall-clock time per stage (ms). Stages that did not run stay 0.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct StageTimings {
+    /// Voxel down-sampling of both clouds.
+    pub downsample: f64,
+    /// Normal estimation (and k-d tree builds).
+    pub normals: f64,
+    /// FPFH of both clouds and feature matching.
+    pub features: f64,
+    /// RANSAC or FGR.
+    pub global: f64,
+    /// ICP.
+    pub refine: f64,
+    /// Everything.
+    pub total: f64,
+}
+
+fn ms_since(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+/// A cloud ready for registration: down-sampled, with normals, a k-d tree and (optionally) FPFH.
+/// Preparing the twin's partitions once and reusing them is what makes the partitioned
+/// variants cheap per frame.
+pub struct PreparedCloud {
+    /// The down-sampled cloud, with normals.
+    pub cloud: PointCloud,
+    /// k-d tree over its points.
+    pub index: SpatialIndex,
+    /// FPFH per point, when requested.
+    pub features: Option<Vec<Fpfh>>,
+}
+
+/// Minimum points a cloud must keep after down-sampling.
+pub const MIN_POINTS: usize = 10;
+
+impl PreparedCloud {
+    /// Down-samples `raw`, estimates normals facing `viewpoint` (in `raw`'s frame: the sensor
+    /// origin for a sensor cloud) unless `raw` already has normals, and computes FPFH if asked.
+    pub fn prepare(
+        raw: &PointCloud,
+        role: CloudRole,
+        params: &PipelineParams,
+        viewpoint: &Point3<f64>,
+        with_features: bool,
+        timings: &mut StageTimings,
+    ) -> Result<Self, RegistrationError> {
+        let cloud_err = |source| RegistrationError::Cloud { role, source };
+        let too_few = |got: usize| RegistrationError::TooFewPoints {
+            role,
+            method: "registration",
+            needed: MIN_POINTS,
+            got,
+            dropped: raw.non_finite_dropped(),
+        };
+        if raw.len() < MIN_POINTS {
+            return Err(too_few(raw.len()));
+        }
+        let t = Instant::now();
+        let down = voxel_downsample(raw, params.voxel_m).map_err(cloud_err)?;
+        timings.downsample += ms_since(t);
+        if down.len() < MIN_POINTS {
+            return Err(too_few(down.len()));
+        }
+        let t = Instant::now();
+        let index = SpatialIndex::build(down.points());
+        let cloud = if down.normals().is_some() {
+            down
+        } else {
+            let normals = estimate_normals(&down, &index, params.normals, viewpoint).map_err(cloud_err)?;
+            down.with_normals(normals).map_err(cloud_err)?
+        };
+        timings.normals += ms_since(t);
+        let features = if with_features {
+            let t = Instant::now();
+            let f = compute_fpfh(&cloud, &index, params.fpfh).map_err(cloud_err)?;
+            timings.features += ms_since(t);
+            Some(f)
+        } else {
+            None
+        };
+        Ok(Self { cloud, index, features })
+    }
+}
+
+/// What a pipeline run produced.
+#[derive(Debug, Clone)]
+pub struct PipelineOutput {
+    /// The estimate.
+    pub result: RegistrationResult,
+    /// Time per stage (ms).
+    pub timings: StageTimings,
+    /// Feature correspondences fed to the global method (0 for ICP).
+    pub correspondences: usize,
+    /// Source points after down-sampling.
+    pub source_points: usize,
+    /// Target points after down-sampling.
+    pub target_points: usize,
+    /// Source points dropped on input because a coordinate was NaN or infinite.
+    pub source_non_finite_dropped: usize,
+    /// Target points dropped likewise.
+    pub target_non_finite_dropped: usize,
+}
+
+/// Runs `method` on raw clouds. `init` seeds the local (ICP) methods; global methods ignore it.
+/// The source is assumed to be a sensor cloud (normals face its frame's origin); the target's
+/// normals are kept if it has them, else they face the target frame's origin.
+pub fn register(
+    source: &PointCloud,
+    target: &PointCloud,
+    init: &Isometry3<f64>,
+    method: Method,
+    params: &PipelineParams,
+) -> Result<PipelineOutput, RegistrationError> {
+    let t0 = Instant::now();
+    let mut timings = StageTimings::default();
+    let features = method.needs_features();
+    let src = PreparedCloud::prepare(source, CloudRole::Source, params, &Point3::origin(), features, &mut timings)?;
+    let dst = PreparedCloud::prepare(target, CloudRole::Target, params, &Point3::origin(), features, &mut timings)?;
+    let mut out = register_prepared(&src, &dst, init, method, params)?;
+    out.timings.downsample = timings.downsample;
+    out.timings.normals = timings.normals;
+    out.timings.features += timings.features;
+    out.timings.total = ms_since(t0);
+    out.source_non_finite_dropped = source.non_finite_dropped();
+    out.target_non_finite_dropped = target.non_finite_dropped();
+    Ok(out)
+}
+
+/// Runs `method` on prepared clouds (features must be present for global methods). Timings
+/// cover only the stages run here (matching, global, refine).
+pub fn register_prepared(
+    source: &PreparedCloud,
+    target: &PreparedCloud,
+    init: &Isometry3<f64>,
+    method: Method,
+    params: &PipelineParams,
+) -> Result<PipelineOutput, RegistrationError> {
+    let t0 = Instant::now();
+    let mut timings = StageTimings::default();
+    let src_pts = source.cloud.points();
+    let dst_pts = target.cloud.points();
+    let dst_normals = target.cloud.normals();
+    let mut correspondences = 0;
+
+    let (global_pose, global_iterations, global_termination) = if method.needs_features() {
+        let (Some(fs), Some(ft)) = (&source.features, &target.features) else {
+            return Err(RegistrationError::InvalidParameter {
+                name: "features",
+                value: 0.0,
+                reason: "global methods need FPFH on both prepared clouds",
+            });
+        };
+        let t = Instant::now();
+        let mutual = params.mutual_filter || matches!(method, Method::Fgr | Method::FgrIcp);
+        let corr = match_features(fs, ft, mutual);
+        timings.features += ms_since(t);
+        correspondences = corr.len();
+        let t = Instant::now();
+        let out = match method {
+            Method::Ransac | Method::RansacIcp => {
+                let o = ransac(src_pts, dst_pts, &corr, &params.ransac)?;
+                (o.target_from_source, o.iterations, o.termination)
+            }
+            _ => {
+                let o = fgr(src_pts, dst_pts, &corr, &params.fgr)?;
+                (o.target_from_source, o.iterations, Termination::Completed)
+            }
+        };
+        timings.global = ms_since(t);
+        out
+    } else {
+        (*init, 0, Termination::Completed)
+    };
+
+    let result = match method {
+        Method::Ransac | Method::Fgr => {
+            let t = Instant::now();
+            let stats = evaluate_alignment(
+                src_pts,
+                dst_pts,
+                dst_normals,
+                &target.index,
+                &global_pose,
+                params.ransac.max_distance_m,
+                ResidualKind::PointToPlane,
+            );
+            timings.refine = ms_since(t);
+            RegistrationResult {
+                target_from_source: global_pose,
+                fitness: stats.fitness,
+                inlier_rmse_m: stats.inlier_rmse_m,
+                iterations: global_iterations,
+                termination: global_termination,
+                covariance: geometric_covariance(&stats),
+            }
+        }
+        _ => {
+            let variant = if method == Method::IcpPoint { IcpVariant::PointToPoint } else { IcpVariant::PointToPlane };
+            let mut icp_params = IcpParams::new(params.icp_max_correspondence_m, variant);
+            icp_params.max_iterations = params.icp_max_iterations;
+            let t = Instant::now();
+            let outcome = icp(src_pts, dst_pts, dst_normals, &target.index, &global_pose, &icp_params)?;
+            timings.refine = ms_since(t);
+            outcome.result
+        }
+    };
+    timings.total = ms_since(t0);
+    Ok(PipelineOutput {
+        result,
+        timings,
+        correspondences,
+        source_points: source.cloud.len(),
+        target_points: target.cloud.len(),
+        source_non_finite_dropped: source.cloud.non_finite_dropped(),
+        target_non_finite_dropped: target.cloud.non_finite_dropped(),
+    })
+}
