@@ -27,6 +27,9 @@ pub struct FgrParams {
     pub max_tuples: usize,
     /// Seed of the tuple sampler.
     pub seed: u64,
+    /// Keep only mutual nearest feature matches before the tuple test (FGR's `crosscheck`, on
+    /// in Open3D). On sparse single-view clouds it can leave too few matches; then turn it off.
+    pub crosscheck: bool,
 }
 
 impl FgrParams {
@@ -39,6 +42,7 @@ impl FgrParams {
             tuple_scale: 0.95,
             max_tuples: 1000,
             seed: 0,
+            crosscheck: true,
         }
     }
 }

@@ -79,7 +79,7 @@ pub struct PipelineParams {
     pub normals: NormalsParams,
     /// FPFH neighbourhood (5 × voxel, 100).
     pub fpfh: FpfhParams,
-    /// Mutual filter on feature matches for RANSAC (FGR always uses mutual matches).
+    /// Mutual filter on feature matches for RANSAC (FGR has its own `crosscheck`).
     pub mutual_filter: bool,
     /// RANSAC settings.
     pub ransac: RansacParams,
@@ -252,6 +252,7 @@ pub fn register_prepared(
     let dst_normals = target.cloud.normals();
     let mut correspondences = 0;
 
+    let mut alternatives = Vec::new();
     let (global_pose, global_iterations, global_termination) = if method.needs_features() {
         let (Some(fs), Some(ft)) = (&source.features, &target.features) else {
             return Err(RegistrationError::InvalidParameter {
@@ -261,7 +262,10 @@ pub fn register_prepared(
             });
         };
         let t = Instant::now();
-        let mutual = params.mutual_filter || matches!(method, Method::Fgr | Method::FgrIcp);
+        let mutual = match method {
+            Method::Fgr | Method::FgrIcp => params.fgr.crosscheck,
+            _ => params.mutual_filter,
+        };
         let corr = match_features(fs, ft, mutual);
         timings.features += ms_since(t);
         correspondences = corr.len();
@@ -269,6 +273,7 @@ pub fn register_prepared(
         let out = match method {
             Method::Ransac | Method::RansacIcp => {
                 let o = ransac(src_pts, dst_pts, &corr, &params.ransac)?;
+                alternatives = o.alternatives;
                 (o.target_from_source, o.iterations, o.termination)
             }
             _ => {
@@ -309,9 +314,19 @@ pub fn register_prepared(
             let mut icp_params = IcpParams::new(params.icp_max_correspondence_m, variant);
             icp_params.max_iterations = params.icp_max_iterations;
             let t = Instant::now();
-            let outcome = icp(src_pts, dst_pts, dst_normals, &target.index, &global_pose, &icp_params)?;
+            // Refine the winner and RANSAC's distinct runners-up; keep the refinement that
+            // explains most of the source (fitness, then RMSE). Only the winner's failure is fatal.
+            let mut best = icp(src_pts, dst_pts, dst_normals, &target.index, &global_pose, &icp_params)?.result;
+            for alt in &alternatives {
+                if let Ok(o) = icp(src_pts, dst_pts, dst_normals, &target.index, alt, &icp_params)
+                    && (o.result.fitness > best.fitness + 1e-9
+                        || ((o.result.fitness - best.fitness).abs() <= 1e-9 && o.result.inlier_rmse_m < best.inlier_rmse_m))
+                {
+                    best = o.result;
+                }
+            }
             timings.refine = ms_since(t);
-            outcome.result
+            best
         }
     };
     timings.total = ms_since(t0);

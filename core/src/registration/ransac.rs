@@ -24,12 +24,14 @@ pub struct RansacParams {
     pub edge_length_ratio: f64,
     /// Seed of the sampler; results are identical for a seed whatever the thread count.
     pub seed: u64,
+    /// Distinct runner-up hypotheses to return besides the best (for verification by ICP).
+    pub alternatives: usize,
 }
 
 impl RansacParams {
     /// Defaults for a voxel size (m).
     pub fn for_voxel(voxel_m: f64) -> Self {
-        Self { max_distance_m: 1.5 * voxel_m, max_iterations: 100_000, confidence: 0.999, edge_length_ratio: 0.9, seed: 0 }
+        Self { max_distance_m: 1.5 * voxel_m, max_iterations: 100_000, confidence: 0.999, edge_length_ratio: 0.9, seed: 0, alternatives: 4 }
     }
 }
 
@@ -44,6 +46,32 @@ pub struct RansacOutcome {
     pub iterations: usize,
     /// Confidence reached or budget exhausted.
     pub termination: Termination,
+    /// Up to `alternatives` runner-up hypotheses, best first, each at least 5° or 5 cm from the
+    /// winner and from each other (refitted like the winner). A pipe's symmetric or sliding
+    /// solution often has almost as many inliers as the right one; ICP decides between them.
+    pub alternatives: Vec<Isometry3<f64>>,
+}
+
+/// Hypotheses closer than this are the same solution.
+const DISTINCT_ROTATION_RAD: f64 = 0.087;
+const DISTINCT_TRANSLATION_M: f64 = 0.05;
+
+fn distinct(a: &Isometry3<f64>, b: &Isometry3<f64>) -> bool {
+    crate::lie::rotation_angle_between(a, b) > DISTINCT_ROTATION_RAD || crate::lie::translation_between(a, b) > DISTINCT_TRANSLATION_M
+}
+
+/// Inserts `h` into a best-first list of at most `keep` mutually distinct hypotheses.
+fn insert_ranked(list: &mut Vec<Hypothesis>, h: Hypothesis, keep: usize) {
+    if let Some(pos) = list.iter().position(|o| !distinct(&o.pose, &h.pose)) {
+        if h.better_than(Some(&list[pos])) {
+            list.remove(pos);
+        } else {
+            return;
+        }
+    }
+    let at = list.iter().position(|o| h.better_than(Some(o))).unwrap_or(list.len());
+    list.insert(at, h);
+    list.truncate(keep);
 }
 
 /// Samples per parallel task, and tasks per round. Both are fixed (not tied to the thread count)
@@ -107,9 +135,10 @@ pub fn ransac(
     let max_sq = params.max_distance_m * params.max_distance_m;
     let ratio = params.edge_length_ratio;
 
-    let run_task = |task: u64, samples: usize| -> Option<Hypothesis> {
+    let keep = params.alternatives + 1;
+    let run_task = |task: u64, samples: usize| -> Vec<Hypothesis> {
         let mut rng = ChaCha8Rng::seed_from_u64(params.seed ^ task.wrapping_mul(0x9E37_79B9_7F4A_7C15));
-        let mut best: Option<Hypothesis> = None;
+        let mut best: Vec<Hypothesis> = Vec::new();
         for _ in 0..samples {
             let i = rng.random_range(0..n);
             let j = rng.random_range(0..n);
@@ -132,15 +161,16 @@ pub fn ransac(
                 continue;
             }
             let (inliers, sse) = count_inliers(&pose, &src, &dst, max_sq);
-            let h = Hypothesis { pose, inliers, sse };
-            if h.better_than(best.as_ref()) {
-                best = Some(h);
+            // Cheap rejection: a sample far below the task's worst kept hypothesis cannot enter.
+            if best.len() == keep && best.last().is_some_and(|w| inliers < w.inliers) {
+                continue;
             }
+            insert_ranked(&mut best, Hypothesis { pose, inliers, sse }, keep);
         }
         best
     };
 
-    let mut best: Option<Hypothesis> = None;
+    let mut ranked: Vec<Hypothesis> = Vec::new();
     let mut drawn = 0usize;
     let mut budget = params.max_iterations;
     let mut next_task = 0u64;
@@ -153,13 +183,11 @@ pub fn ransac(
             .collect();
         next_task += tasks.len() as u64;
         drawn += tasks.iter().map(|t| t.1).sum::<usize>();
-        let found: Vec<Option<Hypothesis>> = tasks.par_iter().map(|&(task, samples)| run_task(task, samples)).collect();
+        let found: Vec<Vec<Hypothesis>> = tasks.par_iter().map(|&(task, samples)| run_task(task, samples)).collect();
         for h in found.into_iter().flatten() {
-            if h.better_than(best.as_ref()) {
-                best = Some(h);
-            }
+            insert_ranked(&mut ranked, h, keep);
         }
-        if let Some(b) = &best {
+        if let Some(b) = ranked.first() {
             let w = b.inliers as f64 / n as f64;
             let needed = ((1.0 - params.confidence).ln() / (1.0 - w.powi(3)).ln()).ceil();
             if needed.is_finite() && needed >= 0.0 {
@@ -167,24 +195,34 @@ pub fn ransac(
             }
         }
     }
-    let Some(best) = best else {
+    if ranked.is_empty() {
+        return Err(RegistrationError::TooFewCorrespondences { stage: "RANSAC (no consistent sample)", found: 0, needed: 3 });
+    }
+    let termination = if drawn < params.max_iterations { Termination::Confidence } else { Termination::MaxIterations };
+    let mut refined = ranked.iter().map(|h| refit(h, &src, &dst, max_sq));
+    let Some((pose, inliers)) = refined.next() else {
         return Err(RegistrationError::TooFewCorrespondences { stage: "RANSAC (no consistent sample)", found: 0, needed: 3 });
     };
-    let termination = if drawn < params.max_iterations { Termination::Confidence } else { Termination::MaxIterations };
-    // Least-squares refit on the inliers, twice (the inlier set can grow after the first refit).
-    let mut pose = best.pose;
-    let mut inliers = best.inliers;
+    let alternatives = refined.map(|(p, _)| p).collect();
+    Ok(RansacOutcome { target_from_source: pose, inlier_correspondences: inliers, iterations: drawn, termination, alternatives })
+}
+
+/// Least-squares refit of a hypothesis on its inliers, twice (the inlier set can grow after the
+/// first refit); keeps the sample's pose if a refit loses inliers.
+fn refit(h: &Hypothesis, src: &[Point3<f64>], dst: &[Point3<f64>], max_sq: f64) -> (Isometry3<f64>, usize) {
+    let mut pose = h.pose;
+    let mut inliers = h.inliers;
     for _ in 0..2 {
-        let keep: Vec<usize> = (0..n).filter(|&c| (pose * src[c] - dst[c]).norm_squared() < max_sq).collect();
+        let keep: Vec<usize> = (0..src.len()).filter(|&c| (pose * src[c] - dst[c]).norm_squared() < max_sq).collect();
         let s: Vec<_> = keep.iter().map(|&c| src[c]).collect();
         let d: Vec<_> = keep.iter().map(|&c| dst[c]).collect();
-        let Ok(refit) = weighted_procrustes(&s, &d, None) else { break };
-        let (count, _) = count_inliers(&refit, &src, &dst, max_sq);
+        let Ok(candidate) = weighted_procrustes(&s, &d, None) else { break };
+        let (count, _) = count_inliers(&candidate, src, dst, max_sq);
         if count < inliers {
             break;
         }
-        pose = refit;
+        pose = candidate;
         inliers = count;
     }
-    Ok(RansacOutcome { target_from_source: pose, inlier_correspondences: inliers, iterations: drawn, termination })
+    (pose, inliers)
 }

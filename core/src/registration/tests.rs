@@ -218,3 +218,4 @@ fn pipeline_reports_bad_clouds_by_role() {
     let bad = PipelineParams::for_voxel(-1.0);
     assert!(register(&source, &target, &Isometry3::identity(), Method::IcpPlane, &bad).is_err());
 }
+

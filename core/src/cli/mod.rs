@@ -1,0 +1,63 @@
+//! Argument definitions and dispatch.
+
+mod eval;
+mod matrix_file;
+mod register;
+mod twin;
+
+use std::path::PathBuf;
+
+use clap::{Parser, Subcommand};
+
+/// spirit: perception for perceptive shared autonomy (registration, twin, evaluation).
+#[derive(Debug, Parser)]
+#[command(name = "spirit", version, about, propagate_version = true)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Digital twin: export meshes, sample viewpoints, render sensor clouds.
+    #[command(subcommand)]
+    Twin(twin::TwinCommand),
+    /// Register a source cloud to a target cloud (PLY files).
+    Register(register::RegisterArgs),
+    /// Evaluate methods on twin views.
+    #[command(subcommand)]
+    Eval(eval::EvalCommand),
+}
+
+/// Where the twin comes from: the built-in mock-up, or a directory written by `twin export`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct TwinSource {
+    /// Load the twin from this directory (meshes + twin.json) instead of the built-in mock-up.
+    #[arg(long, value_name = "DIR")]
+    twin: Option<PathBuf>,
+}
+
+impl TwinSource {
+    fn load(&self) -> anyhow::Result<spirit_core::twin::DigitalTwin> {
+        use anyhow::Context as _;
+        match &self.twin {
+            Some(dir) => spirit_core::twin::mesh_io::load_twin(dir).with_context(|| format!("loading twin from {}", dir.display())),
+            None => Ok(spirit_core::twin::DigitalTwin::mockup()?),
+        }
+    }
+}
+
+/// Runs the parsed command.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Twin(c) => twin::run(c),
+        Command::Register(a) => register::run(&a),
+        Command::Eval(c) => eval::run(c),
+    }
+}
+
+/// A 4×4 pose as 16 numbers, row-major (the JSON form every command prints).
+pub fn row_major(pose: &nalgebra::Isometry3<f64>) -> [f64; 16] {
+    let m = pose.to_homogeneous();
+    std::array::from_fn(|i| m[(i / 4, i % 4)])
+}
