@@ -68,11 +68,11 @@ impl PointCloud {
         let dropped = keep.iter().filter(|k| !**k).count();
         let filter = |i: &usize| keep[*i];
         let (points, normals, colors) = if dropped == 0 {
-            (points, normals.map(|ns| ns.into_iter().map(|v| v.normalize()).collect()), colors)
+            (points, normals.map(|ns| ns.into_iter().map(unit).collect()), colors)
         } else {
             (
                 (0..n).filter(filter).map(|i| points[i]).collect(),
-                normals.map(|ns| (0..n).filter(filter).map(|i| ns[i].normalize()).collect()),
+                normals.map(|ns| (0..n).filter(filter).map(|i| unit(ns[i])).collect()),
                 colors.map(|cs| (0..n).filter(filter).map(|i| cs[i]).collect()),
             )
         };
@@ -181,4 +181,10 @@ impl PointCloud {
         let sum: Vector3<f64> = self.points.iter().map(|p| p.coords).sum();
         Some(Point3::from(sum / self.len() as f64))
     }
+}
+
+/// Normalises `v` unless it is already unit to rounding: re-normalising a unit vector changes
+/// its last bits, and FPFH's tie-breaks (equal angles) then differ from other implementations.
+fn unit(v: Vector3<f64>) -> Vector3<f64> {
+    if (v.norm_squared() - 1.0).abs() <= 4.0 * f64::EPSILON { v } else { v.normalize() }
 }

@@ -63,8 +63,9 @@ impl SpatialIndex {
             .collect()
     }
 
-    /// Hybrid search (Open3D's `KDTreeSearchParamHybrid`): at most `max_nn` nearest points within
-    /// `radius_m`, closest first.
+    /// Hybrid search (Open3D's `KDTreeSearchParamHybrid`): at most `max_nn` nearest points
+    /// strictly closer than `radius_m`, closest first. The strict bound is Open3D's (k-NN cut by
+    /// `lower_bound(r²)`); FPFH then agrees with Open3D neighbour for neighbour.
     pub fn knn_within(&self, query: &Point3<f64>, radius_m: f64, max_nn: usize) -> Vec<Neighbour> {
         let (Some(tree), Some(k)) = (self.tree.as_ref(), NonZero::new(max_nn.min(self.len))) else {
             return Vec::new();
@@ -73,6 +74,7 @@ impl SpatialIndex {
         tree.query(&q)
             .nearest_n::<SquaredEuclidean<f64>>(k)
             .within(radius_m * radius_m)
+            .exclusive_boundaries()
             .execute()
             .into_iter()
             .map(|r| Neighbour { index: r.item as usize, distance_sq: r.distance })

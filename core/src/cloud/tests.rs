@@ -80,7 +80,7 @@ fn kdtree_matches_brute_force() {
         assert_relative_eq!(nn.distance_sq, brute[0].distance_sq, epsilon = 1e-15);
         // hybrid: the ≤ 30 nearest within 0.1 m are exactly the brute-force ones inside the radius
         let within = index.knn_within(&q, 0.1, 30);
-        let expected: Vec<_> = brute.iter().filter(|n| n.distance_sq <= 0.01).collect();
+        let expected: Vec<_> = brute.iter().filter(|n| n.distance_sq < 0.01).collect();
         assert_eq!(within.len(), expected.len());
         assert!(within.windows(2).all(|w| w[0].distance_sq <= w[1].distance_sq));
     }

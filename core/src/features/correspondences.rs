@@ -14,6 +14,10 @@ pub struct Correspondence {
     pub target: usize,
 }
 
+/// Below this fraction of mutual survivors, [`match_features`] falls back to forward matches
+/// (Open3D's `mutual_consistent_ratio`, 0.1).
+pub const MUTUAL_MIN_FRACTION: f64 = 0.1;
+
 type FeatureTree = ImmutableKdTree<f32, FPFH_BINS>;
 
 fn nearest_in(tree: &FeatureTree, f: &Fpfh) -> usize {
@@ -21,8 +25,10 @@ fn nearest_in(tree: &FeatureTree, f: &Fpfh) -> usize {
 }
 
 /// For each source descriptor, the nearest target descriptor (L2, exact, a k-d tree in 33-D);
-/// with `mutual`, only pairs that are also each other's nearest from the target side are kept.
-/// Correspondences come out in source order. Either side empty gives no correspondences.
+/// with `mutual`, only pairs that are also each other's nearest from the target side are kept —
+/// unless fewer than [`MUTUAL_MIN_FRACTION`] of the source survive, when all forward matches are
+/// returned (Open3D's `CorrespondencesFromFeatures` does the same: too few mutual matches starve
+/// the estimator). Correspondences come out in source order. Either side empty gives none.
 ///
 /// `kiddo` stays exact in 33 dimensions; FPFH's low intrinsic dimension keeps it several times
 /// faster than brute force here (the tests compare both).
@@ -40,10 +46,12 @@ pub fn match_features(source: &[Fpfh], target: &[Fpfh], mutual: bool) -> Vec<Cor
     let Ok(source_tree) = FeatureTree::new_from_slice(source) else {
         return Vec::new();
     };
-    forward
-        .into_par_iter()
-        .enumerate()
-        .filter(|&(s, t)| nearest_in(&source_tree, &target[t]) == s)
-        .map(|(source, target)| Correspondence { source, target })
-        .collect()
+    let all: Vec<Correspondence> = forward.into_iter().enumerate().map(|(source, target)| Correspondence { source, target }).collect();
+    let mutual: Vec<Correspondence> =
+        all.par_iter().copied().filter(|c| nearest_in(&source_tree, &target[c.target]) == c.source).collect();
+    if (mutual.len() as f64) < MUTUAL_MIN_FRACTION * source.len() as f64 {
+        tracing::debug!(mutual = mutual.len(), source = source.len(), "too few mutual feature matches, using all forward matches");
+        return all;
+    }
+    mutual
 }

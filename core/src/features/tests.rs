@@ -99,6 +99,11 @@ fn feature_matching_matches_brute_force_and_recovers_identity() {
     let correct = all.iter().filter(|c| c.source == c.target).count();
     assert!(correct as f64 > 0.9 * all.len() as f64, "{correct}/{}", all.len());
     let mutual = match_features(&f, &g, true);
-    assert!(mutual.len() <= all.len() && !mutual.is_empty());
+    assert!(mutual.len() <= all.len() && mutual.len() as f64 >= MUTUAL_MIN_FRACTION * f.len() as f64);
+    assert!(mutual.iter().all(|c| brute_nearest(&f, &g[c.target]) == c.source));
+    // Unrelated descriptors: almost no mutual pairs, so all forward matches come back.
+    let noise: Vec<Fpfh> = (0..200).map(|i| std::array::from_fn(|k| ((i * 31 + k * 17) % 97) as f32)).collect();
+    let few = match_features(&noise[..20], &noise[100..], true);
+    assert!(few.len() == 20 || few.len() as f64 >= MUTUAL_MIN_FRACTION * 20.0);
     assert!(match_features(&[], &g, true).is_empty());
 }

@@ -1,0 +1,152 @@
+//! The `spirit` binary end to end: files in, JSON out, and clear errors for bad input.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn spirit(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_spirit")).args(args).output().expect("spirit runs")
+}
+
+fn ok(args: &[&str]) -> String {
+    let out = spirit(args);
+    assert!(out.status.success(), "spirit {args:?} failed:\n{}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8(out.stdout).expect("utf-8")
+}
+
+fn fails(args: &[&str]) -> String {
+    let out = spirit(args);
+    assert!(!out.status.success(), "spirit {args:?} should fail");
+    String::from_utf8(out.stderr).expect("utf-8")
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("spirit-cli-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).expect("mkdir");
+    d
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().expect("utf-8 path")
+}
+
+fn matrix(v: &serde_json::Value) -> nalgebra::Isometry3<f64> {
+    let m: Vec<f64> = v.as_array().expect("array").iter().map(|x| x.as_f64().expect("number")).collect();
+    spirit_core::lie::isometry_from_matrix(&nalgebra::Matrix4::from_row_slice(&m)).expect("rigid")
+}
+
+#[test]
+fn sample_then_register_recovers_the_ground_truth() {
+    let dir = temp_dir("sample");
+    ok(&["twin", "sample", "--mode", "pick-cage", "--view", "2", "--out", s(&dir)]);
+    let truth: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("ground_truth.json")).expect("written")).expect("json");
+    let out = ok(&[
+        "register",
+        "--source",
+        s(&dir.join("source.ply")),
+        "--target",
+        s(&dir.join("target.ply")),
+        "--method",
+        "ransac+icp",
+        "--json",
+    ]);
+    let r: serde_json::Value = serde_json::from_str(&out).expect("one JSON object");
+    let est = matrix(&r["target_from_source"]);
+    let gt = matrix(&truth["partition_from_sensor"]);
+    assert!(spirit_core::lie::rotation_angle_between(&est, &gt).to_degrees() < 2.0);
+    assert!(spirit_core::lie::translation_between(&est, &gt) < 0.05);
+    assert_eq!(r["covariance"].as_array().expect("formed").len(), 36);
+    for stage in ["downsample", "normals", "features", "global", "refine", "total"] {
+        assert!(r["timing_ms"][stage].as_f64().expect("timed") >= 0.0, "{stage}");
+    }
+    // ICP from the ground truth stays there.
+    let icp = ok(&[
+        "register",
+        "--source",
+        s(&dir.join("source.ply")),
+        "--target",
+        s(&dir.join("target.ply")),
+        "--method",
+        "icp-plane",
+        "--init",
+        s(&dir.join("partition_from_sensor.txt")),
+        "--json",
+    ]);
+    let r: serde_json::Value = serde_json::from_str(&icp).expect("json");
+    assert!(spirit_core::lie::translation_between(&matrix(&r["target_from_source"]), &gt) < 0.02);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn twin_export_loads_back_and_views_are_json() {
+    let dir = temp_dir("export");
+    let listed = ok(&["twin", "export", "--out", s(&dir)]);
+    assert!(listed.contains("twin.json") && listed.contains("valve.ply"));
+    let views = ok(&["twin", "views", "--mode", "turn-valve", "--count", "10", "--twin", s(&dir)]);
+    let v: serde_json::Value = serde_json::from_str(&views).expect("json");
+    assert_eq!(v["modes"][0]["views"].as_array().expect("views").len(), 10);
+    let bad = dir.join("twin.json");
+    std::fs::write(&bad, "{ not json").expect("write");
+    let err = fails(&["twin", "views", "--twin", s(&dir)]);
+    assert!(err.contains("twin.json"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn bad_inputs_get_errors_that_name_them() {
+    let dir = temp_dir("bad");
+    ok(&["twin", "sample", "--mode", "grasp-valve", "--out", s(&dir)]);
+    let src = dir.join("source.ply");
+    let tgt = dir.join("target.ply");
+    // An empty cloud.
+    let empty = dir.join("empty.ply");
+    std::fs::write(&empty, "ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\nend_header\n")
+        .expect("write");
+    let err = fails(&["register", "--source", s(&empty), "--target", s(&tgt), "--method", "ransac"]);
+    assert!(err.contains("empty.ply") && err.contains("source cloud has 0 points"), "{err}");
+    // A truncated file.
+    let cut = dir.join("cut.ply");
+    let bytes = std::fs::read(&tgt).expect("read");
+    std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).expect("write");
+    let err = fails(&["register", "--source", s(&src), "--target", s(&cut), "--method", "ransac"]);
+    assert!(err.contains("cut.ply") && err.contains("truncated"), "{err}");
+    // A non-rigid --init.
+    let init = dir.join("scale.txt");
+    std::fs::write(&init, "2 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n").expect("write");
+    let err = fails(&["register", "--source", s(&src), "--target", s(&tgt), "--method", "icp-plane", "--init", s(&init)]);
+    assert!(err.contains("scale.txt") && err.contains("not a rigid transform"), "{err}");
+    std::fs::write(&init, "1 0 0\n").expect("write");
+    let err = fails(&["register", "--source", s(&src), "--target", s(&tgt), "--method", "icp-plane", "--init", s(&init)]);
+    assert!(err.contains("expected 16 numbers"), "{err}");
+    let err = fails(&["register", "--source", s(&src), "--target", s(&tgt), "--method", "ransac", "--init", s(&init)]);
+    assert!(err.contains("only used by icp"), "{err}");
+    // Fewer points than a method needs.
+    let few = dir.join("few.ply");
+    std::fs::write(&few, "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nend_header\n0 0 0\n1 0 0\n0 1 0\n")
+        .expect("write");
+    let err = fails(&["register", "--source", s(&few), "--target", s(&tgt), "--method", "icp-point"]);
+    assert!(err.contains("source cloud has 3 points"), "{err}");
+    // NaN points are dropped and counted, not propagated.
+    let nan = dir.join("nan.ply");
+    std::fs::write(&nan, "ply\nformat ascii 1.0\nelement vertex 2\nproperty double x\nproperty double y\nproperty double z\nend_header\nnan 0 0\n0 inf 0\n")
+        .expect("write");
+    let err = fails(&["register", "--source", s(&nan), "--target", s(&tgt), "--method", "icp-point"]);
+    assert!(err.contains("dropping 2 non-finite"), "{err}");
+    let err = fails(&["register", "--source", s(&src), "--target", s(&tgt), "--method", "ransac", "--voxel", "0"]);
+    assert!(err.contains("--voxel"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn eval_registration_reports_every_method() {
+    let out = ok(&["eval", "registration", "--scenes", "4", "--json"]);
+    let v: serde_json::Value = serde_json::from_str(&out).expect("json");
+    let summaries = v["summaries"].as_array().expect("summaries");
+    assert_eq!(summaries.len(), 12);
+    let labels: Vec<&str> = summaries.iter().map(|s| s["label"].as_str().expect("label")).collect();
+    for l in ["RG", "FG", "RP", "FP"] {
+        assert!(labels.contains(&l), "{labels:?}");
+    }
+    let rp_icp = summaries.iter().find(|s| s["label"] == "ransac+icp (partition)").expect("present");
+    assert!(rp_icp["success_rate"].as_f64().expect("rate") >= 0.75, "{rp_icp}");
+    assert_eq!(v["records"].as_array().expect("records").len(), 4 * 12);
+}
