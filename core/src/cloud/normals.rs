@@ -36,9 +36,9 @@ pub fn estimate_normals(
     let points = cloud.points();
     Ok(points
         .par_iter()
-        .map(|p| {
+        .map_init(Vec::new, |neighbours, p| {
             let towards_view = (viewpoint - p).try_normalize(1e-12).unwrap_or_else(Vector3::z);
-            let neighbours = index.knn_within(p, params.radius_m, params.max_nn);
+            index.knn_within_unsorted(p, params.radius_m, params.max_nn, neighbours);
             if neighbours.len() < 3 {
                 return towards_view;
             }

@@ -14,12 +14,20 @@ pub struct Neighbour {
     pub distance_sq: f64,
 }
 
+/// kiddo's `ImmutableKdTree` (Eytzinger stems, 32-point arena leaves). kiddo's array-leaf
+/// layouts answer nearest queries ~40 % faster on twin clouds, but fail to build
+/// (`UnsplittableBucket`) when more than a leaf's worth of points share a coordinate — every
+/// planar face of the twin does; the arena leaves accept any duplication.
+type Tree = ImmutableKdTree<f64, 3>;
+
 /// A k-d tree over a point set, built once, queried many times (ICP, normals, FPFH).
 ///
-/// Wraps kiddo 6's `ImmutableKdTree` (Eytzinger stems, 32-point leaves); queries return indices
-/// into the original slice, sorted by distance unless stated.
+/// Wraps kiddo 6; queries return indices into the original slice, sorted by distance unless
+/// stated. Should the tree ever fail to build, queries fall back to exhaustive search (logged),
+/// so answers are always exact.
 pub struct SpatialIndex {
-    tree: Option<ImmutableKdTree<f64, 3>>,
+    tree: Option<Tree>,
+    fallback: Vec<Point3<f64>>,
     len: usize,
 }
 
@@ -27,8 +35,16 @@ impl SpatialIndex {
     /// Builds the tree. An empty slice gives an index whose queries return nothing.
     pub fn build(points: &[Point3<f64>]) -> Self {
         let coords: Vec<[f64; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
-        let tree = if coords.is_empty() { None } else { ImmutableKdTree::new_from_slice(&coords).ok() };
-        Self { tree, len: points.len() }
+        if coords.is_empty() {
+            return Self { tree: None, fallback: Vec::new(), len: 0 };
+        }
+        match Tree::new_from_slice(&coords) {
+            Ok(tree) => Self { tree: Some(tree), fallback: Vec::new(), len: points.len() },
+            Err(e) => {
+                tracing::error!(points = points.len(), error = ?e, "k-d tree construction failed; using exhaustive search");
+                Self { tree: None, fallback: points.to_vec(), len: points.len() }
+            }
+        }
     }
 
     /// Number of indexed points.
@@ -43,7 +59,9 @@ impl SpatialIndex {
 
     /// The nearest indexed point, or `None` when the index is empty.
     pub fn nearest(&self, query: &Point3<f64>) -> Option<Neighbour> {
-        let tree = self.tree.as_ref()?;
+        let Some(tree) = self.tree.as_ref() else {
+            return brute_force_knn(&self.fallback, query, 1).into_iter().next();
+        };
         let q = [query.x, query.y, query.z];
         let nn = tree.query(&q).nearest_one::<SquaredEuclidean<f64>>().execute();
         Some(Neighbour { index: nn.item as usize, distance_sq: nn.distance })
@@ -52,7 +70,7 @@ impl SpatialIndex {
     /// The `k` nearest points, closest first (fewer if the index holds fewer).
     pub fn knn(&self, query: &Point3<f64>, k: usize) -> Vec<Neighbour> {
         let (Some(tree), Some(k)) = (self.tree.as_ref(), NonZero::new(k.min(self.len))) else {
-            return Vec::new();
+            return brute_force_knn(&self.fallback, query, k);
         };
         let q = [query.x, query.y, query.z];
         tree.query(&q)
@@ -68,7 +86,9 @@ impl SpatialIndex {
     /// `lower_bound(r²)`); FPFH then agrees with Open3D neighbour for neighbour.
     pub fn knn_within(&self, query: &Point3<f64>, radius_m: f64, max_nn: usize) -> Vec<Neighbour> {
         let (Some(tree), Some(k)) = (self.tree.as_ref(), NonZero::new(max_nn.min(self.len))) else {
-            return Vec::new();
+            let mut v = brute_force_knn(&self.fallback, query, max_nn);
+            v.retain(|n| n.distance_sq < radius_m * radius_m);
+            return v;
         };
         let q = [query.x, query.y, query.z];
         tree.query(&q)
@@ -79,6 +99,30 @@ impl SpatialIndex {
             .into_iter()
             .map(|r| Neighbour { index: r.item as usize, distance_sq: r.distance })
             .collect()
+    }
+}
+
+impl SpatialIndex {
+    /// Like [`SpatialIndex::knn_within`] but in no particular order, written into `out` (cleared
+    /// first). Cheaper: an unsorted radius query and a partial selection instead of a bounded
+    /// heap (2.8 µs against 4.5 µs for 100 neighbours on twin clouds).
+    pub fn knn_within_unsorted(&self, query: &Point3<f64>, radius_m: f64, max_nn: usize, out: &mut Vec<Neighbour>) {
+        out.clear();
+        let Some(tree) = self.tree.as_ref() else {
+            out.extend(self.knn_within(query, radius_m, max_nn));
+            return;
+        };
+        let q = [query.x, query.y, query.z];
+        let found = tree.query(&q).within::<SquaredEuclidean<f64>>(radius_m * radius_m).exclusive_boundaries().unsorted().execute();
+        out.extend(found.into_iter().map(|r| Neighbour { index: r.item as usize, distance_sq: r.distance }));
+        if out.len() > max_nn {
+            if max_nn == 0 {
+                out.clear();
+                return;
+            }
+            out.select_nth_unstable_by(max_nn - 1, |a, b| a.distance_sq.total_cmp(&b.distance_sq).then(a.index.cmp(&b.index)));
+            out.truncate(max_nn);
+        }
     }
 }
 

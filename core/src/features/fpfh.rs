@@ -36,7 +36,9 @@ pub fn pair_features(p1: &Point3<f64>, n1: &Vector3<f64>, p2: &Point3<f64>, n2: 
     }
     let angle1 = n1.dot(&d) / len;
     let angle2 = n2.dot(&d) / len;
-    let (u, nt, phi) = if angle1.abs().acos() > angle2.abs().acos() {
+    // Open3D tests acos|a₁| > acos|a₂|; acos is decreasing on [0, 1], so this is |a₁| < |a₂|
+    // without two transcendental calls.
+    let (u, nt, phi) = if angle1.abs() < angle2.abs() {
         d = -d;
         (n2, n1, -angle2)
     } else {
@@ -54,24 +56,30 @@ pub fn pair_features(p1: &Point3<f64>, n1: &Vector3<f64>, p2: &Point3<f64>, n2: 
     Some([theta, alpha, phi])
 }
 
-/// Bin of a value in `[lo, lo + span]` among 11, clamped like Open3D's.
+/// Bin of a value in `[lo, lo + span]` among 11, clamped like Open3D's `floor` then clamp
+/// (truncation equals floor once negatives are clamped to 0).
 fn bin(value: f64, lo: f64, span: f64) -> usize {
-    let b = (11.0 * (value - lo) / span).floor();
-    b.clamp(0.0, 10.0) as usize
+    let b = 11.0 * (value - lo) / span;
+    if b > 0.0 { (b as usize).min(10) } else { 0 }
 }
 
-/// Simplified Point Feature Histogram of point `i` over its neighbours (excluding itself).
-fn spfh(i: usize, points: &[Point3<f64>], normals: &[Vector3<f64>], neighbours: &[usize]) -> Fpfh {
+/// Per-thread buffers for neighbourhoods that are searched again rather than kept.
+#[derive(Default)]
+struct Scratch {
+    found: Vec<crate::cloud::Neighbour>,
+    indices: Vec<u32>,
+    distance_sq: Vec<f32>,
+}
+
+/// Simplified Point Feature Histogram of point `i` over its neighbours (which exclude `i`).
+fn spfh(i: usize, points: &[Point3<f64>], normals: &[Vector3<f64>], neighbours: &[u32]) -> Fpfh {
     let mut h = [0f32; FPFH_BINS];
-    let others = neighbours.iter().filter(|&&j| j != i).count();
-    if others == 0 {
+    if neighbours.is_empty() {
         return h;
     }
-    let incr = 100.0 / others as f32;
+    let incr = 100.0 / neighbours.len() as f32;
     for &j in neighbours {
-        if j == i {
-            continue;
-        }
+        let j = j as usize;
         let Some([theta, alpha, phi]) = pair_features(&points[i], &normals[i], &points[j], &normals[j]) else {
             continue;
         };
@@ -82,6 +90,18 @@ fn spfh(i: usize, points: &[Point3<f64>], normals: &[Vector3<f64>], neighbours: 
     h
 }
 
+/// Neighbour lists are kept between the SPFH and FPFH passes while they fit in this many bytes
+/// (8 per neighbour); larger clouds search twice instead, so a 1 M-point cloud stays in memory
+/// budget.
+const NEIGHBOUR_CACHE_BYTES: usize = 256 << 20;
+
+/// Neighbours of every point, excluding the point itself, in CSR form.
+struct NeighbourLists {
+    offsets: Vec<usize>,
+    indices: Vec<u32>,
+    distance_sq: Vec<f32>,
+}
+
 /// FPFH of every point of `cloud` (which must have normals), searched in `index` (built over
 /// the same points):
 ///
@@ -90,8 +110,19 @@ fn spfh(i: usize, points: &[Point3<f64>], normals: &[Vector3<f64>], neighbours: 
 /// ```
 ///
 /// Open3D weights neighbours by the inverse *squared* distance (Rusu's paper writes ω_k as a
-/// distance); we follow Open3D so descriptors and thresholds are comparable. Runs on rayon's pool.
+/// distance); we follow Open3D so descriptors and thresholds are comparable. Neighbourhoods are
+/// Open3D's hybrid search (the `max_nn` nearest strictly inside `radius_m`). Runs on rayon's pool.
 pub fn compute_fpfh(cloud: &PointCloud, index: &SpatialIndex, params: FpfhParams) -> Result<Vec<Fpfh>, CloudError> {
+    compute_fpfh_keeping(cloud, index, params, NEIGHBOUR_CACHE_BYTES)
+}
+
+/// [`compute_fpfh`] keeping neighbour lists only below `cache_bytes` (tests force both paths).
+pub(crate) fn compute_fpfh_keeping(
+    cloud: &PointCloud,
+    index: &SpatialIndex,
+    params: FpfhParams,
+    cache_bytes: usize,
+) -> Result<Vec<Fpfh>, CloudError> {
     if !(params.radius_m.is_finite() && params.radius_m > 0.0) {
         return Err(CloudError::InvalidParameter { name: "FPFH radius", value: params.radius_m });
     }
@@ -100,35 +131,83 @@ pub fn compute_fpfh(cloud: &PointCloud, index: &SpatialIndex, params: FpfhParams
     }
     let normals = cloud.require_normals()?;
     let points = cloud.points();
-    let search = |p: &Point3<f64>| index.knn_within(p, params.radius_m, params.max_nn);
-    let spfhs: Vec<Fpfh> = (0..points.len())
+    let n = points.len();
+    let search = |i: usize, buf: &mut Vec<crate::cloud::Neighbour>| {
+        index.knn_within_unsorted(&points[i], params.radius_m, params.max_nn, buf);
+        buf.retain(|nb| nb.index != i);
+    };
+    let lists = (n.saturating_mul(params.max_nn).saturating_mul(8) <= cache_bytes).then(|| {
+        let per_point: Vec<Vec<(u32, f32)>> = (0..n)
+            .into_par_iter()
+            .map_init(Vec::new, |buf, i| {
+                search(i, buf);
+                buf.iter().map(|nb| (nb.index as u32, nb.distance_sq as f32)).collect()
+            })
+            .collect();
+        let mut offsets = Vec::with_capacity(n + 1);
+        offsets.push(0);
+        let total: usize = per_point.iter().map(Vec::len).sum();
+        let mut indices = Vec::with_capacity(total);
+        let mut distance_sq = Vec::with_capacity(total);
+        for l in per_point {
+            indices.extend(l.iter().map(|e| e.0));
+            distance_sq.extend(l.iter().map(|e| e.1));
+            offsets.push(indices.len());
+        }
+        NeighbourLists { offsets, indices, distance_sq }
+    });
+    // The neighbours of `i` (not `i` itself) as index and distance² slices: from the lists when
+    // kept, else searched again into the per-thread buffers.
+    let neighbours_of = |i: usize, scratch: &'_ mut Scratch| -> (usize, usize) {
+        if let Some(l) = &lists {
+            return (l.offsets[i], l.offsets[i + 1]);
+        }
+        search(i, &mut scratch.found);
+        scratch.indices.clear();
+        scratch.distance_sq.clear();
+        scratch.indices.extend(scratch.found.iter().map(|nb| nb.index as u32));
+        scratch.distance_sq.extend(scratch.found.iter().map(|nb| nb.distance_sq as f32));
+        (0, scratch.indices.len())
+    };
+    let spfhs: Vec<Fpfh> = (0..n)
         .into_par_iter()
-        .map(|i| {
-            let nb: Vec<usize> = search(&points[i]).iter().map(|n| n.index).collect();
-            spfh(i, points, normals, &nb)
+        .map_init(Scratch::default, |scratch, i| {
+            let (a, b) = neighbours_of(i, scratch);
+            let idx: &[u32] = match &lists {
+                Some(l) => &l.indices[a..b],
+                None => &scratch.indices[a..b],
+            };
+            spfh(i, points, normals, idx)
         })
         .collect();
-    Ok((0..points.len())
+    Ok((0..n)
         .into_par_iter()
-        .map(|i| {
-            let mut f = [0f32; FPFH_BINS];
-            let mut sums = [0f64; 3];
-            let mut acc = [0f64; FPFH_BINS];
-            for nb in search(&points[i]) {
-                if nb.index == i || nb.distance_sq == 0.0 {
-                    continue;
-                }
-                let w = 1.0 / nb.distance_sq;
-                for (b, &v) in spfhs[nb.index].iter().enumerate() {
-                    let val = f64::from(v) * w;
-                    acc[b] += val;
-                    sums[b / 11] += val;
+        .map_init(Scratch::default, |scratch, i| {
+            // Σ_k SPFH_k / d_k² in f32, a loop the compiler vectorises; each block's sum follows
+            // from the accumulated bins, so the inner loop carries no per-block bookkeeping.
+            let (a, b) = neighbours_of(i, scratch);
+            let (idx, d2s): (&[u32], &[f32]) = match &lists {
+                Some(l) => (&l.indices[a..b], &l.distance_sq[a..b]),
+                None => (&scratch.indices[a..b], &scratch.distance_sq[a..b]),
+            };
+            let mut acc = [0f32; FPFH_BINS];
+            for (&j, &d2) in idx.iter().zip(d2s) {
+                if d2 > 0.0 {
+                    let w = 1.0 / d2;
+                    for (a, &v) in acc.iter_mut().zip(&spfhs[j as usize]) {
+                        *a += v * w;
+                    }
                 }
             }
-            for b in 0..FPFH_BINS {
-                let s = sums[b / 11];
-                let weighted = if s == 0.0 { 0.0 } else { acc[b] * 100.0 / s };
-                f[b] = (weighted + f64::from(spfhs[i][b])) as f32;
+            let own = &spfhs[i];
+            let mut f = [0f32; FPFH_BINS];
+            for block in 0..3 {
+                let range = block * 11..block * 11 + 11;
+                let sum: f32 = acc[range.clone()].iter().sum();
+                let scale = if sum == 0.0 { 0.0 } else { 100.0 / sum };
+                for b in range {
+                    f[b] = acc[b] * scale + own[b];
+                }
             }
             f
         })

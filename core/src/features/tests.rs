@@ -107,3 +107,13 @@ fn feature_matching_matches_brute_force_and_recovers_identity() {
     assert!(few.len() == 20 || few.len() as f64 >= MUTUAL_MIN_FRACTION * 20.0);
     assert!(match_features(&[], &g, true).is_empty());
 }
+
+#[test]
+fn fpfh_is_the_same_with_and_without_kept_neighbour_lists() {
+    let cloud = bumpy_cloud(2500, 6);
+    let index = SpatialIndex::build(cloud.points());
+    let params = FpfhParams { radius_m: 0.2, max_nn: 60 };
+    let kept = super::fpfh::compute_fpfh_keeping(&cloud, &index, params, usize::MAX).expect("normals");
+    let searched = super::fpfh::compute_fpfh_keeping(&cloud, &index, params, 0).expect("normals");
+    assert_eq!(kept, searched);
+}

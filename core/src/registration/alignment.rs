@@ -82,6 +82,37 @@ pub(crate) fn add_point_to_point(acc_h: &mut Matrix6<f64>, acc_g: &mut Vector6<f
     *acc_g += weight * Vector6::new(r.x, r.y, r.z, ar.x, ar.y, ar.z);
 }
 
+/// What a source point learnt at its last nearest-neighbour query.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct CachedNeighbour {
+    /// The transformed source point at query time.
+    queried_at: Point3<f64>,
+    /// Nearest target index and distance d₀ (m) at that time.
+    index: usize,
+    d0: f64,
+    /// Distance to the second nearest, d₁ (m); ∞ if there is none.
+    d1: f64,
+}
+
+/// Per-source-point memory of nearest neighbours across ICP iterations.
+///
+/// A point that has moved by δ since its last query keeps the same nearest neighbour when
+/// `2δ < d₁ − d₀` (triangle inequality: the old neighbour is at most d₀ + δ away, every other
+/// point at least d₁ − δ). Such points skip the tree; the answer stays exact. Near convergence
+/// δ is far below the point spacing, so most points skip it.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct NeighbourCache {
+    entries: Vec<Option<CachedNeighbour>>,
+    /// Tree queries made (for tests and profiling).
+    pub(crate) queries: usize,
+}
+
+impl NeighbourCache {
+    pub(crate) fn new(len: usize) -> Self {
+        Self { entries: vec![None; len], queries: 0 }
+    }
+}
+
 /// Runs one pass at `target_from_source`: each source point is paired with its nearest target
 /// point if closer than `max_distance_m`. `PointToPlane` needs `target_normals`; without them
 /// the pass falls back to point-to-point.
@@ -94,6 +125,23 @@ pub fn evaluate_alignment(
     max_distance_m: f64,
     kind: ResidualKind,
 ) -> AlignmentStats {
+    let mut cache = NeighbourCache::new(source.len());
+    evaluate_alignment_cached(source, target_points, target_normals, target_index, target_from_source, max_distance_m, kind, &mut cache)
+}
+
+/// [`evaluate_alignment`] reusing (and updating) `cache`, which must have one entry per source
+/// point.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn evaluate_alignment_cached(
+    source: &[Point3<f64>],
+    target_points: &[Point3<f64>],
+    target_normals: Option<&[Vector3<f64>]>,
+    target_index: &SpatialIndex,
+    target_from_source: &Isometry3<f64>,
+    max_distance_m: f64,
+    kind: ResidualKind,
+    cache: &mut NeighbourCache,
+) -> AlignmentStats {
     let max_sq = max_distance_m * max_distance_m;
     let rotation = target_from_source.rotation.to_rotation_matrix();
     let t = target_from_source.translation.vector;
@@ -101,22 +149,51 @@ pub fn evaluate_alignment(
         ResidualKind::PointToPlane => target_normals,
         ResidualKind::PointToPoint => None,
     };
-    let partials: Vec<Partial> = source
+    let partials: Vec<(Partial, usize)> = source
         .par_chunks(CHUNK)
-        .map(|chunk| {
+        .zip(cache.entries.par_chunks_mut(CHUNK))
+        .map(|(chunk, memo)| {
             let mut acc = Partial::zero();
-            for p in chunk {
+            let mut queries = 0;
+            for (p, slot) in chunk.iter().zip(memo.iter_mut()) {
                 let a = rotation * p.coords;
                 let x = Point3::from(a + t);
-                let Some(nb) = target_index.nearest(&x) else { continue };
-                if nb.distance_sq > max_sq {
+                let reuse = slot.as_ref().and_then(|c| {
+                    let moved = (x - c.queried_at).norm();
+                    if c.d0 - moved > max_distance_m {
+                        Some(None) // still farther than the correspondence distance
+                    } else if 2.0 * moved < c.d1 - c.d0 {
+                        Some(Some(c.index))
+                    } else {
+                        None
+                    }
+                });
+                let nearest = match reuse {
+                    Some(found) => found,
+                    None => {
+                        queries += 1;
+                        let two = target_index.knn(&x, 2);
+                        let Some(first) = two.first() else { continue };
+                        *slot = Some(CachedNeighbour {
+                            queried_at: x,
+                            index: first.index,
+                            d0: first.distance_sq.sqrt(),
+                            d1: two.get(1).map_or(f64::INFINITY, |n| n.distance_sq.sqrt()),
+                        });
+                        Some(first.index)
+                    }
+                };
+                let Some(j) = nearest else { continue };
+                let diff = x - target_points[j];
+                let distance_sq = diff.norm_squared();
+                if distance_sq > max_sq {
                     continue;
                 }
                 acc.inliers += 1;
-                acc.dist_sq_sum += nb.distance_sq;
-                let diff = x - target_points[nb.index];
+                acc.dist_sq_sum += distance_sq;
+                let nb_index = j;
                 if let Some(ns) = normals {
-                    let n = ns[nb.index];
+                    let n = ns[nb_index];
                     let r = n.dot(&diff);
                     let an = a.cross(&n);
                     let j = Vector6::new(n.x, n.y, n.z, an.x, an.y, an.z);
@@ -130,12 +207,13 @@ pub fn evaluate_alignment(
                     acc.rows += 3;
                 }
             }
-            acc
+            (acc, queries)
         })
         .collect();
     let mut total = Partial::zero();
-    for p in &partials {
+    for (p, q) in &partials {
         total.add(p);
+        cache.queries += q;
     }
     AlignmentStats {
         source_points: source.len(),

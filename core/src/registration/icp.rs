@@ -3,7 +3,7 @@
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3, Vector6};
 
-use super::alignment::{AlignmentStats, ResidualKind, evaluate_alignment};
+use super::alignment::{AlignmentStats, NeighbourCache, ResidualKind, evaluate_alignment_cached};
 use super::error::require_positive;
 use super::{RegistrationError, RegistrationResult, Termination, geometric_covariance};
 use crate::cloud::SpatialIndex;
@@ -31,6 +31,11 @@ pub struct IcpParams {
     /// compares absolute differences; so do we, so that noise-free data, whose RMSE shrinks
     /// geometrically toward 0, still converges.
     pub relative_rmse: f64,
+    /// … or when one Gauss–Newton step moves less than this (m) and [`Self::min_step_rad`]: the
+    /// step criterion of small_gicp, far tighter here (0.1 mm) than its default (1 mm).
+    pub min_step_m: f64,
+    /// Rotation part of the step criterion (rad; 1e-4 ≈ 0.006°).
+    pub min_step_rad: f64,
     /// The cost.
     pub variant: IcpVariant,
 }
@@ -38,7 +43,15 @@ pub struct IcpParams {
 impl IcpParams {
     /// Open3D's defaults with the given correspondence distance and cost.
     pub fn new(max_correspondence_m: f64, variant: IcpVariant) -> Self {
-        Self { max_correspondence_m, max_iterations: 30, relative_fitness: 1e-6, relative_rmse: 1e-6, variant }
+        Self {
+            max_correspondence_m,
+            max_iterations: 30,
+            relative_fitness: 1e-6,
+            relative_rmse: 1e-6,
+            min_step_m: 1e-4,
+            min_step_rad: 1e-4,
+            variant,
+        }
     }
 }
 
@@ -49,14 +62,17 @@ pub struct IcpOutcome {
     pub result: RegistrationResult,
     /// The last alignment pass, at `result.target_from_source`.
     pub stats: AlignmentStats,
+    /// k-d tree queries made; the rest were answered exactly by the neighbour cache.
+    pub tree_queries: usize,
 }
 
 /// Refines `init` by ICP. `target_normals` are required for point-to-plane.
 ///
-/// Each iteration pairs every source point with its nearest target point (one k-d tree query),
+/// Each iteration pairs every source point with its nearest target point (a k-d tree query,
+/// skipped when the point provably kept its neighbour, see `NeighbourCache`),
 /// solves `H δ = −g` (DESIGN §2 coordinates) and applies `R ← exp(δω^) R, t ← t + δt`. It stops
-/// when fitness and RMSE change by less than their thresholds (as Open3D does), or
-/// after `max_iterations`. The covariance comes from the final pass (see
+/// when fitness and RMSE change by less than their thresholds (as Open3D does), when a step is
+/// below `min_step_m`/`min_step_rad` (as small_gicp does), or after `max_iterations`. The covariance comes from the final pass (see
 /// [`geometric_covariance`]).
 pub fn icp(
     source: &[Point3<f64>],
@@ -82,9 +98,18 @@ pub fn icp(
     let mut pose = *init;
     let mut previous: Option<(f64, f64)> = None;
     let mut iterations = 0;
+    let mut cache = NeighbourCache::new(source.len());
     let (stats, termination) = loop {
-        let stats =
-            evaluate_alignment(source, target_points, target_normals, target_index, &pose, params.max_correspondence_m, kind);
+        let stats = evaluate_alignment_cached(
+            source,
+            target_points,
+            target_normals,
+            target_index,
+            &pose,
+            params.max_correspondence_m,
+            kind,
+            &mut cache,
+        );
         if stats.inliers < 6 {
             return Err(RegistrationError::TooFewCorrespondences { stage: "ICP", found: stats.inliers, needed: 6 });
         }
@@ -101,10 +126,30 @@ pub fn icp(
         let Some(step) = solve_step(&stats) else {
             return Err(RegistrationError::Degenerate { stage: "ICP", detail: "normal equations are singular".into() });
         };
+        let step = bounded_step(step, params.max_correspondence_m);
         pose = apply_step(&pose, &step);
         iterations += 1;
+        if step.fixed_rows::<3>(0).norm() < params.min_step_m && step.fixed_rows::<3>(3).norm() < params.min_step_rad {
+            // Converged on the step; one more pass gives the statistics at the final pose.
+            let stats = evaluate_alignment_cached(
+                source,
+                target_points,
+                target_normals,
+                target_index,
+                &pose,
+                params.max_correspondence_m,
+                kind,
+                &mut cache,
+            );
+            if stats.inliers < 6 {
+                return Err(RegistrationError::TooFewCorrespondences { stage: "ICP", found: stats.inliers, needed: 6 });
+            }
+            break (stats, Termination::Converged);
+        }
     };
+    tracing::trace!(iterations, queries = cache.queries, points = source.len(), "ICP done");
     Ok(IcpOutcome {
+        tree_queries: cache.queries,
         result: RegistrationResult {
             target_from_source: pose,
             fitness: stats.fitness,
@@ -124,6 +169,20 @@ pub(crate) fn solve_step(stats: &AlignmentStats) -> Option<Vector6<f64>> {
     let h = stats.hessian + nalgebra::Matrix6::identity() * ridge;
     let step = h.cholesky()?.solve(&(-stats.gradient));
     step.iter().all(|v| v.is_finite()).then_some(step)
+}
+
+/// Largest rotation of one ICP step (rad).
+const MAX_STEP_ROTATION_RAD: f64 = 0.2;
+
+/// Scales `step` so that its translation is at most `max_translation_m` and its rotation at most
+/// [`MAX_STEP_ROTATION_RAD`]. Pairs farther apart than the correspondence distance are not
+/// pairs, so a longer step is extrapolation; near-degenerate geometry (a pipe, free along its
+/// axis) otherwise produces steps that throw the source out of reach in one iteration.
+fn bounded_step(step: Vector6<f64>, max_translation_m: f64) -> Vector6<f64> {
+    let t = step.fixed_rows::<3>(0).norm();
+    let w = step.fixed_rows::<3>(3).norm();
+    let scale = (max_translation_m / t).min(MAX_STEP_ROTATION_RAD / w).min(1.0);
+    if scale.is_finite() { step * scale } else { step }
 }
 
 /// `(exp(δω^) R, t + δt)`.
