@@ -80,7 +80,6 @@ fn bench_icp(setup: &EvalSetup) {
                         let target = scene_setup.target_and_truth(&scenes[k], *scope).0;
                         match icp(src.cloud.points(), target.cloud.points(), target.cloud.normals(), &target.index, init, &IcpParams::new(0.3, IcpVariant::PointToPlane)) {
                             Ok(o) => errors.push((
-                                { if std::env::var("ICP_TRACE").is_ok() { eprintln!("  iters {} queries/point {:.2} n={}", o.result.iterations, o.tree_queries as f64 / src.cloud.len() as f64, src.cloud.len()); } 0.0 } +
                                 rotation_angle_between(&o.result.target_from_source, truth).to_degrees(),
                                 translation_between(&o.result.target_from_source, truth),
                             )),
@@ -132,10 +131,18 @@ fn bench_fpfh(setup: &EvalSetup) {
 }
 
 fn bench_kdtree() {
-    // Build + 10k k-NN(30) queries on a 100k-point twin cloud vs the brute-force oracle.
+    // Build + 10k k-NN(30) queries vs the brute-force oracle, on twin clouds of 100k points and
+    // of a raw VGA depth frame's size (307,200).
+    for n in [100_000, 307_200] {
+        bench_kdtree_n(n);
+    }
+}
+
+fn bench_kdtree_n(n: usize) {
     let twin = DigitalTwin::mockup().expect("twin");
-    let dense = twin.sample_cloud(TWIN_DENSITY_PER_M2, 2);
-    let points: Vec<Point3<f64>> = dense.points()[..100_000.min(dense.len())].to_vec();
+    let area: f64 = twin.parts.iter().map(|p| p.mesh.area()).sum();
+    let dense = twin.sample_cloud(1.05 * n as f64 / area, 2);
+    let points: Vec<Point3<f64>> = dense.points()[..n.min(dense.len())].to_vec();
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let queries: Vec<Point3<f64>> = (0..10_000).map(|_| points[rng.random_range(0..points.len())] + nalgebra::Vector3::new(0.01, -0.01, 0.005)).collect();
     let p = pool(1);
@@ -199,8 +206,10 @@ fn bench_memory() {
     // A 1 M-point cloud with normals, its k-d tree and FPFH (f32) held at once: peak RSS.
     let twin = DigitalTwin::mockup().expect("twin");
     let area: f64 = twin.parts.iter().map(|p| p.mesh.area()).sum();
-    let raw = twin.sample_cloud(1.0e6 / area, 4);
-    let cloud = PointCloud::new("world", raw.points().to_vec());
+    let cloud = {
+        let raw = twin.sample_cloud(1.0e6 / area, 4);
+        PointCloud::new("world", raw.points().to_vec())
+    };
     let before = peak_rss_mb();
     let t = Instant::now();
     let index = SpatialIndex::build(cloud.points());
@@ -219,7 +228,41 @@ fn bench_memory() {
     std::hint::black_box((&cloud, &index, &fpfh));
 }
 
+/// Writes the ICP frames of the 640×480 configuration and the 6.7k FPFH cloud to `dir`, so that
+/// `benches/peers.py` can time Open3D and small_gicp on exactly the same data.
+fn export_for_peers(dir: &std::path::Path) {
+    use spirit_core::cloud::ply::{PlyFormat, write_cloud};
+    std::fs::create_dir_all(dir).expect("mkdir");
+    let params = PipelineParams::for_voxel(0.025);
+    let camera = DepthCamera { intrinsics: PinholeIntrinsics::from_fov(640, 480, 60f64.to_radians()), ..DepthCamera::default() };
+    let setup = EvalSetup { camera, ..setup_with(params) };
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let text = |p: &Isometry3<f64>| {
+        let m = p.to_homogeneous();
+        (0..4).map(|r| (0..4).map(|c| format!("{:.12}", m[(r, c)])).collect::<Vec<_>>().join(" ")).collect::<Vec<_>>().join("\n") + "\n"
+    };
+    for (k, s) in setup.scenes(8, None, 0).expect("scenes").iter().enumerate() {
+        let (target, truth) = setup.target_and_truth(s, Scope::Partitioned);
+        let src = PreparedCloud::prepare(&s.source, CloudRole::Source, &params, &Point3::origin(), false, &mut Default::default()).expect("prepares");
+        let init = perturbed_init(&truth, 10.0, 0.15, &mut rng);
+        write_cloud(&dir.join(format!("icp_{k}_source.ply")), &PointCloud::new("s", src.cloud.points().to_vec()), PlyFormat::BinaryLittleEndian).expect("write");
+        write_cloud(&dir.join(format!("icp_{k}_target.ply")), &target.cloud, PlyFormat::BinaryLittleEndian).expect("write");
+        std::fs::write(dir.join(format!("icp_{k}_init.txt")), text(&init)).expect("write");
+        std::fs::write(dir.join(format!("icp_{k}_truth.txt")), text(&truth)).expect("write");
+    }
+    let base = self::setup();
+    let whole = &base.global_target.cloud;
+    let keep: Vec<usize> = (0..whole.len()).filter(|&i| whole.points()[i].x > -1.4).collect();
+    write_cloud(&dir.join("fpfh_6700.ply"), &whole.select(&keep[..keep.len().min(6700)]), PlyFormat::BinaryLittleEndian).expect("write");
+    println!("wrote peer benchmark inputs to {}", dir.display());
+}
+
 fn main() {
+    if let Some(pos) = std::env::args().position(|a| a == "export") {
+        let dir = std::env::args().nth(pos + 1).unwrap_or_else(|| "target/peer-bench".into());
+        export_for_peers(std::path::Path::new(&dir));
+        return;
+    }
     let args: Vec<String> = std::env::args().skip(1).filter(|a| !a.starts_with("--")).collect();
     let want = |name: &str| if args.is_empty() { name != "memory" } else { args.iter().any(|a| a == name) };
     if want("memory") {

@@ -26,6 +26,9 @@ pub enum EvalCommand {
         /// ICP correspondence distance for the ICP-only methods, which start 10°/0.15 m off (m).
         #[arg(long, default_value_t = 0.3)]
         icp_distance: f64,
+        /// RANSAC runner-up hypotheses refined by ICP in ransac+icp.
+        #[arg(long, default_value_t = 4)]
+        ransac_alternatives: usize,
         /// Disable FGR's cross-check of feature matches.
         #[arg(long)]
         fgr_no_crosscheck: bool,
@@ -43,12 +46,13 @@ pub enum EvalCommand {
 }
 
 pub fn run(cmd: EvalCommand) -> anyhow::Result<()> {
-    let EvalCommand::Registration { scenes, ood, voxel, icp_distance, fgr_no_crosscheck, seed, json, camera, twin } = cmd;
+    let EvalCommand::Registration { scenes, ood, voxel, icp_distance, ransac_alternatives, fgr_no_crosscheck, seed, json, camera, twin } = cmd;
     anyhow::ensure!(voxel.is_finite() && voxel > 0.0, "--voxel must be a positive number of metres, got {voxel}");
     let mut params = PipelineParams::for_voxel(voxel);
     params.ransac.seed = seed;
     params.fgr.seed = seed;
     params.fgr.crosscheck = !fgr_no_crosscheck;
+    params.ransac.alternatives = ransac_alternatives;
     let setup = EvalSetup::new(twin.load()?, params, camera.camera()).context("preparing the twin's reference clouds")?;
     let ood_params = ood.then(OodParams::default);
     let scene_list = setup.scenes(scenes, ood_params.as_ref(), seed)?;

@@ -49,6 +49,9 @@ pub struct RegisterArgs {
     /// RANSAC confidence for early termination.
     #[arg(long, default_value_t = 0.999)]
     ransac_confidence: f64,
+    /// RANSAC runner-up hypotheses that ransac+icp also refines (the best refinement wins).
+    #[arg(long, default_value_t = 4)]
+    ransac_alternatives: usize,
     /// Keep only mutual nearest feature matches for RANSAC.
     #[arg(long)]
     mutual_filter: bool,
@@ -86,6 +89,7 @@ impl RegisterArgs {
         p.ransac.max_iterations = self.ransac_iterations;
         p.ransac.confidence = self.ransac_confidence;
         p.ransac.seed = self.seed;
+        p.ransac.alternatives = self.ransac_alternatives;
         p.fgr.seed = self.seed;
         p.mutual_filter = self.mutual_filter;
         p.fgr.crosscheck = !self.fgr_no_crosscheck;

@@ -9,6 +9,7 @@
 //! - [`ply`]: PLY read/write (ASCII and binary little endian) of points, normals, colours, faces.
 
 mod crop;
+mod nearest_tree;
 mod error;
 mod normals;
 pub mod ply;
@@ -17,6 +18,7 @@ mod spatial_index;
 mod voxel;
 
 pub use crop::CropBox;
+pub use nearest_tree::NearestTree;
 pub use error::CloudError;
 pub use normals::{NormalsParams, estimate_normals};
 pub use point_cloud::PointCloud;

@@ -5,6 +5,8 @@ use std::num::NonZero;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::Point3;
 
+use super::NearestTree;
+
 /// One query result: the index of a point in the indexed slice and its squared distance (m²).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Neighbour {
@@ -29,20 +31,24 @@ pub struct SpatialIndex {
     tree: Option<Tree>,
     fallback: Vec<Point3<f64>>,
     len: usize,
+    /// Built on the first nearest/2-NN query (ICP), since many indices never need it.
+    nearest: std::sync::OnceLock<NearestTree>,
+    points: Vec<Point3<f64>>,
 }
 
 impl SpatialIndex {
     /// Builds the tree. An empty slice gives an index whose queries return nothing.
     pub fn build(points: &[Point3<f64>]) -> Self {
         let coords: Vec<[f64; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
+        let nearest = std::sync::OnceLock::new();
         if coords.is_empty() {
-            return Self { tree: None, fallback: Vec::new(), len: 0 };
+            return Self { tree: None, fallback: Vec::new(), len: 0, nearest, points: Vec::new() };
         }
         match Tree::new_from_slice(&coords) {
-            Ok(tree) => Self { tree: Some(tree), fallback: Vec::new(), len: points.len() },
+            Ok(tree) => Self { tree: Some(tree), fallback: Vec::new(), len: points.len(), nearest, points: points.to_vec() },
             Err(e) => {
                 tracing::error!(points = points.len(), error = ?e, "k-d tree construction failed; using exhaustive search");
-                Self { tree: None, fallback: points.to_vec(), len: points.len() }
+                Self { tree: None, fallback: points.to_vec(), len: points.len(), nearest, points: points.to_vec() }
             }
         }
     }
@@ -57,14 +63,19 @@ impl SpatialIndex {
         self.len == 0
     }
 
+    fn nearest_tree(&self) -> &NearestTree {
+        self.nearest.get_or_init(|| NearestTree::build(&self.points))
+    }
+
     /// The nearest indexed point, or `None` when the index is empty.
     pub fn nearest(&self, query: &Point3<f64>) -> Option<Neighbour> {
-        let Some(tree) = self.tree.as_ref() else {
-            return brute_force_knn(&self.fallback, query, 1).into_iter().next();
-        };
-        let q = [query.x, query.y, query.z];
-        let nn = tree.query(&q).nearest_one::<SquaredEuclidean<f64>>().execute();
-        Some(Neighbour { index: nn.item as usize, distance_sq: nn.distance })
+        self.nearest_tree().nearest(query)
+    }
+
+    /// The two nearest indexed points strictly closer than `bound_m`, closest first (ICP's
+    /// neighbour cache needs the second; the bound keeps queries from far-away points cheap).
+    pub fn nearest_two_within(&self, query: &Point3<f64>, bound_m: f64) -> [Option<Neighbour>; 2] {
+        self.nearest_tree().nearest_k_within::<2>(query, bound_m)
     }
 
     /// The `k` nearest points, closest first (fewer if the index holds fewer).

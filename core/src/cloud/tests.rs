@@ -212,3 +212,32 @@ fn ply_nan_points_are_dropped_by_the_cloud() {
     let cloud = PointCloud::from_parts("f", data.points, data.normals, data.colors).expect("valid");
     assert_eq!((cloud.len(), cloud.non_finite_dropped()), (1, 2));
 }
+
+#[test]
+fn nearest_tree_matches_brute_force_including_duplicates_and_planes() {
+    let mut clouds = vec![random_points(3000, 11)];
+    // a plane (every point shares z) and heavy duplication
+    clouds.push((0..2000).map(|i| Point3::new(f64::from(i % 50) * 0.02, f64::from(i / 50) * 0.02, 0.0)).collect());
+    let mut dup = vec![Point3::new(0.5, 0.5, 0.5); 40];
+    dup.extend(random_points(30, 12));
+    clouds.push(dup);
+    for pts in clouds {
+        let tree = NearestTree::build(&pts);
+        for q in random_points(300, 13) {
+            let brute = brute_force_knn(&pts, &q, 2);
+            let [a, b] = tree.nearest_two(&q);
+            assert_relative_eq!(a.expect("non-empty").distance_sq, brute[0].distance_sq, epsilon = 1e-15);
+            assert_relative_eq!(b.expect("two points").distance_sq, brute[1].distance_sq, epsilon = 1e-15);
+            assert_relative_eq!(tree.nearest(&q).expect("non-empty").distance_sq, brute[0].distance_sq, epsilon = 1e-15);
+            // A bound returns exactly the brute-force neighbours strictly inside it.
+            let bound = 0.05;
+            let [c, d] = tree.nearest_k_within::<2>(&q, bound);
+            let inside: Vec<_> = brute.iter().filter(|n| n.distance_sq < bound * bound).collect();
+            assert_eq!(c.is_some(), !inside.is_empty());
+            assert_eq!(d.is_some(), inside.len() > 1);
+        }
+    }
+    assert!(NearestTree::build(&[]).nearest(&Point3::origin()).is_none());
+    let one = NearestTree::build(&[Point3::origin()]);
+    assert!(one.nearest_two(&Point3::origin())[1].is_none());
+}

@@ -166,6 +166,9 @@ pub struct CaseRecord {
     pub success: bool,
     /// The error, if the method returned none.
     pub error: Option<String>,
+    /// Fraction of the (down-sampled) source within two voxels of the target at the true pose:
+    /// how much of what the sensor saw is in the reference at all.
+    pub overlap: f64,
 }
 
 /// The initial pose given to the local (ICP) methods: the truth perturbed by `rotation_deg` about
@@ -209,6 +212,18 @@ pub fn evaluate_scene(
             if method.is_local() {
                 params.icp_max_correspondence_m = icp_max_correspondence_m;
             }
+            let overlap = with_features.as_ref().map_or(0.0, |src| {
+                crate::registration::evaluate_alignment(
+                    src.cloud.points(),
+                    target.cloud.points(),
+                    None,
+                    &target.index,
+                    &truth,
+                    2.0 * setup.params.voxel_m,
+                    crate::registration::ResidualKind::PointToPoint,
+                )
+                .fitness
+            });
             let outcome = match prepared {
                 Ok(src) => register_prepared(src, target, &init, method, &params).map(|o| (o.result.target_from_source, o.timings.total)),
                 Err(e) => Err(e.clone()),
@@ -226,6 +241,7 @@ pub fn evaluate_scene(
                         translation_error_m: trans,
                         success: rot < SUCCESS_ROTATION_DEG && trans < SUCCESS_TRANSLATION_M,
                         error: None,
+                        overlap,
                     }
                 }
                 Err(e) => CaseRecord {
@@ -237,6 +253,7 @@ pub fn evaluate_scene(
                     translation_error_m: f64::NAN,
                     success: false,
                     error: Some(e.to_string()),
+                    overlap,
                 },
             }
         })

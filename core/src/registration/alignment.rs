@@ -39,10 +39,23 @@ pub struct AlignmentStats {
     pub residual_sq_sum: f64,
     /// Residual rows (1 or 3 per inlier).
     pub residual_rows: usize,
+    /// Nearest-neighbour distances² (m²) of every source point in the pass, capped at the
+    /// correspondence distance² (points without a neighbour count as the cap).
+    pub capped_distances_sq: Vec<f32>,
+}
+
+impl AlignmentStats {
+    /// `Σ min(dᵢ², τ²)` over all source points (truncated least squares), for τ no larger than
+    /// the pass's correspondence distance.
+    pub fn truncated_sq_sum(&self, tau_m: f64) -> f64 {
+        let tau_sq = tau_m * tau_m;
+        self.capped_distances_sq.iter().map(|&d| f64::from(d).min(tau_sq)).sum()
+    }
 }
 
 #[derive(Clone)]
 struct Partial {
+    capped: Vec<f32>,
     inliers: usize,
     dist_sq_sum: f64,
     h: Matrix6<f64>,
@@ -53,9 +66,10 @@ struct Partial {
 
 impl Partial {
     fn zero() -> Self {
-        Self { inliers: 0, dist_sq_sum: 0.0, h: Matrix6::zeros(), g: Vector6::zeros(), r_sq: 0.0, rows: 0 }
+        Self { capped: Vec::new(), inliers: 0, dist_sq_sum: 0.0, h: Matrix6::zeros(), g: Vector6::zeros(), r_sq: 0.0, rows: 0 }
     }
     fn add(&mut self, o: &Self) {
+        self.capped.extend_from_slice(&o.capped);
         self.inliers += o.inliers;
         self.dist_sq_sum += o.dist_sq_sum;
         self.h += o.h;
@@ -154,6 +168,7 @@ pub(crate) fn evaluate_alignment_cached(
         .zip(cache.entries.par_chunks_mut(CHUNK))
         .map(|(chunk, memo)| {
             let mut acc = Partial::zero();
+            acc.capped.reserve(chunk.len());
             let mut queries = 0;
             for (p, slot) in chunk.iter().zip(memo.iter_mut()) {
                 let a = rotation * p.coords;
@@ -162,6 +177,8 @@ pub(crate) fn evaluate_alignment_cached(
                     let moved = (x - c.queried_at).norm();
                     if c.d0 - moved > max_distance_m {
                         Some(None) // still farther than the correspondence distance
+                    } else if c.index == usize::MAX {
+                        None
                     } else if 2.0 * moved < c.d1 - c.d0 {
                         Some(Some(c.index))
                     } else {
@@ -172,20 +189,27 @@ pub(crate) fn evaluate_alignment_cached(
                     Some(found) => found,
                     None => {
                         queries += 1;
-                        let two = target_index.knn(&x, 2);
-                        let Some(first) = two.first() else { continue };
+                        // Beyond twice the correspondence distance exact answers do not matter:
+                        // the bound then stands in for d₀ or d₁, a valid lower bound for the test.
+                        let bound = 2.0 * max_distance_m;
+                        let [first, second] = target_index.nearest_two_within(&x, bound);
+                        let d = |n: Option<crate::cloud::Neighbour>| n.map_or(bound, |n| n.distance_sq.sqrt());
                         *slot = Some(CachedNeighbour {
                             queried_at: x,
-                            index: first.index,
-                            d0: first.distance_sq.sqrt(),
-                            d1: two.get(1).map_or(f64::INFINITY, |n| n.distance_sq.sqrt()),
+                            index: first.map_or(usize::MAX, |n| n.index),
+                            d0: d(first),
+                            d1: d(second),
                         });
-                        Some(first.index)
+                        first.map(|n| n.index)
                     }
                 };
-                let Some(j) = nearest else { continue };
+                let Some(j) = nearest else {
+                    acc.capped.push(max_sq as f32);
+                    continue;
+                };
                 let diff = x - target_points[j];
                 let distance_sq = diff.norm_squared();
+                acc.capped.push(distance_sq.min(max_sq) as f32);
                 if distance_sq > max_sq {
                     continue;
                 }
@@ -224,5 +248,6 @@ pub(crate) fn evaluate_alignment_cached(
         gradient: total.g,
         residual_sq_sum: total.r_sq,
         residual_rows: total.rows,
+        capped_distances_sq: total.capped,
     }
 }

@@ -192,6 +192,14 @@ impl PreparedCloud {
     }
 }
 
+/// Truncated least squares over *all* source points, `Σ min(dᵢ², τ²)` with τ = one voxel, from
+/// an ICP pass's statistics. It rewards overlap and precision together; fitness alone (the share
+/// within the correspondence distance) cannot tell a slid-along-the-pipe solution from the right
+/// one, and preferred it in 3.5 % of partitioned views.
+fn tls_score(stats: &super::AlignmentStats, tau_m: f64) -> f64 {
+    stats.truncated_sq_sum(tau_m)
+}
+
 /// What a pipeline run produced.
 #[derive(Debug, Clone)]
 pub struct PipelineOutput {
@@ -314,15 +322,18 @@ pub fn register_prepared(
             let mut icp_params = IcpParams::new(params.icp_max_correspondence_m, variant);
             icp_params.max_iterations = params.icp_max_iterations;
             let t = Instant::now();
-            // Refine the winner and RANSAC's distinct runners-up; keep the refinement that
-            // explains most of the source (fitness, then RMSE). Only the winner's failure is fatal.
-            let mut best = icp(src_pts, dst_pts, dst_normals, &target.index, &global_pose, &icp_params)?.result;
+            // Refine the winner and RANSAC's distinct runners-up; keep the refinement with the
+            // lowest truncated-least-squares score. Only the winner's failure is fatal.
+            let first = icp(src_pts, dst_pts, dst_normals, &target.index, &global_pose, &icp_params)?;
+            let mut best_score = tls_score(&first.stats, params.voxel_m);
+            let mut best = first.result;
             for alt in &alternatives {
-                if let Ok(o) = icp(src_pts, dst_pts, dst_normals, &target.index, alt, &icp_params)
-                    && (o.result.fitness > best.fitness + 1e-9
-                        || ((o.result.fitness - best.fitness).abs() <= 1e-9 && o.result.inlier_rmse_m < best.inlier_rmse_m))
-                {
-                    best = o.result;
+                if let Ok(o) = icp(src_pts, dst_pts, dst_normals, &target.index, alt, &icp_params) {
+                    let score = tls_score(&o.stats, params.voxel_m);
+                    if score < best_score {
+                        best_score = score;
+                        best = o.result;
+                    }
                 }
             }
             timings.refine = ms_since(t);

@@ -54,6 +54,8 @@ pub const PIPES: [(f64, f64, f64); 3] = [(-2.6, -1.0, 1.0), (-0.7, 0.9, 1.3), (1
 pub const VALVE_X_M: f64 = 0.1;
 /// Handwheel height above the floor (m).
 pub const HANDWHEEL_Z_M: f64 = 1.85;
+/// Where the pressure gauge stands on the far pipe (x, m).
+pub const GAUGE_X_M: f64 = 1.55;
 /// The cage's starting position on the first pipe (x, m).
 pub const CAGE_X_M: f64 = -1.8;
 /// Where the cage is to be placed on the far pipe (x, m).
@@ -88,6 +90,7 @@ impl DigitalTwin {
             ];
             parts.push(part(&name, Ok(pieces))?);
         }
+        parts.push(part("gauge", Self::gauge())?);
         parts.push(part("valve", Self::valve())?);
         parts.push(part("cage", Self::cage(CAGE_X_M))?);
         Ok(Self { parts, partitions: Self::partitions() })
@@ -114,6 +117,10 @@ impl DigitalTwin {
             );
             v.push(cuboid("valve", &pose, Vector3::new(0.09, 0.01, 0.008))?);
         }
+        // gearbox on the bonnet's +y side and a drain stub below: what makes a real valve
+        // asymmetric, and what keeps registration from flipping it by 180°
+        v.push(cuboid("valve", &at(x + 0.05, 0.12, z + 0.22), Vector3::new(0.06, 0.05, 0.06))?);
+        v.push(cylinder("valve", Point3::new(x - 0.05, 0.05, z - 0.14), Point3::new(x - 0.05, 0.05, z - 0.32), 0.025, 12)?);
         // flange bolts, asymmetric count on the two sides
         for k in 0..6 {
             let a = f64::from(k) * std::f64::consts::TAU / 6.0 + 0.3;
@@ -121,6 +128,16 @@ impl DigitalTwin {
             v.push(cylinder("valve", Point3::new(x - 0.19, dy, z + dz), Point3::new(x - 0.09, dy, z + dz), 0.015, 8)?);
         }
         Ok(v)
+    }
+
+    /// A pressure gauge on the far pipe: a stub, a dial facing the robot (−y) and a bracket.
+    fn gauge() -> Result<Vec<TriangleMesh>, TwinError> {
+        let (x, z) = (GAUGE_X_M, PIPES[2].2 + PIPE_RADIUS_M);
+        Ok(vec![
+            cylinder("gauge", Point3::new(x, 0.0, z - 0.02), Point3::new(x, 0.0, z + 0.16), 0.02, 12)?,
+            cylinder("gauge", Point3::new(x, 0.01, z + 0.22), Point3::new(x, -0.03, z + 0.22), 0.07, 24)?,
+            cuboid("gauge", &at(x + 0.09, 0.0, z + 0.06), Vector3::new(0.01, 0.04, 0.06))?,
+        ])
     }
 
     /// The crawler cage straddling a pipe at `x` (m): a bar frame with a solid back board, a
@@ -165,7 +182,9 @@ impl DigitalTwin {
             make(TaskMode::GraspValve, aabb([x - 0.65, -0.45, 0.5], [x + 0.65, 0.45, 2.1]), [x - 0.3, -1.2, 2.5], [x, 0.0, HANDWHEEL_Z_M]),
             make(TaskMode::TurnValve, aabb([x - 0.45, -0.35, 1.15], [x + 0.45, 0.35, 2.1]), [x + 0.5, -1.0, 2.4], [x, 0.0, 1.7]),
             make(TaskMode::PickCage, aabb([-2.65, -0.45, 0.5], [-0.95, 0.45, 1.7]), [CAGE_X_M + 0.2, -1.3, 2.1], [CAGE_X_M, 0.0, 1.25]),
-            make(TaskMode::PlaceCage, aabb([0.95, -0.45, 0.5], [2.85, 0.45, 1.5]), [CAGE_PLACE_X_M - 0.2, -1.3, 1.9], [CAGE_PLACE_X_M, 0.0, 1.1]),
+            // Only the near end of the far pipe is inside: with both ends the crop is symmetric
+            // under a half-turn and registration flips.
+            make(TaskMode::PlaceCage, aabb([0.95, -0.45, 0.5], [2.5, 0.45, 1.6]), [CAGE_PLACE_X_M - 0.2, -1.3, 1.9], [CAGE_PLACE_X_M, 0.0, 1.1]),
         ]
     }
 

@@ -1,0 +1,124 @@
+//! [`NearestTree`]: exact 1- and 2-nearest-neighbour queries in 3-D, for ICP's inner loop.
+//!
+//! Written here rather than using kiddo for this one query: on twin clouds kiddo 6 answers a
+//! nearest query in ~216 ns on this machine (its faster array-leaf layouts cannot hold planar
+//! faces), which made spirit's ICP slower than Open3D's (nanoflann) on the same frames. ICP's
+//! correspondence search is the product's hot loop; kiddo still serves k-NN and radius queries.
+
+use nalgebra::Point3;
+
+use super::Neighbour;
+
+const LEAF: usize = 8;
+
+#[derive(Debug, Clone, Copy)]
+enum Node {
+    Leaf { start: u32, end: u32 },
+    Split { dim: u8, value: f64, left: u32, right: u32 },
+}
+
+/// A static k-d tree: median splits on the widest axis, 8-point leaves stored contiguously.
+#[derive(Debug, Clone)]
+pub struct NearestTree {
+    points: Vec<[f64; 3]>,
+    original: Vec<u32>,
+    nodes: Vec<Node>,
+}
+
+impl NearestTree {
+    /// Builds the tree (O(n log n)); any point set, duplicates included.
+    pub fn build(points: &[Point3<f64>]) -> Self {
+        let mut order: Vec<u32> = (0..points.len() as u32).collect();
+        let mut nodes = Vec::with_capacity(2 * points.len() / LEAF + 1);
+        if !points.is_empty() {
+            build_node(points, &mut order, 0, &mut nodes);
+        }
+        let reordered = order.iter().map(|&i| points[i as usize].coords.into()).collect();
+        Self { points: reordered, original: order, nodes }
+    }
+
+    /// The nearest point, or `None` for an empty tree.
+    pub fn nearest(&self, q: &Point3<f64>) -> Option<Neighbour> {
+        let [first] = self.nearest_k_within::<1>(q, f64::INFINITY);
+        first
+    }
+
+    /// The two nearest points, closest first (fewer if the tree holds fewer).
+    pub fn nearest_two(&self, q: &Point3<f64>) -> [Option<Neighbour>; 2] {
+        self.nearest_k_within::<2>(q, f64::INFINITY)
+    }
+
+    /// The `K` nearest points strictly closer than `bound_m`, closest first. A finite bound
+    /// prunes the search from the root, which is what makes far-away queries cheap.
+    pub fn nearest_k_within<const K: usize>(&self, q: &Point3<f64>, bound_m: f64) -> [Option<Neighbour>; K] {
+        let mut best = [(bound_m * bound_m, u32::MAX); K];
+        if !self.nodes.is_empty() {
+            let mut offsets = [0.0; 3];
+            self.search(0, &[q.x, q.y, q.z], &mut best, &mut offsets, 0.0);
+        }
+        best.map(|(d, i)| (i != u32::MAX).then(|| Neighbour { index: self.original[i as usize] as usize, distance_sq: d }))
+    }
+
+    /// Depth-first search keeping the `K` best (sorted) in `best`. `offsets[k]` is the query's
+    /// distance to the current cell along axis k (0 inside) and `cell_sq` their squared sum, a
+    /// lower bound on the distance to any point of the cell (Arya & Mount's incremental
+    /// distance, as nanoflann uses); a far child is visited only if that bound beats the K-th best.
+    fn search<const K: usize>(&self, node: usize, q: &[f64; 3], best: &mut [(f64, u32); K], offsets: &mut [f64; 3], cell_sq: f64) {
+        match self.nodes[node] {
+            Node::Leaf { start, end } => {
+                for i in start..end {
+                    let p = &self.points[i as usize];
+                    let d = (p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) + (p[2] - q[2]) * (p[2] - q[2]);
+                    if d < best[K - 1].0 {
+                        let mut k = K - 1;
+                        while k > 0 && best[k - 1].0 > d {
+                            best[k] = best[k - 1];
+                            k -= 1;
+                        }
+                        best[k] = (d, i);
+                    }
+                }
+            }
+            Node::Split { dim, value, left, right } => {
+                let d = usize::from(dim);
+                let diff = q[d] - value;
+                let (near, far) = if diff < 0.0 { (left, right) } else { (right, left) };
+                self.search(near as usize, q, best, offsets, cell_sq);
+                let old = offsets[d];
+                let far_sq = cell_sq - old * old + diff * diff;
+                if far_sq < best[K - 1].0 {
+                    offsets[d] = diff;
+                    self.search(far as usize, q, best, offsets, far_sq);
+                    offsets[d] = old;
+                }
+            }
+        }
+    }
+}
+
+fn build_node(points: &[Point3<f64>], order: &mut [u32], offset: usize, nodes: &mut Vec<Node>) -> u32 {
+    let id = nodes.len();
+    nodes.push(Node::Leaf { start: offset as u32, end: (offset + order.len()) as u32 });
+    if order.len() <= LEAF {
+        return id as u32;
+    }
+    let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+    for &i in order.iter() {
+        for k in 0..3 {
+            lo[k] = lo[k].min(points[i as usize][k]);
+            hi[k] = hi[k].max(points[i as usize][k]);
+        }
+    }
+    let dim = (0..3).max_by(|&a, &b| (hi[a] - lo[a]).total_cmp(&(hi[b] - lo[b]))).unwrap_or(0);
+    if hi[dim] <= lo[dim] {
+        return id as u32; // all points coincide: one (long) leaf
+    }
+    let mid = order.len() / 2;
+    order.select_nth_unstable_by(mid, |&a, &b| points[a as usize][dim].total_cmp(&points[b as usize][dim]));
+    let value = points[order[mid] as usize][dim];
+    let (l, r) = order.split_at_mut(mid);
+    let left = build_node(points, l, offset, nodes);
+    let right = build_node(points, r, offset + mid, nodes);
+    nodes[id] = Node::Split { dim: dim as u8, value, left, right };
+    id as u32
+}
