@@ -10,16 +10,23 @@ use std::time::Instant;
 use nalgebra::{Isometry3, Point3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use spirit_core::cloud::{NormalsParams, PointCloud, SpatialIndex, brute_force_knn, estimate_normals};
-use spirit_core::eval::registration::{EvalSetup, Scope, TWIN_DENSITY_PER_M2, perturbed_init, quantile};
+use spirit_core::cloud::{
+    NormalsParams, PointCloud, SpatialIndex, brute_force_knn, estimate_normals,
+};
+use spirit_core::eval::registration::{EvalSetup, Scope, perturbed_init, quantile};
 use spirit_core::features::{FpfhParams, compute_fpfh};
 use spirit_core::lie::{rotation_angle_between, translation_between};
-use spirit_core::registration::pipeline::{Method, PipelineParams, PreparedCloud, register_prepared};
+use spirit_core::registration::pipeline::{
+    Method, PipelineParams, PreparedCloud, StageTimings, register_prepared,
+};
 use spirit_core::registration::{CloudRole, IcpParams, IcpVariant, icp};
 use spirit_core::twin::{DepthCamera, DigitalTwin, PinholeIntrinsics};
 
 fn pool(threads: usize) -> rayon::ThreadPool {
-    rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("thread pool")
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("thread pool")
 }
 
 /// Median and p90 (ms) of `reps` timed runs after `warmup` untimed ones.
@@ -42,32 +49,68 @@ fn report(name: &str, threads: usize, (median, p90): (f64, f64), extra: &str) {
 }
 
 fn setup() -> EvalSetup {
-    EvalSetup::new(DigitalTwin::mockup().expect("twin"), PipelineParams::for_voxel(0.05), DepthCamera::default()).expect("setup")
+    EvalSetup::new(
+        DigitalTwin::mockup().expect("twin"),
+        PipelineParams::for_voxel(0.05),
+        DepthCamera::default(),
+    )
+    .expect("setup")
 }
 
-fn bench_icp(setup: &EvalSetup) {
+fn bench_icp() {
     // Point-to-plane ICP from the truth perturbed by 10°/0.15 m, as in issue #2, on twin views:
     // the default sensor at 5 cm voxels, and a 640×480 sensor at 2.5 cm voxels whose clouds match
     // the issue's sizes (≈ 4.3k source / 6.7k target points).
     for (label, camera, voxel) in [
         ("default sensor, 5 cm", DepthCamera::default(), 0.05),
-        ("640x480 sensor, 2.5 cm", DepthCamera { intrinsics: PinholeIntrinsics::from_fov(640, 480, 60f64.to_radians()), ..DepthCamera::default() }, 0.025),
+        (
+            "640x480 sensor, 2.5 cm",
+            DepthCamera {
+                intrinsics: PinholeIntrinsics::from_fov(640, 480, 60f64.to_radians()),
+                ..DepthCamera::default()
+            },
+            0.025,
+        ),
     ] {
         let params = PipelineParams::for_voxel(voxel);
-        let scene_setup = EvalSetup { camera, ..setup_with(params) };
+        let scene_setup = EvalSetup {
+            camera,
+            ..setup_with(params)
+        };
         let scenes = scene_setup.scenes(8, None, 0).expect("scenes");
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let cases: Vec<(PreparedCloud, Isometry3<f64>, Isometry3<f64>, Scope)> = scenes
             .iter()
             .map(|s| {
                 let (_, truth) = scene_setup.target_and_truth(s, Scope::Partitioned);
-                let src = PreparedCloud::prepare(&s.source, CloudRole::Source, &params, &Point3::origin(), false, &mut Default::default())
-                    .expect("prepares");
-                (src, truth, perturbed_init(&truth, 10.0, 0.15, &mut rng), Scope::Partitioned)
+                let src = PreparedCloud::prepare(
+                    &s.source,
+                    CloudRole::Source,
+                    &params,
+                    &Point3::origin(),
+                    false,
+                    &mut StageTimings::default(),
+                )
+                .expect("prepares");
+                (
+                    src,
+                    truth,
+                    perturbed_init(&truth, 10.0, 0.15, &mut rng),
+                    Scope::Partitioned,
+                )
             })
             .collect();
         let sizes: Vec<usize> = cases.iter().map(|c| c.0.cloud.len()).collect();
-        let tsizes: Vec<usize> = scenes.iter().map(|s| scene_setup.target_and_truth(s, Scope::Partitioned).0.cloud.len()).collect();
+        let tsizes: Vec<usize> = scenes
+            .iter()
+            .map(|s| {
+                scene_setup
+                    .target_and_truth(s, Scope::Partitioned)
+                    .0
+                    .cloud
+                    .len()
+            })
+            .collect();
         for threads in [1, 2] {
             let p = pool(threads);
             let mut errors = Vec::new();
@@ -78,9 +121,17 @@ fn bench_icp(setup: &EvalSetup) {
                     failures = 0;
                     for (k, (src, truth, init, scope)) in cases.iter().enumerate() {
                         let target = scene_setup.target_and_truth(&scenes[k], *scope).0;
-                        match icp(src.cloud.points(), target.cloud.points(), target.cloud.normals(), &target.index, init, &IcpParams::new(0.3, IcpVariant::PointToPlane)) {
+                        match icp(
+                            src.cloud.points(),
+                            target.cloud.points(),
+                            target.cloud.normals(),
+                            &target.index,
+                            init,
+                            &IcpParams::new(0.3, IcpVariant::PointToPlane),
+                        ) {
                             Ok(o) => errors.push((
-                                rotation_angle_between(&o.result.target_from_source, truth).to_degrees(),
+                                rotation_angle_between(&o.result.target_from_source, truth)
+                                    .to_degrees(),
                                 translation_between(&o.result.target_from_source, truth),
                             )),
                             Err(e) => {
@@ -113,18 +164,38 @@ fn bench_icp(setup: &EvalSetup) {
 }
 
 fn setup_with(params: PipelineParams) -> EvalSetup {
-    EvalSetup::new(DigitalTwin::mockup().expect("twin"), params, DepthCamera::default()).expect("setup")
+    EvalSetup::new(
+        DigitalTwin::mockup().expect("twin"),
+        params,
+        DepthCamera::default(),
+    )
+    .expect("setup")
 }
 
 fn bench_fpfh(setup: &EvalSetup) {
     // FPFH (5 × voxel, 100 nn) of the whole twin at 5 cm (≈ 10k points) and of a 6.7k-point crop.
     let whole = &setup.global_target.cloud;
-    let keep: Vec<usize> = (0..whole.len()).filter(|&i| whole.points()[i].x > -1.4).collect();
+    let keep: Vec<usize> = (0..whole.len())
+        .filter(|&i| whole.points()[i].x > -1.4)
+        .collect();
     let crop = whole.select(&keep[..keep.len().min(6700)]);
     for cloud in [&crop, whole] {
         let index = SpatialIndex::build(cloud.points());
         for threads in [1, 2] {
-            let t = pool(threads).install(|| time_ms(2, 10, || drop(compute_fpfh(cloud, &index, FpfhParams { radius_m: 0.25, max_nn: 100 }).expect("fpfh"))));
+            let t = pool(threads).install(|| {
+                time_ms(2, 10, || {
+                    let f = compute_fpfh(
+                        cloud,
+                        &index,
+                        FpfhParams {
+                            radius_m: 0.25,
+                            max_nn: 100,
+                        },
+                    )
+                    .expect("fpfh");
+                    std::hint::black_box(f);
+                })
+            });
             report(&format!("fpfh {} points", cloud.len()), threads, t, "");
         }
     }
@@ -144,7 +215,11 @@ fn bench_kdtree_n(n: usize) {
     let dense = twin.sample_cloud(1.05 * n as f64 / area, 2);
     let points: Vec<Point3<f64>> = dense.points()[..n.min(dense.len())].to_vec();
     let mut rng = ChaCha8Rng::seed_from_u64(3);
-    let queries: Vec<Point3<f64>> = (0..10_000).map(|_| points[rng.random_range(0..points.len())] + nalgebra::Vector3::new(0.01, -0.01, 0.005)).collect();
+    let queries: Vec<Point3<f64>> = (0..10_000)
+        .map(|_| {
+            points[rng.random_range(0..points.len())] + nalgebra::Vector3::new(0.01, -0.01, 0.005)
+        })
+        .collect();
     let p = pool(1);
     let tree = p.install(|| {
         time_ms(1, 5, || {
@@ -154,7 +229,12 @@ fn bench_kdtree_n(n: usize) {
             }
         })
     });
-    report(&format!("kdtree build + 10k knn(30), {} points", points.len()), 1, tree, "");
+    report(
+        &format!("kdtree build + 10k knn(30), {} points", points.len()),
+        1,
+        tree,
+        "",
+    );
     let brute = p.install(|| {
         time_ms(0, 1, || {
             for q in &queries {
@@ -162,7 +242,12 @@ fn bench_kdtree_n(n: usize) {
             }
         })
     });
-    report(&format!("brute force 10k knn(30), {} points", points.len()), 1, brute, &format!("speed-up {:.0}×", brute.0 / tree.0));
+    report(
+        &format!("brute force 10k knn(30), {} points", points.len()),
+        1,
+        brute,
+        &format!("speed-up {:.0}×", brute.0 / tree.0),
+    );
 }
 
 fn bench_ransac(setup: &EvalSetup, scenes: usize) {
@@ -177,20 +262,39 @@ fn bench_ransac(setup: &EvalSetup, scenes: usize) {
             let (target, truth) = setup.target_and_truth(s, Scope::Partitioned);
             let t = Instant::now();
             let out = p.install(|| {
-                let src = PreparedCloud::prepare(&s.source, CloudRole::Source, &setup.params, &Point3::origin(), true, &mut Default::default())?;
-                register_prepared(&src, target, &Isometry3::identity(), Method::RansacIcp, &setup.params)
+                let src = PreparedCloud::prepare(
+                    &s.source,
+                    CloudRole::Source,
+                    &setup.params,
+                    &Point3::origin(),
+                    true,
+                    &mut StageTimings::default(),
+                )?;
+                register_prepared(
+                    &src,
+                    target,
+                    &Isometry3::identity(),
+                    Method::RansacIcp,
+                    &setup.params,
+                )
             });
             times.push(t.elapsed().as_secs_f64() * 1e3);
             if let Ok(o) = out {
                 let pose = o.result.target_from_source;
-                ok += usize::from(rotation_angle_between(&pose, &truth).to_degrees() < 5.0 && translation_between(&pose, &truth) < 0.1);
+                ok += usize::from(
+                    rotation_angle_between(&pose, &truth).to_degrees() < 5.0
+                        && translation_between(&pose, &truth) < 0.1,
+                );
             }
         }
         report(
             &format!("partitioned ransac+icp, {scenes} nominal views"),
             threads,
             (quantile(&times, 0.5), quantile(&times, 0.9)),
-            &format!("success {ok}/{scenes} = {:.1} %", 100.0 * ok as f64 / scenes as f64),
+            &format!(
+                "success {ok}/{scenes} = {:.1} %",
+                100.0 * ok as f64 / scenes as f64
+            ),
         );
     }
 }
@@ -198,7 +302,11 @@ fn bench_ransac(setup: &EvalSetup, scenes: usize) {
 fn peak_rss_mb() -> f64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
-        .and_then(|s| s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok()))
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
+        })
         .map_or(f64::NAN, |kb| kb / 1024.0)
 }
 
@@ -213,9 +321,26 @@ fn bench_memory() {
     let before = peak_rss_mb();
     let t = Instant::now();
     let index = SpatialIndex::build(cloud.points());
-    let normals = estimate_normals(&cloud, &index, NormalsParams { radius_m: 0.02, max_nn: 30 }, &Point3::new(0.0, -3.0, 3.0)).expect("normals");
+    let normals = estimate_normals(
+        &cloud,
+        &index,
+        NormalsParams {
+            radius_m: 0.02,
+            max_nn: 30,
+        },
+        &Point3::new(0.0, -3.0, 3.0),
+    )
+    .expect("normals");
     let cloud = cloud.with_normals(normals).expect("normals");
-    let fpfh = compute_fpfh(&cloud, &index, FpfhParams { radius_m: 0.05, max_nn: 100 }).expect("fpfh");
+    let fpfh = compute_fpfh(
+        &cloud,
+        &index,
+        FpfhParams {
+            radius_m: 0.05,
+            max_nn: 100,
+        },
+    )
+    .expect("fpfh");
     let secs = t.elapsed().as_secs_f64();
     println!(
         "memory: {} points with normals, k-d tree and FPFH ({} descriptors): peak RSS {:.0} MB (before building: {:.0} MB), {:.1} s on 2 threads",
@@ -234,45 +359,99 @@ fn export_for_peers(dir: &std::path::Path) {
     use spirit_core::cloud::ply::{PlyFormat, write_cloud};
     std::fs::create_dir_all(dir).expect("mkdir");
     let params = PipelineParams::for_voxel(0.025);
-    let camera = DepthCamera { intrinsics: PinholeIntrinsics::from_fov(640, 480, 60f64.to_radians()), ..DepthCamera::default() };
-    let setup = EvalSetup { camera, ..setup_with(params) };
+    let camera = DepthCamera {
+        intrinsics: PinholeIntrinsics::from_fov(640, 480, 60f64.to_radians()),
+        ..DepthCamera::default()
+    };
+    let setup = EvalSetup {
+        camera,
+        ..setup_with(params)
+    };
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let text = |p: &Isometry3<f64>| {
         let m = p.to_homogeneous();
-        (0..4).map(|r| (0..4).map(|c| format!("{:.12}", m[(r, c)])).collect::<Vec<_>>().join(" ")).collect::<Vec<_>>().join("\n") + "\n"
+        (0..4)
+            .map(|r| {
+                (0..4)
+                    .map(|c| format!("{:.12}", m[(r, c)]))
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            })
+            .collect::<Vec<_>>()
+            .join("\n")
+            + "\n"
     };
     for (k, s) in setup.scenes(8, None, 0).expect("scenes").iter().enumerate() {
         let (target, truth) = setup.target_and_truth(s, Scope::Partitioned);
-        let src = PreparedCloud::prepare(&s.source, CloudRole::Source, &params, &Point3::origin(), false, &mut Default::default()).expect("prepares");
+        let src = PreparedCloud::prepare(
+            &s.source,
+            CloudRole::Source,
+            &params,
+            &Point3::origin(),
+            false,
+            &mut StageTimings::default(),
+        )
+        .expect("prepares");
         let init = perturbed_init(&truth, 10.0, 0.15, &mut rng);
-        write_cloud(&dir.join(format!("icp_{k}_source.ply")), &PointCloud::new("s", src.cloud.points().to_vec()), PlyFormat::BinaryLittleEndian).expect("write");
-        write_cloud(&dir.join(format!("icp_{k}_target.ply")), &target.cloud, PlyFormat::BinaryLittleEndian).expect("write");
+        write_cloud(
+            &dir.join(format!("icp_{k}_source.ply")),
+            &PointCloud::new("s", src.cloud.points().to_vec()),
+            PlyFormat::BinaryLittleEndian,
+        )
+        .expect("write");
+        write_cloud(
+            &dir.join(format!("icp_{k}_target.ply")),
+            &target.cloud,
+            PlyFormat::BinaryLittleEndian,
+        )
+        .expect("write");
         std::fs::write(dir.join(format!("icp_{k}_init.txt")), text(&init)).expect("write");
         std::fs::write(dir.join(format!("icp_{k}_truth.txt")), text(&truth)).expect("write");
     }
     let base = self::setup();
     let whole = &base.global_target.cloud;
-    let keep: Vec<usize> = (0..whole.len()).filter(|&i| whole.points()[i].x > -1.4).collect();
-    write_cloud(&dir.join("fpfh_6700.ply"), &whole.select(&keep[..keep.len().min(6700)]), PlyFormat::BinaryLittleEndian).expect("write");
+    let keep: Vec<usize> = (0..whole.len())
+        .filter(|&i| whole.points()[i].x > -1.4)
+        .collect();
+    write_cloud(
+        &dir.join("fpfh_6700.ply"),
+        &whole.select(&keep[..keep.len().min(6700)]),
+        PlyFormat::BinaryLittleEndian,
+    )
+    .expect("write");
     println!("wrote peer benchmark inputs to {}", dir.display());
 }
 
 fn main() {
     if let Some(pos) = std::env::args().position(|a| a == "export") {
-        let dir = std::env::args().nth(pos + 1).unwrap_or_else(|| "target/peer-bench".into());
+        let dir = std::env::args()
+            .nth(pos + 1)
+            .unwrap_or_else(|| "target/peer-bench".into());
         export_for_peers(std::path::Path::new(&dir));
         return;
     }
-    let args: Vec<String> = std::env::args().skip(1).filter(|a| !a.starts_with("--")).collect();
-    let want = |name: &str| if args.is_empty() { name != "memory" } else { args.iter().any(|a| a == name) };
+    let args: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| !a.starts_with("--"))
+        .collect();
+    let want = |name: &str| {
+        if args.is_empty() {
+            name != "memory"
+        } else {
+            args.iter().any(|a| a == name)
+        }
+    };
     if want("memory") {
         bench_memory();
         return;
     }
-    println!("spirit perception benchmarks ({} logical CPUs)", std::thread::available_parallelism().map_or(0, std::num::NonZero::get));
+    println!(
+        "spirit perception benchmarks ({} logical CPUs)",
+        std::thread::available_parallelism().map_or(0, std::num::NonZero::get)
+    );
     let setup = setup();
     if want("icp") {
-        bench_icp(&setup);
+        bench_icp();
     }
     if want("fpfh") {
         bench_fpfh(&setup);

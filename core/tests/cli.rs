@@ -4,12 +4,19 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn spirit(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_spirit")).args(args).output().expect("spirit runs")
+    Command::new(env!("CARGO_BIN_EXE_spirit"))
+        .args(args)
+        .output()
+        .expect("spirit runs")
 }
 
 fn ok(args: &[&str]) -> String {
     let out = spirit(args);
-    assert!(out.status.success(), "spirit {args:?} failed:\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "spirit {args:?} failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     String::from_utf8(out.stdout).expect("utf-8")
 }
 
@@ -30,15 +37,32 @@ fn s(p: &Path) -> &str {
 }
 
 fn matrix(v: &serde_json::Value) -> nalgebra::Isometry3<f64> {
-    let m: Vec<f64> = v.as_array().expect("array").iter().map(|x| x.as_f64().expect("number")).collect();
+    let m: Vec<f64> = v
+        .as_array()
+        .expect("array")
+        .iter()
+        .map(|x| x.as_f64().expect("number"))
+        .collect();
     spirit_core::lie::isometry_from_matrix(&nalgebra::Matrix4::from_row_slice(&m)).expect("rigid")
 }
 
 #[test]
 fn sample_then_register_recovers_the_ground_truth() {
     let dir = temp_dir("sample");
-    ok(&["twin", "sample", "--mode", "pick-cage", "--view", "2", "--out", s(&dir)]);
-    let truth: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("ground_truth.json")).expect("written")).expect("json");
+    ok(&[
+        "twin",
+        "sample",
+        "--mode",
+        "pick-cage",
+        "--view",
+        "2",
+        "--out",
+        s(&dir),
+    ]);
+    let truth: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("ground_truth.json")).expect("written"),
+    )
+    .expect("json");
     let out = ok(&[
         "register",
         "--source",
@@ -55,8 +79,18 @@ fn sample_then_register_recovers_the_ground_truth() {
     assert!(spirit_core::lie::rotation_angle_between(&est, &gt).to_degrees() < 2.0);
     assert!(spirit_core::lie::translation_between(&est, &gt) < 0.05);
     assert_eq!(r["covariance"].as_array().expect("formed").len(), 36);
-    for stage in ["downsample", "normals", "features", "global", "refine", "total"] {
-        assert!(r["timing_ms"][stage].as_f64().expect("timed") >= 0.0, "{stage}");
+    for stage in [
+        "downsample",
+        "normals",
+        "features",
+        "global",
+        "refine",
+        "total",
+    ] {
+        assert!(
+            r["timing_ms"][stage].as_f64().expect("timed") >= 0.0,
+            "{stage}"
+        );
     }
     // ICP from the ground truth stays there.
     let icp = ok(&[
@@ -81,7 +115,16 @@ fn twin_export_loads_back_and_views_are_json() {
     let dir = temp_dir("export");
     let listed = ok(&["twin", "export", "--out", s(&dir)]);
     assert!(listed.contains("twin.json") && listed.contains("valve.ply"));
-    let views = ok(&["twin", "views", "--mode", "turn-valve", "--count", "10", "--twin", s(&dir)]);
+    let views = ok(&[
+        "twin",
+        "views",
+        "--mode",
+        "turn-valve",
+        "--count",
+        "10",
+        "--twin",
+        s(&dir),
+    ]);
     let v: serde_json::Value = serde_json::from_str(&views).expect("json");
     assert_eq!(v["modes"][0]["views"].as_array().expect("views").len(), 10);
     let bad = dir.join("twin.json");
@@ -101,37 +144,118 @@ fn bad_inputs_get_errors_that_name_them() {
     let empty = dir.join("empty.ply");
     std::fs::write(&empty, "ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\nend_header\n")
         .expect("write");
-    let err = fails(&["register", "--source", s(&empty), "--target", s(&tgt), "--method", "ransac"]);
-    assert!(err.contains("empty.ply") && err.contains("source cloud has 0 points"), "{err}");
+    let err = fails(&[
+        "register",
+        "--source",
+        s(&empty),
+        "--target",
+        s(&tgt),
+        "--method",
+        "ransac",
+    ]);
+    assert!(
+        err.contains("empty.ply") && err.contains("source cloud has 0 points"),
+        "{err}"
+    );
     // A truncated file.
     let cut = dir.join("cut.ply");
     let bytes = std::fs::read(&tgt).expect("read");
     std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).expect("write");
-    let err = fails(&["register", "--source", s(&src), "--target", s(&cut), "--method", "ransac"]);
-    assert!(err.contains("cut.ply") && err.contains("truncated"), "{err}");
+    let err = fails(&[
+        "register",
+        "--source",
+        s(&src),
+        "--target",
+        s(&cut),
+        "--method",
+        "ransac",
+    ]);
+    assert!(
+        err.contains("cut.ply") && err.contains("truncated"),
+        "{err}"
+    );
     // A non-rigid --init.
     let init = dir.join("scale.txt");
     std::fs::write(&init, "2 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n").expect("write");
-    let err = fails(&["register", "--source", s(&src), "--target", s(&tgt), "--method", "icp-plane", "--init", s(&init)]);
-    assert!(err.contains("scale.txt") && err.contains("not a rigid transform"), "{err}");
+    let err = fails(&[
+        "register",
+        "--source",
+        s(&src),
+        "--target",
+        s(&tgt),
+        "--method",
+        "icp-plane",
+        "--init",
+        s(&init),
+    ]);
+    assert!(
+        err.contains("scale.txt") && err.contains("not a rigid transform"),
+        "{err}"
+    );
     std::fs::write(&init, "1 0 0\n").expect("write");
-    let err = fails(&["register", "--source", s(&src), "--target", s(&tgt), "--method", "icp-plane", "--init", s(&init)]);
+    let err = fails(&[
+        "register",
+        "--source",
+        s(&src),
+        "--target",
+        s(&tgt),
+        "--method",
+        "icp-plane",
+        "--init",
+        s(&init),
+    ]);
     assert!(err.contains("expected 16 numbers"), "{err}");
-    let err = fails(&["register", "--source", s(&src), "--target", s(&tgt), "--method", "ransac", "--init", s(&init)]);
+    let err = fails(&[
+        "register",
+        "--source",
+        s(&src),
+        "--target",
+        s(&tgt),
+        "--method",
+        "ransac",
+        "--init",
+        s(&init),
+    ]);
     assert!(err.contains("only used by icp"), "{err}");
     // Fewer points than a method needs.
     let few = dir.join("few.ply");
     std::fs::write(&few, "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nend_header\n0 0 0\n1 0 0\n0 1 0\n")
         .expect("write");
-    let err = fails(&["register", "--source", s(&few), "--target", s(&tgt), "--method", "icp-point"]);
+    let err = fails(&[
+        "register",
+        "--source",
+        s(&few),
+        "--target",
+        s(&tgt),
+        "--method",
+        "icp-point",
+    ]);
     assert!(err.contains("source cloud has 3 points"), "{err}");
     // NaN points are dropped and counted, not propagated.
     let nan = dir.join("nan.ply");
     std::fs::write(&nan, "ply\nformat ascii 1.0\nelement vertex 2\nproperty double x\nproperty double y\nproperty double z\nend_header\nnan 0 0\n0 inf 0\n")
         .expect("write");
-    let err = fails(&["register", "--source", s(&nan), "--target", s(&tgt), "--method", "icp-point"]);
+    let err = fails(&[
+        "register",
+        "--source",
+        s(&nan),
+        "--target",
+        s(&tgt),
+        "--method",
+        "icp-point",
+    ]);
     assert!(err.contains("dropping 2 non-finite"), "{err}");
-    let err = fails(&["register", "--source", s(&src), "--target", s(&tgt), "--method", "ransac", "--voxel", "0"]);
+    let err = fails(&[
+        "register",
+        "--source",
+        s(&src),
+        "--target",
+        s(&tgt),
+        "--method",
+        "ransac",
+        "--voxel",
+        "0",
+    ]);
     assert!(err.contains("--voxel"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
@@ -142,11 +266,20 @@ fn eval_registration_reports_every_method() {
     let v: serde_json::Value = serde_json::from_str(&out).expect("json");
     let summaries = v["summaries"].as_array().expect("summaries");
     assert_eq!(summaries.len(), 12);
-    let labels: Vec<&str> = summaries.iter().map(|s| s["label"].as_str().expect("label")).collect();
+    let labels: Vec<&str> = summaries
+        .iter()
+        .map(|s| s["label"].as_str().expect("label"))
+        .collect();
     for l in ["RG", "FG", "RP", "FP"] {
         assert!(labels.contains(&l), "{labels:?}");
     }
-    let rp_icp = summaries.iter().find(|s| s["label"] == "ransac+icp (partition)").expect("present");
-    assert!(rp_icp["success_rate"].as_f64().expect("rate") >= 0.75, "{rp_icp}");
+    let rp_icp = summaries
+        .iter()
+        .find(|s| s["label"] == "ransac+icp (partition)")
+        .expect("present");
+    assert!(
+        rp_icp["success_rate"].as_f64().expect("rate") >= 0.75,
+        "{rp_icp}"
+    );
     assert_eq!(v["records"].as_array().expect("records").len(), 4 * 12);
 }

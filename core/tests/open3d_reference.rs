@@ -45,7 +45,15 @@ fn fpfh_matches_open3d_bin_for_bin() {
     let r = load();
     let cloud = target_cloud(&r);
     let index = SpatialIndex::build(cloud.points());
-    let ours = compute_fpfh(&cloud, &index, FpfhParams { radius_m: 5.0 * r.voxel, max_nn: 100 }).expect("normals");
+    let ours = compute_fpfh(
+        &cloud,
+        &index,
+        FpfhParams {
+            radius_m: 5.0 * r.voxel,
+            max_nn: 100,
+        },
+    )
+    .expect("normals");
     assert_eq!(ours.len(), r.target_fpfh.len());
     // Two decisions in the pair features are ill-conditioned, and their outcome depends on the
     // rounding order inside a dot product (Eigen's vs nalgebra's):
@@ -73,9 +81,19 @@ fn fpfh_matches_open3d_bin_for_bin() {
         worst_l1 = worst_l1.max(l1);
     }
     let fraction = exact as f64 / ours.len() as f64;
-    eprintln!("{:.1} % of descriptors identical to Open3D's, largest L1 difference {worst_l1:.3}", 100.0 * fraction);
-    assert!(fraction > 0.8, "only {:.1} % of descriptors match Open3D bin for bin", 100.0 * fraction);
-    assert!(worst_l1 <= 5.0, "a descriptor differs from Open3D's by L1 = {worst_l1}");
+    eprintln!(
+        "{:.1} % of descriptors identical to Open3D's, largest L1 difference {worst_l1:.3}",
+        100.0 * fraction
+    );
+    assert!(
+        fraction > 0.8,
+        "only {:.1} % of descriptors match Open3D bin for bin",
+        100.0 * fraction
+    );
+    assert!(
+        worst_l1 <= 5.0,
+        "a descriptor differs from Open3D's by L1 = {worst_l1}"
+    );
 }
 
 #[test]
@@ -105,8 +123,14 @@ fn point_to_plane_icp_matches_open3d() {
     // pose has a 12 % lower point-to-plane cost but is 0.077° from the truth, ours 0.028° (ours
     // is a true fixed point: 60 more iterations do not move it). What must hold is an error no
     // worse than Open3D's and a pose in the same basin.
-    eprintln!("ours {ours_err:.4}° after {} iterations; Open3D {theirs_err:.4}°", out.result.iterations);
-    assert!(ours_err <= theirs_err + 0.01, "ours {ours_err}° vs Open3D {theirs_err}°");
+    eprintln!(
+        "ours {ours_err:.4}° after {} iterations; Open3D {theirs_err:.4}°",
+        out.result.iterations
+    );
+    assert!(
+        ours_err <= theirs_err + 0.01,
+        "ours {ours_err}° vs Open3D {theirs_err}°"
+    );
     assert!(rotation_angle_between(&out.result.target_from_source, &theirs).to_degrees() < 0.5);
     assert!(translation_between(&out.result.target_from_source, &theirs) < 0.01);
     assert!((out.result.fitness - r.icp_fitness).abs() < 0.01);

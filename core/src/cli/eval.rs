@@ -46,26 +46,49 @@ pub enum EvalCommand {
 }
 
 pub fn run(cmd: EvalCommand) -> anyhow::Result<()> {
-    let EvalCommand::Registration { scenes, ood, voxel, icp_distance, ransac_alternatives, fgr_no_crosscheck, seed, json, camera, twin } = cmd;
-    anyhow::ensure!(voxel.is_finite() && voxel > 0.0, "--voxel must be a positive number of metres, got {voxel}");
+    let EvalCommand::Registration {
+        scenes,
+        ood,
+        voxel,
+        icp_distance,
+        ransac_alternatives,
+        fgr_no_crosscheck,
+        seed,
+        json,
+        camera,
+        twin,
+    } = cmd;
+    anyhow::ensure!(
+        voxel.is_finite() && voxel > 0.0,
+        "--voxel must be a positive number of metres, got {voxel}"
+    );
     let mut params = PipelineParams::for_voxel(voxel);
     params.ransac.seed = seed;
     params.fgr.seed = seed;
     params.fgr.crosscheck = !fgr_no_crosscheck;
     params.ransac.alternatives = ransac_alternatives;
-    let setup = EvalSetup::new(twin.load()?, params, camera.camera()).context("preparing the twin's reference clouds")?;
+    let setup = EvalSetup::new(twin.load()?, params, camera.camera())
+        .context("preparing the twin's reference clouds")?;
     let ood_params = ood.then(OodParams::default);
     let scene_list = setup.scenes(scenes, ood_params.as_ref(), seed)?;
     let runs = all_runs();
     let bar = ProgressBar::new(scene_list.len() as u64);
     bar.set_style(
-        ProgressStyle::with_template("{spinner} scenes {pos}/{len} [{elapsed_precise} < {eta_precise}] {msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        ProgressStyle::with_template(
+            "{spinner} scenes {pos}/{len} [{elapsed_precise} < {eta_precise}] {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let mut records = Vec::new();
     for (k, scene) in scene_list.iter().enumerate() {
         bar.set_message(format!("{} view {}", scene.mode, scene.view_index));
-        records.extend(evaluate_scene(&setup, scene, &runs, icp_distance, seed.wrapping_add(k as u64)));
+        records.extend(evaluate_scene(
+            &setup,
+            scene,
+            &runs,
+            icp_distance,
+            seed.wrapping_add(k as u64),
+        ));
         bar.inc(1);
     }
     bar.finish_and_clear();
@@ -90,7 +113,9 @@ pub fn run(cmd: EvalCommand) -> anyhow::Result<()> {
         if ood { " (OOD)" } else { "" },
         setup.target_prepare_ms
     );
-    println!("| method | success | median ms | p90 ms | median rot (deg) | median trans (m) | errors |");
+    println!(
+        "| method | success | median ms | p90 ms | median rot (deg) | median trans (m) | errors |"
+    );
     println!("|---|---:|---:|---:|---:|---:|---:|");
     for s in summaries {
         println!(

@@ -41,7 +41,8 @@ impl TwinSource {
     fn load(&self) -> anyhow::Result<spirit_core::twin::DigitalTwin> {
         use anyhow::Context as _;
         match &self.twin {
-            Some(dir) => spirit_core::twin::mesh_io::load_twin(dir).with_context(|| format!("loading twin from {}", dir.display())),
+            Some(dir) => spirit_core::twin::mesh_io::load_twin(dir)
+                .with_context(|| format!("loading twin from {}", dir.display())),
             None => Ok(spirit_core::twin::DigitalTwin::mockup()?),
         }
     }

@@ -104,20 +104,35 @@ impl RegisterArgs {
 /// Runs `spirit register`.
 pub fn run(args: &RegisterArgs) -> anyhow::Result<()> {
     if !(args.voxel.is_finite() && args.voxel > 0.0) {
-        bail!("--voxel must be a positive number of metres, got {}", args.voxel);
+        bail!(
+            "--voxel must be a positive number of metres, got {}",
+            args.voxel
+        );
     }
     let init = match &args.init {
         Some(path) if !args.method.is_local() => {
-            bail!("--init {} is only used by icp-point and icp-plane; {} is a global method", path.display(), args.method.name())
+            bail!(
+                "--init {} is only used by icp-point and icp-plane; {} is a global method",
+                path.display(),
+                args.method.name()
+            )
         }
         Some(path) => read_rigid_transform(path)?,
         None => Isometry3::identity(),
     };
-    let source = read_cloud(&args.source, "source").with_context(|| format!("reading --source {}", args.source.display()))?;
-    let target = read_cloud(&args.target, "target").with_context(|| format!("reading --target {}", args.target.display()))?;
-    let out = register(&source, &target, &init, args.method, &args.params()).with_context(|| {
-        format!("registering {} onto {} with {}", args.source.display(), args.target.display(), args.method.name())
-    })?;
+    let source = read_cloud(&args.source, "source")
+        .with_context(|| format!("reading --source {}", args.source.display()))?;
+    let target = read_cloud(&args.target, "target")
+        .with_context(|| format!("reading --target {}", args.target.display()))?;
+    let out =
+        register(&source, &target, &init, args.method, &args.params()).with_context(|| {
+            format!(
+                "registering {} onto {} with {}",
+                args.source.display(),
+                args.target.display(),
+                args.method.name()
+            )
+        })?;
     let r = &out.result;
     if args.json {
         let json = serde_json::json!({
@@ -140,20 +155,35 @@ pub fn run(args: &RegisterArgs) -> anyhow::Result<()> {
     println!("method            {}", args.method.name());
     println!("target_from_source (row-major 4×4):");
     for row in row_major(&r.target_from_source).chunks(4) {
-        println!("  {:>12.6} {:>12.6} {:>12.6} {:>12.6}", row[0], row[1], row[2], row[3]);
+        println!(
+            "  {:>12.6} {:>12.6} {:>12.6} {:>12.6}",
+            row[0], row[1], row[2], row[3]
+        );
     }
     println!("fitness           {:.4}", r.fitness);
     println!("inlier_rmse_m     {:.5}", r.inlier_rmse_m);
     println!("iterations        {} ({:?})", r.iterations, r.termination);
-    println!("points            source {} / target {} after down-sampling; {} correspondences", out.source_points, out.target_points, out.correspondences);
+    println!(
+        "points            source {} / target {} after down-sampling; {} correspondences",
+        out.source_points, out.target_points, out.correspondences
+    );
     if out.source_non_finite_dropped + out.target_non_finite_dropped > 0 {
-        println!("non-finite points dropped: source {}, target {}", out.source_non_finite_dropped, out.target_non_finite_dropped);
+        println!(
+            "non-finite points dropped: source {}, target {}",
+            out.source_non_finite_dropped, out.target_non_finite_dropped
+        );
     }
     match &r.covariance {
         Some(c) => {
             println!("covariance [δt (m); δω (rad)], tr = {:.3e}:", c.trace());
             for row in c.to_row_major().chunks(6) {
-                println!("  {}", row.iter().map(|v| format!("{v:>11.3e}")).collect::<Vec<_>>().join(" "));
+                println!(
+                    "  {}",
+                    row.iter()
+                        .map(|v| format!("{v:>11.3e}"))
+                        .collect::<Vec<_>>()
+                        .join(" ")
+                );
             }
         }
         None => println!("covariance        (not formed: too few inliers)"),

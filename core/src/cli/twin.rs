@@ -7,7 +7,10 @@ use spirit_core::cloud::SpatialIndex;
 use spirit_core::cloud::ply::{PlyFormat, write_cloud};
 use spirit_core::eval::registration::TWIN_DENSITY_PER_M2;
 use spirit_core::twin::mesh_io::export_twin;
-use spirit_core::twin::{DepthCamera, DepthNoise, OodParams, PinholeIntrinsics, TaskMode, ViewSamplingParams, ViewSplit, corrupt_ood, sample_views};
+use spirit_core::twin::{
+    DepthCamera, DepthNoise, OodParams, PinholeIntrinsics, TaskMode, ViewSamplingParams, ViewSplit,
+    corrupt_ood, sample_views,
+};
 
 use super::{TwinSource, row_major};
 
@@ -77,7 +80,12 @@ pub struct ViewArgs {
 
 impl ViewArgs {
     fn params(&self) -> ViewSamplingParams {
-        ViewSamplingParams { count: self.count, seed: self.seed, position_std_m: self.position_std, ..ViewSamplingParams::default() }
+        ViewSamplingParams {
+            count: self.count,
+            seed: self.seed,
+            position_std_m: self.position_std,
+            ..ViewSamplingParams::default()
+        }
     }
 }
 
@@ -105,9 +113,17 @@ impl CameraArgs {
     /// The camera these flags describe.
     pub fn camera(&self) -> DepthCamera {
         DepthCamera {
-            intrinsics: PinholeIntrinsics::from_fov(self.width, self.height, self.hfov_deg.to_radians()),
+            intrinsics: PinholeIntrinsics::from_fov(
+                self.width,
+                self.height,
+                self.hfov_deg.to_radians(),
+            ),
             max_depth_m: self.max_depth,
-            noise: if self.no_noise { DepthNoise::NONE } else { DepthNoise::KINECT_LIKE },
+            noise: if self.no_noise {
+                DepthNoise::NONE
+            } else {
+                DepthNoise::KINECT_LIKE
+            },
             ..DepthCamera::default()
         }
     }
@@ -123,7 +139,12 @@ pub fn run(cmd: TwinCommand) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        TwinCommand::Views { mode, views, out, twin } => {
+        TwinCommand::Views {
+            mode,
+            views,
+            out,
+            twin,
+        } => {
             let twin = twin.load()?;
             let index = SpatialIndex::build(twin.sample_cloud(TWIN_DENSITY_PER_M2, 1).points());
             let modes = mode.map_or_else(|| TaskMode::ALL.to_vec(), |m| vec![m]);
@@ -142,14 +163,31 @@ pub fn run(cmd: TwinCommand) -> anyhow::Result<()> {
             let json = serde_json::json!({ "seed": views.seed, "count": views.count, "position_std_m": views.position_std, "modes": sets });
             let text = serde_json::to_string_pretty(&json)?;
             match out {
-                Some(path) => std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?,
+                Some(path) => std::fs::write(&path, text)
+                    .with_context(|| format!("writing {}", path.display()))?,
                 None => println!("{text}"),
             }
             Ok(())
         }
-        TwinCommand::Sample { mode, view, views, camera, ood, out, ascii, twin } => {
-            sample(&twin.load()?, mode, view, &views, &camera.camera(), ood, &out, ascii)
-        }
+        TwinCommand::Sample {
+            mode,
+            view,
+            views,
+            camera,
+            ood,
+            out,
+            ascii,
+            twin,
+        } => sample(
+            &twin.load()?,
+            mode,
+            view,
+            &views,
+            &camera.camera(),
+            ood,
+            &out,
+            ascii,
+        ),
     }
 }
 
@@ -168,7 +206,10 @@ fn sample(
     let index = SpatialIndex::build(dense.points());
     let set = sample_views(twin.partition(mode), &index, &views.params())?;
     let Some(world_from_sensor) = set.views.get(view).copied() else {
-        bail!("--view {view} is out of range: mode {mode} has {} views (--count)", set.views.len());
+        bail!(
+            "--view {view} is out of range: mode {mode} has {} views (--count)",
+            set.views.len()
+        );
     };
     let seed = views.seed ^ (view as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
     let mut source = camera.capture(&twin.bvh()?, &world_from_sensor, seed)?;
@@ -176,10 +217,17 @@ fn sample(
         source = corrupt_ood(&source, &OodParams::default(), seed ^ 0x55);
     }
     if source.is_empty() {
-        bail!("view {view} of {mode} sees nothing within {} m", camera.max_depth_m);
+        bail!(
+            "view {view} of {mode} sees nothing within {} m",
+            camera.max_depth_m
+        );
     }
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let format = if ascii { PlyFormat::Ascii } else { PlyFormat::BinaryLittleEndian };
+    let format = if ascii {
+        PlyFormat::Ascii
+    } else {
+        PlyFormat::BinaryLittleEndian
+    };
     let partition = twin.partition(mode);
     let target = twin.partition_cloud(mode, &twin.bvh()?)?;
     write_cloud(&out.join("source.ply"), &source, format)?;
@@ -199,12 +247,31 @@ fn sample(
         "partition_from_sensor": row_major(&partition_from_sensor),
         "note": "register source.ply onto target.ply: the answer is partition_from_sensor; onto twin.ply: world_from_sensor",
     });
-    std::fs::write(out.join("ground_truth.json"), serde_json::to_string_pretty(&truth)?)?;
+    std::fs::write(
+        out.join("ground_truth.json"),
+        serde_json::to_string_pretty(&truth)?,
+    )?;
     let as_text = |p: &nalgebra::Isometry3<f64>| {
-        row_major(p).chunks(4).map(|r| r.iter().map(|v| format!("{v:.9}")).collect::<Vec<_>>().join(" ")).collect::<Vec<_>>().join("\n") + "\n"
+        row_major(p)
+            .chunks(4)
+            .map(|r| {
+                r.iter()
+                    .map(|v| format!("{v:.9}"))
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            })
+            .collect::<Vec<_>>()
+            .join("\n")
+            + "\n"
     };
-    std::fs::write(out.join("partition_from_sensor.txt"), as_text(&partition_from_sensor))?;
-    std::fs::write(out.join("world_from_sensor.txt"), as_text(&world_from_sensor))?;
+    std::fs::write(
+        out.join("partition_from_sensor.txt"),
+        as_text(&partition_from_sensor),
+    )?;
+    std::fs::write(
+        out.join("world_from_sensor.txt"),
+        as_text(&world_from_sensor),
+    )?;
     println!(
         "{}: {mode} view {view} ({:?}), source {} points, target {} points{}",
         out.display(),

@@ -17,7 +17,10 @@ impl CropBox {
     /// An axis-aligned box from its two corners.
     pub fn axis_aligned(min: Point3<f64>, max: Point3<f64>) -> Self {
         let centre = nalgebra::center(&min, &max);
-        Self { frame_from_box: Isometry3::translation(centre.x, centre.y, centre.z), half_extents_m: (max - min) * 0.5 }
+        Self {
+            frame_from_box: Isometry3::translation(centre.x, centre.y, centre.z),
+            half_extents_m: (max - min) * 0.5,
+        }
     }
 
     /// True if `p_in_frame` lies inside the box (boundary included).
@@ -28,7 +31,9 @@ impl CropBox {
 
     /// The points of `cloud` inside the box, attributes kept.
     pub fn crop(&self, cloud: &PointCloud) -> PointCloud {
-        let keep: Vec<usize> = (0..cloud.len()).filter(|&i| self.contains(&cloud.points()[i])).collect();
+        let keep: Vec<usize> = (0..cloud.len())
+            .filter(|&i| self.contains(&cloud.points()[i]))
+            .collect();
         cloud.select(&keep)
     }
 }

@@ -9,8 +9,8 @@
 //! - [`ply`]: PLY read/write (ASCII and binary little endian) of points, normals, colours, faces.
 
 mod crop;
-mod nearest_tree;
 mod error;
+mod nearest_tree;
 mod normals;
 pub mod ply;
 mod point_cloud;
@@ -18,8 +18,8 @@ mod spatial_index;
 mod voxel;
 
 pub use crop::CropBox;
-pub use nearest_tree::NearestTree;
 pub use error::CloudError;
+pub use nearest_tree::NearestTree;
 pub use normals::{NormalsParams, estimate_normals};
 pub use point_cloud::PointCloud;
 pub use spatial_index::{Neighbour, SpatialIndex, brute_force_knn};

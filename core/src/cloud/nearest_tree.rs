@@ -13,8 +13,16 @@ const LEAF: usize = 8;
 
 #[derive(Debug, Clone, Copy)]
 enum Node {
-    Leaf { start: u32, end: u32 },
-    Split { dim: u8, value: f64, left: u32, right: u32 },
+    Leaf {
+        start: u32,
+        end: u32,
+    },
+    Split {
+        dim: u8,
+        value: f64,
+        left: u32,
+        right: u32,
+    },
 }
 
 /// A static k-d tree: median splits on the widest axis, 8-point leaves stored contiguously.
@@ -33,8 +41,15 @@ impl NearestTree {
         if !points.is_empty() {
             build_node(points, &mut order, 0, &mut nodes);
         }
-        let reordered = order.iter().map(|&i| points[i as usize].coords.into()).collect();
-        Self { points: reordered, original: order, nodes }
+        let reordered = order
+            .iter()
+            .map(|&i| points[i as usize].coords.into())
+            .collect();
+        Self {
+            points: reordered,
+            original: order,
+            nodes,
+        }
     }
 
     /// The nearest point, or `None` for an empty tree.
@@ -50,25 +65,43 @@ impl NearestTree {
 
     /// The `K` nearest points strictly closer than `bound_m`, closest first. A finite bound
     /// prunes the search from the root, which is what makes far-away queries cheap.
-    pub fn nearest_k_within<const K: usize>(&self, q: &Point3<f64>, bound_m: f64) -> [Option<Neighbour>; K] {
+    pub fn nearest_k_within<const K: usize>(
+        &self,
+        q: &Point3<f64>,
+        bound_m: f64,
+    ) -> [Option<Neighbour>; K] {
         let mut best = [(bound_m * bound_m, u32::MAX); K];
         if !self.nodes.is_empty() {
             let mut offsets = [0.0; 3];
             self.search(0, &[q.x, q.y, q.z], &mut best, &mut offsets, 0.0);
         }
-        best.map(|(d, i)| (i != u32::MAX).then(|| Neighbour { index: self.original[i as usize] as usize, distance_sq: d }))
+        best.map(|(d, i)| {
+            (i != u32::MAX).then(|| Neighbour {
+                index: self.original[i as usize] as usize,
+                distance_sq: d,
+            })
+        })
     }
 
     /// Depth-first search keeping the `K` best (sorted) in `best`. `offsets[k]` is the query's
     /// distance to the current cell along axis k (0 inside) and `cell_sq` their squared sum, a
     /// lower bound on the distance to any point of the cell (Arya & Mount's incremental
     /// distance, as nanoflann uses); a far child is visited only if that bound beats the K-th best.
-    fn search<const K: usize>(&self, node: usize, q: &[f64; 3], best: &mut [(f64, u32); K], offsets: &mut [f64; 3], cell_sq: f64) {
+    fn search<const K: usize>(
+        &self,
+        node: usize,
+        q: &[f64; 3],
+        best: &mut [(f64, u32); K],
+        offsets: &mut [f64; 3],
+        cell_sq: f64,
+    ) {
         match self.nodes[node] {
             Node::Leaf { start, end } => {
                 for i in start..end {
                     let p = &self.points[i as usize];
-                    let d = (p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) + (p[2] - q[2]) * (p[2] - q[2]);
+                    let d = (p[0] - q[0]) * (p[0] - q[0])
+                        + (p[1] - q[1]) * (p[1] - q[1])
+                        + (p[2] - q[2]) * (p[2] - q[2]);
                     if d < best[K - 1].0 {
                         let mut k = K - 1;
                         while k > 0 && best[k - 1].0 > d {
@@ -79,10 +112,19 @@ impl NearestTree {
                     }
                 }
             }
-            Node::Split { dim, value, left, right } => {
+            Node::Split {
+                dim,
+                value,
+                left,
+                right,
+            } => {
                 let d = usize::from(dim);
                 let diff = q[d] - value;
-                let (near, far) = if diff < 0.0 { (left, right) } else { (right, left) };
+                let (near, far) = if diff < 0.0 {
+                    (left, right)
+                } else {
+                    (right, left)
+                };
                 self.search(near as usize, q, best, offsets, cell_sq);
                 let old = offsets[d];
                 let far_sq = cell_sq - old * old + diff * diff;
@@ -96,9 +138,17 @@ impl NearestTree {
     }
 }
 
-fn build_node(points: &[Point3<f64>], order: &mut [u32], offset: usize, nodes: &mut Vec<Node>) -> u32 {
+fn build_node(
+    points: &[Point3<f64>],
+    order: &mut [u32],
+    offset: usize,
+    nodes: &mut Vec<Node>,
+) -> u32 {
     let id = nodes.len();
-    nodes.push(Node::Leaf { start: offset as u32, end: (offset + order.len()) as u32 });
+    nodes.push(Node::Leaf {
+        start: offset as u32,
+        end: (offset + order.len()) as u32,
+    });
     if order.len() <= LEAF {
         return id as u32;
     }
@@ -109,16 +159,25 @@ fn build_node(points: &[Point3<f64>], order: &mut [u32], offset: usize, nodes: &
             hi[k] = hi[k].max(points[i as usize][k]);
         }
     }
-    let dim = (0..3).max_by(|&a, &b| (hi[a] - lo[a]).total_cmp(&(hi[b] - lo[b]))).unwrap_or(0);
+    let dim = (0..3)
+        .max_by(|&a, &b| (hi[a] - lo[a]).total_cmp(&(hi[b] - lo[b])))
+        .unwrap_or(0);
     if hi[dim] <= lo[dim] {
         return id as u32; // all points coincide: one (long) leaf
     }
     let mid = order.len() / 2;
-    order.select_nth_unstable_by(mid, |&a, &b| points[a as usize][dim].total_cmp(&points[b as usize][dim]));
+    order.select_nth_unstable_by(mid, |&a, &b| {
+        points[a as usize][dim].total_cmp(&points[b as usize][dim])
+    });
     let value = points[order[mid] as usize][dim];
     let (l, r) = order.split_at_mut(mid);
     let left = build_node(points, l, offset, nodes);
     let right = build_node(points, r, offset + mid, nodes);
-    nodes[id] = Node::Split { dim: dim as u8, value, left, right };
+    nodes[id] = Node::Split {
+        dim: dim as u8,
+        value,
+        left,
+        right,
+    };
     id as u32
 }

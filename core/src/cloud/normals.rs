@@ -28,22 +28,35 @@ pub fn estimate_normals(
     viewpoint: &Point3<f64>,
 ) -> Result<Vec<Vector3<f64>>, CloudError> {
     if !(params.radius_m.is_finite() && params.radius_m > 0.0) {
-        return Err(CloudError::InvalidParameter { name: "normal radius", value: params.radius_m });
+        return Err(CloudError::InvalidParameter {
+            name: "normal radius",
+            value: params.radius_m,
+        });
     }
     if params.max_nn < 3 {
-        return Err(CloudError::InvalidParameter { name: "normal max neighbours", value: params.max_nn as f64 });
+        return Err(CloudError::InvalidParameter {
+            name: "normal max neighbours",
+            value: params.max_nn as f64,
+        });
     }
     let points = cloud.points();
     Ok(points
         .par_iter()
         .map_init(Vec::new, |neighbours, p| {
-            let towards_view = (viewpoint - p).try_normalize(1e-12).unwrap_or_else(Vector3::z);
+            let towards_view = (viewpoint - p)
+                .try_normalize(1e-12)
+                .unwrap_or_else(Vector3::z);
             index.knn_within_unsorted(p, params.radius_m, params.max_nn, neighbours);
             if neighbours.len() < 3 {
                 return towards_view;
             }
-            let normal = plane_normal(neighbours.iter().map(|nb| &points[nb.index])).unwrap_or(towards_view);
-            if normal.dot(&towards_view) < 0.0 { -normal } else { normal }
+            let normal =
+                plane_normal(neighbours.iter().map(|nb| &points[nb.index])).unwrap_or(towards_view);
+            if normal.dot(&towards_view) < 0.0 {
+                -normal
+            } else {
+                normal
+            }
         })
         .collect())
 }
@@ -63,6 +76,10 @@ fn plane_normal<'a>(pts: impl Iterator<Item = &'a Point3<f64>> + Clone) -> Optio
         cov += d * d.transpose();
     }
     let eig = cov.symmetric_eigen();
-    let (k, _) = eig.eigenvalues.iter().enumerate().min_by(|a, b| a.1.total_cmp(b.1))?;
+    let (k, _) = eig
+        .eigenvalues
+        .iter()
+        .enumerate()
+        .min_by(|a, b| a.1.total_cmp(b.1))?;
     eig.eigenvectors.column(k).into_owned().try_normalize(1e-12)
 }

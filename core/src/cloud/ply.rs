@@ -34,7 +34,9 @@ pub enum PlyError {
         message: String,
     },
     /// The body ends before every declared element was read.
-    #[error("PLY file truncated: element '{element}' declares {declared} rows, only {read} could be read")]
+    #[error(
+        "PLY file truncated: element '{element}' declares {declared} rows, only {read} could be read"
+    )]
     Truncated {
         /// Element name.
         element: String,
@@ -131,8 +133,15 @@ impl Scalar {
 
 #[derive(Debug, Clone)]
 enum Property {
-    Scalar { name: String, ty: Scalar },
-    List { name: String, count: Scalar, item: Scalar },
+    Scalar {
+        name: String,
+        ty: Scalar,
+    },
+    List {
+        name: String,
+        count: Scalar,
+        item: Scalar,
+    },
 }
 
 #[derive(Debug, Clone)]
@@ -155,7 +164,10 @@ struct Header {
 }
 
 fn header_err(line: usize, message: impl Into<String>) -> PlyError {
-    PlyError::Header { line, message: message.into() }
+    PlyError::Header {
+        line,
+        message: message.into(),
+    }
 }
 
 fn parse_header(bytes: &[u8]) -> Result<Header, PlyError> {
@@ -182,23 +194,36 @@ fn parse_header(bytes: &[u8]) -> Result<Header, PlyError> {
             continue;
         }
         match words.as_slice() {
-            [] | ["comment", ..] | ["obj_info", ..] => {}
+            [] | ["comment" | "obj_info", ..] => {}
             ["format", fmt, _version] => {
                 encoding = Some(match *fmt {
                     "ascii" => Encoding::Ascii,
                     "binary_little_endian" => Encoding::BinaryLe,
-                    other => return Err(header_err(line_no, format!("format '{other}' is not supported (ascii, binary_little_endian)"))),
+                    other => {
+                        return Err(header_err(
+                            line_no,
+                            format!(
+                                "format '{other}' is not supported (ascii, binary_little_endian)"
+                            ),
+                        ));
+                    }
                 });
             }
             ["element", name, count] => {
-                let count = count
-                    .parse::<usize>()
-                    .map_err(|_| header_err(line_no, format!("element count '{count}' is not a number")))?;
-                elements.push(Element { name: (*name).to_string(), count, properties: Vec::new() });
+                let count = count.parse::<usize>().map_err(|_| {
+                    header_err(line_no, format!("element count '{count}' is not a number"))
+                })?;
+                elements.push(Element {
+                    name: (*name).to_string(),
+                    count,
+                    properties: Vec::new(),
+                });
             }
             ["property", "list", count, item, name] => {
-                let count = Scalar::parse(count).ok_or_else(|| header_err(line_no, format!("unknown type '{count}'")))?;
-                let item = Scalar::parse(item).ok_or_else(|| header_err(line_no, format!("unknown type '{item}'")))?;
+                let count = Scalar::parse(count)
+                    .ok_or_else(|| header_err(line_no, format!("unknown type '{count}'")))?;
+                let item = Scalar::parse(item)
+                    .ok_or_else(|| header_err(line_no, format!("unknown type '{item}'")))?;
                 if count.is_float() {
                     return Err(header_err(line_no, "a list count must be an integer type"));
                 }
@@ -206,22 +231,34 @@ fn parse_header(bytes: &[u8]) -> Result<Header, PlyError> {
                     .last_mut()
                     .ok_or_else(|| header_err(line_no, "property before any element"))?
                     .properties
-                    .push(Property::List { name: (*name).to_string(), count, item });
+                    .push(Property::List {
+                        name: (*name).to_string(),
+                        count,
+                        item,
+                    });
             }
             ["property", ty, name] => {
-                let ty = Scalar::parse(ty).ok_or_else(|| header_err(line_no, format!("unknown type '{ty}'")))?;
+                let ty = Scalar::parse(ty)
+                    .ok_or_else(|| header_err(line_no, format!("unknown type '{ty}'")))?;
                 elements
                     .last_mut()
                     .ok_or_else(|| header_err(line_no, "property before any element"))?
                     .properties
-                    .push(Property::Scalar { name: (*name).to_string(), ty });
+                    .push(Property::Scalar {
+                        name: (*name).to_string(),
+                        ty,
+                    });
             }
             ["end_header"] => break,
             _ => return Err(header_err(line_no, format!("cannot parse '{line}'"))),
         }
     }
     let encoding = encoding.ok_or_else(|| header_err(line_no, "no 'format' line"))?;
-    Ok(Header { encoding, elements, body_start: pos })
+    Ok(Header {
+        encoding,
+        elements,
+        body_start: pos,
+    })
 }
 
 /// A cursor over the body that yields numbers in either encoding.
@@ -246,8 +283,11 @@ impl Body<'_> {
                 if start == self.pos {
                     return Ok(None);
                 }
-                let tok = std::str::from_utf8(&self.bytes[start..self.pos]).map_err(|_| "value is not text".to_string())?;
-                tok.parse::<f64>().map(Some).map_err(|_| format!("'{tok}' is not a number"))
+                let tok = std::str::from_utf8(&self.bytes[start..self.pos])
+                    .map_err(|_| "value is not text".to_string())?;
+                tok.parse::<f64>()
+                    .map(Some)
+                    .map_err(|_| format!("'{tok}' is not a number"))
             }
             Encoding::BinaryLe => {
                 let n = ty.size();
@@ -263,7 +303,9 @@ impl Body<'_> {
                     Scalar::I32 => f64::from(i32::from_le_bytes([b[0], b[1], b[2], b[3]])),
                     Scalar::U32 => f64::from(u32::from_le_bytes([b[0], b[1], b[2], b[3]])),
                     Scalar::F32 => f64::from(f32::from_le_bytes([b[0], b[1], b[2], b[3]])),
-                    Scalar::F64 => f64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]),
+                    Scalar::F64 => {
+                        f64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]])
+                    }
                 }))
             }
         }
@@ -273,19 +315,29 @@ impl Body<'_> {
 /// Parses a whole PLY file held in memory.
 pub fn parse_ply(bytes: &[u8]) -> Result<PlyData, PlyError> {
     let header = parse_header(bytes)?;
-    let mut body = Body { bytes, pos: header.body_start, encoding: header.encoding };
+    let mut body = Body {
+        bytes,
+        pos: header.body_start,
+        encoding: header.encoding,
+    };
     let mut data = PlyData::default();
     let mut faces_seen = 0usize;
     for element in &header.elements {
         let find = |n: &str| {
-            element.properties.iter().position(|p| matches!(p, Property::Scalar { name, .. } if name == n))
+            element
+                .properties
+                .iter()
+                .position(|p| matches!(p, Property::Scalar { name, .. } if name == n))
         };
         let xyz = [find("x"), find("y"), find("z")];
         let nxyz = [find("nx"), find("ny"), find("nz")];
         let rgb = [find("red"), find("green"), find("blue")];
         let is_vertex = element.name == "vertex";
         if is_vertex && xyz.iter().any(Option::is_none) {
-            return Err(header_err(0, "element 'vertex' lacks one of the properties x, y, z"));
+            return Err(header_err(
+                0,
+                "element 'vertex' lacks one of the properties x, y, z",
+            ));
         }
         let has_normals = is_vertex && nxyz.iter().all(Option::is_some);
         let has_colors = is_vertex && rgb.iter().all(Option::is_some);
@@ -303,8 +355,16 @@ pub fn parse_ply(bytes: &[u8]) -> Result<PlyData, PlyError> {
         let mut row_values = vec![0.0; element.properties.len()];
         let mut list: Vec<f64> = Vec::new();
         for row in 0..element.count {
-            let truncated = || PlyError::Truncated { element: element.name.clone(), declared: element.count, read: row };
-            let body_err = |message: String| PlyError::Body { element: element.name.clone(), row, message };
+            let truncated = || PlyError::Truncated {
+                element: element.name.clone(),
+                declared: element.count,
+                read: row,
+            };
+            let body_err = |message: String| PlyError::Body {
+                element: element.name.clone(),
+                row,
+                message,
+            };
             for (k, prop) in element.properties.iter().enumerate() {
                 match prop {
                     Property::Scalar { ty, .. } => {
@@ -319,13 +379,20 @@ pub fn parse_ply(bytes: &[u8]) -> Result<PlyData, PlyError> {
                         for _ in 0..n as usize {
                             list.push(body.next(*item).map_err(body_err)?.ok_or_else(truncated)?);
                         }
-                        if element.name == "face" && (name == "vertex_indices" || name == "vertex_index") {
+                        if element.name == "face"
+                            && (name == "vertex_indices" || name == "vertex_index")
+                        {
                             for i in 1..list.len().saturating_sub(1) {
                                 let tri = [list[0], list[i], list[i + 1]];
                                 let mut out = [0u32; 3];
                                 for (slot, &v) in out.iter_mut().zip(&tri) {
-                                    if v < 0.0 || v.fract() != 0.0 || v >= data.points.len() as f64 {
-                                        return Err(PlyError::FaceIndex { face: faces_seen, index: v as i64, vertices: data.points.len() });
+                                    if v < 0.0 || v.fract() != 0.0 || v >= data.points.len() as f64
+                                    {
+                                        return Err(PlyError::FaceIndex {
+                                            face: faces_seen,
+                                            index: v as i64,
+                                            vertices: data.points.len(),
+                                        });
                                     }
                                     *slot = v as u32;
                                 }
@@ -425,19 +492,30 @@ pub fn to_ply_bytes(data: &PlyData, format: PlyFormat) -> Vec<u8> {
 
 /// Reads a PLY file from disk.
 pub fn read_ply(path: &Path) -> Result<PlyData, PlyError> {
-    let bytes = std::fs::read(path).map_err(|source| PlyError::Io { path: path.to_path_buf(), source })?;
+    let bytes = std::fs::read(path).map_err(|source| PlyError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
     parse_ply(&bytes)
 }
 
 /// Writes a PLY file to disk.
 pub fn write_ply(path: &Path, data: &PlyData, format: PlyFormat) -> Result<(), PlyError> {
-    std::fs::write(path, to_ply_bytes(data, format)).map_err(|source| PlyError::Io { path: path.to_path_buf(), source })
+    std::fs::write(path, to_ply_bytes(data, format)).map_err(|source| PlyError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 /// Reads a point cloud (faces ignored) into `frame_id`; non-finite points are dropped and counted.
 pub fn read_cloud(path: &Path, frame_id: &str) -> Result<PointCloud, PlyError> {
     let data = read_ply(path)?;
-    Ok(PointCloud::from_parts(frame_id, data.points, data.normals, data.colors)?)
+    Ok(PointCloud::from_parts(
+        frame_id,
+        data.points,
+        data.normals,
+        data.colors,
+    )?)
 }
 
 /// Writes a point cloud with whatever attributes it has.

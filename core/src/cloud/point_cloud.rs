@@ -37,12 +37,20 @@ impl PointCloud {
         if let Some(normals) = &normals
             && normals.len() != n
         {
-            return Err(CloudError::LengthMismatch { attribute: "normals", expected: n, got: normals.len() });
+            return Err(CloudError::LengthMismatch {
+                attribute: "normals",
+                expected: n,
+                got: normals.len(),
+            });
         }
         if let Some(colors) = &colors
             && colors.len() != n
         {
-            return Err(CloudError::LengthMismatch { attribute: "colors", expected: n, got: colors.len() });
+            return Err(CloudError::LengthMismatch {
+                attribute: "colors",
+                expected: n,
+                got: colors.len(),
+            });
         }
         Ok(Self::sanitised(frame_id.into(), points, normals, colors))
     }
@@ -68,7 +76,11 @@ impl PointCloud {
         let dropped = keep.iter().filter(|k| !**k).count();
         let filter = |i: &usize| keep[*i];
         let (points, normals, colors) = if dropped == 0 {
-            (points, normals.map(|ns| ns.into_iter().map(unit).collect()), colors)
+            (
+                points,
+                normals.map(|ns| ns.into_iter().map(unit).collect()),
+                colors,
+            )
         } else {
             (
                 (0..n).filter(filter).map(|i| points[i]).collect(),
@@ -76,7 +88,14 @@ impl PointCloud {
                 colors.map(|cs| (0..n).filter(filter).map(|i| cs[i]).collect()),
             )
         };
-        Self { frame_id, stamp_ns: 0, points, normals, colors, non_finite_dropped: dropped }
+        Self {
+            frame_id,
+            stamp_ns: 0,
+            points,
+            normals,
+            colors,
+            non_finite_dropped: dropped,
+        }
     }
 
     /// Sets the acquisition time stamp (ns since the Unix epoch, DESIGN §2).
@@ -135,7 +154,10 @@ impl PointCloud {
     /// Fails with [`CloudError::TooFewPoints`] unless the cloud has at least `needed` points.
     pub fn require_at_least(&self, needed: usize) -> Result<(), CloudError> {
         if self.len() < needed {
-            return Err(CloudError::TooFewPoints { needed, got: self.len() });
+            return Err(CloudError::TooFewPoints {
+                needed,
+                got: self.len(),
+            });
         }
         Ok(())
     }
@@ -143,12 +165,19 @@ impl PointCloud {
     /// The cloud expressed in another frame: `p_in_new = new_from_old * p_in_old`, normals
     /// rotated.
     #[must_use]
-    pub fn transformed(&self, new_from_old: &Isometry3<f64>, new_frame_id: impl Into<String>) -> Self {
+    pub fn transformed(
+        &self,
+        new_from_old: &Isometry3<f64>,
+        new_frame_id: impl Into<String>,
+    ) -> Self {
         Self {
             frame_id: new_frame_id.into(),
             stamp_ns: self.stamp_ns,
             points: self.points.iter().map(|p| new_from_old * p).collect(),
-            normals: self.normals.as_ref().map(|ns| ns.iter().map(|n| new_from_old.rotation * n).collect()),
+            normals: self
+                .normals
+                .as_ref()
+                .map(|ns| ns.iter().map(|n| new_from_old.rotation * n).collect()),
             colors: self.colors.clone(),
             non_finite_dropped: self.non_finite_dropped,
         }
@@ -161,8 +190,14 @@ impl PointCloud {
             frame_id: self.frame_id.clone(),
             stamp_ns: self.stamp_ns,
             points: indices.iter().map(|&i| self.points[i]).collect(),
-            normals: self.normals.as_ref().map(|ns| indices.iter().map(|&i| ns[i]).collect()),
-            colors: self.colors.as_ref().map(|cs| indices.iter().map(|&i| cs[i]).collect()),
+            normals: self
+                .normals
+                .as_ref()
+                .map(|ns| indices.iter().map(|&i| ns[i]).collect()),
+            colors: self
+                .colors
+                .as_ref()
+                .map(|cs| indices.iter().map(|&i| cs[i]).collect()),
             non_finite_dropped: self.non_finite_dropped,
         }
     }
@@ -170,7 +205,11 @@ impl PointCloud {
     /// Axis-aligned bounds `(min, max)`, or `None` for an empty cloud.
     pub fn bounds(&self) -> Option<(Point3<f64>, Point3<f64>)> {
         let first = *self.points.first()?;
-        Some(self.points.iter().fold((first, first), |(lo, hi), p| (lo.inf(p), hi.sup(p))))
+        Some(
+            self.points
+                .iter()
+                .fold((first, first), |(lo, hi), p| (lo.inf(p), hi.sup(p))),
+        )
     }
 
     /// Mean of the positions, or `None` for an empty cloud.
@@ -186,5 +225,9 @@ impl PointCloud {
 /// Normalises `v` unless it is already unit to rounding: re-normalising a unit vector changes
 /// its last bits, and FPFH's tie-breaks (equal angles) then differ from other implementations.
 fn unit(v: Vector3<f64>) -> Vector3<f64> {
-    if (v.norm_squared() - 1.0).abs() <= 4.0 * f64::EPSILON { v } else { v.normalize() }
+    if (v.norm_squared() - 1.0).abs() <= 4.0 * f64::EPSILON {
+        v
+    } else {
+        v.normalize()
+    }
 }

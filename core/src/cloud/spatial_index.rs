@@ -42,13 +42,31 @@ impl SpatialIndex {
         let coords: Vec<[f64; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
         let nearest = std::sync::OnceLock::new();
         if coords.is_empty() {
-            return Self { tree: None, fallback: Vec::new(), len: 0, nearest, points: Vec::new() };
+            return Self {
+                tree: None,
+                fallback: Vec::new(),
+                len: 0,
+                nearest,
+                points: Vec::new(),
+            };
         }
         match Tree::new_from_slice(&coords) {
-            Ok(tree) => Self { tree: Some(tree), fallback: Vec::new(), len: points.len(), nearest, points: points.to_vec() },
+            Ok(tree) => Self {
+                tree: Some(tree),
+                fallback: Vec::new(),
+                len: points.len(),
+                nearest,
+                points: points.to_vec(),
+            },
             Err(e) => {
                 tracing::error!(points = points.len(), error = ?e, "k-d tree construction failed; using exhaustive search");
-                Self { tree: None, fallback: points.to_vec(), len: points.len(), nearest, points: points.to_vec() }
+                Self {
+                    tree: None,
+                    fallback: points.to_vec(),
+                    len: points.len(),
+                    nearest,
+                    points: points.to_vec(),
+                }
             }
         }
     }
@@ -64,7 +82,8 @@ impl SpatialIndex {
     }
 
     fn nearest_tree(&self) -> &NearestTree {
-        self.nearest.get_or_init(|| NearestTree::build(&self.points))
+        self.nearest
+            .get_or_init(|| NearestTree::build(&self.points))
     }
 
     /// The nearest indexed point, or `None` when the index is empty.
@@ -88,7 +107,10 @@ impl SpatialIndex {
             .nearest_n::<SquaredEuclidean<f64>>(k)
             .execute()
             .into_iter()
-            .map(|r| Neighbour { index: r.item as usize, distance_sq: r.distance })
+            .map(|r| Neighbour {
+                index: r.item as usize,
+                distance_sq: r.distance,
+            })
             .collect()
     }
 
@@ -108,7 +130,10 @@ impl SpatialIndex {
             .exclusive_boundaries()
             .execute()
             .into_iter()
-            .map(|r| Neighbour { index: r.item as usize, distance_sq: r.distance })
+            .map(|r| Neighbour {
+                index: r.item as usize,
+                distance_sq: r.distance,
+            })
             .collect()
     }
 }
@@ -117,21 +142,39 @@ impl SpatialIndex {
     /// Like [`SpatialIndex::knn_within`] but in no particular order, written into `out` (cleared
     /// first). Cheaper: an unsorted radius query and a partial selection instead of a bounded
     /// heap (2.8 µs against 4.5 µs for 100 neighbours on twin clouds).
-    pub fn knn_within_unsorted(&self, query: &Point3<f64>, radius_m: f64, max_nn: usize, out: &mut Vec<Neighbour>) {
+    pub fn knn_within_unsorted(
+        &self,
+        query: &Point3<f64>,
+        radius_m: f64,
+        max_nn: usize,
+        out: &mut Vec<Neighbour>,
+    ) {
         out.clear();
         let Some(tree) = self.tree.as_ref() else {
             out.extend(self.knn_within(query, radius_m, max_nn));
             return;
         };
         let q = [query.x, query.y, query.z];
-        let found = tree.query(&q).within::<SquaredEuclidean<f64>>(radius_m * radius_m).exclusive_boundaries().unsorted().execute();
-        out.extend(found.into_iter().map(|r| Neighbour { index: r.item as usize, distance_sq: r.distance }));
+        let found = tree
+            .query(&q)
+            .within::<SquaredEuclidean<f64>>(radius_m * radius_m)
+            .exclusive_boundaries()
+            .unsorted()
+            .execute();
+        out.extend(found.into_iter().map(|r| Neighbour {
+            index: r.item as usize,
+            distance_sq: r.distance,
+        }));
         if out.len() > max_nn {
             if max_nn == 0 {
                 out.clear();
                 return;
             }
-            out.select_nth_unstable_by(max_nn - 1, |a, b| a.distance_sq.total_cmp(&b.distance_sq).then(a.index.cmp(&b.index)));
+            out.select_nth_unstable_by(max_nn - 1, |a, b| {
+                a.distance_sq
+                    .total_cmp(&b.distance_sq)
+                    .then(a.index.cmp(&b.index))
+            });
             out.truncate(max_nn);
         }
     }
@@ -143,13 +186,20 @@ pub fn brute_force_knn(points: &[Point3<f64>], query: &Point3<f64>, k: usize) ->
     let mut all: Vec<Neighbour> = points
         .iter()
         .enumerate()
-        .map(|(index, p)| Neighbour { index, distance_sq: (p - query).norm_squared() })
+        .map(|(index, p)| Neighbour {
+            index,
+            distance_sq: (p - query).norm_squared(),
+        })
         .collect();
     let k = k.min(all.len());
     if k == 0 {
         return Vec::new();
     }
-    let cmp = |a: &Neighbour, b: &Neighbour| a.distance_sq.total_cmp(&b.distance_sq).then(a.index.cmp(&b.index));
+    let cmp = |a: &Neighbour, b: &Neighbour| {
+        a.distance_sq
+            .total_cmp(&b.distance_sq)
+            .then(a.index.cmp(&b.index))
+    };
     all.select_nth_unstable_by(k - 1, cmp);
     all.truncate(k);
     all.sort_by(cmp);

@@ -9,7 +9,13 @@ use super::*;
 fn random_points(n: usize, seed: u64) -> Vec<Point3<f64>> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     (0..n)
-        .map(|_| Point3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-0.5..0.5)))
+        .map(|_| {
+            Point3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-0.5..0.5),
+            )
+        })
         .collect()
 }
 
@@ -28,8 +34,16 @@ fn non_finite_points_are_dropped_and_counted() {
     let with = cloud.with_normals(normals).expect("lengths match");
     assert_eq!(with.len(), 1);
     assert_eq!(with.non_finite_dropped(), 3);
-    let err = PointCloud::from_parts("s", vec![Point3::origin()], Some(vec![]), None).unwrap_err();
-    assert!(matches!(err, CloudError::LengthMismatch { attribute: "normals", expected: 1, got: 0 }));
+    let err = PointCloud::from_parts("s", vec![Point3::origin()], Some(vec![]), None)
+        .expect_err("length mismatch");
+    assert!(matches!(
+        err,
+        CloudError::LengthMismatch {
+            attribute: "normals",
+            expected: 1,
+            got: 0
+        }
+    ));
 }
 
 #[test]
@@ -45,14 +59,31 @@ fn voxel_downsample_gives_per_voxel_centroids() {
     let cloud = PointCloud::from_parts("w", pts, None, Some(colors)).expect("valid");
     let down = voxel_downsample(&cloud, 1.0).expect("valid voxel");
     assert_eq!(down.len(), 2);
-    assert_relative_eq!(down.points()[0], Point3::new(0.2, 0.2, 0.2), epsilon = 1e-12);
-    assert_relative_eq!(down.points()[1], Point3::new(1.4, 0.5, 0.5), epsilon = 1e-12);
+    assert_relative_eq!(
+        down.points()[0],
+        Point3::new(0.2, 0.2, 0.2),
+        epsilon = 1e-12
+    );
+    assert_relative_eq!(
+        down.points()[1],
+        Point3::new(1.4, 0.5, 0.5),
+        epsilon = 1e-12
+    );
     assert_eq!(down.colors().expect("kept")[0], [50, 50, 50]);
     // negative coordinates use floor, not truncation: -0.1 and 0.1 are in different voxels
-    let cloud = PointCloud::new("w", vec![Point3::new(-0.1, 0.0, 0.0), Point3::new(0.1, 0.0, 0.0)]);
+    let cloud = PointCloud::new(
+        "w",
+        vec![Point3::new(-0.1, 0.0, 0.0), Point3::new(0.1, 0.0, 0.0)],
+    );
     assert_eq!(voxel_downsample(&cloud, 1.0).expect("valid").len(), 2);
-    assert!(matches!(voxel_downsample(&cloud, 0.0), Err(CloudError::InvalidParameter { .. })));
-    assert!(matches!(voxel_downsample(&cloud, f64::NAN), Err(CloudError::InvalidParameter { .. })));
+    assert!(matches!(
+        voxel_downsample(&cloud, 0.0),
+        Err(CloudError::InvalidParameter { .. })
+    ));
+    assert!(matches!(
+        voxel_downsample(&cloud, f64::NAN),
+        Err(CloudError::InvalidParameter { .. })
+    ));
 }
 
 #[test]
@@ -82,7 +113,11 @@ fn kdtree_matches_brute_force() {
         let within = index.knn_within(&q, 0.1, 30);
         let expected: Vec<_> = brute.iter().filter(|n| n.distance_sq < 0.01).collect();
         assert_eq!(within.len(), expected.len());
-        assert!(within.windows(2).all(|w| w[0].distance_sq <= w[1].distance_sq));
+        assert!(
+            within
+                .windows(2)
+                .all(|w| w[0].distance_sq <= w[1].distance_sq)
+        );
     }
 }
 
@@ -99,14 +134,28 @@ fn kdtree_handles_empty_and_small_sets() {
 fn normals_of_a_noisy_plane_face_the_sensor() {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let pts: Vec<_> = (0..2000)
-        .map(|_| Point3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1e-3..1e-3)))
+        .map(|_| {
+            Point3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1e-3..1e-3),
+            )
+        })
         .collect();
     let cloud = PointCloud::new("w", pts);
     let index = SpatialIndex::build(cloud.points());
-    let params = NormalsParams { radius_m: 0.2, max_nn: 30 };
-    let below = estimate_normals(&cloud, &index, params, &Point3::new(0.0, 0.0, -3.0)).expect("valid");
-    assert!(below.iter().all(|n| n.z < -0.99), "normals flip toward a sensor below the plane");
-    let above = estimate_normals(&cloud, &index, params, &Point3::new(0.0, 0.0, 3.0)).expect("valid");
+    let params = NormalsParams {
+        radius_m: 0.2,
+        max_nn: 30,
+    };
+    let below =
+        estimate_normals(&cloud, &index, params, &Point3::new(0.0, 0.0, -3.0)).expect("valid");
+    assert!(
+        below.iter().all(|n| n.z < -0.99),
+        "normals flip toward a sensor below the plane"
+    );
+    let above =
+        estimate_normals(&cloud, &index, params, &Point3::new(0.0, 0.0, 3.0)).expect("valid");
     assert!(above.iter().all(|n| n.z > 0.99));
 }
 
@@ -116,14 +165,26 @@ fn normals_of_a_sphere_are_radial() {
     let mut rng = ChaCha8Rng::seed_from_u64(9);
     let pts: Vec<_> = (0..4000)
         .map(|_| {
-            let v = Vector3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+            let v = Vector3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            );
             Point3::from(v.normalize())
         })
         .collect();
     let cloud = PointCloud::new("w", pts);
     let index = SpatialIndex::build(cloud.points());
-    let normals = estimate_normals(&cloud, &index, NormalsParams { radius_m: 0.15, max_nn: 30 }, &Point3::origin())
-        .expect("valid");
+    let normals = estimate_normals(
+        &cloud,
+        &index,
+        NormalsParams {
+            radius_m: 0.15,
+            max_nn: 30,
+        },
+        &Point3::origin(),
+    )
+    .expect("valid");
     for (p, n) in cloud.points().iter().zip(&normals) {
         assert!(n.dot(&-p.coords) > 0.98, "normal {n:?} at {p:?}");
     }
@@ -151,7 +212,11 @@ fn crop_box_keeps_inside_points() {
 
 fn sample_ply() -> PlyData {
     PlyData {
-        points: vec![Point3::new(0.0, 0.0, 0.0), Point3::new(1.5, -2.25, 3.125), Point3::new(0.1, 0.2, 0.3)],
+        points: vec![
+            Point3::new(0.0, 0.0, 0.0),
+            Point3::new(1.5, -2.25, 3.125),
+            Point3::new(0.1, 0.2, 0.3),
+        ],
         normals: Some(vec![Vector3::z(), Vector3::x(), Vector3::y()]),
         colors: Some(vec![[255, 0, 0], [0, 255, 0], [1, 2, 3]]),
         triangles: vec![[0, 1, 2]],
@@ -185,24 +250,50 @@ fn ply_reports_truncation_and_corruption() {
     let full = to_ply_bytes(&sample_ply(), PlyFormat::BinaryLittleEndian);
     let cut = &full[..full.len() - 30];
     match parse_ply(cut) {
-        Err(PlyError::Truncated { element, declared: 3, read }) => {
+        Err(PlyError::Truncated {
+            element,
+            declared: 3,
+            read,
+        }) => {
             assert_eq!(element, "vertex");
             assert_eq!(read, 2);
         }
         other => panic!("expected truncation, got {other:?}"),
     }
-    assert!(matches!(parse_ply(b"PLY\n"), Err(PlyError::Header { line: 1, .. })));
-    assert!(matches!(parse_ply(b"ply\nformat ascii 1.0\nelement vertex 1\n"), Err(PlyError::Header { .. })));
+    assert!(matches!(
+        parse_ply(b"PLY\n"),
+        Err(PlyError::Header { line: 1, .. })
+    ));
+    assert!(matches!(
+        parse_ply(b"ply\nformat ascii 1.0\nelement vertex 1\n"),
+        Err(PlyError::Header { .. })
+    ));
     let big_endian = b"ply\nformat binary_big_endian 1.0\nend_header\n";
-    assert!(matches!(parse_ply(big_endian), Err(PlyError::Header { line: 2, .. })));
+    assert!(matches!(
+        parse_ply(big_endian),
+        Err(PlyError::Header { line: 2, .. })
+    ));
     let bad_value = b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 two 3\n";
-    assert!(matches!(parse_ply(bad_value), Err(PlyError::Body { row: 0, .. })));
+    assert!(matches!(
+        parse_ply(bad_value),
+        Err(PlyError::Body { row: 0, .. })
+    ));
     let bad_face = b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\n\
 element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n3 0 0 5\n";
-    assert!(matches!(parse_ply(bad_face), Err(PlyError::FaceIndex { face: 0, index: 5, vertices: 1 })));
+    assert!(matches!(
+        parse_ply(bad_face),
+        Err(PlyError::FaceIndex {
+            face: 0,
+            index: 5,
+            vertices: 1
+        })
+    ));
     // A huge declared count on a tiny file is a truncation, not an allocation failure.
     let liar = b"ply\nformat binary_little_endian 1.0\nelement vertex 999999999999\nproperty float x\nproperty float y\nproperty float z\nend_header\n";
-    assert!(matches!(parse_ply(liar), Err(PlyError::Truncated { read: 0, .. })));
+    assert!(matches!(
+        parse_ply(liar),
+        Err(PlyError::Truncated { read: 0, .. })
+    ));
 }
 
 #[test]
@@ -217,7 +308,11 @@ fn ply_nan_points_are_dropped_by_the_cloud() {
 fn nearest_tree_matches_brute_force_including_duplicates_and_planes() {
     let mut clouds = vec![random_points(3000, 11)];
     // a plane (every point shares z) and heavy duplication
-    clouds.push((0..2000).map(|i| Point3::new(f64::from(i % 50) * 0.02, f64::from(i / 50) * 0.02, 0.0)).collect());
+    clouds.push(
+        (0..2000)
+            .map(|i| Point3::new(f64::from(i % 50) * 0.02, f64::from(i / 50) * 0.02, 0.0))
+            .collect(),
+    );
     let mut dup = vec![Point3::new(0.5, 0.5, 0.5); 40];
     dup.extend(random_points(30, 12));
     clouds.push(dup);
@@ -226,13 +321,28 @@ fn nearest_tree_matches_brute_force_including_duplicates_and_planes() {
         for q in random_points(300, 13) {
             let brute = brute_force_knn(&pts, &q, 2);
             let [a, b] = tree.nearest_two(&q);
-            assert_relative_eq!(a.expect("non-empty").distance_sq, brute[0].distance_sq, epsilon = 1e-15);
-            assert_relative_eq!(b.expect("two points").distance_sq, brute[1].distance_sq, epsilon = 1e-15);
-            assert_relative_eq!(tree.nearest(&q).expect("non-empty").distance_sq, brute[0].distance_sq, epsilon = 1e-15);
+            assert_relative_eq!(
+                a.expect("non-empty").distance_sq,
+                brute[0].distance_sq,
+                epsilon = 1e-15
+            );
+            assert_relative_eq!(
+                b.expect("two points").distance_sq,
+                brute[1].distance_sq,
+                epsilon = 1e-15
+            );
+            assert_relative_eq!(
+                tree.nearest(&q).expect("non-empty").distance_sq,
+                brute[0].distance_sq,
+                epsilon = 1e-15
+            );
             // A bound returns exactly the brute-force neighbours strictly inside it.
             let bound = 0.05;
             let [c, d] = tree.nearest_k_within::<2>(&q, bound);
-            let inside: Vec<_> = brute.iter().filter(|n| n.distance_sq < bound * bound).collect();
+            let inside: Vec<_> = brute
+                .iter()
+                .filter(|n| n.distance_sq < bound * bound)
+                .collect();
             assert_eq!(c.is_some(), !inside.is_empty());
             assert_eq!(d.is_some(), inside.len() > 1);
         }

@@ -6,6 +6,9 @@ use nalgebra::{Point3, Vector3};
 
 use super::{CloudError, PointCloud};
 
+/// Per-voxel sums: position, normal, colour and count.
+type VoxelSum = (Vector3<f64>, Vector3<f64>, [u32; 3], u32);
+
 /// Replaces the points in each occupied cubic voxel of edge `voxel_m` (m) by their centroid;
 /// normals are averaged and renormalised, colours averaged. Voxels are indexed by
 /// `floor(p / voxel_m)`, as Open3D's `voxel_down_sample`.
@@ -14,15 +17,22 @@ use super::{CloudError, PointCloud};
 /// (a hash map's iteration order is not).
 pub fn voxel_downsample(cloud: &PointCloud, voxel_m: f64) -> Result<PointCloud, CloudError> {
     if !(voxel_m.is_finite() && voxel_m > 0.0) {
-        return Err(CloudError::InvalidParameter { name: "voxel size", value: voxel_m });
+        return Err(CloudError::InvalidParameter {
+            name: "voxel size",
+            value: voxel_m,
+        });
     }
     let inv = 1.0 / voxel_m;
     let mut slot_of: HashMap<[i64; 3], usize> = HashMap::with_capacity(cloud.len() / 4 + 1);
-    let mut sums: Vec<(Vector3<f64>, Vector3<f64>, [u32; 3], u32)> = Vec::new();
+    let mut sums: Vec<VoxelSum> = Vec::new();
     let normals = cloud.normals();
     let colors = cloud.colors();
     for (i, p) in cloud.points().iter().enumerate() {
-        let key = [(p.x * inv).floor() as i64, (p.y * inv).floor() as i64, (p.z * inv).floor() as i64];
+        let key = [
+            (p.x * inv).floor() as i64,
+            (p.y * inv).floor() as i64,
+            (p.z * inv).floor() as i64,
+        ];
         let slot = *slot_of.entry(key).or_insert_with(|| {
             sums.push((Vector3::zeros(), Vector3::zeros(), [0; 3], 0));
             sums.len() - 1
@@ -33,16 +43,25 @@ pub fn voxel_downsample(cloud: &PointCloud, voxel_m: f64) -> Result<PointCloud, 
             acc.1 += ns[i];
         }
         if let Some(cs) = colors {
-            for c in 0..3 {
-                acc.2[c] += u32::from(cs[i][c]);
+            for (sum, &c) in acc.2.iter_mut().zip(&cs[i]) {
+                *sum += u32::from(c);
             }
         }
         acc.3 += 1;
     }
-    let points = sums.iter().map(|(s, _, _, n)| Point3::from(s / f64::from(*n))).collect();
+    let points = sums
+        .iter()
+        .map(|(s, _, _, n)| Point3::from(s / f64::from(*n)))
+        .collect();
     let out_normals = normals.map(|_| {
         sums.iter()
-            .map(|(_, ns, _, _)| if ns.norm_squared() > 0.0 { ns.normalize() } else { Vector3::z() })
+            .map(|(_, ns, _, _)| {
+                if ns.norm_squared() > 0.0 {
+                    ns.normalize()
+                } else {
+                    Vector3::z()
+                }
+            })
             .collect()
     });
     let out_colors = colors.map(|_| {

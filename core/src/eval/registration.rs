@@ -9,9 +9,14 @@ use rand_distr::{Distribution, StandardNormal};
 
 use crate::cloud::{PointCloud, SpatialIndex};
 use crate::lie::{apply_pose_error, rotation_angle_between, translation_between};
-use crate::registration::pipeline::{Method, PipelineParams, PreparedCloud, register_prepared};
+use crate::registration::pipeline::{
+    Method, PipelineParams, PreparedCloud, StageTimings, register_prepared,
+};
 use crate::registration::{CloudRole, RegistrationError};
-use crate::twin::{Bvh, DepthCamera, DigitalTwin, OodParams, TaskMode, TwinError, ViewSamplingParams, ViewSplit, corrupt_ood, sample_views};
+use crate::twin::{
+    Bvh, DepthCamera, DigitalTwin, OodParams, TaskMode, TwinError, ViewSamplingParams, ViewSplit,
+    corrupt_ood, sample_views,
+};
 
 /// Success thresholds of the evaluation (issue #2): rotation error below 5°, translation below 0.1 m.
 pub const SUCCESS_ROTATION_DEG: f64 = 5.0;
@@ -69,18 +74,36 @@ pub struct EvalSetup {
 
 impl EvalSetup {
     /// Builds the twin, samples it and prepares every target once.
-    pub fn new(twin: DigitalTwin, params: PipelineParams, camera: DepthCamera) -> Result<Self, EvalError> {
+    pub fn new(
+        twin: DigitalTwin,
+        params: PipelineParams,
+        camera: DepthCamera,
+    ) -> Result<Self, EvalError> {
         let t = Instant::now();
         let bvh = twin.bvh()?;
         let dense = twin.sample_cloud(TWIN_DENSITY_PER_M2, 1);
-        let mut timings = Default::default();
+        let mut timings = StageTimings::default();
         let origin = Point3::origin();
-        let global_target = PreparedCloud::prepare(&dense, CloudRole::Target, &params, &origin, true, &mut timings)?;
+        let global_target = PreparedCloud::prepare(
+            &dense,
+            CloudRole::Target,
+            &params,
+            &origin,
+            true,
+            &mut timings,
+        )?;
         let partition_targets = TaskMode::ALL
             .iter()
             .map(|&m| {
                 let q = twin.partition_cloud(m, &bvh)?;
-                Ok(PreparedCloud::prepare(&q, CloudRole::Target, &params, &origin, true, &mut timings)?)
+                Ok(PreparedCloud::prepare(
+                    &q,
+                    CloudRole::Target,
+                    &params,
+                    &origin,
+                    true,
+                    &mut timings,
+                )?)
             })
             .collect::<Result<Vec<_>, EvalError>>()?;
         let twin_index = SpatialIndex::build(dense.points());
@@ -98,8 +121,16 @@ impl EvalSetup {
 
     /// `n` scenes from the test split, modes in turn, each rendered with its own seed; with `ood`
     /// the corruption of paper §V-A is applied.
-    pub fn scenes(&self, n: usize, ood: Option<&OodParams>, seed: u64) -> Result<Vec<RegistrationScene>, EvalError> {
-        let view_params = ViewSamplingParams { seed, ..ViewSamplingParams::default() };
+    pub fn scenes(
+        &self,
+        n: usize,
+        ood: Option<&OodParams>,
+        seed: u64,
+    ) -> Result<Vec<RegistrationScene>, EvalError> {
+        let view_params = ViewSamplingParams {
+            seed,
+            ..ViewSamplingParams::default()
+        };
         let test_views: Vec<(TaskMode, Vec<Isometry3<f64>>, Vec<usize>)> = TaskMode::ALL
             .iter()
             .map(|&m| {
@@ -113,24 +144,42 @@ impl EvalSetup {
                 let (mode, views, test) = &test_views[k % 4];
                 let view_index = test[(k / 4) % test.len()];
                 let world_from_sensor = views[view_index];
-                let frame_seed = seed.wrapping_add(k as u64).wrapping_mul(0x2545_F491_4F6C_DD1D);
-                let clean = self.camera.capture(&self.bvh, &world_from_sensor, frame_seed)?;
+                let frame_seed = seed
+                    .wrapping_add(k as u64)
+                    .wrapping_mul(0x2545_F491_4F6C_DD1D);
+                let clean = self
+                    .camera
+                    .capture(&self.bvh, &world_from_sensor, frame_seed)?;
                 let source = match ood {
                     Some(p) => corrupt_ood(&clean, p, frame_seed ^ 0x55),
                     None => clean,
                 };
-                Ok(RegistrationScene { mode: *mode, view_index, source, world_from_sensor, ood: ood.is_some() })
+                Ok(RegistrationScene {
+                    mode: *mode,
+                    view_index,
+                    source,
+                    world_from_sensor,
+                    ood: ood.is_some(),
+                })
             })
             .collect()
     }
 
     /// The reference and the true `target_from_source` of a scene for a scope.
-    pub fn target_and_truth(&self, scene: &RegistrationScene, scope: Scope) -> (&PreparedCloud, Isometry3<f64>) {
+    pub fn target_and_truth(
+        &self,
+        scene: &RegistrationScene,
+        scope: Scope,
+    ) -> (&PreparedCloud, Isometry3<f64>) {
         match scope {
             Scope::Global => (&self.global_target, scene.world_from_sensor),
             Scope::Partitioned => (
                 &self.partition_targets[scene.mode.index()],
-                self.twin.partition(scene.mode).world_from_partition.inverse() * scene.world_from_sensor,
+                self.twin
+                    .partition(scene.mode)
+                    .world_from_partition
+                    .inverse()
+                    * scene.world_from_sensor,
             ),
         }
     }
@@ -173,15 +222,27 @@ pub struct CaseRecord {
 
 /// The initial pose given to the local (ICP) methods: the truth perturbed by `rotation_deg` about
 /// a random axis and `translation_m` along a random direction (seeded).
-pub fn perturbed_init(truth: &Isometry3<f64>, rotation_deg: f64, translation_m: f64, rng: &mut impl Rng) -> Isometry3<f64> {
+pub fn perturbed_init(
+    truth: &Isometry3<f64>,
+    rotation_deg: f64,
+    translation_m: f64,
+    rng: &mut impl Rng,
+) -> Isometry3<f64> {
     let mut unit = || {
-        Vector3::new(StandardNormal.sample(&mut *rng), StandardNormal.sample(&mut *rng), StandardNormal.sample(&mut *rng))
-            .try_normalize(1e-12)
-            .unwrap_or_else(Vector3::x)
+        Vector3::new(
+            StandardNormal.sample(&mut *rng),
+            StandardNormal.sample(&mut *rng),
+            StandardNormal.sample(&mut *rng),
+        )
+        .try_normalize(1e-12)
+        .unwrap_or_else(Vector3::x)
     };
     let dt = unit() * translation_m;
     let dw = unit() * rotation_deg.to_radians();
-    apply_pose_error(truth, &nalgebra::Vector6::new(dt.x, dt.y, dt.z, dw.x, dw.y, dw.z))
+    apply_pose_error(
+        truth,
+        &nalgebra::Vector6::new(dt.x, dt.y, dt.z, dw.x, dw.y, dw.z),
+    )
 }
 
 /// Runs every `(method, scope)` on a scene. ICP methods start from the truth perturbed by
@@ -196,18 +257,36 @@ pub fn evaluate_scene(
 ) -> Vec<CaseRecord> {
     let origin = Point3::origin();
     let t = Instant::now();
-    let mut timings = Default::default();
-    let with_features = PreparedCloud::prepare(&scene.source, CloudRole::Source, &setup.params, &origin, true, &mut timings);
+    let mut timings = StageTimings::default();
+    let with_features = PreparedCloud::prepare(
+        &scene.source,
+        CloudRole::Source,
+        &setup.params,
+        &origin,
+        true,
+        &mut timings,
+    );
     let features_ms = t.elapsed().as_secs_f64() * 1e3;
     let t = Instant::now();
-    let without = PreparedCloud::prepare(&scene.source, CloudRole::Source, &setup.params, &origin, false, &mut timings);
+    let without = PreparedCloud::prepare(
+        &scene.source,
+        CloudRole::Source,
+        &setup.params,
+        &origin,
+        false,
+        &mut timings,
+    );
     let plain_ms = t.elapsed().as_secs_f64() * 1e3;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     runs.iter()
         .map(|&(method, scope)| {
             let (target, truth) = setup.target_and_truth(scene, scope);
             let init = perturbed_init(&truth, 10.0, 0.15, &mut rng);
-            let (prepared, prep_ms) = if method.is_local() { (&without, plain_ms) } else { (&with_features, features_ms) };
+            let (prepared, prep_ms) = if method.is_local() {
+                (&without, plain_ms)
+            } else {
+                (&with_features, features_ms)
+            };
             let mut params = setup.params;
             if method.is_local() {
                 params.icp_max_correspondence_m = icp_max_correspondence_m;
@@ -225,7 +304,8 @@ pub fn evaluate_scene(
                 .fitness
             });
             let outcome = match prepared {
-                Ok(src) => register_prepared(src, target, &init, method, &params).map(|o| (o.result.target_from_source, o.timings.total)),
+                Ok(src) => register_prepared(src, target, &init, method, &params)
+                    .map(|o| (o.result.target_from_source, o.timings.total)),
                 Err(e) => Err(e.clone()),
             };
             match outcome {
@@ -312,7 +392,10 @@ pub fn quantile(v: &[f64], q: f64) -> f64 {
 pub fn summarize(records: &[CaseRecord], runs: &[(Method, Scope)]) -> Vec<MethodSummary> {
     runs.iter()
         .map(|&(method, scope)| {
-            let rs: Vec<&CaseRecord> = records.iter().filter(|r| r.method == method && r.scope == scope).collect();
+            let rs: Vec<&CaseRecord> = records
+                .iter()
+                .filter(|r| r.method == method && r.scope == scope)
+                .collect();
             let times: Vec<f64> = rs.iter().map(|r| r.time_ms).collect();
             let rot: Vec<f64> = rs.iter().map(|r| r.rotation_error_deg).collect();
             let trans: Vec<f64> = rs.iter().map(|r| r.translation_error_m).collect();
@@ -321,7 +404,11 @@ pub fn summarize(records: &[CaseRecord], runs: &[(Method, Scope)]) -> Vec<Method
                 method,
                 scope,
                 runs: rs.len(),
-                success_rate: if rs.is_empty() { 0.0 } else { rs.iter().filter(|r| r.success).count() as f64 / rs.len() as f64 },
+                success_rate: if rs.is_empty() {
+                    0.0
+                } else {
+                    rs.iter().filter(|r| r.success).count() as f64 / rs.len() as f64
+                },
                 median_time_ms: quantile(&times, 0.5),
                 p90_time_ms: quantile(&times, 0.9),
                 median_rotation_deg: quantile(&rot, 0.5),
@@ -334,5 +421,8 @@ pub fn summarize(records: &[CaseRecord], runs: &[(Method, Scope)]) -> Vec<Method
 
 /// Every method in both scopes, the default evaluation set.
 pub fn all_runs() -> Vec<(Method, Scope)> {
-    [Scope::Global, Scope::Partitioned].iter().flat_map(|&s| Method::ALL.iter().map(move |&m| (m, s))).collect()
+    [Scope::Global, Scope::Partitioned]
+        .iter()
+        .flat_map(|&s| Method::ALL.iter().map(move |&m| (m, s)))
+        .collect()
 }

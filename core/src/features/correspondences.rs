@@ -21,7 +21,10 @@ pub const MUTUAL_MIN_FRACTION: f64 = 0.1;
 type FeatureTree = ImmutableKdTree<f32, FPFH_BINS>;
 
 fn nearest_in(tree: &FeatureTree, f: &Fpfh) -> usize {
-    tree.query(f).nearest_one::<SquaredEuclidean<f32>>().execute().item as usize
+    tree.query(f)
+        .nearest_one::<SquaredEuclidean<f32>>()
+        .execute()
+        .item as usize
 }
 
 /// For each source descriptor, the nearest target descriptor (L2, exact, a k-d tree in 33-D);
@@ -39,18 +42,36 @@ pub fn match_features(source: &[Fpfh], target: &[Fpfh], mutual: bool) -> Vec<Cor
     let Ok(target_tree) = FeatureTree::new_from_slice(target) else {
         return Vec::new();
     };
-    let forward: Vec<usize> = source.par_iter().map(|f| nearest_in(&target_tree, f)).collect();
+    let forward: Vec<usize> = source
+        .par_iter()
+        .map(|f| nearest_in(&target_tree, f))
+        .collect();
     if !mutual {
-        return forward.into_iter().enumerate().map(|(source, target)| Correspondence { source, target }).collect();
+        return forward
+            .into_iter()
+            .enumerate()
+            .map(|(source, target)| Correspondence { source, target })
+            .collect();
     }
     let Ok(source_tree) = FeatureTree::new_from_slice(source) else {
         return Vec::new();
     };
-    let all: Vec<Correspondence> = forward.into_iter().enumerate().map(|(source, target)| Correspondence { source, target }).collect();
-    let mutual: Vec<Correspondence> =
-        all.par_iter().copied().filter(|c| nearest_in(&source_tree, &target[c.target]) == c.source).collect();
+    let all: Vec<Correspondence> = forward
+        .into_iter()
+        .enumerate()
+        .map(|(source, target)| Correspondence { source, target })
+        .collect();
+    let mutual: Vec<Correspondence> = all
+        .par_iter()
+        .copied()
+        .filter(|c| nearest_in(&source_tree, &target[c.target]) == c.source)
+        .collect();
     if (mutual.len() as f64) < MUTUAL_MIN_FRACTION * source.len() as f64 {
-        tracing::debug!(mutual = mutual.len(), source = source.len(), "too few mutual feature matches, using all forward matches");
+        tracing::debug!(
+            mutual = mutual.len(),
+            source = source.len(),
+            "too few mutual feature matches, using all forward matches"
+        );
         return all;
     }
     mutual

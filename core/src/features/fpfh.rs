@@ -28,7 +28,12 @@ pub struct FpfhParams {
 /// makes the smaller angle with the connecting line, `u = n_s`, `v = d × u / ‖d × u‖`, `w = u × v`,
 /// `θ = atan2(w·n_t, u·n_t)`, `α = v·n_t`, `φ = u·d/‖d‖`. Returns `None` for coincident points or
 /// a normal parallel to the connecting line.
-pub fn pair_features(p1: &Point3<f64>, n1: &Vector3<f64>, p2: &Point3<f64>, n2: &Vector3<f64>) -> Option<[f64; 3]> {
+pub fn pair_features(
+    p1: &Point3<f64>,
+    n1: &Vector3<f64>,
+    p2: &Point3<f64>,
+    n2: &Vector3<f64>,
+) -> Option<[f64; 3]> {
     let mut d = p2 - p1;
     let len = d.norm();
     if len == 0.0 {
@@ -80,7 +85,9 @@ fn spfh(i: usize, points: &[Point3<f64>], normals: &[Vector3<f64>], neighbours: 
     let incr = 100.0 / neighbours.len() as f32;
     for &j in neighbours {
         let j = j as usize;
-        let Some([theta, alpha, phi]) = pair_features(&points[i], &normals[i], &points[j], &normals[j]) else {
+        let Some([theta, alpha, phi]) =
+            pair_features(&points[i], &normals[i], &points[j], &normals[j])
+        else {
             continue;
         };
         h[bin(theta, -std::f64::consts::PI, 2.0 * std::f64::consts::PI)] += incr;
@@ -112,7 +119,11 @@ struct NeighbourLists {
 /// Open3D weights neighbours by the inverse *squared* distance (Rusu's paper writes ω_k as a
 /// distance); we follow Open3D so descriptors and thresholds are comparable. Neighbourhoods are
 /// Open3D's hybrid search (the `max_nn` nearest strictly inside `radius_m`). Runs on rayon's pool.
-pub fn compute_fpfh(cloud: &PointCloud, index: &SpatialIndex, params: FpfhParams) -> Result<Vec<Fpfh>, CloudError> {
+pub fn compute_fpfh(
+    cloud: &PointCloud,
+    index: &SpatialIndex,
+    params: FpfhParams,
+) -> Result<Vec<Fpfh>, CloudError> {
     compute_fpfh_keeping(cloud, index, params, NEIGHBOUR_CACHE_BYTES)
 }
 
@@ -124,10 +135,16 @@ pub(crate) fn compute_fpfh_keeping(
     cache_bytes: usize,
 ) -> Result<Vec<Fpfh>, CloudError> {
     if !(params.radius_m.is_finite() && params.radius_m > 0.0) {
-        return Err(CloudError::InvalidParameter { name: "FPFH radius", value: params.radius_m });
+        return Err(CloudError::InvalidParameter {
+            name: "FPFH radius",
+            value: params.radius_m,
+        });
     }
     if params.max_nn < 2 {
-        return Err(CloudError::InvalidParameter { name: "FPFH max neighbours", value: params.max_nn as f64 });
+        return Err(CloudError::InvalidParameter {
+            name: "FPFH max neighbours",
+            value: params.max_nn as f64,
+        });
     }
     let normals = cloud.require_normals()?;
     let points = cloud.points();
@@ -141,7 +158,9 @@ pub(crate) fn compute_fpfh_keeping(
             .into_par_iter()
             .map_init(Vec::new, |buf, i| {
                 search(i, buf);
-                buf.iter().map(|nb| (nb.index as u32, nb.distance_sq as f32)).collect()
+                buf.iter()
+                    .map(|nb| (nb.index as u32, nb.distance_sq as f32))
+                    .collect()
             })
             .collect();
         let mut offsets = Vec::with_capacity(n + 1);
@@ -154,7 +173,11 @@ pub(crate) fn compute_fpfh_keeping(
             distance_sq.extend(l.iter().map(|e| e.1));
             offsets.push(indices.len());
         }
-        NeighbourLists { offsets, indices, distance_sq }
+        NeighbourLists {
+            offsets,
+            indices,
+            distance_sq,
+        }
     });
     // The neighbours of `i` (not `i` itself) as index and distance² slices: from the lists when
     // kept, else searched again into the per-thread buffers.
@@ -165,8 +188,12 @@ pub(crate) fn compute_fpfh_keeping(
         search(i, &mut scratch.found);
         scratch.indices.clear();
         scratch.distance_sq.clear();
-        scratch.indices.extend(scratch.found.iter().map(|nb| nb.index as u32));
-        scratch.distance_sq.extend(scratch.found.iter().map(|nb| nb.distance_sq as f32));
+        scratch
+            .indices
+            .extend(scratch.found.iter().map(|nb| nb.index as u32));
+        scratch
+            .distance_sq
+            .extend(scratch.found.iter().map(|nb| nb.distance_sq as f32));
         (0, scratch.indices.len())
     };
     let spfhs: Vec<Fpfh> = (0..n)

@@ -5,7 +5,7 @@
 //! - [`match_features`]: nearest neighbour in feature space, optionally mutual.
 
 mod correspondences;
-mod fpfh;
+pub(crate) mod fpfh;
 
 pub use correspondences::{Correspondence, MUTUAL_MIN_FRACTION, match_features};
 pub use fpfh::{FPFH_BINS, Fpfh, FpfhParams, compute_fpfh, pair_features};

@@ -3,6 +3,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use super::fpfh;
 use super::*;
 use crate::cloud::{NormalsParams, PointCloud, SpatialIndex, estimate_normals};
 
@@ -18,31 +19,60 @@ fn bumpy_cloud(n: usize, seed: u64) -> PointCloud {
         .collect();
     let cloud = PointCloud::new("w", pts);
     let index = SpatialIndex::build(cloud.points());
-    let normals = estimate_normals(&cloud, &index, NormalsParams { radius_m: 0.15, max_nn: 30 }, &Point3::new(0.0, 0.0, 5.0))
-        .expect("valid params");
+    let normals = estimate_normals(
+        &cloud,
+        &index,
+        NormalsParams {
+            radius_m: 0.15,
+            max_nn: 30,
+        },
+        &Point3::new(0.0, 0.0, 5.0),
+    )
+    .expect("valid params");
     cloud.with_normals(normals).expect("lengths match")
 }
 
 #[test]
 fn pair_features_closed_form() {
     let z = Vector3::z();
-    assert_eq!(pair_features(&Point3::origin(), &z, &Point3::new(1.0, 0.0, 0.0), &z), Some([0.0, 0.0, 0.0]));
+    assert_eq!(
+        pair_features(&Point3::origin(), &z, &Point3::new(1.0, 0.0, 0.0), &z),
+        Some([0.0, 0.0, 0.0])
+    );
     let a: f64 = 0.4;
     let tilted = Vector3::new(a.sin(), 0.0, a.cos());
-    let [theta, alpha, phi] = pair_features(&Point3::origin(), &z, &Point3::new(1.0, 0.0, 0.0), &tilted).expect("defined");
+    let [theta, alpha, phi] =
+        pair_features(&Point3::origin(), &z, &Point3::new(1.0, 0.0, 0.0), &tilted)
+            .expect("defined");
     assert_relative_eq!(theta, a, epsilon = 1e-15);
     assert_relative_eq!(alpha, 0.0, epsilon = 1e-15);
     assert_relative_eq!(phi, -a.sin(), epsilon = 1e-15);
     assert!(pair_features(&Point3::origin(), &z, &Point3::origin(), &z).is_none());
     // a normal along the connecting line leaves the Darboux frame undefined
-    assert!(pair_features(&Point3::origin(), &Vector3::x(), &Point3::new(1.0, 0.0, 0.0), &Vector3::x()).is_none());
+    assert!(
+        pair_features(
+            &Point3::origin(),
+            &Vector3::x(),
+            &Point3::new(1.0, 0.0, 0.0),
+            &Vector3::x()
+        )
+        .is_none()
+    );
 }
 
 #[test]
 fn fpfh_blocks_sum_to_two_hundred() {
     let cloud = bumpy_cloud(3000, 1);
     let index = SpatialIndex::build(cloud.points());
-    let f = compute_fpfh(&cloud, &index, FpfhParams { radius_m: 0.25, max_nn: 100 }).expect("has normals");
+    let f = compute_fpfh(
+        &cloud,
+        &index,
+        FpfhParams {
+            radius_m: 0.25,
+            max_nn: 100,
+        },
+    )
+    .expect("has normals");
     assert_eq!(f.len(), cloud.len());
     for h in &f {
         for block in 0..3 {
@@ -55,8 +85,14 @@ fn fpfh_blocks_sum_to_two_hundred() {
 #[test]
 fn fpfh_is_invariant_to_rigid_motion() {
     let cloud = bumpy_cloud(2000, 2);
-    let moved = cloud.transformed(&Isometry3::new(Vector3::new(3.0, -1.0, 2.0), Vector3::new(0.5, -0.3, 1.2)), "m");
-    let params = FpfhParams { radius_m: 0.25, max_nn: 100 };
+    let moved = cloud.transformed(
+        &Isometry3::new(Vector3::new(3.0, -1.0, 2.0), Vector3::new(0.5, -0.3, 1.2)),
+        "m",
+    );
+    let params = FpfhParams {
+        radius_m: 0.25,
+        max_nn: 100,
+    };
     let a = compute_fpfh(&cloud, &SpatialIndex::build(cloud.points()), params).expect("normals");
     let b = compute_fpfh(&moved, &SpatialIndex::build(moved.points()), params).expect("normals");
     for (x, y) in a.iter().zip(&b) {
@@ -70,39 +106,78 @@ fn fpfh_is_invariant_to_rigid_motion() {
 fn fpfh_requires_normals_and_valid_params() {
     let cloud = PointCloud::new("w", vec![Point3::origin(); 4]);
     let index = SpatialIndex::build(cloud.points());
-    let params = FpfhParams { radius_m: 0.25, max_nn: 100 };
+    let params = FpfhParams {
+        radius_m: 0.25,
+        max_nn: 100,
+    };
     assert!(compute_fpfh(&cloud, &index, params).is_err());
     let with = bumpy_cloud(10, 3);
-    assert!(compute_fpfh(&with, &index, FpfhParams { radius_m: -1.0, max_nn: 100 }).is_err());
+    assert!(
+        compute_fpfh(
+            &with,
+            &index,
+            FpfhParams {
+                radius_m: -1.0,
+                max_nn: 100
+            }
+        )
+        .is_err()
+    );
 }
 
 fn brute_nearest(target: &[Fpfh], f: &Fpfh) -> usize {
     let d = |g: &Fpfh| f.iter().zip(g).map(|(a, b)| (a - b) * (a - b)).sum::<f32>();
-    (0..target.len()).min_by(|&i, &j| d(&target[i]).total_cmp(&d(&target[j]))).unwrap_or(0)
+    (0..target.len())
+        .min_by(|&i, &j| d(&target[i]).total_cmp(&d(&target[j])))
+        .unwrap_or(0)
 }
 
 #[test]
 fn feature_matching_matches_brute_force_and_recovers_identity() {
     let cloud = bumpy_cloud(1500, 4);
-    let params = FpfhParams { radius_m: 0.25, max_nn: 100 };
+    let params = FpfhParams {
+        radius_m: 0.25,
+        max_nn: 100,
+    };
     let f = compute_fpfh(&cloud, &SpatialIndex::build(cloud.points()), params).expect("normals");
-    let moved = cloud.transformed(&Isometry3::new(Vector3::new(1.0, 0.0, 0.0), Vector3::new(0.0, 0.0, 0.7)), "m");
+    let moved = cloud.transformed(
+        &Isometry3::new(Vector3::new(1.0, 0.0, 0.0), Vector3::new(0.0, 0.0, 0.7)),
+        "m",
+    );
     let g = compute_fpfh(&moved, &SpatialIndex::build(moved.points()), params).expect("normals");
     let all = match_features(&f, &g, false);
     assert_eq!(all.len(), f.len());
     for c in all.iter().step_by(37) {
         let brute = brute_nearest(&g, &f[c.source]);
-        let d = |t: usize| f[c.source].iter().zip(&g[t]).map(|(a, b)| (a - b) * (a - b)).sum::<f32>();
+        let d = |t: usize| {
+            f[c.source]
+                .iter()
+                .zip(&g[t])
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum::<f32>()
+        };
         assert!((d(brute) - d(c.target)).abs() <= 1e-3 * d(brute).max(1.0));
     }
     // Same cloud moved: most nearest descriptors are the same point.
     let correct = all.iter().filter(|c| c.source == c.target).count();
-    assert!(correct as f64 > 0.9 * all.len() as f64, "{correct}/{}", all.len());
+    assert!(
+        correct as f64 > 0.9 * all.len() as f64,
+        "{correct}/{}",
+        all.len()
+    );
     let mutual = match_features(&f, &g, true);
-    assert!(mutual.len() <= all.len() && mutual.len() as f64 >= MUTUAL_MIN_FRACTION * f.len() as f64);
-    assert!(mutual.iter().all(|c| brute_nearest(&f, &g[c.target]) == c.source));
+    assert!(
+        mutual.len() <= all.len() && mutual.len() as f64 >= MUTUAL_MIN_FRACTION * f.len() as f64
+    );
+    assert!(
+        mutual
+            .iter()
+            .all(|c| brute_nearest(&f, &g[c.target]) == c.source)
+    );
     // Unrelated descriptors: almost no mutual pairs, so all forward matches come back.
-    let noise: Vec<Fpfh> = (0..200).map(|i| std::array::from_fn(|k| ((i * 31 + k * 17) % 97) as f32)).collect();
+    let noise: Vec<Fpfh> = (0..200)
+        .map(|i| std::array::from_fn(|k| ((i * 31 + k * 17) % 97) as f32))
+        .collect();
     let few = match_features(&noise[..20], &noise[100..], true);
     assert!(few.len() == 20 || few.len() as f64 >= MUTUAL_MIN_FRACTION * 20.0);
     assert!(match_features(&[], &g, true).is_empty());
@@ -112,8 +187,11 @@ fn feature_matching_matches_brute_force_and_recovers_identity() {
 fn fpfh_is_the_same_with_and_without_kept_neighbour_lists() {
     let cloud = bumpy_cloud(2500, 6);
     let index = SpatialIndex::build(cloud.points());
-    let params = FpfhParams { radius_m: 0.2, max_nn: 60 };
-    let kept = super::fpfh::compute_fpfh_keeping(&cloud, &index, params, usize::MAX).expect("normals");
-    let searched = super::fpfh::compute_fpfh_keeping(&cloud, &index, params, 0).expect("normals");
+    let params = FpfhParams {
+        radius_m: 0.2,
+        max_nn: 60,
+    };
+    let kept = fpfh::compute_fpfh_keeping(&cloud, &index, params, usize::MAX).expect("normals");
+    let searched = fpfh::compute_fpfh_keeping(&cloud, &index, params, 0).expect("normals");
     assert_eq!(kept, searched);
 }

@@ -73,7 +73,10 @@ impl Covariance6 {
     }
 
     /// An isotropic covariance: `σ_t² I₃ ⊕ σ_ω² I₃`.
-    pub fn isotropic(translation_var_m2: f64, rotation_var_rad2: f64) -> Result<Self, CovarianceError> {
+    pub fn isotropic(
+        translation_var_m2: f64,
+        rotation_var_rad2: f64,
+    ) -> Result<Self, CovarianceError> {
         let d = Vector6::new(
             translation_var_m2,
             translation_var_m2,

@@ -17,7 +17,9 @@ pub enum RigidMatrixError {
     #[error("the last row must be [0 0 0 1], got {0:?}")]
     NotHomogeneous([f64; 4]),
     /// The rotation block is not orthonormal with determinant +1.
-    #[error("the rotation block is not a rotation: |RᵀR − I| = {orthonormality_error:.2e}, det R = {determinant:.6}")]
+    #[error(
+        "the rotation block is not a rotation: |RᵀR − I| = {orthonormality_error:.2e}, det R = {determinant:.6}"
+    )]
     NotRotation {
         /// Largest entry of |RᵀR − I|.
         orthonormality_error: f64,
@@ -51,8 +53,14 @@ pub fn isometry_from_matrix(m: &Matrix4<f64>) -> Result<Isometry3<f64>, RigidMat
     let orthonormality_error = (r.transpose() * r - Matrix3::identity()).abs().max();
     let determinant = r.determinant();
     if orthonormality_error > RIGID_TOLERANCE || (determinant - 1.0).abs() > RIGID_TOLERANCE {
-        return Err(RigidMatrixError::NotRotation { orthonormality_error, determinant });
+        return Err(RigidMatrixError::NotRotation {
+            orthonormality_error,
+            determinant,
+        });
     }
     let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix(&r));
-    Ok(Isometry3::from_parts(Translation3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]), rotation))
+    Ok(Isometry3::from_parts(
+        Translation3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]),
+        rotation,
+    ))
 }

@@ -27,7 +27,10 @@ pub fn apply_pose_error(estimate: &Isometry3<f64>, delta: &Vector6<f64>) -> Isom
     let dt = Vector3::new(delta[0], delta[1], delta[2]);
     let dw = Vector3::new(delta[3], delta[4], delta[5]);
     let rotation = UnitQuaternion::from_rotation_matrix(&so3_exp(&dw)) * estimate.rotation;
-    Isometry3::from_parts(Translation3::from(estimate.translation.vector + dt), rotation)
+    Isometry3::from_parts(
+        Translation3::from(estimate.translation.vector + dt),
+        rotation,
+    )
 }
 
 /// The geodesic rotation distance ‖log(R_a R_bᵀ)‖ in radians, in [0, π].

@@ -1,11 +1,16 @@
 //! SE(3): rigid transforms as [`Isometry3`], tangent vectors ξ = [ρ; φ] (translation first).
 
-use nalgebra::{Isometry3, Matrix3, Matrix4, Matrix6, Translation3, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{
+    Isometry3, Matrix3, Matrix4, Matrix6, Translation3, UnitQuaternion, Vector3, Vector6,
+};
 
 use super::so3::{so3_exp, so3_hat, so3_left_jacobian, so3_left_jacobian_inverse, so3_log};
 
 fn split(xi: &Vector6<f64>) -> (Vector3<f64>, Vector3<f64>) {
-    (xi.fixed_rows::<3>(0).into_owned(), xi.fixed_rows::<3>(3).into_owned())
+    (
+        xi.fixed_rows::<3>(0).into_owned(),
+        xi.fixed_rows::<3>(3).into_owned(),
+    )
 }
 
 /// The 4×4 matrix ξ^ = [[φ^, ρ], [0, 0]].
@@ -93,6 +98,5 @@ fn se3_q(rho: &Vector3<f64>, phi: &Vector3<f64>) -> Matrix3<f64> {
     let pr = p * r;
     let rp = r * p;
     let prp = pr * p;
-    0.5 * r + c1 * (pr + rp + prp) + c2 * (p * pr + rp * p - 3.0 * prp)
-        + c3 * (prp * p + p * prp)
+    0.5 * r + c1 * (pr + rp + prp) + c2 * (p * pr + rp * p - 3.0 * prp) + c3 * (prp * p + p * prp)
 }

@@ -18,7 +18,11 @@ pub fn so3_hat(omega: &Vector3<f64>) -> Matrix3<f64> {
 /// (`vee(M) = ½ [M₃₂−M₂₃, M₁₃−M₃₁, M₂₁−M₁₂]`), so it is exact for a skew matrix and the
 /// projection onto so(3) otherwise.
 pub fn so3_vee(m: &Matrix3<f64>) -> Vector3<f64> {
-    0.5 * Vector3::new(m[(2, 1)] - m[(1, 2)], m[(0, 2)] - m[(2, 0)], m[(1, 0)] - m[(0, 1)])
+    0.5 * Vector3::new(
+        m[(2, 1)] - m[(1, 2)],
+        m[(0, 2)] - m[(2, 0)],
+        m[(1, 0)] - m[(0, 1)],
+    )
 }
 
 /// The exponential map (Rodrigues): `exp(ω^) = I + sinθ/θ ω^ + (1−cosθ)/θ² ω^²`, θ = ‖ω‖.

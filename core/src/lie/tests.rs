@@ -59,7 +59,8 @@ fn samples_cover_edge_cases() {
     assert!(s.len() >= 300);
     assert!(s.iter().any(|w| w.norm() < 1e-8), "needs tiny angles");
     assert!(
-        s.iter().any(|w| (w.norm() - std::f64::consts::PI).abs() < 1e-6),
+        s.iter()
+            .any(|w| (w.norm() - std::f64::consts::PI).abs() < 1e-6),
         "needs angles near π"
     );
 }
@@ -71,7 +72,11 @@ fn so3_exp_matches_nalgebra_quaternion_path() {
         let reference = UnitQuaternion::from_scaled_axis(w).to_rotation_matrix();
         assert_relative_eq!(ours.matrix(), reference.matrix(), epsilon = 1e-14);
         // orthonormal with det +1
-        assert_relative_eq!(ours.matrix() * ours.matrix().transpose(), nalgebra::Matrix3::identity(), epsilon = 1e-14);
+        assert_relative_eq!(
+            ours.matrix() * ours.matrix().transpose(),
+            nalgebra::Matrix3::identity(),
+            epsilon = 1e-14
+        );
         assert_relative_eq!(ours.matrix().determinant(), 1.0, epsilon = 1e-14);
     }
 }
@@ -81,14 +86,20 @@ fn so3_log_inverts_exp_everywhere() {
     for w in rotation_samples() {
         let back = so3_log(&so3_exp(&w));
         // At exactly π, ω and −ω are the same rotation.
-        let err = (back - w).norm().min(if (w.norm() - std::f64::consts::PI).abs() < 1e-12 {
-            (back + w).norm()
-        } else {
-            f64::INFINITY
-        });
+        let err = (back - w)
+            .norm()
+            .min(if (w.norm() - std::f64::consts::PI).abs() < 1e-12 {
+                (back + w).norm()
+            } else {
+                f64::INFINITY
+            });
         assert!(err < 1e-9 * (1.0 + w.norm()), "log(exp({w:?})) = {back:?}");
         // exp(log(R)) = R always holds, sign ambiguity or not.
-        assert_relative_eq!(so3_exp(&back).matrix(), so3_exp(&w).matrix(), epsilon = 1e-12);
+        assert_relative_eq!(
+            so3_exp(&back).matrix(),
+            so3_exp(&w).matrix(),
+            epsilon = 1e-12
+        );
     }
 }
 
@@ -126,7 +137,8 @@ fn so3_left_jacobian_matches_finite_differences() {
             wp[i] += h;
             let mut wm = w;
             wm[i] -= h;
-            let d = (so3_log(&(so3_exp(&wp) * r0.inverse())) - so3_log(&(so3_exp(&wm) * r0.inverse())))
+            let d = (so3_log(&(so3_exp(&wp) * r0.inverse()))
+                - so3_log(&(so3_exp(&wm) * r0.inverse())))
                 / (2.0 * h);
             assert_relative_eq!(jl.column(i).into_owned(), d, epsilon = 1e-7);
         }
@@ -153,7 +165,11 @@ fn se3_exp_log_roundtrip_and_translation_formula() {
         }
         assert_relative_eq!(t.to_homogeneous(), sum, epsilon = 1e-10);
         let back = se3_log(&t);
-        assert_relative_eq!(se3_exp(&back).to_homogeneous(), t.to_homogeneous(), epsilon = 1e-10);
+        assert_relative_eq!(
+            se3_exp(&back).to_homogeneous(),
+            t.to_homogeneous(),
+            epsilon = 1e-10
+        );
         if xi.fixed_rows::<3>(3).norm() < std::f64::consts::PI - 1e-3 {
             assert_relative_eq!(back, xi, epsilon = 1e-9);
         }
@@ -206,7 +222,12 @@ fn se3_left_jacobian_matches_adjoint_series() {
             term = term * ad / f64::from(k + 1);
             sum += term;
         }
-        assert_relative_eq!(se3_left_jacobian(&xi), sum, epsilon = 1e-9, max_relative = 1e-9);
+        assert_relative_eq!(
+            se3_left_jacobian(&xi),
+            sum,
+            epsilon = 1e-9,
+            max_relative = 1e-9
+        );
     }
 }
 
@@ -217,24 +238,49 @@ fn pose_error_roundtrip_and_meaning() {
     let truth = apply_pose_error(&estimate, &delta);
     assert_relative_eq!(pose_error(&estimate, &truth), delta, epsilon = 1e-14);
     // The rotation error is a left perturbation: R_true = exp(δω^) R̂.
-    let expected_rot = so3_exp(&Vector3::new(0.004, -0.005, 0.006)) * estimate.rotation.to_rotation_matrix();
-    assert_relative_eq!(truth.rotation.to_rotation_matrix().matrix(), expected_rot.matrix(), epsilon = 1e-14);
-    assert_relative_eq!(rotation_angle_between(&truth, &estimate), delta.fixed_rows::<3>(3).norm(), epsilon = 1e-14);
-    assert_relative_eq!(translation_between(&truth, &estimate), delta.fixed_rows::<3>(0).norm(), epsilon = 1e-14);
+    let expected_rot =
+        so3_exp(&Vector3::new(0.004, -0.005, 0.006)) * estimate.rotation.to_rotation_matrix();
+    assert_relative_eq!(
+        truth.rotation.to_rotation_matrix().matrix(),
+        expected_rot.matrix(),
+        epsilon = 1e-14
+    );
+    assert_relative_eq!(
+        rotation_angle_between(&truth, &estimate),
+        delta.fixed_rows::<3>(3).norm(),
+        epsilon = 1e-14
+    );
+    assert_relative_eq!(
+        translation_between(&truth, &estimate),
+        delta.fixed_rows::<3>(0).norm(),
+        epsilon = 1e-14
+    );
 }
 
 #[test]
 fn covariance_rejects_bad_matrices() {
     let mut m = Matrix6::identity();
     m[(2, 3)] = f64::NAN;
-    assert!(matches!(Covariance6::new(m), Err(CovarianceError::NonFinite { row: 2, col: 3 })));
+    assert!(matches!(
+        Covariance6::new(m),
+        Err(CovarianceError::NonFinite { row: 2, col: 3 })
+    ));
     let mut m = Matrix6::identity();
     m[(0, 1)] = 0.5;
-    assert!(matches!(Covariance6::new(m), Err(CovarianceError::NotSymmetric { .. })));
+    assert!(matches!(
+        Covariance6::new(m),
+        Err(CovarianceError::NotSymmetric { .. })
+    ));
     let mut m = Matrix6::identity();
     m[(5, 5)] = -1e-3;
-    assert!(matches!(Covariance6::new(m), Err(CovarianceError::NotPositiveDefinite { .. })));
-    assert!(matches!(Covariance6::new(Matrix6::zeros()), Err(CovarianceError::NotPositiveDefinite { .. })));
+    assert!(matches!(
+        Covariance6::new(m),
+        Err(CovarianceError::NotPositiveDefinite { .. })
+    ));
+    assert!(matches!(
+        Covariance6::new(Matrix6::zeros()),
+        Err(CovarianceError::NotPositiveDefinite { .. })
+    ));
 }
 
 #[test]
@@ -243,9 +289,15 @@ fn covariance_nll_matches_closed_form_for_diagonal() {
     let cov = Covariance6::from_std_devs(&sd).expect("valid");
     let delta = Vector6::new(0.01, -0.01, 0.0, 0.001, 0.0, -0.006);
     let expected: f64 = (0..6)
-        .map(|i| 0.5 * ((delta[i] / sd[i]).powi(2) + (2.0 * std::f64::consts::PI * sd[i] * sd[i]).ln()))
+        .map(|i| {
+            0.5 * ((delta[i] / sd[i]).powi(2) + (2.0 * std::f64::consts::PI * sd[i] * sd[i]).ln())
+        })
         .sum();
-    assert_relative_eq!(cov.negative_log_likelihood(&delta), expected, epsilon = 1e-10);
+    assert_relative_eq!(
+        cov.negative_log_likelihood(&delta),
+        expected,
+        epsilon = 1e-10
+    );
     assert_relative_eq!(cov.trace(), sd.component_mul(&sd).sum(), epsilon = 1e-18);
     let json = serde_json::to_string(&cov).expect("serialise");
     let back: Covariance6 = serde_json::from_str(&json).expect("deserialise");

@@ -49,7 +49,10 @@ impl AlignmentStats {
     /// the pass's correspondence distance.
     pub fn truncated_sq_sum(&self, tau_m: f64) -> f64 {
         let tau_sq = tau_m * tau_m;
-        self.capped_distances_sq.iter().map(|&d| f64::from(d).min(tau_sq)).sum()
+        self.capped_distances_sq
+            .iter()
+            .map(|&d| f64::from(d).min(tau_sq))
+            .sum()
     }
 }
 
@@ -66,7 +69,15 @@ struct Partial {
 
 impl Partial {
     fn zero() -> Self {
-        Self { capped: Vec::new(), inliers: 0, dist_sq_sum: 0.0, h: Matrix6::zeros(), g: Vector6::zeros(), r_sq: 0.0, rows: 0 }
+        Self {
+            capped: Vec::new(),
+            inliers: 0,
+            dist_sq_sum: 0.0,
+            h: Matrix6::zeros(),
+            g: Vector6::zeros(),
+            r_sq: 0.0,
+            rows: 0,
+        }
     }
     fn add(&mut self, o: &Self) {
         self.capped.extend_from_slice(&o.capped);
@@ -84,13 +95,20 @@ impl Partial {
 const CHUNK: usize = 256;
 
 /// Adds the robust-weighted point-to-point terms of one pair to `acc` (shared with FGR).
-pub(crate) fn add_point_to_point(acc_h: &mut Matrix6<f64>, acc_g: &mut Vector6<f64>, a: &Vector3<f64>, r: &Vector3<f64>, weight: f64) {
+pub(crate) fn add_point_to_point(
+    acc_h: &mut Matrix6<f64>,
+    acc_g: &mut Vector6<f64>,
+    a: &Vector3<f64>,
+    r: &Vector3<f64>,
+    weight: f64,
+) {
     // J = [I, −a^];  JᵀJ = [[I, −a^], [a^, −a^a^]];  Jᵀr = [r; a × r]
     let a_hat = crate::lie::so3_hat(a);
     let mut jtj = Matrix6::identity();
     jtj.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-a_hat));
     jtj.fixed_view_mut::<3, 3>(3, 0).copy_from(&a_hat);
-    jtj.fixed_view_mut::<3, 3>(3, 3).copy_from(&(-(a_hat * a_hat)));
+    jtj.fixed_view_mut::<3, 3>(3, 3)
+        .copy_from(&(-(a_hat * a_hat)));
     *acc_h += weight * jtj;
     let ar = a.cross(r);
     *acc_g += weight * Vector6::new(r.x, r.y, r.z, ar.x, ar.y, ar.z);
@@ -123,7 +141,10 @@ pub(crate) struct NeighbourCache {
 
 impl NeighbourCache {
     pub(crate) fn new(len: usize) -> Self {
-        Self { entries: vec![None; len], queries: 0 }
+        Self {
+            entries: vec![None; len],
+            queries: 0,
+        }
     }
 }
 
@@ -140,7 +161,16 @@ pub fn evaluate_alignment(
     kind: ResidualKind,
 ) -> AlignmentStats {
     let mut cache = NeighbourCache::new(source.len());
-    evaluate_alignment_cached(source, target_points, target_normals, target_index, target_from_source, max_distance_m, kind, &mut cache)
+    evaluate_alignment_cached(
+        source,
+        target_points,
+        target_normals,
+        target_index,
+        target_from_source,
+        max_distance_m,
+        kind,
+        &mut cache,
+    )
 }
 
 /// [`evaluate_alignment`] reusing (and updating) `cache`, which must have one entry per source
@@ -185,23 +215,24 @@ pub(crate) fn evaluate_alignment_cached(
                         None
                     }
                 });
-                let nearest = match reuse {
-                    Some(found) => found,
-                    None => {
-                        queries += 1;
-                        // Beyond twice the correspondence distance exact answers do not matter:
-                        // the bound then stands in for d₀ or d₁, a valid lower bound for the test.
-                        let bound = 2.0 * max_distance_m;
-                        let [first, second] = target_index.nearest_two_within(&x, bound);
-                        let d = |n: Option<crate::cloud::Neighbour>| n.map_or(bound, |n| n.distance_sq.sqrt());
-                        *slot = Some(CachedNeighbour {
-                            queried_at: x,
-                            index: first.map_or(usize::MAX, |n| n.index),
-                            d0: d(first),
-                            d1: d(second),
-                        });
-                        first.map(|n| n.index)
-                    }
+                let nearest = if let Some(found) = reuse {
+                    found
+                } else {
+                    queries += 1;
+                    // Beyond twice the correspondence distance exact answers do not matter:
+                    // the bound then stands in for d₀ or d₁, a valid lower bound for the test.
+                    let bound = 2.0 * max_distance_m;
+                    let [first, second] = target_index.nearest_two_within(&x, bound);
+                    let d = |n: Option<crate::cloud::Neighbour>| {
+                        n.map_or(bound, |n| n.distance_sq.sqrt())
+                    };
+                    *slot = Some(CachedNeighbour {
+                        queried_at: x,
+                        index: first.map_or(usize::MAX, |n| n.index),
+                        d0: d(first),
+                        d1: d(second),
+                    });
+                    first.map(|n| n.index)
                 };
                 let Some(j) = nearest else {
                     acc.capped.push(max_sq as f32);
@@ -242,8 +273,16 @@ pub(crate) fn evaluate_alignment_cached(
     AlignmentStats {
         source_points: source.len(),
         inliers: total.inliers,
-        fitness: if source.is_empty() { 0.0 } else { total.inliers as f64 / source.len() as f64 },
-        inlier_rmse_m: if total.inliers == 0 { 0.0 } else { (total.dist_sq_sum / total.inliers as f64).sqrt() },
+        fitness: if source.is_empty() {
+            0.0
+        } else {
+            total.inliers as f64 / source.len() as f64
+        },
+        inlier_rmse_m: if total.inliers == 0 {
+            0.0
+        } else {
+            (total.dist_sq_sum / total.inliers as f64).sqrt()
+        },
         hessian: total.h,
         gradient: total.g,
         residual_sq_sum: total.r_sq,

@@ -30,7 +30,8 @@ pub fn geometric_covariance(stats: &AlignmentStats) -> Option<Covariance6> {
     if stats.residual_rows < 7 {
         return None;
     }
-    let sigma_sq = (stats.residual_sq_sum / (stats.residual_rows - 6) as f64).max(MIN_RESIDUAL_STD_M * MIN_RESIDUAL_STD_M);
+    let sigma_sq = (stats.residual_sq_sum / (stats.residual_rows - 6) as f64)
+        .max(MIN_RESIDUAL_STD_M * MIN_RESIDUAL_STD_M);
     let eig = stats.hessian.symmetric_eigen();
     let lambda_max = eig.eigenvalues.max();
     if !(lambda_max.is_finite() && lambda_max > 0.0) {
@@ -38,6 +39,7 @@ pub fn geometric_covariance(stats: &AlignmentStats) -> Option<Covariance6> {
     }
     let floor = lambda_max * OBSERVABILITY_FLOOR;
     let inv = eig.eigenvalues.map(|l| sigma_sq / l.max(floor));
-    let sigma: Matrix6<f64> = eig.eigenvectors * Matrix6::from_diagonal(&inv) * eig.eigenvectors.transpose();
+    let sigma: Matrix6<f64> =
+        eig.eigenvectors * Matrix6::from_diagonal(&inv) * eig.eigenvectors.transpose();
     Covariance6::new((sigma + sigma.transpose()) * 0.5).ok()
 }

@@ -24,7 +24,9 @@ impl std::fmt::Display for CloudRole {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RegistrationError {
     /// A cloud has fewer points than the method needs.
-    #[error("{role} has {got} points (after dropping {dropped} non-finite ones), {method} needs at least {needed}")]
+    #[error(
+        "{role} has {got} points (after dropping {dropped} non-finite ones), {method} needs at least {needed}"
+    )]
     TooFewPoints {
         /// Which cloud.
         role: CloudRole,
@@ -80,6 +82,10 @@ pub(crate) fn require_positive(name: &'static str, value: f64) -> Result<(), Reg
     if value.is_finite() && value > 0.0 {
         Ok(())
     } else {
-        Err(RegistrationError::InvalidParameter { name, value, reason: "must be a positive finite number" })
+        Err(RegistrationError::InvalidParameter {
+            name,
+            value,
+            reason: "must be a positive finite number",
+        })
     }
 }

@@ -60,14 +60,23 @@ pub struct FgrOutcome {
 
 /// Keeps correspondences that take part in random triples whose three edge lengths agree
 /// between source and target to `tuple_scale` (FGR §3.1, the "tuple constraint").
-fn tuple_test(source: &[Point3<f64>], target: &[Point3<f64>], corr: &[Correspondence], params: &FgrParams) -> Vec<Correspondence> {
+fn tuple_test(
+    source: &[Point3<f64>],
+    target: &[Point3<f64>],
+    corr: &[Correspondence],
+    params: &FgrParams,
+) -> Vec<Correspondence> {
     let n = corr.len();
     let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
     let mut out = Vec::with_capacity(params.max_tuples * 3);
     let mut accepted = 0;
     let (lo, hi) = (params.tuple_scale, 1.0 / params.tuple_scale);
     for _ in 0..n.saturating_mul(100) {
-        let idx = [rng.random_range(0..n), rng.random_range(0..n), rng.random_range(0..n)];
+        let idx = [
+            rng.random_range(0..n),
+            rng.random_range(0..n),
+            rng.random_range(0..n),
+        ];
         let ok = [(0, 1), (1, 2), (2, 0)].iter().all(|&(a, b)| {
             let (ca, cb) = (corr[idx[a]], corr[idx[b]]);
             let ls = (source[ca.source] - source[cb.source]).norm();
@@ -99,11 +108,18 @@ pub fn fgr(
     correspondences: &[Correspondence],
     params: &FgrParams,
 ) -> Result<FgrOutcome, RegistrationError> {
-    require_positive("FGR max correspondence distance", params.max_correspondence_m)?;
+    require_positive(
+        "FGR max correspondence distance",
+        params.max_correspondence_m,
+    )?;
     require_positive("FGR division factor", params.division_factor - 1.0)?;
     let corr = tuple_test(source, target, correspondences, params);
     if corr.len() < 3 {
-        return Err(RegistrationError::TooFewCorrespondences { stage: "FGR tuple test", found: corr.len(), needed: 3 });
+        return Err(RegistrationError::TooFewCorrespondences {
+            stage: "FGR tuple test",
+            found: corr.len(),
+            needed: 3,
+        });
     }
     let mean = |pts: &mut dyn Iterator<Item = Vector3<f64>>| {
         let (s, c) = pts.fold((Vector3::zeros(), 0.0), |(s, c), p| (s + p, c + 1.0));
@@ -113,13 +129,26 @@ pub fn fgr(
     let mu_t = mean(&mut corr.iter().map(|c| target[c.target].coords));
     let scale = corr
         .iter()
-        .map(|c| (source[c.source].coords - mu_s).norm().max((target[c.target].coords - mu_t).norm()))
+        .map(|c| {
+            (source[c.source].coords - mu_s)
+                .norm()
+                .max((target[c.target].coords - mu_t).norm())
+        })
         .fold(0.0, f64::max);
     if scale <= 0.0 {
-        return Err(RegistrationError::Degenerate { stage: "FGR", detail: "all correspondences coincide".into() });
+        return Err(RegistrationError::Degenerate {
+            stage: "FGR",
+            detail: "all correspondences coincide".into(),
+        });
     }
-    let src: Vec<Point3<f64>> = corr.iter().map(|c| Point3::from((source[c.source].coords - mu_s) / scale)).collect();
-    let dst: Vec<Point3<f64>> = corr.iter().map(|c| Point3::from((target[c.target].coords - mu_t) / scale)).collect();
+    let src: Vec<Point3<f64>> = corr
+        .iter()
+        .map(|c| Point3::from((source[c.source].coords - mu_s) / scale))
+        .collect();
+    let dst: Vec<Point3<f64>> = corr
+        .iter()
+        .map(|c| Point3::from((target[c.target].coords - mu_t) / scale))
+        .collect();
     let mu_final = (params.max_correspondence_m / scale).powi(2);
     let mut mu = 1.0;
     let mut pose = Isometry3::identity();
@@ -137,7 +166,9 @@ pub fn fgr(
             let l = mu / (mu + r.norm_squared());
             add_point_to_point(&mut h, &mut g, &a, &r, l * l);
         }
-        let Some(step) = h.cholesky().map(|c| c.solve(&(-g))) else { break };
+        let Some(step) = h.cholesky().map(|c| c.solve(&(-g))) else {
+            break;
+        };
         if !step.iter().all(|v| v.is_finite()) {
             break;
         }

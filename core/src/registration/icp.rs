@@ -111,7 +111,11 @@ pub fn icp(
             &mut cache,
         );
         if stats.inliers < 6 {
-            return Err(RegistrationError::TooFewCorrespondences { stage: "ICP", found: stats.inliers, needed: 6 });
+            return Err(RegistrationError::TooFewCorrespondences {
+                stage: "ICP",
+                found: stats.inliers,
+                needed: 6,
+            });
         }
         if let Some((fit, rmse)) = previous
             && (stats.fitness - fit).abs() < params.relative_fitness
@@ -124,12 +128,17 @@ pub fn icp(
         }
         previous = Some((stats.fitness, stats.inlier_rmse_m));
         let Some(step) = solve_step(&stats) else {
-            return Err(RegistrationError::Degenerate { stage: "ICP", detail: "normal equations are singular".into() });
+            return Err(RegistrationError::Degenerate {
+                stage: "ICP",
+                detail: "normal equations are singular".into(),
+            });
         };
         let step = bounded_step(step, params.max_correspondence_m);
         pose = apply_step(&pose, &step);
         iterations += 1;
-        if step.fixed_rows::<3>(0).norm() < params.min_step_m && step.fixed_rows::<3>(3).norm() < params.min_step_rad {
+        if step.fixed_rows::<3>(0).norm() < params.min_step_m
+            && step.fixed_rows::<3>(3).norm() < params.min_step_rad
+        {
             // Converged on the step; one more pass gives the statistics at the final pose.
             let stats = evaluate_alignment_cached(
                 source,
@@ -142,12 +151,21 @@ pub fn icp(
                 &mut cache,
             );
             if stats.inliers < 6 {
-                return Err(RegistrationError::TooFewCorrespondences { stage: "ICP", found: stats.inliers, needed: 6 });
+                return Err(RegistrationError::TooFewCorrespondences {
+                    stage: "ICP",
+                    found: stats.inliers,
+                    needed: 6,
+                });
             }
             break (stats, Termination::Converged);
         }
     };
-    tracing::trace!(iterations, queries = cache.queries, points = source.len(), "ICP done");
+    tracing::trace!(
+        iterations,
+        queries = cache.queries,
+        points = source.len(),
+        "ICP done"
+    );
     Ok(IcpOutcome {
         tree_queries: cache.queries,
         result: RegistrationResult {
@@ -181,13 +199,20 @@ const MAX_STEP_ROTATION_RAD: f64 = 0.2;
 fn bounded_step(step: Vector6<f64>, max_translation_m: f64) -> Vector6<f64> {
     let t = step.fixed_rows::<3>(0).norm();
     let w = step.fixed_rows::<3>(3).norm();
-    let scale = (max_translation_m / t).min(MAX_STEP_ROTATION_RAD / w).min(1.0);
-    if scale.is_finite() { step * scale } else { step }
+    let scale = (max_translation_m / t)
+        .min(MAX_STEP_ROTATION_RAD / w)
+        .min(1.0);
+    if scale.is_finite() {
+        step * scale
+    } else {
+        step
+    }
 }
 
 /// `(exp(δω^) R, t + δt)`.
 pub(crate) fn apply_step(pose: &Isometry3<f64>, step: &Vector6<f64>) -> Isometry3<f64> {
-    let dr = UnitQuaternion::from_rotation_matrix(&so3_exp(&Vector3::new(step[3], step[4], step[5])));
+    let dr =
+        UnitQuaternion::from_rotation_matrix(&so3_exp(&Vector3::new(step[3], step[4], step[5])));
     let mut rotation = dr * pose.rotation;
     rotation.renormalize();
     Isometry3::from_parts(

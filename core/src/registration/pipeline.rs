@@ -11,9 +11,12 @@ use nalgebra::{Isometry3, Point3};
 use super::fgr::{FgrParams, fgr};
 use super::icp::{IcpParams, IcpVariant, icp};
 use super::ransac::{RansacParams, ransac};
-use super::{CloudRole, RegistrationError, RegistrationResult, ResidualKind, Termination, evaluate_alignment, geometric_covariance};
+use super::{
+    CloudRole, RegistrationError, RegistrationResult, ResidualKind, Termination,
+    evaluate_alignment, geometric_covariance,
+};
 use crate::cloud::{NormalsParams, PointCloud, SpatialIndex, estimate_normals, voxel_downsample};
-use crate::features::{FpfhParams, Fpfh, compute_fpfh, match_features};
+use crate::features::{Fpfh, FpfhParams, compute_fpfh, match_features};
 
 /// A registration method of `spirit register` (and the paper's ablation names).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, clap::ValueEnum, serde::Serialize)]
@@ -46,7 +49,14 @@ pub enum Method {
 
 impl Method {
     /// Every method, in the order tables list them.
-    pub const ALL: [Self; 6] = [Self::IcpPoint, Self::IcpPlane, Self::Ransac, Self::Fgr, Self::RansacIcp, Self::FgrIcp];
+    pub const ALL: [Self; 6] = [
+        Self::IcpPoint,
+        Self::IcpPlane,
+        Self::Ransac,
+        Self::Fgr,
+        Self::RansacIcp,
+        Self::FgrIcp,
+    ];
 
     /// The name the CLI uses.
     pub fn name(self) -> &'static str {
@@ -96,8 +106,14 @@ impl PipelineParams {
     pub fn for_voxel(voxel_m: f64) -> Self {
         Self {
             voxel_m,
-            normals: NormalsParams { radius_m: 2.0 * voxel_m, max_nn: 30 },
-            fpfh: FpfhParams { radius_m: 5.0 * voxel_m, max_nn: 100 },
+            normals: NormalsParams {
+                radius_m: 2.0 * voxel_m,
+                max_nn: 30,
+            },
+            fpfh: FpfhParams {
+                radius_m: 5.0 * voxel_m,
+                max_nn: 100,
+            },
             mutual_filter: false,
             ransac: RansacParams::for_voxel(voxel_m),
             fgr: FgrParams::for_voxel(voxel_m),
@@ -176,7 +192,8 @@ impl PreparedCloud {
         let cloud = if down.normals().is_some() {
             down
         } else {
-            let normals = estimate_normals(&down, &index, params.normals, viewpoint).map_err(cloud_err)?;
+            let normals =
+                estimate_normals(&down, &index, params.normals, viewpoint).map_err(cloud_err)?;
             down.with_normals(normals).map_err(cloud_err)?
         };
         timings.normals += ms_since(t);
@@ -188,7 +205,11 @@ impl PreparedCloud {
         } else {
             None
         };
-        Ok(Self { cloud, index, features })
+        Ok(Self {
+            cloud,
+            index,
+            features,
+        })
     }
 }
 
@@ -232,8 +253,22 @@ pub fn register(
     let t0 = Instant::now();
     let mut timings = StageTimings::default();
     let features = method.needs_features();
-    let src = PreparedCloud::prepare(source, CloudRole::Source, params, &Point3::origin(), features, &mut timings)?;
-    let dst = PreparedCloud::prepare(target, CloudRole::Target, params, &Point3::origin(), features, &mut timings)?;
+    let src = PreparedCloud::prepare(
+        source,
+        CloudRole::Source,
+        params,
+        &Point3::origin(),
+        features,
+        &mut timings,
+    )?;
+    let dst = PreparedCloud::prepare(
+        target,
+        CloudRole::Target,
+        params,
+        &Point3::origin(),
+        features,
+        &mut timings,
+    )?;
     let mut out = register_prepared(&src, &dst, init, method, params)?;
     out.timings.downsample = timings.downsample;
     out.timings.normals = timings.normals;
@@ -318,17 +353,35 @@ pub fn register_prepared(
             }
         }
         _ => {
-            let variant = if method == Method::IcpPoint { IcpVariant::PointToPoint } else { IcpVariant::PointToPlane };
+            let variant = if method == Method::IcpPoint {
+                IcpVariant::PointToPoint
+            } else {
+                IcpVariant::PointToPlane
+            };
             let mut icp_params = IcpParams::new(params.icp_max_correspondence_m, variant);
             icp_params.max_iterations = params.icp_max_iterations;
             let t = Instant::now();
             // Refine the winner and RANSAC's distinct runners-up; keep the refinement with the
             // lowest truncated-least-squares score. Only the winner's failure is fatal.
-            let first = icp(src_pts, dst_pts, dst_normals, &target.index, &global_pose, &icp_params)?;
+            let first = icp(
+                src_pts,
+                dst_pts,
+                dst_normals,
+                &target.index,
+                &global_pose,
+                &icp_params,
+            )?;
             let mut best_score = tls_score(&first.stats, params.voxel_m);
             let mut best = first.result;
             for alt in &alternatives {
-                if let Ok(o) = icp(src_pts, dst_pts, dst_normals, &target.index, alt, &icp_params) {
+                if let Ok(o) = icp(
+                    src_pts,
+                    dst_pts,
+                    dst_normals,
+                    &target.index,
+                    alt,
+                    &icp_params,
+                ) {
                     let score = tls_score(&o.stats, params.voxel_m);
                     if score < best_score {
                         best_score = score;

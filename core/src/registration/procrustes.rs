@@ -21,12 +21,19 @@ pub fn weighted_procrustes(
 ) -> Result<Isometry3<f64>, RegistrationError> {
     let stage = "weighted Procrustes";
     if source.len() != target.len() || weights.is_some_and(|w| w.len() != source.len()) {
-        return Err(RegistrationError::Degenerate { stage, detail: "source, target and weights differ in length".into() });
+        return Err(RegistrationError::Degenerate {
+            stage,
+            detail: "source, target and weights differ in length".into(),
+        });
     }
     let w = |i: usize| weights.map_or(1.0, |w| w[i].max(0.0));
     let active = (0..source.len()).filter(|&i| w(i) > 0.0).count();
     if active < 3 {
-        return Err(RegistrationError::TooFewCorrespondences { stage, found: active, needed: 3 });
+        return Err(RegistrationError::TooFewCorrespondences {
+            stage,
+            found: active,
+            needed: 3,
+        });
     }
     let mut w_sum = 0.0;
     let mut p_sum = Vector3::zeros();
@@ -45,12 +52,18 @@ pub fn weighted_procrustes(
     }
     let svd = h.svd(true, true);
     let (Some(u), Some(v_t)) = (svd.u, svd.v_t) else {
-        return Err(RegistrationError::Degenerate { stage, detail: "SVD did not converge".into() });
+        return Err(RegistrationError::Degenerate {
+            stage,
+            detail: "SVD did not converge".into(),
+        });
     };
     let mut s = svd.singular_values;
     s.as_mut_slice().sort_by(|a, b| b.total_cmp(a));
     if s[1] <= 1e-12 * s[0].max(f64::MIN_POSITIVE) {
-        return Err(RegistrationError::Degenerate { stage, detail: "points are collinear or coincident".into() });
+        return Err(RegistrationError::Degenerate {
+            stage,
+            detail: "points are collinear or coincident".into(),
+        });
     }
     let v = v_t.transpose();
     let d = (v * u.transpose()).determinant().signum();

@@ -31,7 +31,14 @@ pub struct RansacParams {
 impl RansacParams {
     /// Defaults for a voxel size (m).
     pub fn for_voxel(voxel_m: f64) -> Self {
-        Self { max_distance_m: 1.5 * voxel_m, max_iterations: 100_000, confidence: 0.999, edge_length_ratio: 0.9, seed: 0, alternatives: 4 }
+        Self {
+            max_distance_m: 1.5 * voxel_m,
+            max_iterations: 100_000,
+            confidence: 0.999,
+            edge_length_ratio: 0.9,
+            seed: 0,
+            alternatives: 4,
+        }
     }
 }
 
@@ -57,7 +64,8 @@ const DISTINCT_ROTATION_RAD: f64 = 0.087;
 const DISTINCT_TRANSLATION_M: f64 = 0.05;
 
 fn distinct(a: &Isometry3<f64>, b: &Isometry3<f64>) -> bool {
-    crate::lie::rotation_angle_between(a, b) > DISTINCT_ROTATION_RAD || crate::lie::translation_between(a, b) > DISTINCT_TRANSLATION_M
+    crate::lie::rotation_angle_between(a, b) > DISTINCT_ROTATION_RAD
+        || crate::lie::translation_between(a, b) > DISTINCT_TRANSLATION_M
 }
 
 /// Inserts `h` into a best-first list of at most `keep` mutually distinct hypotheses.
@@ -69,7 +77,10 @@ fn insert_ranked(list: &mut Vec<Hypothesis>, h: Hypothesis, keep: usize) {
             return;
         }
     }
-    let at = list.iter().position(|o| h.better_than(Some(o))).unwrap_or(list.len());
+    let at = list
+        .iter()
+        .position(|o| h.better_than(Some(o)))
+        .unwrap_or(list.len());
     list.insert(at, h);
     list.truncate(keep);
 }
@@ -88,11 +99,18 @@ struct Hypothesis {
 
 impl Hypothesis {
     fn better_than(&self, other: Option<&Hypothesis>) -> bool {
-        other.is_none_or(|o| self.inliers > o.inliers || (self.inliers == o.inliers && self.sse < o.sse))
+        other.is_none_or(|o| {
+            self.inliers > o.inliers || (self.inliers == o.inliers && self.sse < o.sse)
+        })
     }
 }
 
-fn count_inliers(pose: &Isometry3<f64>, src: &[Point3<f64>], dst: &[Point3<f64>], max_sq: f64) -> (usize, f64) {
+fn count_inliers(
+    pose: &Isometry3<f64>,
+    src: &[Point3<f64>],
+    dst: &[Point3<f64>],
+    max_sq: f64,
+) -> (usize, f64) {
     let mut n = 0;
     let mut sse = 0.0;
     for (p, q) in src.iter().zip(dst) {
@@ -128,7 +146,11 @@ pub fn ransac(
     }
     let n = correspondences.len();
     if n < 3 {
-        return Err(RegistrationError::TooFewCorrespondences { stage: "RANSAC", found: n, needed: 3 });
+        return Err(RegistrationError::TooFewCorrespondences {
+            stage: "RANSAC",
+            found: n,
+            needed: 3,
+        });
     }
     let src: Vec<Point3<f64>> = correspondences.iter().map(|c| source[c.source]).collect();
     let dst: Vec<Point3<f64>> = correspondences.iter().map(|c| target[c.target]).collect();
@@ -137,7 +159,8 @@ pub fn ransac(
 
     let keep = params.alternatives + 1;
     let run_task = |task: u64, samples: usize| -> Vec<Hypothesis> {
-        let mut rng = ChaCha8Rng::seed_from_u64(params.seed ^ task.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        let mut rng =
+            ChaCha8Rng::seed_from_u64(params.seed ^ task.wrapping_mul(0x9E37_79B9_7F4A_7C15));
         let mut best: Vec<Hypothesis> = Vec::new();
         for _ in 0..samples {
             let i = rng.random_range(0..n);
@@ -156,8 +179,13 @@ pub fn ransac(
             if !consistent {
                 continue;
             }
-            let Ok(pose) = weighted_procrustes(&s, &d, None) else { continue };
-            if s.iter().zip(&d).any(|(p, q)| (pose * p - q).norm_squared() > max_sq) {
+            let Ok(pose) = weighted_procrustes(&s, &d, None) else {
+                continue;
+            };
+            if s.iter()
+                .zip(&d)
+                .any(|(p, q)| (pose * p - q).norm_squared() > max_sq)
+            {
                 continue;
             }
             let (inliers, sse) = count_inliers(&pose, &src, &dst, max_sq);
@@ -178,12 +206,16 @@ pub fn ransac(
         let tasks: Vec<(u64, usize)> = (0..TASKS_PER_ROUND)
             .map_while(|t| {
                 let start = drawn + t * SAMPLES_PER_TASK;
-                (start < budget).then(|| (next_task + t as u64, SAMPLES_PER_TASK.min(budget - start)))
+                (start < budget)
+                    .then(|| (next_task + t as u64, SAMPLES_PER_TASK.min(budget - start)))
             })
             .collect();
         next_task += tasks.len() as u64;
         drawn += tasks.iter().map(|t| t.1).sum::<usize>();
-        let found: Vec<Vec<Hypothesis>> = tasks.par_iter().map(|&(task, samples)| run_task(task, samples)).collect();
+        let found: Vec<Vec<Hypothesis>> = tasks
+            .par_iter()
+            .map(|&(task, samples)| run_task(task, samples))
+            .collect();
         for h in found.into_iter().flatten() {
             insert_ranked(&mut ranked, h, keep);
         }
@@ -196,27 +228,54 @@ pub fn ransac(
         }
     }
     if ranked.is_empty() {
-        return Err(RegistrationError::TooFewCorrespondences { stage: "RANSAC (no consistent sample)", found: 0, needed: 3 });
+        return Err(RegistrationError::TooFewCorrespondences {
+            stage: "RANSAC (no consistent sample)",
+            found: 0,
+            needed: 3,
+        });
     }
-    let termination = if drawn < params.max_iterations { Termination::Confidence } else { Termination::MaxIterations };
+    let termination = if drawn < params.max_iterations {
+        Termination::Confidence
+    } else {
+        Termination::MaxIterations
+    };
     let mut refined = ranked.iter().map(|h| refit(h, &src, &dst, max_sq));
     let Some((pose, inliers)) = refined.next() else {
-        return Err(RegistrationError::TooFewCorrespondences { stage: "RANSAC (no consistent sample)", found: 0, needed: 3 });
+        return Err(RegistrationError::TooFewCorrespondences {
+            stage: "RANSAC (no consistent sample)",
+            found: 0,
+            needed: 3,
+        });
     };
     let alternatives = refined.map(|(p, _)| p).collect();
-    Ok(RansacOutcome { target_from_source: pose, inlier_correspondences: inliers, iterations: drawn, termination, alternatives })
+    Ok(RansacOutcome {
+        target_from_source: pose,
+        inlier_correspondences: inliers,
+        iterations: drawn,
+        termination,
+        alternatives,
+    })
 }
 
 /// Least-squares refit of a hypothesis on its inliers, twice (the inlier set can grow after the
 /// first refit); keeps the sample's pose if a refit loses inliers.
-fn refit(h: &Hypothesis, src: &[Point3<f64>], dst: &[Point3<f64>], max_sq: f64) -> (Isometry3<f64>, usize) {
+fn refit(
+    h: &Hypothesis,
+    src: &[Point3<f64>],
+    dst: &[Point3<f64>],
+    max_sq: f64,
+) -> (Isometry3<f64>, usize) {
     let mut pose = h.pose;
     let mut inliers = h.inliers;
     for _ in 0..2 {
-        let keep: Vec<usize> = (0..src.len()).filter(|&c| (pose * src[c] - dst[c]).norm_squared() < max_sq).collect();
+        let keep: Vec<usize> = (0..src.len())
+            .filter(|&c| (pose * src[c] - dst[c]).norm_squared() < max_sq)
+            .collect();
         let s: Vec<_> = keep.iter().map(|&c| src[c]).collect();
         let d: Vec<_> = keep.iter().map(|&c| dst[c]).collect();
-        let Ok(candidate) = weighted_procrustes(&s, &d, None) else { break };
+        let Ok(candidate) = weighted_procrustes(&s, &d, None) else {
+            break;
+        };
         let (count, _) = count_inliers(&candidate, src, dst, max_sq);
         if count < inliers {
             break;

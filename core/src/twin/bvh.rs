@@ -42,11 +42,19 @@ const LEAF_SIZE: usize = 4;
 impl Bvh {
     /// Builds the hierarchy over `mesh`.
     pub fn build(mesh: &TriangleMesh) -> Self {
-        let triangles: Vec<[Point3<f64>; 3]> = (0..mesh.triangles().len()).map(|i| mesh.corners(i)).collect();
-        let centroids: Vec<Point3<f64>> =
-            triangles.iter().map(|t| Point3::from((t[0].coords + t[1].coords + t[2].coords) / 3.0)).collect();
+        let triangles: Vec<[Point3<f64>; 3]> = (0..mesh.triangles().len())
+            .map(|i| mesh.corners(i))
+            .collect();
+        let centroids: Vec<Point3<f64>> = triangles
+            .iter()
+            .map(|t| Point3::from((t[0].coords + t[1].coords + t[2].coords) / 3.0))
+            .collect();
         let mut order: Vec<u32> = (0..triangles.len() as u32).collect();
-        let mut bvh = Self { triangles, order: Vec::new(), nodes: Vec::with_capacity(2 * centroids.len() / LEAF_SIZE + 1) };
+        let mut bvh = Self {
+            triangles,
+            order: Vec::new(),
+            nodes: Vec::with_capacity(2 * centroids.len() / LEAF_SIZE + 1),
+        };
         let root = bvh.empty_node();
         bvh.split(root, &mut order, 0, &centroids);
         bvh.order = order;
@@ -54,12 +62,20 @@ impl Bvh {
     }
 
     fn empty_node(&mut self) -> usize {
-        self.nodes.push(Node { min: Point3::origin(), max: Point3::origin(), start: 0, count: 0 });
+        self.nodes.push(Node {
+            min: Point3::origin(),
+            max: Point3::origin(),
+            start: 0,
+            count: 0,
+        });
         self.nodes.len() - 1
     }
 
     fn split(&mut self, node: usize, order: &mut [u32], offset: usize, centroids: &[Point3<f64>]) {
-        let (mut lo, mut hi) = (Point3::from([f64::INFINITY; 3]), Point3::from([f64::NEG_INFINITY; 3]));
+        let (mut lo, mut hi) = (
+            Point3::from([f64::INFINITY; 3]),
+            Point3::from([f64::NEG_INFINITY; 3]),
+        );
         let (mut clo, mut chi) = (lo, hi);
         for &t in order.iter() {
             for p in &self.triangles[t as usize] {
@@ -79,7 +95,9 @@ impl Bvh {
         }
         let axis = extent.imax();
         let mid = order.len() / 2;
-        order.select_nth_unstable_by(mid, |&a, &b| centroids[a as usize][axis].total_cmp(&centroids[b as usize][axis]));
+        order.select_nth_unstable_by(mid, |&a, &b| {
+            centroids[a as usize][axis].total_cmp(&centroids[b as usize][axis])
+        });
         let left = self.empty_node();
         let right = self.empty_node();
         debug_assert_eq!(right, left + 1);
@@ -100,7 +118,12 @@ impl Bvh {
     }
 
     /// The nearest hit of the ray `origin + s·direction` (unit `direction`) with `0 < s ≤ max_m`.
-    pub fn cast(&self, origin: &Point3<f64>, direction: &Vector3<f64>, max_m: f64) -> Option<RayHit> {
+    pub fn cast(
+        &self,
+        origin: &Point3<f64>,
+        direction: &Vector3<f64>,
+        max_m: f64,
+    ) -> Option<RayHit> {
         if self.nodes.is_empty() || self.triangles.is_empty() {
             return None;
         }
@@ -137,7 +160,11 @@ impl Bvh {
         }
         best.map(|(distance_m, triangle)| {
             let [a, b, c] = self.triangles[triangle];
-            RayHit { distance_m, triangle, normal: (b - a).cross(&(c - a)).normalize() }
+            RayHit {
+                distance_m,
+                triangle,
+                normal: (b - a).cross(&(c - a)).normalize(),
+            }
         })
     }
 }

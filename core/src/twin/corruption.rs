@@ -1,8 +1,8 @@
 //! Out-of-distribution corruption of a measured cloud (paper §V-A).
 
 use nalgebra::{Point3, Vector3};
-use rand::{Rng, SeedableRng};
 use rand::seq::index::sample;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
@@ -23,7 +23,11 @@ pub struct OodParams {
 
 impl Default for OodParams {
     fn default() -> Self {
-        Self { fraction: 0.5, max_mean_m: 0.25, max_std_m: 0.5 }
+        Self {
+            fraction: 0.5,
+            max_mean_m: 0.25,
+            max_std_m: 0.5,
+        }
     }
 }
 

@@ -6,7 +6,9 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum TwinError {
     /// A mesh has no triangle of positive area.
-    #[error("mesh '{mesh}' has no triangle of positive area ({triangles} triangles, all degenerate)")]
+    #[error(
+        "mesh '{mesh}' has no triangle of positive area ({triangles} triangles, all degenerate)"
+    )]
     ZeroArea {
         /// Mesh name.
         mesh: String,
@@ -14,7 +16,9 @@ pub enum TwinError {
         triangles: usize,
     },
     /// A triangle refers to a missing vertex.
-    #[error("mesh '{mesh}': triangle {triangle} refers to vertex {index}, but there are {vertices}")]
+    #[error(
+        "mesh '{mesh}': triangle {triangle} refers to vertex {index}, but there are {vertices}"
+    )]
     BadIndex {
         /// Mesh name.
         mesh: String,

@@ -22,14 +22,26 @@ pub struct TriangleMesh {
 
 impl TriangleMesh {
     /// Validates and builds a mesh.
-    pub fn new(name: impl Into<String>, vertices: Vec<Point3<f64>>, triangles: Vec<[u32; 3]>) -> Result<Self, TwinError> {
+    pub fn new(
+        name: impl Into<String>,
+        vertices: Vec<Point3<f64>>,
+        triangles: Vec<[u32; 3]>,
+    ) -> Result<Self, TwinError> {
         let name = name.into();
-        if let Some(vertex) = vertices.iter().position(|v| !v.coords.iter().all(|c| c.is_finite())) {
+        if let Some(vertex) = vertices
+            .iter()
+            .position(|v| !v.coords.iter().all(|c| c.is_finite()))
+        {
             return Err(TwinError::NonFiniteVertex { mesh: name, vertex });
         }
         for (triangle, t) in triangles.iter().enumerate() {
             if let Some(&index) = t.iter().find(|&&i| i as usize >= vertices.len()) {
-                return Err(TwinError::BadIndex { mesh: name, triangle, index, vertices: vertices.len() });
+                return Err(TwinError::BadIndex {
+                    mesh: name,
+                    triangle,
+                    index,
+                    vertices: vertices.len(),
+                });
             }
         }
         let total = triangles.len();
@@ -39,9 +51,17 @@ impl TriangleMesh {
         };
         let kept: Vec<[u32; 3]> = triangles.into_iter().filter(|t| area(t) > 1e-12).collect();
         if kept.is_empty() {
-            return Err(TwinError::ZeroArea { mesh: name, triangles: total });
+            return Err(TwinError::ZeroArea {
+                mesh: name,
+                triangles: total,
+            });
         }
-        Ok(Self { name, degenerate_dropped: total - kept.len(), vertices, triangles: kept })
+        Ok(Self {
+            name,
+            degenerate_dropped: total - kept.len(),
+            vertices,
+            triangles: kept,
+        })
     }
 
     /// The part's name.
@@ -86,7 +106,10 @@ impl TriangleMesh {
     /// The mesh moved by `world_from_local`.
     #[must_use]
     pub fn transformed(&self, world_from_local: &Isometry3<f64>) -> Self {
-        Self { vertices: self.vertices.iter().map(|v| world_from_local * v).collect(), ..self.clone() }
+        Self {
+            vertices: self.vertices.iter().map(|v| world_from_local * v).collect(),
+            ..self.clone()
+        }
     }
 
     /// Concatenates meshes into one named mesh.
@@ -103,12 +126,18 @@ impl TriangleMesh {
 
     /// Samples points uniformly over the surface at `density_per_m2` (the count per triangle is
     /// its expected share, the fractional part drawn), each with its face's outward normal.
-    pub fn sample_surface(&self, density_per_m2: f64, rng: &mut impl Rng, frame_id: &str) -> PointCloud {
+    pub fn sample_surface(
+        &self,
+        density_per_m2: f64,
+        rng: &mut impl Rng,
+        frame_id: &str,
+    ) -> PointCloud {
         let mut points = Vec::new();
         let mut normals = Vec::new();
         for i in 0..self.triangles.len() {
             let expected = self.face_area(i) * density_per_m2;
-            let count = expected.floor() as usize + usize::from(rng.random::<f64>() < expected.fract());
+            let count =
+                expected.floor() as usize + usize::from(rng.random::<f64>() < expected.fract());
             let [a, b, c] = self.corners(i);
             let n = self.face_normal(i);
             for _ in 0..count {
@@ -120,6 +149,7 @@ impl TriangleMesh {
                 normals.push(n);
             }
         }
-        PointCloud::from_parts(frame_id, points, Some(normals), None).unwrap_or_else(|_| PointCloud::new(frame_id, Vec::new()))
+        PointCloud::from_parts(frame_id, points, Some(normals), None)
+            .unwrap_or_else(|_| PointCloud::new(frame_id, Vec::new()))
     }
 }

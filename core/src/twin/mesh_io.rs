@@ -54,7 +54,10 @@ struct ManifestPartition {
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> TwinError + '_ {
-    move |source| TwinError::Io { path: path.to_path_buf(), source }
+    move |source| TwinError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
 }
 
 /// Writes the twin into `dir` (created if missing): `<part>.ply` for each part and `twin.json`.
@@ -72,9 +75,17 @@ pub fn export_twin(twin: &DigitalTwin, dir: &Path) -> Result<Vec<PathBuf>, TwinE
             colors: None,
             triangles: p.mesh.triangles().to_vec(),
         };
-        write_ply(&path, &data, PlyFormat::BinaryLittleEndian).map_err(|source| TwinError::Ply { path: path.clone(), source })?;
+        write_ply(&path, &data, PlyFormat::BinaryLittleEndian).map_err(|source| {
+            TwinError::Ply {
+                path: path.clone(),
+                source,
+            }
+        })?;
         written.push(path);
-        parts.push(ManifestPart { name: p.name.clone(), file });
+        parts.push(ManifestPart {
+            name: p.name.clone(),
+            file,
+        });
     }
     let partitions = twin
         .partitions
@@ -93,9 +104,16 @@ pub fn export_twin(twin: &DigitalTwin, dir: &Path) -> Result<Vec<PathBuf>, TwinE
             }
         })
         .collect();
-    let manifest = Manifest { version: MANIFEST_VERSION, parts, partitions };
+    let manifest = Manifest {
+        version: MANIFEST_VERSION,
+        parts,
+        partitions,
+    };
     let path = dir.join(MANIFEST_FILE);
-    let text = serde_json::to_string_pretty(&manifest).map_err(|e| TwinError::Manifest { path: path.clone(), message: e.to_string() })?;
+    let text = serde_json::to_string_pretty(&manifest).map_err(|e| TwinError::Manifest {
+        path: path.clone(),
+        message: e.to_string(),
+    })?;
     std::fs::write(&path, text).map_err(io_err(&path))?;
     written.push(path);
     Ok(written)
@@ -105,10 +123,16 @@ pub fn export_twin(twin: &DigitalTwin, dir: &Path) -> Result<Vec<PathBuf>, TwinE
 pub fn load_twin(dir: &Path) -> Result<DigitalTwin, TwinError> {
     let path = dir.join(MANIFEST_FILE);
     let text = std::fs::read_to_string(&path).map_err(io_err(&path))?;
-    let bad = |message: String| TwinError::Manifest { path: path.clone(), message };
+    let bad = |message: String| TwinError::Manifest {
+        path: path.clone(),
+        message,
+    };
     let manifest: Manifest = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
     if manifest.version != MANIFEST_VERSION {
-        return Err(bad(format!("version {} is not supported (this build reads version {MANIFEST_VERSION})", manifest.version)));
+        return Err(bad(format!(
+            "version {} is not supported (this build reads version {MANIFEST_VERSION})",
+            manifest.version
+        )));
     }
     if manifest.parts.is_empty() {
         return Err(bad("no parts".into()));
@@ -116,27 +140,56 @@ pub fn load_twin(dir: &Path) -> Result<DigitalTwin, TwinError> {
     let mut parts = Vec::new();
     for p in &manifest.parts {
         if p.file.contains("..") || Path::new(&p.file).is_absolute() {
-            return Err(bad(format!("part '{}': file '{}' must be a plain name inside the twin directory", p.name, p.file)));
+            return Err(bad(format!(
+                "part '{}': file '{}' must be a plain name inside the twin directory",
+                p.name, p.file
+            )));
         }
         let mesh_path = dir.join(&p.file);
-        let data = read_ply(&mesh_path).map_err(|source| TwinError::Ply { path: mesh_path.clone(), source })?;
+        let data = read_ply(&mesh_path).map_err(|source| TwinError::Ply {
+            path: mesh_path.clone(),
+            source,
+        })?;
         if data.triangles.is_empty() {
-            return Err(TwinError::ZeroArea { mesh: p.name.clone(), triangles: 0 });
+            return Err(TwinError::ZeroArea {
+                mesh: p.name.clone(),
+                triangles: 0,
+            });
         }
-        parts.push(TwinPart { name: p.name.clone(), mesh: TriangleMesh::new(&p.name, data.points, data.triangles)? });
+        parts.push(TwinPart {
+            name: p.name.clone(),
+            mesh: TriangleMesh::new(&p.name, data.points, data.triangles)?,
+        });
     }
     let mut partitions = Vec::new();
     for mode in TaskMode::ALL {
-        let matching: Vec<&ManifestPartition> = manifest.partitions.iter().filter(|p| p.mode == mode).collect();
+        let matching: Vec<&ManifestPartition> = manifest
+            .partitions
+            .iter()
+            .filter(|p| p.mode == mode)
+            .collect();
         let [m] = matching.as_slice() else {
-            return Err(bad(format!("needs exactly one partition for mode '{mode}', found {}", matching.len())));
+            return Err(bad(format!(
+                "needs exactly one partition for mode '{mode}', found {}",
+                matching.len()
+            )));
         };
         let finite = |v: &[f64; 3]| v.iter().all(|c| c.is_finite());
-        if ![m.crop_center, m.crop_half_extents, m.partition_origin, m.key_eye, m.key_target].iter().all(finite)
+        if ![
+            m.crop_center,
+            m.crop_half_extents,
+            m.partition_origin,
+            m.key_eye,
+            m.key_target,
+        ]
+        .iter()
+        .all(finite)
             || !m.crop_yaw_rad.is_finite()
             || m.crop_half_extents.iter().any(|h| *h <= 0.0)
         {
-            return Err(bad(format!("partition '{mode}' has a non-finite value or a non-positive half extent")));
+            return Err(bad(format!(
+                "partition '{mode}' has a non-finite value or a non-positive half extent"
+            )));
         }
         partitions.push(Partition {
             mode,
@@ -147,7 +200,11 @@ pub fn load_twin(dir: &Path) -> Result<DigitalTwin, TwinError> {
                 ),
                 half_extents_m: Vector3::from(m.crop_half_extents),
             },
-            world_from_partition: Isometry3::translation(m.partition_origin[0], m.partition_origin[1], m.partition_origin[2]),
+            world_from_partition: Isometry3::translation(
+                m.partition_origin[0],
+                m.partition_origin[1],
+                m.partition_origin[2],
+            ),
             key_eye: Point3::from(m.key_eye),
             key_target: Point3::from(m.key_target),
         });

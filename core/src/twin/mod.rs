@@ -28,7 +28,7 @@ pub use error::TwinError;
 pub use mesh::TriangleMesh;
 pub use mockup::{DigitalTwin, Partition, TwinPart};
 pub use task_mode::TaskMode;
-pub use views::{ViewSet, ViewSplit, ViewSamplingParams, look_at, sample_views};
+pub use views::{ViewSamplingParams, ViewSet, ViewSplit, look_at, sample_views};
 
 #[cfg(test)]
 mod tests;

@@ -7,13 +7,23 @@ use super::{TriangleMesh, TwinError};
 /// A pose whose local z axis points from `a` to `b`, origin at `a` (for cylinders).
 fn frame_along(a: &Point3<f64>, b: &Point3<f64>) -> Isometry3<f64> {
     let z = (b - a).normalize();
-    let rotation = UnitQuaternion::rotation_between(&Vector3::z(), &z)
-        .unwrap_or_else(|| UnitQuaternion::from_rotation_matrix(&Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)));
+    let rotation = UnitQuaternion::rotation_between(&Vector3::z(), &z).unwrap_or_else(|| {
+        UnitQuaternion::from_rotation_matrix(&Rotation3::from_axis_angle(
+            &Vector3::x_axis(),
+            std::f64::consts::PI,
+        ))
+    });
     Isometry3::from_parts(Translation3::from(a.coords), rotation)
 }
 
 /// A capped cylinder of `radius` (m) from `a` to `b`, with `segments` facets around.
-pub fn cylinder(name: &str, a: Point3<f64>, b: Point3<f64>, radius: f64, segments: u32) -> Result<TriangleMesh, TwinError> {
+pub fn cylinder(
+    name: &str,
+    a: Point3<f64>,
+    b: Point3<f64>,
+    radius: f64,
+    segments: u32,
+) -> Result<TriangleMesh, TwinError> {
     let length = (b - a).norm();
     let n = segments.max(3);
     let mut v = Vec::with_capacity(2 * n as usize + 2);
@@ -40,7 +50,11 @@ pub fn cylinder(name: &str, a: Point3<f64>, b: Point3<f64>, radius: f64, segment
 }
 
 /// A box with `half_extents` (m) along its axes, placed by `world_from_box`.
-pub fn cuboid(name: &str, world_from_box: &Isometry3<f64>, half_extents: Vector3<f64>) -> Result<TriangleMesh, TwinError> {
+pub fn cuboid(
+    name: &str,
+    world_from_box: &Isometry3<f64>,
+    half_extents: Vector3<f64>,
+) -> Result<TriangleMesh, TwinError> {
     let mut v = Vec::with_capacity(24);
     let mut t = Vec::with_capacity(12);
     let e = [Vector3::x(), Vector3::y(), Vector3::z()];
@@ -63,7 +77,13 @@ pub fn cuboid(name: &str, world_from_box: &Isometry3<f64>, half_extents: Vector3
 }
 
 /// A torus around the local z axis: ring radius `major` (m), tube radius `minor` (m).
-pub fn torus(name: &str, world_from_local: &Isometry3<f64>, major: f64, minor: f64, segments: (u32, u32)) -> Result<TriangleMesh, TwinError> {
+pub fn torus(
+    name: &str,
+    world_from_local: &Isometry3<f64>,
+    major: f64,
+    minor: f64,
+    segments: (u32, u32),
+) -> Result<TriangleMesh, TwinError> {
     let (nu, nv) = (segments.0.max(3), segments.1.max(3));
     let mut v = Vec::with_capacity((nu * nv) as usize);
     for i in 0..nu {
@@ -86,7 +106,12 @@ pub fn torus(name: &str, world_from_local: &Isometry3<f64>, major: f64, minor: f
 }
 
 /// A one-sided rectangle in the local xy plane, normal +z, of `half_extents` (m).
-pub fn quad(name: &str, world_from_local: &Isometry3<f64>, half_x: f64, half_y: f64) -> Result<TriangleMesh, TwinError> {
+pub fn quad(
+    name: &str,
+    world_from_local: &Isometry3<f64>,
+    half_x: f64,
+    half_y: f64,
+) -> Result<TriangleMesh, TwinError> {
     let v = vec![
         Point3::new(-half_x, -half_y, 0.0),
         Point3::new(half_x, -half_y, 0.0),

@@ -2,7 +2,19 @@
 
 /// The four manipulation regimes of the demonstration scenario (paper §III and §V-A). Each has
 /// its own partition `Q_m` of the twin, key view, expert and threshold β.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Hash,
+    PartialOrd,
+    Ord,
+    serde::Serialize,
+    serde::Deserialize,
+    clap::ValueEnum,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum TaskMode {
     /// Grasp the handwheel of the flange valve.
@@ -17,7 +29,12 @@ pub enum TaskMode {
 
 impl TaskMode {
     /// All modes in task order.
-    pub const ALL: [Self; 4] = [Self::GraspValve, Self::TurnValve, Self::PickCage, Self::PlaceCage];
+    pub const ALL: [Self; 4] = [
+        Self::GraspValve,
+        Self::TurnValve,
+        Self::PickCage,
+        Self::PlaceCage,
+    ];
 
     /// The name used in files and on the command line (`grasp_valve` …).
     pub fn name(self) -> &'static str {

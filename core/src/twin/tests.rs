@@ -24,10 +24,21 @@ fn primitives_are_closed_and_wound_outward() {
     let pose = Isometry3::new(Vector3::new(1.0, -2.0, 0.5), Vector3::new(0.3, 0.2, -0.4));
     let b = cuboid("b", &pose, Vector3::new(0.1, 0.2, 0.3)).expect("valid");
     assert_relative_eq!(signed_volume(&b), 8.0 * 0.1 * 0.2 * 0.3, epsilon = 1e-12);
-    assert_relative_eq!(b.area(), 8.0 * (0.1 * 0.2 + 0.2 * 0.3 + 0.1 * 0.3), epsilon = 1e-12);
+    assert_relative_eq!(
+        b.area(),
+        8.0 * (0.1 * 0.2 + 0.2 * 0.3 + 0.1 * 0.3),
+        epsilon = 1e-12
+    );
     // A 32-gon prism: area of the polygon n/2 r² sin(2π/n) times the length.
     let n = 32.0;
-    let c = cylinder("c", Point3::new(0.0, 0.0, 1.0), Point3::new(1.0, 1.0, 2.0), 0.1, 32).expect("valid");
+    let c = cylinder(
+        "c",
+        Point3::new(0.0, 0.0, 1.0),
+        Point3::new(1.0, 1.0, 2.0),
+        0.1,
+        32,
+    )
+    .expect("valid");
     let polygon = n / 2.0 * 0.01 * (std::f64::consts::TAU / n).sin();
     assert_relative_eq!(signed_volume(&c), polygon * 3f64.sqrt(), epsilon = 1e-12);
     // A faceted torus approaches 2π²Rr² from below.
@@ -38,21 +49,43 @@ fn primitives_are_closed_and_wound_outward() {
     // Outward normals of a box point away from its centre.
     for i in 0..b.triangles().len() {
         let [p, _, _] = b.corners(i);
-        assert!(b.face_normal(i).dot(&(p - Point3::from(pose.translation.vector))) > 0.0);
+        assert!(
+            b.face_normal(i)
+                .dot(&(p - Point3::from(pose.translation.vector)))
+                > 0.0
+        );
     }
 }
 
 #[test]
 fn meshes_reject_bad_geometry() {
-    let tri = vec![Point3::origin(), Point3::new(1.0, 0.0, 0.0), Point3::new(2.0, 0.0, 0.0)];
-    assert!(matches!(TriangleMesh::new("line", tri.clone(), vec![[0, 1, 2]]), Err(TwinError::ZeroArea { .. })));
-    assert!(matches!(TriangleMesh::new("idx", tri.clone(), vec![[0, 1, 7]]), Err(TwinError::BadIndex { index: 7, .. })));
+    let tri = vec![
+        Point3::origin(),
+        Point3::new(1.0, 0.0, 0.0),
+        Point3::new(2.0, 0.0, 0.0),
+    ];
+    assert!(matches!(
+        TriangleMesh::new("line", tri.clone(), vec![[0, 1, 2]]),
+        Err(TwinError::ZeroArea { .. })
+    ));
+    assert!(matches!(
+        TriangleMesh::new("idx", tri.clone(), vec![[0, 1, 7]]),
+        Err(TwinError::BadIndex { index: 7, .. })
+    ));
     let mut nan = tri;
     nan[1].x = f64::NAN;
-    assert!(matches!(TriangleMesh::new("nan", nan, vec![[0, 1, 2]]), Err(TwinError::NonFiniteVertex { vertex: 1, .. })));
+    assert!(matches!(
+        TriangleMesh::new("nan", nan, vec![[0, 1, 2]]),
+        Err(TwinError::NonFiniteVertex { vertex: 1, .. })
+    ));
     let ok = TriangleMesh::new(
         "mixed",
-        vec![Point3::origin(), Point3::new(1.0, 0.0, 0.0), Point3::new(0.0, 1.0, 0.0), Point3::new(2.0, 0.0, 0.0)],
+        vec![
+            Point3::origin(),
+            Point3::new(1.0, 0.0, 0.0),
+            Point3::new(0.0, 1.0, 0.0),
+            Point3::new(2.0, 0.0, 0.0),
+        ],
         vec![[0, 1, 2], [0, 1, 3]],
     )
     .expect("one good triangle");
@@ -67,8 +100,16 @@ fn bvh_matches_brute_force_ray_casting() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let mut hits = 0;
     for _ in 0..400 {
-        let origin = Point3::new(rng.random_range(-3.0..3.0), rng.random_range(-1.5..-0.5), rng.random_range(0.5..2.5));
-        let target = Point3::new(rng.random_range(-3.0..3.0), rng.random_range(-0.3..0.3), rng.random_range(0.0..2.0));
+        let origin = Point3::new(
+            rng.random_range(-3.0..3.0),
+            rng.random_range(-1.5..-0.5),
+            rng.random_range(0.5..2.5),
+        );
+        let target = Point3::new(
+            rng.random_range(-3.0..3.0),
+            rng.random_range(-0.3..0.3),
+            rng.random_range(0.0..2.0),
+        );
         let dir = (target - origin).normalize();
         let fast = bvh.cast(&origin, &dir, 10.0);
         // Brute force over every triangle with the plane–ray formula and barycentric inside test.
@@ -85,7 +126,9 @@ fn bvh_matches_brute_force_ray_casting() {
                 continue;
             }
             let p = origin + dir * s;
-            let inside = [(a, b), (b, c), (c, a)].iter().all(|(u, v)| (v - u).cross(&(p - u)).dot(&n) >= -1e-14);
+            let inside = [(a, b), (b, c), (c, a)]
+                .iter()
+                .all(|(u, v)| (v - u).cross(&(p - u)).dot(&n) >= -1e-14);
             if inside && best.is_none_or(|b| s < b) {
                 best = Some(s);
             }
@@ -105,10 +148,22 @@ fn bvh_matches_brute_force_ray_casting() {
 #[test]
 fn depth_camera_sees_a_wall_at_its_true_depth() {
     // A wall 2 m in front of a camera at the origin looking along +y (world).
-    let wall = quad("wall", &Isometry3::new(Vector3::new(0.0, 2.0, 0.0), Vector3::new(std::f64::consts::FRAC_PI_2, 0.0, 0.0)), 5.0, 5.0)
-        .expect("valid");
+    let wall = quad(
+        "wall",
+        &Isometry3::new(
+            Vector3::new(0.0, 2.0, 0.0),
+            Vector3::new(std::f64::consts::FRAC_PI_2, 0.0, 0.0),
+        ),
+        5.0,
+        5.0,
+    )
+    .expect("valid");
     let bvh = Bvh::build(&wall);
-    let camera = DepthCamera { noise: DepthNoise::NONE, max_depth_m: 5.0, ..DepthCamera::default() };
+    let camera = DepthCamera {
+        noise: DepthNoise::NONE,
+        max_depth_m: 5.0,
+        ..DepthCamera::default()
+    };
     let pose = look_at(&Point3::origin(), &Point3::new(0.0, 1.0, 0.0)).expect("valid");
     let cloud = camera.capture(&bvh, &pose, 0).expect("renders");
     assert_eq!(cloud.len(), 160 * 120, "every pixel sees the wall");
@@ -116,19 +171,43 @@ fn depth_camera_sees_a_wall_at_its_true_depth() {
         assert_relative_eq!(p.z, 2.0, epsilon = 1e-9);
     }
     // Noise: the spread of depths matches σ(2 m).
-    let noisy = DepthCamera { noise: DepthNoise { dropout: 0.0, ..DepthNoise::KINECT_LIKE }, max_depth_m: 5.0, ..DepthCamera::default() };
+    let noisy = DepthCamera {
+        noise: DepthNoise {
+            dropout: 0.0,
+            ..DepthNoise::KINECT_LIKE
+        },
+        max_depth_m: 5.0,
+        ..DepthCamera::default()
+    };
     let c = noisy.capture(&bvh, &pose, 1).expect("renders");
     let var = c.points().iter().map(|p| (p.z - 2.0).powi(2)).sum::<f64>() / c.len() as f64;
     let sigma = DepthNoise::KINECT_LIKE.sigma_m(2.0);
-    assert!((var.sqrt() / sigma - 1.0).abs() < 0.05, "{} vs {sigma}", var.sqrt());
+    assert!(
+        (var.sqrt() / sigma - 1.0).abs() < 0.05,
+        "{} vs {sigma}",
+        var.sqrt()
+    );
     // Same seed, same frame, whatever the thread count.
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("pool");
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .expect("pool");
     let single = pool.install(|| noisy.capture(&bvh, &pose, 1).expect("renders"));
     assert_eq!(single, c);
     // Range limit: the wall beyond max depth disappears.
-    let short = DepthCamera { max_depth_m: 1.5, ..camera };
+    let short = DepthCamera {
+        max_depth_m: 1.5,
+        ..camera
+    };
     assert!(short.capture(&bvh, &pose, 0).expect("renders").is_empty());
-    assert!(DepthCamera { max_depth_m: 0.1, ..camera }.capture(&bvh, &pose, 0).is_err());
+    assert!(
+        DepthCamera {
+            max_depth_m: 0.1,
+            ..camera
+        }
+        .capture(&bvh, &pose, 0)
+        .is_err()
+    );
 }
 
 #[test]
@@ -138,7 +217,10 @@ fn look_at_uses_the_optical_convention() {
     assert_relative_eq!(r * Vector3::z(), Vector3::y(), epsilon = 1e-12);
     assert_relative_eq!(r * Vector3::x(), Vector3::x(), epsilon = 1e-12);
     assert_relative_eq!(r * Vector3::y(), -Vector3::z(), epsilon = 1e-12);
-    assert!(look_at(&Point3::origin(), &Point3::new(0.0, 0.0, 1.0)).is_none(), "vertical view has no right vector");
+    assert!(
+        look_at(&Point3::origin(), &Point3::new(0.0, 0.0, 1.0)).is_none(),
+        "vertical view has no right vector"
+    );
 }
 
 #[test]
@@ -153,8 +235,17 @@ fn views_follow_the_papers_protocol() {
     assert_eq!(set.indices(ViewSplit::Test).len(), 240);
     let key = twin.partition(TaskMode::PickCage).key_eye;
     let n = set.views.len() as f64;
-    let var: f64 = set.views.iter().map(|v| (Point3::from(v.translation.vector) - key).norm_squared()).sum::<f64>() / (3.0 * n);
-    assert!((var.sqrt() - 0.2).abs() < 0.02, "position spread {}", var.sqrt());
+    let var: f64 = set
+        .views
+        .iter()
+        .map(|v| (Point3::from(v.translation.vector) - key).norm_squared())
+        .sum::<f64>()
+        / (3.0 * n);
+    assert!(
+        (var.sqrt() - 0.2).abs() < 0.02,
+        "position spread {}",
+        var.sqrt()
+    );
     for v in &set.views {
         let eye = Point3::from(v.translation.vector);
         assert!(index.nearest(&eye).expect("non-empty").distance_sq >= 0.49);
@@ -165,10 +256,23 @@ fn views_follow_the_papers_protocol() {
 
 #[test]
 fn ood_corruption_moves_the_requested_fraction() {
-    let cloud = crate::cloud::PointCloud::new("s", (0..1000).map(|i| Point3::new(f64::from(i), 0.0, 0.0)).collect());
-    let params = OodParams { fraction: 0.3, ..OodParams::default() };
+    let cloud = crate::cloud::PointCloud::new(
+        "s",
+        (0..1000)
+            .map(|i| Point3::new(f64::from(i), 0.0, 0.0))
+            .collect(),
+    );
+    let params = OodParams {
+        fraction: 0.3,
+        ..OodParams::default()
+    };
     let bad = corrupt_ood(&cloud, &params, 9);
-    let moved = cloud.points().iter().zip(bad.points()).filter(|(a, b)| a != b).count();
+    let moved = cloud
+        .points()
+        .iter()
+        .zip(bad.points())
+        .filter(|(a, b)| a != b)
+        .count();
     assert_eq!(moved, 300);
     assert_eq!(corrupt_ood(&cloud, &params, 9), bad);
     assert_ne!(corrupt_ood(&cloud, &params, 10), bad);
@@ -185,7 +289,10 @@ fn partitions_are_in_their_frames_and_registrable() {
         let p = twin.partition(mode);
         let half = p.crop.half_extents_m;
         for pt in q.points() {
-            assert!((0..3).all(|k| pt[k].abs() <= half[k] + 1e-9), "{mode}: {pt:?} outside the crop");
+            assert!(
+                (0..3).all(|k| pt[k].abs() <= half[k] + 1e-9),
+                "{mode}: {pt:?} outside the crop"
+            );
         }
     }
 }
@@ -203,7 +310,11 @@ fn twin_roundtrips_through_files() {
     }
     for (a, b) in back.partitions.iter().zip(&twin.partitions) {
         assert_eq!(a.mode, b.mode);
-        assert_relative_eq!(a.crop.half_extents_m, b.crop.half_extents_m, epsilon = 1e-12);
+        assert_relative_eq!(
+            a.crop.half_extents_m,
+            b.crop.half_extents_m,
+            epsilon = 1e-12
+        );
         assert_relative_eq!(a.key_eye, b.key_eye, epsilon = 1e-12);
     }
     // Corrupt inputs give errors that name the file.
@@ -211,14 +322,24 @@ fn twin_roundtrips_through_files() {
     let text = std::fs::read_to_string(&manifest).expect("reads");
     std::fs::write(&manifest, text.replace("\"version\": 1", "\"version\": 7")).expect("writes");
     let err = load_twin(&dir).expect_err("wrong version");
-    assert!(err.to_string().contains("version 7") && err.to_string().contains("twin.json"), "{err}");
+    assert!(
+        err.to_string().contains("version 7") && err.to_string().contains("twin.json"),
+        "{err}"
+    );
     std::fs::write(&manifest, &text).expect("writes");
     let valve = dir.join("valve.ply");
     let bytes = std::fs::read(&valve).expect("reads");
     std::fs::write(&valve, &bytes[..bytes.len() / 2]).expect("writes");
     let err = load_twin(&dir).expect_err("truncated mesh");
-    assert!(err.to_string().contains("valve.ply") && err.to_string().contains("truncated"), "{err}");
-    std::fs::write(&manifest, text.replace("\"file\": \"valve.ply\"", "\"file\": \"../valve.ply\"")).expect("writes");
+    assert!(
+        err.to_string().contains("valve.ply") && err.to_string().contains("truncated"),
+        "{err}"
+    );
+    std::fs::write(
+        &manifest,
+        text.replace("\"file\": \"valve.ply\"", "\"file\": \"../valve.ply\""),
+    )
+    .expect("writes");
     assert!(load_twin(&dir).is_err());
     std::fs::remove_dir_all(&dir).ok();
 }
