@@ -22,6 +22,15 @@ pub struct Neighbour {
 /// planar face of the twin does; the arena leaves accept any duplication.
 type Tree = ImmutableKdTree<f64, 3>;
 
+impl From<kiddo::QueryResultItem<(), u32, f64>> for Neighbour {
+    fn from(r: kiddo::QueryResultItem<(), u32, f64>) -> Self {
+        Self {
+            index: r.item as usize,
+            distance_sq: r.distance,
+        }
+    }
+}
+
 /// A k-d tree over a point set, built once, queried many times (ICP, normals, FPFH).
 ///
 /// Wraps kiddo 6; queries return indices into the original slice, sorted by distance unless
@@ -107,10 +116,7 @@ impl SpatialIndex {
             .nearest_n::<SquaredEuclidean<f64>>(k)
             .execute()
             .into_iter()
-            .map(|r| Neighbour {
-                index: r.item as usize,
-                distance_sq: r.distance,
-            })
+            .map(Neighbour::from)
             .collect()
     }
 
@@ -130,10 +136,7 @@ impl SpatialIndex {
             .exclusive_boundaries()
             .execute()
             .into_iter()
-            .map(|r| Neighbour {
-                index: r.item as usize,
-                distance_sq: r.distance,
-            })
+            .map(Neighbour::from)
             .collect()
     }
 }

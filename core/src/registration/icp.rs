@@ -99,6 +99,7 @@ pub fn icp(
     let mut previous: Option<(f64, f64)> = None;
     let mut iterations = 0;
     let mut cache = NeighbourCache::new(source.len());
+    let mut step_converged = false;
     let (stats, termination) = loop {
         let stats = evaluate_alignment_cached(
             source,
@@ -116,6 +117,9 @@ pub fn icp(
                 found: stats.inliers,
                 needed: 6,
             });
+        }
+        if step_converged {
+            break (stats, Termination::Converged);
         }
         if let Some((fit, rmse)) = previous
             && (stats.fitness - fit).abs() < params.relative_fitness
@@ -136,29 +140,9 @@ pub fn icp(
         let step = bounded_step(step, params.max_correspondence_m);
         pose = apply_step(&pose, &step);
         iterations += 1;
-        if step.fixed_rows::<3>(0).norm() < params.min_step_m
-            && step.fixed_rows::<3>(3).norm() < params.min_step_rad
-        {
-            // Converged on the step; one more pass gives the statistics at the final pose.
-            let stats = evaluate_alignment_cached(
-                source,
-                target_points,
-                target_normals,
-                target_index,
-                &pose,
-                params.max_correspondence_m,
-                kind,
-                &mut cache,
-            );
-            if stats.inliers < 6 {
-                return Err(RegistrationError::TooFewCorrespondences {
-                    stage: "ICP",
-                    found: stats.inliers,
-                    needed: 6,
-                });
-            }
-            break (stats, Termination::Converged);
-        }
+        // Converged on the step: one more pass gives the statistics at the final pose.
+        step_converged = step.fixed_rows::<3>(0).norm() < params.min_step_m
+            && step.fixed_rows::<3>(3).norm() < params.min_step_rad;
     };
     tracing::trace!(
         iterations,
