@@ -5,17 +5,20 @@
 //! with its synthetic depth sensor.
 //!
 //! Layers (DESIGN §1), each using only those above it in this list:
-//! 1. [`lie`] — SO(3)/SE(3), pose-error coordinates, [`lie::Covariance6`].
-//! 2. [`cloud`] — point clouds, voxel grids, the k-d tree, normals, PLY.
+//! 1. [`lie`] — SO(3)/SE(3), pose-error coordinates, [`lie::Covariance6`]; [`task_mode`].
+//! 2. [`cloud`] — point clouds, voxel grids, the k-d tree, normals, PLY; [`authority`] — who
+//!    commands the robot (α) and the blended wrench.
 //! 3. [`features`], [`twin`] — FPFH and correspondences; the mock-up, its sensor and views.
 //! 4. [`registration`] — Procrustes, ICP, RANSAC, FGR, pipelines; [`eval`] scores them on the twin.
 //!
 //! Everything here is pure: no I/O beyond the explicit file readers and writers in
 //! [`cloud::ply`] and [`twin::mesh_io`], no clocks, no threads other than rayon's pool.
 
+pub mod authority;
 pub mod cloud;
 pub mod eval;
 pub mod features;
 pub mod lie;
 pub mod registration;
+pub mod task_mode;
 pub mod twin;

@@ -18,16 +18,15 @@ mod mesh;
 pub mod mesh_io;
 mod mockup;
 pub mod primitives;
-mod task_mode;
 mod views;
 
+pub use crate::task_mode::TaskMode;
 pub use bvh::{Bvh, RayHit};
 pub use corruption::{OodParams, corrupt_ood};
 pub use depth_camera::{DepthCamera, DepthNoise, PinholeIntrinsics};
 pub use error::TwinError;
 pub use mesh::TriangleMesh;
 pub use mockup::{DigitalTwin, Partition, TwinPart};
-pub use task_mode::TaskMode;
 pub use views::{ViewSamplingParams, ViewSet, ViewSplit, look_at, sample_views};
 
 #[cfg(test)]

@@ -1,4 +1,5 @@
-//! [`TaskMode`]: the regimes of the mixture-of-experts gate and the twin's partitions.
+//! [`TaskMode`]: the regimes of the mixture-of-experts gate, the twin's partitions and the
+//! per-mode thresholds β of the authority rule.
 
 /// The four manipulation regimes of the demonstration scenario (paper §III and §V-A). Each has
 /// its own partition `Q_m` of the twin, key view, expert and threshold β.

@@ -1,0 +1,353 @@
+//! [`Authority`]: the per-tick decision of α (paper eq. 4 with DESIGN §3.3's fail-safes).
+
+use nalgebra::Matrix6;
+
+use super::PedalRequest;
+use crate::task_mode::TaskMode;
+
+/// α with virtual fixtures on: `F = ½ F_h + ½ F_a`.
+pub const ALPHA_ASSIST: f64 = 0.5;
+/// α for pure haptic teleoperation: `F = F_h`.
+pub const ALPHA_TELEOP: f64 = 1.0;
+
+/// The scalar `‖Σ‖` compared with β.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum UncertaintyMetric {
+    /// tr Σ, the total variance (the paper's choice, after Balachandran et al. 2020).
+    #[default]
+    Trace,
+    /// tr Σ_tt, translation only (m²).
+    TranslationTrace,
+    /// The largest eigenvalue: the worst single direction.
+    MaxEigenvalue,
+}
+
+impl UncertaintyMetric {
+    /// The metric of a (validated, symmetric) covariance.
+    pub fn of(self, sigma: &Matrix6<f64>) -> f64 {
+        match self {
+            Self::Trace => sigma.trace(),
+            Self::TranslationTrace => sigma.fixed_view::<3, 3>(0, 0).trace(),
+            Self::MaxEigenvalue => sigma.symmetric_eigenvalues().max(),
+        }
+    }
+}
+
+/// Settings of the authority rule.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct AuthorityConfig {
+    /// β per task mode, in [`TaskMode::ALL`] order (units of the metric).
+    pub beta: [f64; 4],
+    /// Which `‖Σ‖`.
+    pub metric: UncertaintyMetric,
+    /// Estimates older than this (ns) are stale: fail-safe.
+    pub staleness_ns: i64,
+    /// Estimates stamped more than this (ns) after `now` are rejected: clocks disagree.
+    pub future_tolerance_ns: i64,
+    /// Optional hysteresis as a fraction h ∈ [0, 1): once above β, return to assistance only
+    /// below (1 − h)·β. `None` (the default) is the paper's memoryless rule.
+    pub hysteresis: Option<f64>,
+}
+
+impl AuthorityConfig {
+    /// Checks that every β is positive and finite and the times and hysteresis are sane.
+    pub fn validate(&self) -> Result<(), String> {
+        for (mode, b) in TaskMode::ALL.iter().zip(self.beta) {
+            if !(b.is_finite() && b > 0.0) {
+                return Err(format!(
+                    "beta for {mode} must be a positive finite number, got {b}"
+                ));
+            }
+        }
+        if self.staleness_ns <= 0 || self.future_tolerance_ns < 0 {
+            return Err(format!(
+                "staleness ({} ns) must be positive and future tolerance ({} ns) non-negative",
+                self.staleness_ns, self.future_tolerance_ns
+            ));
+        }
+        if let Some(h) = self.hysteresis
+            && !(0.0..1.0).contains(&h)
+        {
+            return Err(format!("hysteresis must lie in [0, 1), got {h}"));
+        }
+        Ok(())
+    }
+
+    fn beta_for(&self, mode: TaskMode) -> f64 {
+        self.beta[mode.index()]
+    }
+}
+
+/// The newest perception estimate, as received (its covariance is *not* trusted yet).
+#[derive(Debug, Clone, PartialEq)]
+pub struct EstimateInput {
+    /// Acquisition time of the cloud it came from (ns since the epoch).
+    pub stamp_ns: i64,
+    /// The task mode (expert) that produced it.
+    pub mode: TaskMode,
+    /// Σ over DESIGN §2 error coordinates, possibly NaN or indefinite.
+    pub covariance: Matrix6<f64>,
+    /// False when perception itself flagged the estimate invalid (with its reason).
+    pub perception_error: Option<String>,
+}
+
+/// Everything one control tick decides on.
+#[derive(Debug, Clone, Copy)]
+pub struct AuthorityInput<'a> {
+    /// The tick's time (ns since the epoch, injected clock).
+    pub now_ns: i64,
+    /// The newest estimate, if any ever arrived.
+    pub estimate: Option<&'a EstimateInput>,
+    /// The task mode the robot is in, if known.
+    pub task_mode: Option<TaskMode>,
+    /// The operator's pedal request.
+    pub pedal: PedalRequest,
+}
+
+/// Who set α.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Source {
+    /// The uncertainty rule (eq. 4).
+    Uncertainty,
+    /// The operator's pedal.
+    Pedal,
+    /// A fail-safe rule.
+    Failsafe,
+}
+
+/// Why α is what it is.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum Reason {
+    /// No estimate has arrived yet.
+    NoEstimate,
+    /// The estimate is older than the staleness limit.
+    StaleEstimate {
+        /// Its age (ns).
+        age_ns: i64,
+    },
+    /// The estimate is stamped in the future.
+    FutureEstimate {
+        /// How far ahead (ns).
+        ahead_ns: i64,
+    },
+    /// The task mode is unknown.
+    UnknownMode,
+    /// The estimate came from another mode's expert.
+    ModeMismatch {
+        /// The estimate's mode.
+        estimate: TaskMode,
+        /// The robot's mode.
+        task: TaskMode,
+    },
+    /// Σ has a NaN or infinite entry.
+    NonFiniteCovariance,
+    /// Σ is not symmetric positive definite.
+    NotPositiveDefinite,
+    /// Perception flagged the estimate invalid.
+    PerceptionError {
+        /// Its message.
+        message: String,
+    },
+    /// ‖Σ‖ > β: guidance off.
+    AboveThreshold {
+        /// ‖Σ‖.
+        metric: f64,
+        /// β.
+        beta: f64,
+    },
+    /// ‖Σ‖ ≤ β (or below the hysteresis band): guidance on.
+    BelowThreshold {
+        /// ‖Σ‖.
+        metric: f64,
+        /// β.
+        beta: f64,
+    },
+    /// The operator forced teleoperation.
+    PedalForcedTeleop,
+    /// The operator forced assistance, with a fresh finite estimate.
+    PedalForcedAssist,
+}
+
+/// The outcome of one tick.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Decision {
+    /// α ∈ {½, 1}.
+    pub alpha: f64,
+    /// Who decided.
+    pub source: Source,
+    /// Why.
+    pub reason: Reason,
+    /// ‖Σ‖ when a valid estimate was available.
+    pub metric: Option<f64>,
+    /// β of the active mode when known.
+    pub beta: Option<f64>,
+    /// A force-assist request being refused right now, and why (shown on screen).
+    pub refused: Option<Reason>,
+}
+
+/// A change worth logging: α changed, or a pedal request was refused.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct AuthorityEvent {
+    /// When (ns).
+    pub stamp_ns: i64,
+    /// α before.
+    pub old_alpha: f64,
+    /// α after.
+    pub new_alpha: f64,
+    /// Who.
+    pub source: Source,
+    /// Why.
+    pub reason: Reason,
+    /// True for "the operator asked for assistance and was refused" (α unchanged).
+    pub refusal: bool,
+}
+
+/// The authority state machine. Starts in teleoperation (α = 1, no estimate).
+#[derive(Debug, Clone)]
+pub struct Authority {
+    config: AuthorityConfig,
+    alpha: f64,
+    above: bool,
+    refusing: bool,
+}
+
+impl Authority {
+    /// A new state machine; fails if the configuration is invalid.
+    pub fn new(config: AuthorityConfig) -> Result<Self, String> {
+        config.validate()?;
+        Ok(Self {
+            config,
+            alpha: ALPHA_TELEOP,
+            above: true,
+            refusing: false,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &AuthorityConfig {
+        &self.config
+    }
+
+    /// α as last decided.
+    pub fn alpha(&self) -> f64 {
+        self.alpha
+    }
+
+    /// Why an estimate cannot be trusted at `now_ns` in `task_mode`, or `None` if it can.
+    fn distrust(&self, input: &AuthorityInput<'_>) -> Option<Reason> {
+        let Some(e) = input.estimate else {
+            return Some(Reason::NoEstimate);
+        };
+        if let Some(message) = &e.perception_error {
+            return Some(Reason::PerceptionError {
+                message: message.clone(),
+            });
+        }
+        let age = input.now_ns.saturating_sub(e.stamp_ns);
+        if age < -self.config.future_tolerance_ns {
+            return Some(Reason::FutureEstimate { ahead_ns: -age });
+        }
+        if age > self.config.staleness_ns {
+            return Some(Reason::StaleEstimate { age_ns: age });
+        }
+        let Some(task) = input.task_mode else {
+            return Some(Reason::UnknownMode);
+        };
+        if e.mode != task {
+            return Some(Reason::ModeMismatch {
+                estimate: e.mode,
+                task,
+            });
+        }
+        if !e.covariance.iter().all(|v| v.is_finite()) {
+            return Some(Reason::NonFiniteCovariance);
+        }
+        if crate::lie::Covariance6::new(e.covariance).is_err() {
+            return Some(Reason::NotPositiveDefinite);
+        }
+        None
+    }
+
+    /// Decides α for one tick and returns the decision with the events it caused.
+    pub fn decide(&mut self, input: &AuthorityInput<'_>) -> (Decision, Vec<AuthorityEvent>) {
+        let beta = input.task_mode.map(|m| self.config.beta_for(m));
+        let distrust = self.distrust(input);
+        let metric = match (&distrust, input.estimate) {
+            (None, Some(e)) => Some(self.config.metric.of(&e.covariance)),
+            _ => None,
+        };
+        let mut refused = None;
+        let (alpha, source, reason) = if input.pedal == PedalRequest::ForceTeleop {
+            (ALPHA_TELEOP, Source::Pedal, Reason::PedalForcedTeleop)
+        } else if let Some(why) = distrust {
+            if input.pedal == PedalRequest::ForceAssist {
+                refused = Some(why.clone());
+            }
+            self.above = true;
+            (ALPHA_TELEOP, Source::Failsafe, why)
+        } else if let (Some(m), Some(b)) = (metric, beta) {
+            let threshold = if self.above {
+                b * (1.0 - self.config.hysteresis.unwrap_or(0.0))
+            } else {
+                b
+            };
+            self.above = m > threshold;
+            if input.pedal == PedalRequest::ForceAssist {
+                (ALPHA_ASSIST, Source::Pedal, Reason::PedalForcedAssist)
+            } else if self.above {
+                (
+                    ALPHA_TELEOP,
+                    Source::Uncertainty,
+                    Reason::AboveThreshold { metric: m, beta: b },
+                )
+            } else {
+                (
+                    ALPHA_ASSIST,
+                    Source::Uncertainty,
+                    Reason::BelowThreshold { metric: m, beta: b },
+                )
+            }
+        } else {
+            // Unreachable (a trusted estimate implies a known mode), but doubt means teleop.
+            (ALPHA_TELEOP, Source::Failsafe, Reason::UnknownMode)
+        };
+        let mut events = Vec::new();
+        if (alpha - self.alpha).abs() > 0.0 {
+            events.push(AuthorityEvent {
+                stamp_ns: input.now_ns,
+                old_alpha: self.alpha,
+                new_alpha: alpha,
+                source,
+                reason: reason.clone(),
+                refusal: false,
+            });
+        }
+        match &refused {
+            Some(why) if !self.refusing => events.push(AuthorityEvent {
+                stamp_ns: input.now_ns,
+                old_alpha: self.alpha,
+                new_alpha: alpha,
+                source: Source::Pedal,
+                reason: why.clone(),
+                refusal: true,
+            }),
+            _ => {}
+        }
+        self.refusing = refused.is_some();
+        self.alpha = alpha;
+        (
+            Decision {
+                alpha,
+                source,
+                reason,
+                metric,
+                beta,
+                refused,
+            },
+            events,
+        )
+    }
+}

@@ -1,0 +1,583 @@
+#![allow(
+    clippy::float_cmp,
+    reason = "α takes exactly the values ½ and 1; exact comparison is the test"
+)]
+
+use approx::assert_relative_eq;
+use nalgebra::{Isometry3, Matrix6, Vector3, Vector6};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::*;
+use crate::task_mode::TaskMode;
+
+const MS: i64 = 1_000_000;
+
+fn config() -> AuthorityConfig {
+    AuthorityConfig {
+        beta: [0.01, 0.02, 0.03, 0.04],
+        metric: UncertaintyMetric::Trace,
+        staleness_ns: 200 * MS,
+        future_tolerance_ns: 10 * MS,
+        hysteresis: None,
+    }
+}
+
+fn estimate(stamp_ms: i64, mode: TaskMode, trace: f64) -> EstimateInput {
+    EstimateInput {
+        stamp_ns: stamp_ms * MS,
+        mode,
+        covariance: Matrix6::identity() * (trace / 6.0),
+        perception_error: None,
+    }
+}
+
+fn tick(
+    a: &mut Authority,
+    now_ms: i64,
+    e: Option<&EstimateInput>,
+    mode: Option<TaskMode>,
+    pedal: PedalRequest,
+) -> Decision {
+    a.decide(&AuthorityInput {
+        now_ns: now_ms * MS,
+        estimate: e,
+        task_mode: mode,
+        pedal,
+    })
+    .0
+}
+
+#[test]
+fn rule_table() {
+    use PedalRequest::{ForceAssist, ForceTeleop, None as NoPedal};
+    use TaskMode::{GraspValve as G, TurnValve as T};
+    let mut nan = estimate(1000, G, 0.001);
+    nan.covariance[(2, 4)] = f64::NAN;
+    let mut indefinite = estimate(1000, G, 0.001);
+    indefinite.covariance[(5, 5)] = -1.0;
+    let mut flagged = estimate(1000, G, 0.001);
+    flagged.perception_error = Some("zero correspondences".into());
+    let fresh_low = estimate(1000, G, 0.005);
+    let fresh_high = estimate(1000, G, 0.05);
+    let stale = estimate(700, G, 0.005);
+    let future = estimate(1100, G, 0.005);
+    let other_mode = estimate(1000, T, 0.005);
+    #[allow(clippy::type_complexity)]
+    let table: Vec<(
+        &str,
+        Option<&EstimateInput>,
+        Option<TaskMode>,
+        PedalRequest,
+        f64,
+        Source,
+        fn(&Reason) -> bool,
+        bool,
+    )> = vec![
+        (
+            "no estimate",
+            None,
+            Some(G),
+            NoPedal,
+            1.0,
+            Source::Failsafe,
+            |r| *r == Reason::NoEstimate,
+            false,
+        ),
+        (
+            "low uncertainty",
+            Some(&fresh_low),
+            Some(G),
+            NoPedal,
+            0.5,
+            Source::Uncertainty,
+            |r| matches!(r, Reason::BelowThreshold { .. }),
+            false,
+        ),
+        (
+            "high uncertainty",
+            Some(&fresh_high),
+            Some(G),
+            NoPedal,
+            1.0,
+            Source::Uncertainty,
+            |r| matches!(r, Reason::AboveThreshold { .. }),
+            false,
+        ),
+        (
+            "stale",
+            Some(&stale),
+            Some(G),
+            NoPedal,
+            1.0,
+            Source::Failsafe,
+            |r| matches!(r, Reason::StaleEstimate { age_ns } if *age_ns == 300 * MS),
+            false,
+        ),
+        (
+            "future",
+            Some(&future),
+            Some(G),
+            NoPedal,
+            1.0,
+            Source::Failsafe,
+            |r| matches!(r, Reason::FutureEstimate { .. }),
+            false,
+        ),
+        (
+            "unknown mode",
+            Some(&fresh_low),
+            None,
+            NoPedal,
+            1.0,
+            Source::Failsafe,
+            |r| *r == Reason::UnknownMode,
+            false,
+        ),
+        (
+            "mode mismatch",
+            Some(&other_mode),
+            Some(G),
+            NoPedal,
+            1.0,
+            Source::Failsafe,
+            |r| matches!(r, Reason::ModeMismatch { .. }),
+            false,
+        ),
+        (
+            "NaN covariance",
+            Some(&nan),
+            Some(G),
+            NoPedal,
+            1.0,
+            Source::Failsafe,
+            |r| *r == Reason::NonFiniteCovariance,
+            false,
+        ),
+        (
+            "indefinite covariance",
+            Some(&indefinite),
+            Some(G),
+            NoPedal,
+            1.0,
+            Source::Failsafe,
+            |r| *r == Reason::NotPositiveDefinite,
+            false,
+        ),
+        (
+            "perception error",
+            Some(&flagged),
+            Some(G),
+            NoPedal,
+            1.0,
+            Source::Failsafe,
+            |r| matches!(r, Reason::PerceptionError { .. }),
+            false,
+        ),
+        (
+            "pedal teleop over low uncertainty",
+            Some(&fresh_low),
+            Some(G),
+            ForceTeleop,
+            1.0,
+            Source::Pedal,
+            |r| *r == Reason::PedalForcedTeleop,
+            false,
+        ),
+        (
+            "pedal teleop with no estimate",
+            None,
+            None,
+            ForceTeleop,
+            1.0,
+            Source::Pedal,
+            |r| *r == Reason::PedalForcedTeleop,
+            false,
+        ),
+        (
+            "pedal assist over high uncertainty",
+            Some(&fresh_high),
+            Some(G),
+            ForceAssist,
+            0.5,
+            Source::Pedal,
+            |r| *r == Reason::PedalForcedAssist,
+            false,
+        ),
+        (
+            "pedal assist refused: stale",
+            Some(&stale),
+            Some(G),
+            ForceAssist,
+            1.0,
+            Source::Failsafe,
+            |r| matches!(r, Reason::StaleEstimate { .. }),
+            true,
+        ),
+        (
+            "pedal assist refused: NaN",
+            Some(&nan),
+            Some(G),
+            ForceAssist,
+            1.0,
+            Source::Failsafe,
+            |r| *r == Reason::NonFiniteCovariance,
+            true,
+        ),
+        (
+            "pedal assist refused: none",
+            None,
+            Some(G),
+            ForceAssist,
+            1.0,
+            Source::Failsafe,
+            |r| *r == Reason::NoEstimate,
+            true,
+        ),
+    ];
+    for (name, e, mode, pedal, alpha, source, reason, refused) in table {
+        let mut a = Authority::new(config()).expect("valid");
+        let d = tick(&mut a, 1000, e, mode, pedal);
+        assert_eq!(d.alpha, alpha, "{name}");
+        assert_eq!(d.source, source, "{name}");
+        assert!(reason(&d.reason), "{name}: {:?}", d.reason);
+        assert_eq!(d.refused.is_some(), refused, "{name}");
+    }
+}
+
+#[test]
+fn beta_is_per_mode_and_equality_keeps_assistance() {
+    let mut a = Authority::new(config()).expect("valid");
+    // tr Σ = 0.025 is above β(grasp) = 0.01 but below β(pick) = 0.03.
+    let e = estimate(1000, TaskMode::PickCage, 0.025);
+    assert_eq!(
+        tick(
+            &mut a,
+            1000,
+            Some(&e),
+            Some(TaskMode::PickCage),
+            PedalRequest::None
+        )
+        .alpha,
+        ALPHA_ASSIST
+    );
+    let e = estimate(1000, TaskMode::GraspValve, 0.025);
+    assert_eq!(
+        tick(
+            &mut a,
+            1000,
+            Some(&e),
+            Some(TaskMode::GraspValve),
+            PedalRequest::None
+        )
+        .alpha,
+        ALPHA_TELEOP
+    );
+    // eq. 4 is strict: ‖Σ‖ = β exactly keeps assistance (β taken from the matrix's own trace, since
+    // 6 × (0.03/6) rounds above 0.03)
+    let e = estimate(1000, TaskMode::PickCage, 0.03);
+    let mut at_beta = config();
+    at_beta.beta[TaskMode::PickCage.index()] = e.covariance.trace();
+    let mut b = Authority::new(at_beta).expect("valid");
+    assert_eq!(
+        tick(
+            &mut b,
+            1000,
+            Some(&e),
+            Some(TaskMode::PickCage),
+            PedalRequest::None
+        )
+        .alpha,
+        ALPHA_ASSIST
+    );
+}
+
+#[test]
+fn events_record_every_change_and_refusals_once() {
+    let mut a = Authority::new(config()).expect("valid");
+    let g = Some(TaskMode::GraspValve);
+    let low = estimate(1000, TaskMode::GraspValve, 0.005);
+    let run = |a: &mut Authority, now: i64, e: Option<&EstimateInput>, p| {
+        a.decide(&AuthorityInput {
+            now_ns: now * MS,
+            estimate: e,
+            task_mode: g,
+            pedal: p,
+        })
+        .1
+    };
+    assert!(
+        run(&mut a, 990, None, PedalRequest::None).is_empty(),
+        "starts in teleop: no change"
+    );
+    let ev = run(&mut a, 1000, Some(&low), PedalRequest::None);
+    assert_eq!(ev.len(), 1);
+    assert_eq!(
+        (ev[0].old_alpha, ev[0].new_alpha, ev[0].source),
+        (1.0, 0.5, Source::Uncertainty)
+    );
+    assert!(
+        run(&mut a, 1001, Some(&low), PedalRequest::None).is_empty(),
+        "no change, no event"
+    );
+    let ev = run(&mut a, 1002, Some(&low), PedalRequest::ForceTeleop);
+    assert_eq!(
+        (ev.len(), ev[0].source, ev[0].new_alpha),
+        (1, Source::Pedal, 1.0)
+    );
+    // The estimate goes stale while the operator asks for assistance: one refusal, then silence.
+    let ev = run(&mut a, 1300, Some(&low), PedalRequest::ForceAssist);
+    assert_eq!(ev.len(), 1);
+    assert!(ev[0].refusal && matches!(ev[0].reason, Reason::StaleEstimate { .. }));
+    assert!(run(&mut a, 1301, Some(&low), PedalRequest::ForceAssist).is_empty());
+    // A fresh estimate arrives: the request is honoured, with an event.
+    let fresh = estimate(1302, TaskMode::GraspValve, 0.005);
+    let ev = run(&mut a, 1302, Some(&fresh), PedalRequest::ForceAssist);
+    assert_eq!(
+        (ev.len(), ev[0].source, ev[0].new_alpha, ev[0].refusal),
+        (1, Source::Pedal, 0.5, false)
+    );
+}
+
+#[test]
+fn staleness_orderings_fall_back_and_recover() {
+    // estimate → stale → new estimate, in every order of pedal presses in between.
+    for pedal_at_stale in [
+        PedalRequest::None,
+        PedalRequest::ForceTeleop,
+        PedalRequest::ForceAssist,
+    ] {
+        let mut a = Authority::new(config()).expect("valid");
+        let g = Some(TaskMode::GraspValve);
+        let e1 = estimate(0, TaskMode::GraspValve, 0.005);
+        assert_eq!(
+            tick(&mut a, 100, Some(&e1), g, PedalRequest::None).alpha,
+            0.5
+        );
+        assert_eq!(
+            tick(&mut a, 200, Some(&e1), g, PedalRequest::None).alpha,
+            0.5,
+            "200 ms old is not yet stale"
+        );
+        assert_eq!(
+            tick(&mut a, 201, Some(&e1), g, pedal_at_stale).alpha,
+            1.0,
+            "{pedal_at_stale:?}"
+        );
+        let e2 = estimate(250, TaskMode::GraspValve, 0.005);
+        assert_eq!(
+            tick(&mut a, 251, Some(&e2), g, PedalRequest::None).alpha,
+            0.5,
+            "recovers"
+        );
+    }
+}
+
+#[test]
+fn hysteresis_needs_the_metric_to_drop_below_the_band() {
+    let mut cfg = config();
+    cfg.hysteresis = Some(0.2);
+    let mut a = Authority::new(cfg).expect("valid");
+    let g = Some(TaskMode::GraspValve);
+    let at = |tr: f64| estimate(1000, TaskMode::GraspValve, tr);
+    assert_eq!(
+        tick(&mut a, 1000, Some(&at(0.007)), g, PedalRequest::None).alpha,
+        0.5,
+        "starts above: needs < 0.8 β"
+    );
+    assert_eq!(
+        tick(&mut a, 1000, Some(&at(0.0099)), g, PedalRequest::None).alpha,
+        0.5,
+        "below β stays assist"
+    );
+    assert_eq!(
+        tick(&mut a, 1000, Some(&at(0.011)), g, PedalRequest::None).alpha,
+        1.0
+    );
+    assert_eq!(
+        tick(&mut a, 1000, Some(&at(0.009)), g, PedalRequest::None).alpha,
+        1.0,
+        "inside the band: stays teleop"
+    );
+    assert_eq!(
+        tick(&mut a, 1000, Some(&at(0.0079)), g, PedalRequest::None).alpha,
+        0.5
+    );
+    // Without hysteresis the same sequence flips at β.
+    let mut b = Authority::new(config()).expect("valid");
+    tick(&mut b, 1000, Some(&at(0.011)), g, PedalRequest::None);
+    assert_eq!(
+        tick(&mut b, 1000, Some(&at(0.009)), g, PedalRequest::None).alpha,
+        0.5
+    );
+}
+
+#[test]
+fn invalid_configurations_are_refused() {
+    let mut c = config();
+    c.beta[2] = f64::NAN;
+    assert!(
+        Authority::new(c)
+            .expect_err("NaN beta")
+            .contains("pick_cage")
+    );
+    let mut c = config();
+    c.staleness_ns = 0;
+    assert!(Authority::new(c).is_err());
+    let mut c = config();
+    c.hysteresis = Some(1.0);
+    assert!(Authority::new(c).is_err());
+}
+
+#[test]
+fn properties_over_random_input_sequences() {
+    // α ∈ {½, 1}; a non-finite or indefinite Σ never yields ½ unless… never; force-teleop always
+    // wins; assistance only with a fresh, finite estimate of the active mode or from the pedal.
+    let mut rng = ChaCha8Rng::seed_from_u64(42);
+    for _ in 0..200 {
+        let mut a = Authority::new(config()).expect("valid");
+        let mut now = 0i64;
+        for _ in 0..100 {
+            now += rng.random_range(0..50) * MS;
+            let mode = TaskMode::ALL[rng.random_range(0..4)];
+            let task = if rng.random_bool(0.9) {
+                Some(mode)
+            } else {
+                None
+            };
+            let mut e = estimate(
+                now / MS - rng.random_range(-20..300),
+                TaskMode::ALL[rng.random_range(0..4)],
+                rng.random_range(0.0..0.06),
+            );
+            let broken = rng.random_bool(0.2);
+            if broken {
+                let (i, j) = (rng.random_range(0..6), rng.random_range(0..6));
+                e.covariance[(i, j)] = [f64::NAN, f64::INFINITY, -1.0][rng.random_range(0..3)];
+            }
+            let pedal = [
+                PedalRequest::None,
+                PedalRequest::ForceTeleop,
+                PedalRequest::ForceAssist,
+            ][rng.random_range(0..3)];
+            let present = rng.random_bool(0.9);
+            let d = tick(&mut a, now / MS, present.then_some(&e), task, pedal);
+            assert!(d.alpha == ALPHA_ASSIST || d.alpha == ALPHA_TELEOP);
+            if pedal == PedalRequest::ForceTeleop {
+                assert_eq!(d.alpha, ALPHA_TELEOP);
+            }
+            let symmetric_breakage = broken && !e.covariance.iter().all(|v| v.is_finite());
+            if d.alpha == ALPHA_ASSIST {
+                assert!(present, "assistance without an estimate");
+                assert!(!symmetric_breakage, "assistance with a non-finite Σ");
+                assert!(
+                    crate::lie::Covariance6::new(e.covariance).is_ok(),
+                    "assistance with an invalid Σ"
+                );
+                assert_eq!(
+                    task,
+                    Some(e.mode),
+                    "assistance from another mode's estimate"
+                );
+                let age = now - e.stamp_ns;
+                assert!(
+                    (-10 * MS..=200 * MS).contains(&age),
+                    "assistance from a stale or future estimate"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn pedal_hold_toggle_and_debounce() {
+    let cfg = PedalConfig {
+        mode: PedalMode::Hold,
+        engaged: PedalRequest::ForceTeleop,
+        debounce_ns: 20 * MS,
+    };
+    let mut p = Pedal::new(cfg);
+    assert!(p.sample(true, 0));
+    assert_eq!(p.request(), PedalRequest::None, "not yet debounced");
+    p.sample(false, 5 * MS); // a bounce
+    p.sample(true, 10 * MS);
+    p.advance(25 * MS);
+    assert_eq!(
+        p.request(),
+        PedalRequest::None,
+        "the bounce restarted the debounce"
+    );
+    p.advance(30 * MS);
+    assert_eq!(p.request(), PedalRequest::ForceTeleop);
+    p.sample(false, 40 * MS);
+    p.advance(61 * MS);
+    assert_eq!(
+        p.request(),
+        PedalRequest::None,
+        "hold: released means no request"
+    );
+    assert!(
+        !p.sample(true, 30 * MS),
+        "a sample older than the last (40 ms) is ignored"
+    );
+
+    let mut t = Pedal::new(PedalConfig {
+        mode: PedalMode::Toggle,
+        engaged: PedalRequest::ForceAssist,
+        debounce_ns: 0,
+    });
+    for (k, expected) in [
+        PedalRequest::ForceAssist,
+        PedalRequest::None,
+        PedalRequest::ForceAssist,
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let base = k as i64 * 100 * MS;
+        t.sample(true, base);
+        t.sample(false, base + 10 * MS);
+        assert_eq!(t.request(), expected, "press {k}");
+    }
+}
+
+#[test]
+fn wrench_laws_blend_and_saturate() {
+    let gains = ImpedanceGains::diagonal(500.0, 20.0, 30.0, 2.0);
+    let current = Isometry3::new(Vector3::new(1.0, 0.0, 1.5), Vector3::zeros());
+    let goal = Isometry3::new(Vector3::new(1.02, -0.01, 1.5), Vector3::new(0.0, 0.0, 0.05));
+    let v = Vector6::new(0.1, 0.0, 0.0, 0.0, 0.0, 0.0);
+    let f = impedance_wrench(&gains, &goal, &Vector6::zeros(), &current, &v);
+    // K_p (0.02, −0.01, 0, 0, 0, 0.05) − K_d (0.1, 0, 0, …)
+    assert_relative_eq!(
+        f,
+        Vector6::new(500.0 * 0.02 - 3.0, -5.0, 0.0, 0.0, 0.0, 1.0),
+        epsilon = 1e-9
+    );
+    let limits = WrenchLimits {
+        max_force_n: 5.0,
+        max_torque_nm: 0.5,
+    };
+    let s = saturate(&Vector6::new(6.0, 8.0, 0.0, 0.0, 0.3, 0.4), &limits);
+    assert_relative_eq!(
+        s,
+        Vector6::new(3.0, 4.0, 0.0, 0.0, 0.3, 0.4),
+        epsilon = 1e-12
+    );
+    assert_eq!(
+        saturate(&Vector6::repeat(f64::NAN), &limits),
+        Vector6::zeros()
+    );
+    let h = Vector6::new(1.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+    let a = Vector6::new(0.0, 2.0, 0.0, 0.0, 0.0, 0.0);
+    assert_relative_eq!(
+        blend_wrench(0.5, &h, &a, &limits),
+        Vector6::new(0.5, 1.0, 0.0, 0.0, 0.0, 0.0)
+    );
+    // teleop ignores a broken virtual fixture entirely
+    assert_eq!(
+        blend_wrench(1.0, &h, &Vector6::repeat(f64::NAN), &limits),
+        h
+    );
+    assert_eq!(blend_wrench(f64::NAN, &h, &a, &limits), h);
+}
