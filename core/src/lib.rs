@@ -9,7 +9,8 @@
 //! 2. [`cloud`] — point clouds, voxel grids, the k-d tree, normals, PLY; [`authority`] — who
 //!    commands the robot (α) and the blended wrench.
 //! 3. [`features`], [`twin`] — FPFH and correspondences; the mock-up, its sensor and views.
-//! 4. [`registration`] — Procrustes, ICP, RANSAC, FGR, pipelines; [`eval`] scores them on the twin.
+//! 4. [`registration`] — Procrustes, ICP, RANSAC, FGR, pipelines; [`eval`] scores them on the twin;
+//!    [`sim`] — the simulator's pure parts (delay, floating base, end effector, operator).
 //!
 //! Everything here is pure: no I/O beyond the explicit file readers and writers in
 //! [`cloud::ply`] and [`twin::mesh_io`], no clocks, no threads other than rayon's pool.
@@ -20,5 +21,6 @@ pub mod eval;
 pub mod features;
 pub mod lie;
 pub mod registration;
+pub mod sim;
 pub mod task_mode;
 pub mod twin;
