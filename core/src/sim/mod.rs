@@ -8,17 +8,21 @@
 //! - [`ScriptedOperator`]: a haptic-device operator that tracks a goal with reaction delay,
 //!   bounded speed and seeded hand tremor, so the loop runs unattended.
 //!
-//! Not yet here: the four-mode task state machine, the sensor node and failure injection.
+//! - [`TaskSequence`]: the four tasks in scenario order with goals and success criteria.
+//!
+//! Not yet here: the sensor node, failure injection and the node wiring (issue #3).
 
 mod delay;
 mod end_effector;
 mod floating_base;
 mod operator;
+mod task;
 
 pub use delay::DelayLine;
 pub use end_effector::{EndEffector, EndEffectorParams};
 pub use floating_base::{FloatingBase, FloatingBaseParams};
 pub use operator::{OperatorParams, ScriptedOperator};
+pub use task::{TaskResult, TaskSequence, TaskTolerances, cage_handle_pose, valve_knob_pose};
 
 #[cfg(test)]
 mod tests;

@@ -154,3 +154,69 @@ fn scripted_operator_reacts_late_moves_at_bounded_speed_and_arrives() {
     }
     assert_eq!(a.world_from_hand, b.world_from_hand);
 }
+
+#[test]
+fn task_sequence_completes_in_order_when_the_tool_reaches_each_goal() {
+    use crate::task_mode::TaskMode::{GraspValve, PickCage, PlaceCage, TurnValve};
+    let tol = TaskTolerances::default();
+    let mut seq = TaskSequence::new(tol, 0);
+    let mut now = 0i64;
+    let mut order = Vec::new();
+    while let Some(mode) = seq.mode() {
+        if order.last() != Some(&mode) {
+            order.push(mode);
+        }
+        let tool = if mode == TurnValve {
+            // Sweep the held knob around the stem in 1° steps.
+            valve_knob_pose(
+                (seq.valve_angle_rad + 1f64.to_radians()).min(std::f64::consts::FRAC_PI_2),
+            )
+        } else {
+            // Grasps: the tool on the goal; placing: the held cage's handle on the goal.
+            seq.goal().expect("active")
+        };
+        seq.update(&tool, now);
+        now += 10 * MS;
+        assert!(now < 60_000 * MS, "scenario did not finish");
+    }
+    assert_eq!(order, vec![PickCage, PlaceCage, GraspValve, TurnValve]);
+    assert_eq!(seq.results().len(), 4);
+    assert!(seq.results().iter().all(|r| r.completed_ns.is_some()));
+    assert!((seq.valve_angle_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-9);
+    assert!(
+        translation_between(
+            &seq.world_from_cage,
+            &cage_handle_pose(crate::twin::mockup::CAGE_PLACE_X_M)
+        ) < 1e-12
+    );
+    assert!(!seq.holding());
+}
+
+#[test]
+fn grasping_needs_the_dwell_and_the_tolerance() {
+    let tol = TaskTolerances::default();
+    let mut seq = TaskSequence::new(tol, 0);
+    let goal = seq.goal().expect("pick");
+    // 3 cm off: never grasps.
+    let off = Isometry3::from_parts(
+        (goal.translation.vector + Vector3::new(0.03, 0.0, 0.0)).into(),
+        goal.rotation,
+    );
+    for k in 0..100 {
+        seq.update(&off, k * 10 * MS);
+    }
+    assert!(!seq.holding());
+    // On the goal for 290 ms: not yet; at 300 ms: grasped.
+    let start = 2000 * MS;
+    for k in 0..=29 {
+        seq.update(&goal, start + k * 10 * MS);
+    }
+    assert!(!seq.holding());
+    seq.update(&goal, start + 300 * MS);
+    assert!(seq.holding());
+    assert_eq!(seq.mode(), Some(crate::task_mode::TaskMode::PlaceCage));
+    // The held cage follows the tool.
+    let moved = Isometry3::new(Vector3::new(0.1, 0.2, 0.3), Vector3::zeros()) * goal;
+    seq.update(&moved, start + 310 * MS);
+    assert!(translation_between(&seq.world_from_cage, &moved) < 1e-12);
+}

@@ -16,7 +16,7 @@ mod depth_camera;
 mod error;
 mod mesh;
 pub mod mesh_io;
-mod mockup;
+pub mod mockup;
 pub mod primitives;
 mod views;
 
