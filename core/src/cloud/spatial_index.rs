@@ -142,6 +142,18 @@ impl SpatialIndex {
 }
 
 impl SpatialIndex {
+    /// Every point strictly closer than `radius_m`, closest first (no cap on the count).
+    pub fn within_radius(&self, query: &Point3<f64>, radius_m: f64) -> Vec<Neighbour> {
+        let mut out = Vec::new();
+        self.knn_within_unsorted(query, radius_m, usize::MAX, &mut out);
+        out.sort_by(|a, b| {
+            a.distance_sq
+                .total_cmp(&b.distance_sq)
+                .then(a.index.cmp(&b.index))
+        });
+        out
+    }
+
     /// Like [`SpatialIndex::knn_within`] but in no particular order, written into `out` (cleared
     /// first). Cheaper: an unsorted radius query and a partial selection instead of a bounded
     /// heap (2.8 µs against 4.5 µs for 100 neighbours on twin clouds).
