@@ -1,0 +1,361 @@
+//! Domain ↔ wire conversions. Outgoing conversions cannot fail; incoming ones validate and name
+//! the offending field. Non-finite *covariances* pass through on purpose: the authority must see
+//! them to fall back to teleoperation with the right reason. Non-finite poses and wrenches are
+//! rejected here: nothing downstream could use them safely.
+
+use nalgebra::{Isometry3, Matrix6, Quaternion, Translation3, UnitQuaternion, Vector3};
+
+use super::{MsgError, v1};
+use crate::authority::{
+    AuthorityEvent, Decision, EstimateInput, PedalRequest, Reason, Source, Twist6,
+};
+use crate::task_mode::TaskMode;
+
+/// ns since the epoch → protobuf `Timestamp`.
+pub fn timestamp(ns: i64) -> prost_types::Timestamp {
+    prost_types::Timestamp {
+        seconds: ns.div_euclid(1_000_000_000),
+        nanos: ns.rem_euclid(1_000_000_000) as i32,
+    }
+}
+
+/// protobuf `Timestamp` → ns since the epoch.
+pub fn stamp_ns(
+    t: Option<&prost_types::Timestamp>,
+    message: &'static str,
+) -> Result<i64, MsgError> {
+    let t = t.ok_or(MsgError::Missing {
+        message,
+        field: "timestamp",
+    })?;
+    if !(0..1_000_000_000).contains(&t.nanos) {
+        return Err(MsgError::Invalid {
+            message,
+            field: "timestamp",
+            problem: format!("nanos {} outside [0, 1e9)", t.nanos),
+        });
+    }
+    t.seconds
+        .checked_mul(1_000_000_000)
+        .and_then(|s| s.checked_add(i64::from(t.nanos)))
+        .ok_or(MsgError::Invalid {
+            message,
+            field: "timestamp",
+            problem: format!("{} s overflows i64 nanoseconds", t.seconds),
+        })
+}
+
+/// Domain → wire task mode.
+pub fn task_mode_to_wire(mode: TaskMode) -> v1::TaskMode {
+    match mode {
+        TaskMode::GraspValve => v1::TaskMode::GraspValve,
+        TaskMode::TurnValve => v1::TaskMode::TurnValve,
+        TaskMode::PickCage => v1::TaskMode::PickCage,
+        TaskMode::PlaceCage => v1::TaskMode::PlaceCage,
+    }
+}
+
+/// Wire → domain task mode; unspecified or unknown values are errors.
+pub fn task_mode_from_wire(value: i32, message: &'static str) -> Result<TaskMode, MsgError> {
+    match v1::TaskMode::try_from(value) {
+        Ok(v1::TaskMode::GraspValve) => Ok(TaskMode::GraspValve),
+        Ok(v1::TaskMode::TurnValve) => Ok(TaskMode::TurnValve),
+        Ok(v1::TaskMode::PickCage) => Ok(TaskMode::PickCage),
+        Ok(v1::TaskMode::PlaceCage) => Ok(TaskMode::PlaceCage),
+        Ok(v1::TaskMode::Unspecified) | Err(_) => Err(MsgError::Invalid {
+            message,
+            field: "mode",
+            problem: format!("{value} is not a task mode"),
+        }),
+    }
+}
+
+fn vector(v: &Vector3<f64>) -> v1::Vector3 {
+    v1::Vector3 {
+        x: v.x,
+        y: v.y,
+        z: v.z,
+    }
+}
+
+fn vector_from(
+    v: Option<&v1::Vector3>,
+    message: &'static str,
+    field: &'static str,
+) -> Result<Vector3<f64>, MsgError> {
+    let v = v.ok_or(MsgError::Missing { message, field })?;
+    let out = Vector3::new(v.x, v.y, v.z);
+    if !out.iter().all(|c| c.is_finite()) {
+        return Err(MsgError::Invalid {
+            message,
+            field,
+            problem: format!("non-finite {out:?}"),
+        });
+    }
+    Ok(out)
+}
+
+/// `Isometry3` → wire pose.
+pub fn pose_to_wire(pose: &Isometry3<f64>) -> v1::Pose {
+    let q = pose.rotation.quaternion();
+    v1::Pose {
+        position: Some(vector(&pose.translation.vector)),
+        orientation: Some(v1::Quaternion {
+            x: q.i,
+            y: q.j,
+            z: q.k,
+            w: q.w,
+        }),
+    }
+}
+
+/// Wire pose → `Isometry3`: finite, and the quaternion's norm within 1e-3 of 1 (then normalised).
+pub fn pose_from_wire(
+    pose: Option<&v1::Pose>,
+    message: &'static str,
+    field: &'static str,
+) -> Result<Isometry3<f64>, MsgError> {
+    let p = pose.ok_or(MsgError::Missing { message, field })?;
+    let t = vector_from(p.position.as_ref(), message, field)?;
+    let q = p
+        .orientation
+        .as_ref()
+        .ok_or(MsgError::Missing { message, field })?;
+    let q = Quaternion::new(q.w, q.x, q.y, q.z);
+    let n = q.norm();
+    if !(n.is_finite() && (n - 1.0).abs() < 1e-3) {
+        return Err(MsgError::Invalid {
+            message,
+            field,
+            problem: format!("orientation quaternion has norm {n}"),
+        });
+    }
+    Ok(Isometry3::from_parts(
+        Translation3::from(t),
+        UnitQuaternion::from_quaternion(q),
+    ))
+}
+
+/// Everything an estimate message carries, in domain types.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EstimateFields<'a> {
+    /// Acquisition time of the source cloud (ns).
+    pub stamp_ns: i64,
+    /// Frame of the pose (the partition frame).
+    pub frame_id: &'a str,
+    /// Expert.
+    pub mode: TaskMode,
+    /// The estimate.
+    pub target_from_sensor: Isometry3<f64>,
+    /// Σ, DESIGN §2 coordinates.
+    pub covariance: Matrix6<f64>,
+    /// Method label.
+    pub method: &'a str,
+    /// Cloud stamp → publication (ns).
+    pub latency_ns: u64,
+    /// Set when perception flags the estimate invalid.
+    pub error: Option<&'a str>,
+}
+
+/// Domain → wire estimate (covariance row-major).
+pub fn estimate_to_wire(e: &EstimateFields<'_>) -> v1::Estimate {
+    v1::Estimate {
+        timestamp: Some(timestamp(e.stamp_ns)),
+        frame_id: e.frame_id.to_string(),
+        mode: task_mode_to_wire(e.mode) as i32,
+        target_from_sensor: Some(pose_to_wire(&e.target_from_sensor)),
+        covariance: (0..36).map(|i| e.covariance[(i / 6, i % 6)]).collect(),
+        method: e.method.to_string(),
+        latency_ns: e.latency_ns,
+        error: e.error.unwrap_or_default().to_string(),
+    }
+}
+
+/// Wire → the authority's view of an estimate, plus the pose. Structural problems (missing
+/// fields, a covariance that is not 36 numbers, an unknown mode) are errors; a NaN or indefinite
+/// covariance is passed on for the authority to reject with its reason.
+pub fn estimate_from_wire(m: &v1::Estimate) -> Result<(EstimateInput, Isometry3<f64>), MsgError> {
+    const MSG: &str = "spirit.v1.Estimate";
+    let stamp_ns = stamp_ns(m.timestamp.as_ref(), MSG)?;
+    let mode = task_mode_from_wire(m.mode, MSG)?;
+    if m.covariance.len() != 36 {
+        return Err(MsgError::Invalid {
+            message: MSG,
+            field: "covariance",
+            problem: format!("{} values, expected 36", m.covariance.len()),
+        });
+    }
+    let covariance = Matrix6::from_row_slice(&m.covariance);
+    let pose = pose_from_wire(m.target_from_sensor.as_ref(), MSG, "target_from_sensor");
+    let (pose, perception_error) = match (pose, m.error.is_empty()) {
+        (Ok(p), true) => (p, None),
+        (Ok(p), false) => (p, Some(m.error.clone())),
+        // A flagged estimate may carry no usable pose; keep the flag.
+        (Err(_), false) => (Isometry3::identity(), Some(m.error.clone())),
+        (Err(e), true) => return Err(e),
+    };
+    Ok((
+        EstimateInput {
+            stamp_ns,
+            mode,
+            covariance,
+            perception_error,
+        },
+        pose,
+    ))
+}
+
+fn source_to_wire(s: Source) -> v1::AuthoritySource {
+    match s {
+        Source::Uncertainty => v1::AuthoritySource::Uncertainty,
+        Source::Pedal => v1::AuthoritySource::Pedal,
+        Source::Failsafe => v1::AuthoritySource::Failsafe,
+    }
+}
+
+/// A reason's machine-readable kind and its human-readable detail.
+pub fn reason_text(r: &Reason) -> (&'static str, String) {
+    match r {
+        Reason::NoEstimate => ("no_estimate", "no estimate received yet".into()),
+        Reason::StaleEstimate { age_ns } => (
+            "stale_estimate",
+            format!("estimate is {:.0} ms old", *age_ns as f64 / 1e6),
+        ),
+        Reason::FutureEstimate { ahead_ns } => (
+            "future_estimate",
+            format!(
+                "estimate is stamped {:.0} ms in the future",
+                *ahead_ns as f64 / 1e6
+            ),
+        ),
+        Reason::UnknownMode => ("unknown_mode", "task mode unknown".into()),
+        Reason::ModeMismatch { estimate, task } => (
+            "mode_mismatch",
+            format!("estimate from {estimate}, task is {task}"),
+        ),
+        Reason::NonFiniteCovariance => (
+            "non_finite_covariance",
+            "covariance has NaN or infinite entries".into(),
+        ),
+        Reason::NotPositiveDefinite => (
+            "not_positive_definite",
+            "covariance is not positive definite".into(),
+        ),
+        Reason::PerceptionError { message } => ("perception_error", message.clone()),
+        Reason::AboveThreshold { metric, beta } => (
+            "above_threshold",
+            format!("‖Σ‖ = {metric:.3e} > β = {beta:.3e}"),
+        ),
+        Reason::BelowThreshold { metric, beta } => (
+            "below_threshold",
+            format!("‖Σ‖ = {metric:.3e} ≤ β = {beta:.3e}"),
+        ),
+        Reason::PedalForcedTeleop => (
+            "pedal_forced_teleop",
+            "operator forced teleoperation".into(),
+        ),
+        Reason::PedalForcedAssist => ("pedal_forced_assist", "operator forced assistance".into()),
+    }
+}
+
+/// A tick's decision → `AuthorityState`.
+pub fn authority_state_to_wire(
+    now_ns: i64,
+    d: &Decision,
+    mode: Option<TaskMode>,
+) -> v1::AuthorityState {
+    let (reason, reason_detail) = reason_text(&d.reason);
+    v1::AuthorityState {
+        timestamp: Some(timestamp(now_ns)),
+        frame_id: String::new(),
+        alpha: d.alpha,
+        source: source_to_wire(d.source) as i32,
+        reason: reason.to_string(),
+        reason_detail,
+        metric: d.metric.unwrap_or(f64::NAN),
+        beta: d.beta.unwrap_or(f64::NAN),
+        mode: mode.map_or(v1::TaskMode::Unspecified, task_mode_to_wire) as i32,
+        refused: d
+            .refused
+            .as_ref()
+            .map(|r| reason_text(r).1)
+            .unwrap_or_default(),
+    }
+}
+
+/// An authority event → wire.
+pub fn authority_event_to_wire(e: &AuthorityEvent) -> v1::AuthorityEvent {
+    let (reason, reason_detail) = reason_text(&e.reason);
+    v1::AuthorityEvent {
+        timestamp: Some(timestamp(e.stamp_ns)),
+        frame_id: String::new(),
+        old_alpha: e.old_alpha,
+        new_alpha: e.new_alpha,
+        source: source_to_wire(e.source) as i32,
+        reason: reason.to_string(),
+        reason_detail,
+        refusal: e.refusal,
+    }
+}
+
+/// A wrench → wire.
+pub fn wrench_to_wire(stamp_ns: i64, frame_id: &str, w: &Twist6) -> v1::Wrench {
+    v1::Wrench {
+        timestamp: Some(timestamp(stamp_ns)),
+        frame_id: frame_id.to_string(),
+        force: Some(v1::Vector3 {
+            x: w[0],
+            y: w[1],
+            z: w[2],
+        }),
+        torque: Some(v1::Vector3 {
+            x: w[3],
+            y: w[4],
+            z: w[5],
+        }),
+    }
+}
+
+/// Wire → wrench (stamp and value); non-finite components are rejected.
+pub fn wrench_from_wire(m: &v1::Wrench) -> Result<(i64, Twist6), MsgError> {
+    const MSG: &str = "spirit.v1.Wrench";
+    let stamp = stamp_ns(m.timestamp.as_ref(), MSG)?;
+    let f = vector_from(m.force.as_ref(), MSG, "force")?;
+    let t = vector_from(m.torque.as_ref(), MSG, "torque")?;
+    Ok((stamp, Twist6::new(f.x, f.y, f.z, t.x, t.y, t.z)))
+}
+
+/// A pedal request → wire.
+pub fn pedal_to_wire(stamp_ns: i64, request: PedalRequest, pressed: bool) -> v1::Pedal {
+    let request = match request {
+        PedalRequest::None => v1::PedalRequest::None,
+        PedalRequest::ForceTeleop => v1::PedalRequest::ForceTeleop,
+        PedalRequest::ForceAssist => v1::PedalRequest::ForceAssist,
+    };
+    v1::Pedal {
+        timestamp: Some(timestamp(stamp_ns)),
+        frame_id: String::new(),
+        request: request as i32,
+        pressed,
+    }
+}
+
+/// Wire → pedal request (stamp, request). An unknown request value is an error; the caller
+/// treats it as no override (the safe reading of a garbled pedal is "no forced assistance").
+pub fn pedal_from_wire(m: &v1::Pedal) -> Result<(i64, PedalRequest), MsgError> {
+    const MSG: &str = "spirit.v1.Pedal";
+    let stamp = stamp_ns(m.timestamp.as_ref(), MSG)?;
+    let request = match v1::PedalRequest::try_from(m.request) {
+        Ok(v1::PedalRequest::None) => PedalRequest::None,
+        Ok(v1::PedalRequest::ForceTeleop) => PedalRequest::ForceTeleop,
+        Ok(v1::PedalRequest::ForceAssist) => PedalRequest::ForceAssist,
+        Err(_) => {
+            return Err(MsgError::Invalid {
+                message: MSG,
+                field: "request",
+                problem: format!("{} is not a pedal request", m.request),
+            });
+        }
+    };
+    Ok((stamp, request))
+}

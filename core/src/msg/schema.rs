@@ -1,0 +1,46 @@
+//! Schema names and descriptor sets, registered once per MCAP channel and advertised to
+//! WebSocket clients, so other tools decode our bytes without our code.
+
+use prost::Message;
+
+use super::v1;
+
+/// The `FileDescriptorSet` of `spirit.v1` (every spirit message), serialised.
+pub const SPIRIT_V1_DESCRIPTOR: &[u8] =
+    include_bytes!(concat!(env!("OUT_DIR"), "/spirit_v1_descriptor.bin"));
+
+/// A message type that travels with a named protobuf schema.
+pub trait WireMessage: Message + Default {
+    /// Fully qualified schema name, e.g. `spirit.v1.Estimate`.
+    const SCHEMA_NAME: &'static str;
+    /// The serialised `FileDescriptorSet` defining it.
+    fn descriptor() -> &'static [u8] {
+        SPIRIT_V1_DESCRIPTOR
+    }
+}
+
+macro_rules! wire {
+    ($($ty:ident),*) => {
+        $(impl WireMessage for v1::$ty {
+            const SCHEMA_NAME: &'static str = concat!("spirit.v1.", stringify!($ty));
+        })*
+    };
+}
+
+wire!(
+    Estimate,
+    AuthorityState,
+    AuthorityEvent,
+    Wrench,
+    Pedal,
+    RobotState,
+    HapticState
+);
+
+/// Decodes `bytes` as `M`, naming the message in the error.
+pub fn decode<M: WireMessage>(bytes: &[u8]) -> Result<M, super::MsgError> {
+    M::decode(bytes).map_err(|e| super::MsgError::Decode {
+        message: M::SCHEMA_NAME,
+        detail: e.to_string(),
+    })
+}

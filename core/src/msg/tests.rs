@@ -1,0 +1,286 @@
+use nalgebra::{Isometry3, Matrix6, Vector3};
+use prost::Message;
+
+use super::cloud::{cloud_from_foxglove, cloud_to_foxglove};
+use super::convert::*;
+use super::schema::{SPIRIT_V1_DESCRIPTOR, WireMessage, decode};
+use super::*;
+use crate::authority::{
+    Authority, AuthorityConfig, AuthorityInput, PedalRequest, Twist6, UncertaintyMetric,
+};
+use crate::cloud::PointCloud;
+use crate::task_mode::TaskMode;
+
+fn fields(cov: &Matrix6<f64>) -> EstimateFields<'static> {
+    EstimateFields {
+        stamp_ns: 1_765_000_000_123_456_789,
+        frame_id: "partition/grasp_valve",
+        mode: TaskMode::GraspValve,
+        target_from_sensor: Isometry3::new(
+            Vector3::new(0.1, -0.2, 0.3),
+            Vector3::new(0.4, 0.5, -0.6),
+        ),
+        covariance: *cov,
+        method: "ransac+icp",
+        latency_ns: 12_000_000,
+        error: None,
+    }
+}
+
+#[test]
+fn estimate_roundtrips_through_bytes() {
+    let mut cov = Matrix6::identity() * 1e-4;
+    cov[(0, 5)] = 3e-6;
+    cov[(5, 0)] = 3e-6;
+    let f = fields(&cov);
+    let bytes = estimate_to_wire(&f).encode_to_vec();
+    let back: v1::Estimate = decode(&bytes).expect("decodes");
+    let (input, pose) = estimate_from_wire(&back).expect("valid");
+    assert_eq!(input.stamp_ns, f.stamp_ns);
+    assert_eq!(input.mode, f.mode);
+    assert_eq!(input.covariance, cov, "row-major order preserved");
+    assert!((pose.translation.vector - f.target_from_sensor.translation.vector).norm() < 1e-15);
+    assert!(input.perception_error.is_none());
+}
+
+#[test]
+fn malformed_estimates_name_the_field() {
+    let good = estimate_to_wire(&fields(&Matrix6::identity()));
+    let mut short = good.clone();
+    short.covariance.pop();
+    assert!(matches!(
+        estimate_from_wire(&short),
+        Err(MsgError::Invalid {
+            field: "covariance",
+            ..
+        })
+    ));
+    let mut no_mode = good.clone();
+    no_mode.mode = 0;
+    assert!(matches!(
+        estimate_from_wire(&no_mode),
+        Err(MsgError::Invalid { field: "mode", .. })
+    ));
+    let mut bad_q = good.clone();
+    if let Some(p) = bad_q.target_from_sensor.as_mut() {
+        p.orientation = Some(v1::Quaternion {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            w: 2.0,
+        });
+    }
+    assert!(matches!(
+        estimate_from_wire(&bad_q),
+        Err(MsgError::Invalid {
+            field: "target_from_sensor",
+            ..
+        })
+    ));
+    let mut no_time = good.clone();
+    no_time.timestamp = None;
+    assert!(matches!(
+        estimate_from_wire(&no_time),
+        Err(MsgError::Missing {
+            field: "timestamp",
+            ..
+        })
+    ));
+    // NaN covariances pass through for the authority to reject with its reason.
+    let mut nan = good.clone();
+    nan.covariance[7] = f64::NAN;
+    let (input, _) = estimate_from_wire(&nan).expect("structurally valid");
+    assert!(input.covariance[(1, 1)].is_nan());
+    // A flagged estimate without a pose keeps its flag.
+    let mut flagged = good;
+    flagged.target_from_sensor = None;
+    flagged.error = "zero correspondences".into();
+    let (input, _) = estimate_from_wire(&flagged).expect("flag survives");
+    assert_eq!(
+        input.perception_error.as_deref(),
+        Some("zero correspondences")
+    );
+}
+
+#[test]
+fn garbage_bytes_are_decode_errors_that_name_the_message() {
+    let bytes = estimate_to_wire(&fields(&Matrix6::identity())).encode_to_vec();
+    match decode::<v1::Estimate>(&bytes[..bytes.len() / 2]) {
+        Err(MsgError::Decode {
+            message: "spirit.v1.Estimate",
+            ..
+        }) => {}
+        other => panic!("truncated bytes: {other:?}"),
+    }
+    assert!(decode::<v1::Wrench>(&[0xff, 0xff, 0xff, 0xff, 0x0f]).is_err());
+}
+
+#[test]
+fn wrenches_and_pedals_validate() {
+    let w = Twist6::new(1.0, 2.0, 3.0, 0.1, 0.2, 0.3);
+    let (stamp, back) = wrench_from_wire(&wrench_to_wire(5, "world", &w)).expect("valid");
+    assert_eq!((stamp, back), (5, w));
+    let nan = wrench_to_wire(5, "world", &Twist6::new(f64::NAN, 0.0, 0.0, 0.0, 0.0, 0.0));
+    assert!(matches!(
+        wrench_from_wire(&nan),
+        Err(MsgError::Invalid { field: "force", .. })
+    ));
+    let p = pedal_to_wire(9, PedalRequest::ForceAssist, true);
+    assert_eq!(
+        pedal_from_wire(&p).expect("valid"),
+        (9, PedalRequest::ForceAssist)
+    );
+    let mut unknown = p;
+    unknown.request = 17;
+    assert!(matches!(
+        pedal_from_wire(&unknown),
+        Err(MsgError::Invalid {
+            field: "request",
+            ..
+        })
+    ));
+    assert_eq!(
+        stamp_ns(Some(&timestamp(-1)), "t").expect("valid"),
+        -1,
+        "pre-epoch stamps round-trip"
+    );
+}
+
+#[test]
+fn authority_decisions_and_events_go_on_the_wire() {
+    let mut a = Authority::new(AuthorityConfig {
+        beta: [0.01; 4],
+        metric: UncertaintyMetric::Trace,
+        staleness_ns: 200_000_000,
+        future_tolerance_ns: 0,
+        hysteresis: None,
+    })
+    .expect("valid");
+    let (d, events) = a.decide(&AuthorityInput {
+        now_ns: 0,
+        estimate: None,
+        task_mode: Some(TaskMode::PickCage),
+        pedal: PedalRequest::ForceAssist,
+    });
+    let state = authority_state_to_wire(0, &d, Some(TaskMode::PickCage));
+    assert!((state.alpha - 1.0).abs() < f64::EPSILON);
+    assert_eq!(state.reason, "no_estimate");
+    assert_eq!(state.source, v1::AuthoritySource::Failsafe as i32);
+    assert!(!state.refused.is_empty(), "the refusal is visible");
+    assert!(state.metric.is_nan());
+    let ev: Vec<_> = events.iter().map(authority_event_to_wire).collect();
+    assert_eq!(ev.len(), 1);
+    assert!(ev[0].refusal);
+}
+
+#[test]
+fn descriptor_set_defines_every_schema_name() {
+    let fds =
+        prost_types::FileDescriptorSet::decode(SPIRIT_V1_DESCRIPTOR).expect("descriptor decodes");
+    let names: Vec<String> = fds
+        .file
+        .iter()
+        .filter(|f| f.package() == "spirit.v1")
+        .flat_map(|f| {
+            f.message_type
+                .iter()
+                .map(|m| format!("spirit.v1.{}", m.name()))
+        })
+        .collect();
+    for name in [
+        v1::Estimate::SCHEMA_NAME,
+        v1::AuthorityState::SCHEMA_NAME,
+        v1::AuthorityEvent::SCHEMA_NAME,
+        v1::Wrench::SCHEMA_NAME,
+        v1::Pedal::SCHEMA_NAME,
+        v1::RobotState::SCHEMA_NAME,
+        v1::HapticState::SCHEMA_NAME,
+    ] {
+        assert!(
+            names.iter().any(|n| n == name),
+            "{name} missing from {names:?}"
+        );
+    }
+    assert!(
+        fds.file
+            .iter()
+            .any(|f| f.name() == "google/protobuf/timestamp.proto"),
+        "imports are included"
+    );
+}
+
+#[test]
+fn point_clouds_roundtrip_through_foxglove() {
+    let pts = vec![
+        nalgebra::Point3::new(0.1, -2.5, 3.25),
+        nalgebra::Point3::new(1e3, 0.0, -1e-3),
+    ];
+    let cloud = PointCloud::new("sensor", pts.clone()).with_stamp_ns(1_700_000_000_000_000_123);
+    let wire = cloud_to_foxglove(&cloud);
+    let bytes = foxglove::messages::PointCloud::encode_to_vec(&wire);
+    let back = cloud_from_foxglove(
+        &foxglove::messages::PointCloud::decode(bytes.as_slice()).expect("decodes"),
+    )
+    .expect("valid");
+    assert_eq!(back.frame_id(), "sensor");
+    assert_eq!(back.stamp_ns(), cloud.stamp_ns());
+    for (a, b) in back.points().iter().zip(&pts) {
+        assert!(
+            (a - b).norm() <= 1e-7 * b.coords.norm().max(1.0),
+            "f32 precision"
+        );
+    }
+    // Broken layouts are named.
+    let mut bad = wire.clone();
+    bad.point_stride = 8;
+    assert!(
+        matches!(
+            cloud_from_foxglove(&bad),
+            Err(MsgError::Invalid {
+                field: "fields",
+                ..
+            })
+        ),
+        "z at offset 8 overruns an 8-byte stride"
+    );
+    let mut odd = wire.clone();
+    odd.data = odd.data.slice(..odd.data.len() - 1);
+    assert!(matches!(
+        cloud_from_foxglove(&odd),
+        Err(MsgError::Invalid { field: "data", .. })
+    ));
+    let mut no_z = wire.clone();
+    no_z.fields.pop();
+    assert!(matches!(
+        cloud_from_foxglove(&no_z),
+        Err(MsgError::Missing {
+            field: "fields",
+            ..
+        })
+    ));
+    // NaN points are dropped and counted.
+    let mut nan = wire;
+    let mut data = nan.data.to_vec();
+    data[0..4].copy_from_slice(&f32::NAN.to_le_bytes());
+    nan.data = data.into();
+    let c = cloud_from_foxglove(&nan).expect("structurally valid");
+    assert_eq!((c.len(), c.non_finite_dropped()), (1, 1));
+}
+
+#[test]
+fn decode_stats_rate_limit_logging_per_cause() {
+    let mut s = DecodeStats::default();
+    let second = 1_000_000_000;
+    assert!(s.reject("bad covariance", 0, second));
+    assert!(!s.reject("bad covariance", second / 2, second));
+    assert!(
+        s.reject("bad mode", second / 2, second),
+        "another cause logs at once"
+    );
+    assert!(s.reject("bad covariance", second, second));
+    s.accept();
+    assert_eq!(
+        (s.accepted, s.rejected, s.by_cause["bad covariance"]),
+        (1, 4, 3)
+    );
+}
