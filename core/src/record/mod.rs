@@ -1,0 +1,31 @@
+//! MCAP recording (DESIGN §5, layer 7): protobuf schemas registered once per channel, chunked
+//! and zstd-compressed, flushed on a timer so a crash loses at most one flush interval, and a
+//! recovery that rewrites a truncated file.
+//!
+//! - [`Recorder`]: writes to any `Write + Seek` (a file in the CLI, memory in tests).
+//! - [`recover`]: reads a truncated recording's intact prefix and writes a valid file.
+//!
+//! Not yet here: the recorder *node* (zenoh subscriptions, issue #3) and replay.
+
+mod recorder;
+mod recovery;
+
+pub use recorder::{ChannelId, Recorder, RecorderOptions};
+pub use recovery::{RecoveryReport, recover};
+
+/// What went wrong writing or reading a recording.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    /// The MCAP library reported an error.
+    #[error("MCAP: {0}")]
+    Mcap(#[from] mcap::McapError),
+    /// A message was written to a channel this recorder did not create.
+    #[error("unknown channel {0}")]
+    UnknownChannel(u16),
+    /// The input has no intact MCAP header.
+    #[error("not an MCAP recording (no intact header): {0}")]
+    NotMcap(String),
+}
+
+#[cfg(test)]
+mod tests;

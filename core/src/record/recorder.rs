@@ -1,0 +1,144 @@
+//! [`Recorder`]: an MCAP writer with one schema per type and periodic flushes.
+
+use std::collections::BTreeMap;
+use std::io::{Seek, Write};
+
+use mcap::records::MessageHeader;
+
+use super::RecordError;
+
+/// A channel created by [`Recorder::channel`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct ChannelId(u16);
+
+/// Recording settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RecorderOptions {
+    /// Flush (finish the open chunk and flush the writer) at least this often (ns): the most a
+    /// crash can lose.
+    pub flush_interval_ns: i64,
+    /// Target uncompressed chunk size (bytes).
+    pub chunk_size: u64,
+    /// Compress chunks with zstd.
+    pub compress: bool,
+}
+
+impl Default for RecorderOptions {
+    /// 1 s flushes, 4 MiB chunks, zstd.
+    fn default() -> Self {
+        Self {
+            flush_interval_ns: 1_000_000_000,
+            chunk_size: 4 << 20,
+            compress: true,
+        }
+    }
+}
+
+/// Writes messages of registered channels into an MCAP file.
+pub struct Recorder<W: Write + Seek> {
+    writer: mcap::Writer<W>,
+    schemas: BTreeMap<String, u16>,
+    channels: BTreeMap<u16, u32>,
+    options: RecorderOptions,
+    last_flush_ns: Option<i64>,
+    bytes_written: u64,
+}
+
+impl<W: Write + Seek> Recorder<W> {
+    /// Starts a recording (writes the header) with profile `spirit`.
+    pub fn new(writer: W, options: RecorderOptions) -> Result<Self, RecordError> {
+        let compression = options.compress.then_some(mcap::Compression::Zstd);
+        let writer = mcap::WriteOptions::new()
+            .compression(compression)
+            .chunk_size(Some(options.chunk_size))
+            .profile("spirit")
+            .create(writer)?;
+        Ok(Self {
+            writer,
+            schemas: BTreeMap::new(),
+            channels: BTreeMap::new(),
+            options,
+            last_flush_ns: None,
+            bytes_written: 0,
+        })
+    }
+
+    /// A channel on `topic` whose messages are `schema_name` protobuf messages described by the
+    /// serialised `FileDescriptorSet` `descriptor`. Each schema is written once, however many
+    /// channels use it.
+    pub fn channel(
+        &mut self,
+        topic: &str,
+        schema_name: &str,
+        descriptor: &[u8],
+    ) -> Result<ChannelId, RecordError> {
+        let schema_id = if let Some(&id) = self.schemas.get(schema_name) {
+            id
+        } else {
+            let id = self
+                .writer
+                .add_schema(schema_name, "protobuf", descriptor)?;
+            self.schemas.insert(schema_name.to_string(), id);
+            id
+        };
+        let id = self
+            .writer
+            .add_channel(schema_id, topic, "protobuf", &BTreeMap::new())?;
+        self.channels.insert(id, 0);
+        Ok(ChannelId(id))
+    }
+
+    /// A channel for one of spirit's own message types.
+    pub fn spirit_channel<M: crate::msg::schema::WireMessage>(
+        &mut self,
+        topic: &str,
+    ) -> Result<ChannelId, RecordError> {
+        self.channel(topic, M::SCHEMA_NAME, M::descriptor())
+    }
+
+    /// Appends one message (already-encoded protobuf bytes) at `log_time_ns` (receive time) and
+    /// `publish_time_ns` (the message's own stamp); flushes if the interval has passed.
+    pub fn write(
+        &mut self,
+        channel: ChannelId,
+        log_time_ns: i64,
+        publish_time_ns: i64,
+        data: &[u8],
+    ) -> Result<(), RecordError> {
+        let sequence = self
+            .channels
+            .get_mut(&channel.0)
+            .ok_or(RecordError::UnknownChannel(channel.0))?;
+        *sequence = sequence.wrapping_add(1);
+        let header = MessageHeader {
+            channel_id: channel.0,
+            sequence: *sequence,
+            log_time: log_time_ns.max(0) as u64,
+            publish_time: publish_time_ns.max(0) as u64,
+        };
+        self.writer.write_to_known_channel(&header, data)?;
+        self.bytes_written += data.len() as u64;
+        self.maybe_flush(log_time_ns)
+    }
+
+    /// Flushes if `flush_interval_ns` has passed since the last flush (or none happened yet).
+    pub fn maybe_flush(&mut self, now_ns: i64) -> Result<(), RecordError> {
+        let start = *self.last_flush_ns.get_or_insert(now_ns);
+        if now_ns - start >= self.options.flush_interval_ns {
+            self.writer.flush()?;
+            self.last_flush_ns = Some(now_ns);
+        }
+        Ok(())
+    }
+
+    /// Message payload bytes written so far.
+    pub fn bytes_written(&self) -> u64 {
+        self.bytes_written
+    }
+
+    /// Writes the summary and footer and returns the underlying writer.
+    pub fn finish(mut self) -> Result<W, RecordError> {
+        self.writer.finish()?;
+        Ok(self.writer.into_inner())
+    }
+}

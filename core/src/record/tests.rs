@@ -1,0 +1,165 @@
+use std::io::{Cursor, Seek, SeekFrom, Write};
+use std::sync::{Arc, Mutex};
+
+use foxglove::Encode as _;
+use mcap::read::MessageStream;
+use nalgebra::{Isometry3, Matrix6, Point3};
+use prost::Message;
+
+use super::*;
+use crate::msg::cloud::cloud_to_foxglove;
+use crate::msg::convert::{EstimateFields, estimate_to_wire, wrench_to_wire};
+use crate::msg::v1;
+use crate::task_mode::TaskMode;
+
+/// A `Write + Seek` whose bytes the test can read while the recorder still owns it, as a
+/// `kill -9` would leave them on disk.
+#[derive(Clone, Default)]
+struct SharedFile(Arc<Mutex<Cursor<Vec<u8>>>>);
+
+impl Write for SharedFile {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.0
+            .lock()
+            .map_err(|_| std::io::Error::other("poisoned"))?
+            .write(buf)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+impl Seek for SharedFile {
+    fn seek(&mut self, pos: SeekFrom) -> std::io::Result<u64> {
+        self.0
+            .lock()
+            .map_err(|_| std::io::Error::other("poisoned"))?
+            .seek(pos)
+    }
+}
+
+impl SharedFile {
+    fn snapshot(&self) -> Vec<u8> {
+        self.0
+            .lock()
+            .map(|c| c.get_ref().clone())
+            .unwrap_or_default()
+    }
+}
+
+fn estimate_bytes(k: i64) -> Vec<u8> {
+    estimate_to_wire(&EstimateFields {
+        stamp_ns: k * 1_000_000,
+        frame_id: "partition/grasp_valve",
+        mode: TaskMode::GraspValve,
+        target_from_sensor: Isometry3::translation(0.001 * k as f64, 0.0, 0.0),
+        covariance: Matrix6::identity() * 1e-4,
+        method: "ransac+icp",
+        latency_ns: 1,
+        error: None,
+    })
+    .encode_to_vec()
+}
+
+#[test]
+fn recordings_read_back_with_schemas_written_once() {
+    let mut rec =
+        Recorder::new(Cursor::new(Vec::new()), RecorderOptions::default()).expect("header");
+    let est = rec
+        .spirit_channel::<v1::Estimate>("spirit/r1/perception/estimate")
+        .expect("channel");
+    let est2 = rec
+        .spirit_channel::<v1::Estimate>("spirit/r1/perception/estimate_raw")
+        .expect("channel");
+    let wrench = rec
+        .spirit_channel::<v1::Wrench>("spirit/r1/cmd/wrench")
+        .expect("channel");
+    let schema = foxglove::messages::PointCloud::get_schema().expect("foxglove schema");
+    let points = rec
+        .channel("spirit/r1/sensor/points", &schema.name, &schema.data)
+        .expect("channel");
+    let cloud =
+        crate::cloud::PointCloud::new("sensor", vec![Point3::new(1.0, 2.0, 3.0)]).with_stamp_ns(5);
+    for k in 0..100 {
+        rec.write(est, k * 1_000_000, k * 1_000_000, &estimate_bytes(k))
+            .expect("write");
+        rec.write(est2, k * 1_000_000, k * 1_000_000, &estimate_bytes(k))
+            .expect("write");
+        let w = wrench_to_wire(k, "world", &nalgebra::Vector6::repeat(k as f64)).encode_to_vec();
+        rec.write(wrench, k * 1_000_000, k, &w).expect("write");
+    }
+    rec.write(
+        points,
+        0,
+        5,
+        &foxglove::messages::PointCloud::encode_to_vec(&cloud_to_foxglove(&cloud)),
+    )
+    .expect("write");
+    let bytes = rec.finish().expect("finish").into_inner();
+    let summary = mcap::Summary::read(&bytes)
+        .expect("readable")
+        .expect("has a summary");
+    assert_eq!(
+        summary.schemas.len(),
+        3,
+        "Estimate, Wrench, PointCloud: each once"
+    );
+    assert_eq!(summary.channels.len(), 4);
+    let mut count = 0;
+    for m in MessageStream::new(&bytes).expect("stream") {
+        let m = m.expect("message");
+        let schema = m.channel.schema.as_ref().expect("schema");
+        assert_eq!(schema.encoding, "protobuf");
+        if schema.name == "spirit.v1.Estimate" {
+            let e = v1::Estimate::decode(m.data.as_ref()).expect("decodes");
+            assert_eq!(e.covariance.len(), 36);
+        }
+        count += 1;
+    }
+    assert_eq!(count, 301);
+}
+
+#[test]
+fn a_recording_cut_short_recovers_every_message_up_to_the_last_flush() {
+    let file = SharedFile::default();
+    let options = RecorderOptions {
+        flush_interval_ns: 100_000_000,
+        ..RecorderOptions::default()
+    };
+    let mut rec = Recorder::new(file.clone(), options).expect("header");
+    let ch = rec
+        .spirit_channel::<v1::Estimate>("spirit/r1/perception/estimate")
+        .expect("channel");
+    // 1 kHz for 2.55 s of sim time, then "kill -9": the bytes on disk are whatever was written.
+    let mut crashed = Vec::new();
+    for k in 0..2550 {
+        rec.write(ch, k * 1_000_000, k * 1_000_000, &estimate_bytes(k))
+            .expect("write");
+        if k == 2549 {
+            crashed = file.snapshot();
+        }
+    }
+    drop(rec);
+    let (fixed, report) = recover(&crashed).expect("recovers");
+    // Flushes happen every 100 ms of log time: everything logged before 2.5 s is on disk.
+    assert!(report.messages >= 2500, "{report:?}");
+    assert!(report.messages <= 2550);
+    assert!(report.stopped_by.is_some(), "the input was truncated");
+    // The recovered file is complete and its messages are the originals, in order.
+    let mut k = 0i64;
+    for m in MessageStream::new(&fixed).expect("complete file") {
+        let m = m.expect("message");
+        assert_eq!(m.data.as_ref(), estimate_bytes(k).as_slice());
+        k += 1;
+    }
+    assert_eq!(k as u64, report.messages);
+    // Cut anywhere: recovery never fails once the header is intact, and never invents data.
+    for cut in (crashed.len() / 7..crashed.len()).step_by(crashed.len() / 7 + 1) {
+        let (_, r) = recover(&crashed[..cut]).expect("recovers a prefix");
+        assert!(r.messages <= report.messages);
+    }
+    assert!(matches!(
+        recover(b"not an mcap file"),
+        Err(RecordError::NotMcap(_))
+    ));
+}
