@@ -283,3 +283,41 @@ fn eval_registration_reports_every_method() {
     );
     assert_eq!(v["records"].as_array().expect("records").len(), 4 * 12);
 }
+
+#[test]
+fn recover_repairs_a_truncated_recording_and_refuses_garbage() {
+    use prost::Message;
+    let dir = temp_dir("recover");
+    let mut rec = spirit_core::record::Recorder::new(
+        std::io::Cursor::new(Vec::new()),
+        spirit_core::record::RecorderOptions::default(),
+    )
+    .expect("header");
+    let ch = rec
+        .spirit_channel::<spirit_core::msg::v1::Wrench>("spirit/r1/cmd/wrench")
+        .expect("channel");
+    for k in 0..50 {
+        let w =
+            spirit_core::msg::convert::wrench_to_wire(k, "world", &nalgebra::Vector6::repeat(1.0))
+                .encode_to_vec();
+        rec.write(ch, k, k, &w).expect("write");
+    }
+    let full = rec.finish().expect("finish").into_inner();
+    let cut = dir.join("cut.mcap");
+    std::fs::write(&cut, &full[..full.len() - 40]).expect("write");
+    let out = ok(&["recover", s(&cut), "--json"]);
+    let r: serde_json::Value = serde_json::from_str(&out).expect("json");
+    assert_eq!(
+        r["messages"], 50,
+        "the footer was lost, every message survives"
+    );
+    assert!(dir.join("cut.recovered.mcap").exists());
+    let junk = dir.join("junk.mcap");
+    std::fs::write(&junk, b"hello").expect("write");
+    let err = fails(&["recover", s(&junk)]);
+    assert!(
+        err.contains("junk.mcap") && err.contains("not an MCAP"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

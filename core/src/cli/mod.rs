@@ -2,6 +2,7 @@
 
 mod eval;
 mod matrix_file;
+mod recover;
 mod register;
 mod twin;
 
@@ -27,6 +28,8 @@ enum Command {
     /// Evaluate methods on twin views.
     #[command(subcommand)]
     Eval(eval::EvalCommand),
+    /// Repair a truncated MCAP recording.
+    Recover(recover::RecoverArgs),
 }
 
 /// Where the twin comes from: the built-in mock-up, or a directory written by `twin export`.
@@ -54,6 +57,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Twin(c) => twin::run(c),
         Command::Register(a) => register::run(&a),
         Command::Eval(c) => eval::run(c),
+        Command::Recover(a) => recover::run(&a),
     }
 }
 
