@@ -26,6 +26,20 @@ fn fails(args: &[&str]) -> String {
     String::from_utf8(out.stderr).expect("utf-8")
 }
 
+/// `register --source S --target T --method M` followed by `extra`.
+fn register_args<'a>(
+    source: &'a str,
+    target: &'a str,
+    method: &'a str,
+    extra: &[&'a str],
+) -> Vec<&'a str> {
+    let mut v = vec![
+        "register", "--source", source, "--target", target, "--method", method,
+    ];
+    v.extend_from_slice(extra);
+    v
+}
+
 fn temp_dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("spirit-cli-{name}-{}", std::process::id()));
     std::fs::create_dir_all(&d).expect("mkdir");
@@ -63,16 +77,12 @@ fn sample_then_register_recovers_the_ground_truth() {
         &std::fs::read_to_string(dir.join("ground_truth.json")).expect("written"),
     )
     .expect("json");
-    let out = ok(&[
-        "register",
-        "--source",
+    let out = ok(&register_args(
         s(&dir.join("source.ply")),
-        "--target",
         s(&dir.join("target.ply")),
-        "--method",
         "ransac+icp",
-        "--json",
-    ]);
+        &["--json"],
+    ));
     let r: serde_json::Value = serde_json::from_str(&out).expect("one JSON object");
     let est = matrix(&r["target_from_source"]);
     let gt = matrix(&truth["partition_from_sensor"]);
@@ -93,18 +103,16 @@ fn sample_then_register_recovers_the_ground_truth() {
         );
     }
     // ICP from the ground truth stays there.
-    let icp = ok(&[
-        "register",
-        "--source",
+    let icp = ok(&register_args(
         s(&dir.join("source.ply")),
-        "--target",
         s(&dir.join("target.ply")),
-        "--method",
         "icp-plane",
-        "--init",
-        s(&dir.join("partition_from_sensor.txt")),
-        "--json",
-    ]);
+        &[
+            "--init",
+            s(&dir.join("partition_from_sensor.txt")),
+            "--json",
+        ],
+    ));
     let r: serde_json::Value = serde_json::from_str(&icp).expect("json");
     assert!(spirit_core::lie::translation_between(&matrix(&r["target_from_source"]), &gt) < 0.02);
     std::fs::remove_dir_all(&dir).ok();
@@ -144,15 +152,7 @@ fn bad_inputs_get_errors_that_name_them() {
     let empty = dir.join("empty.ply");
     std::fs::write(&empty, "ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\nend_header\n")
         .expect("write");
-    let err = fails(&[
-        "register",
-        "--source",
-        s(&empty),
-        "--target",
-        s(&tgt),
-        "--method",
-        "ransac",
-    ]);
+    let err = fails(&register_args(s(&empty), s(&tgt), "ransac", &[]));
     assert!(
         err.contains("empty.ply") && err.contains("source cloud has 0 points"),
         "{err}"
@@ -161,15 +161,7 @@ fn bad_inputs_get_errors_that_name_them() {
     let cut = dir.join("cut.ply");
     let bytes = std::fs::read(&tgt).expect("read");
     std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).expect("write");
-    let err = fails(&[
-        "register",
-        "--source",
-        s(&src),
-        "--target",
-        s(&cut),
-        "--method",
-        "ransac",
-    ]);
+    let err = fails(&register_args(s(&src), s(&cut), "ransac", &[]));
     assert!(
         err.contains("cut.ply") && err.contains("truncated"),
         "{err}"
@@ -177,85 +169,49 @@ fn bad_inputs_get_errors_that_name_them() {
     // A non-rigid --init.
     let init = dir.join("scale.txt");
     std::fs::write(&init, "2 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n").expect("write");
-    let err = fails(&[
-        "register",
-        "--source",
+    let err = fails(&register_args(
         s(&src),
-        "--target",
         s(&tgt),
-        "--method",
         "icp-plane",
-        "--init",
-        s(&init),
-    ]);
+        &["--init", s(&init)],
+    ));
     assert!(
         err.contains("scale.txt") && err.contains("not a rigid transform"),
         "{err}"
     );
     std::fs::write(&init, "1 0 0\n").expect("write");
-    let err = fails(&[
-        "register",
-        "--source",
+    let err = fails(&register_args(
         s(&src),
-        "--target",
         s(&tgt),
-        "--method",
         "icp-plane",
-        "--init",
-        s(&init),
-    ]);
+        &["--init", s(&init)],
+    ));
     assert!(err.contains("expected 16 numbers"), "{err}");
-    let err = fails(&[
-        "register",
-        "--source",
+    let err = fails(&register_args(
         s(&src),
-        "--target",
         s(&tgt),
-        "--method",
         "ransac",
-        "--init",
-        s(&init),
-    ]);
+        &["--init", s(&init)],
+    ));
     assert!(err.contains("only used by icp"), "{err}");
     // Fewer points than a method needs.
     let few = dir.join("few.ply");
     std::fs::write(&few, "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nend_header\n0 0 0\n1 0 0\n0 1 0\n")
         .expect("write");
-    let err = fails(&[
-        "register",
-        "--source",
-        s(&few),
-        "--target",
-        s(&tgt),
-        "--method",
-        "icp-point",
-    ]);
+    let err = fails(&register_args(s(&few), s(&tgt), "icp-point", &[]));
     assert!(err.contains("source cloud has 3 points"), "{err}");
     // NaN points are dropped and counted, not propagated.
     let nan = dir.join("nan.ply");
     std::fs::write(&nan, "ply\nformat ascii 1.0\nelement vertex 2\nproperty double x\nproperty double y\nproperty double z\nend_header\nnan 0 0\n0 inf 0\n")
         .expect("write");
-    let err = fails(&[
-        "register",
-        "--source",
-        s(&nan),
-        "--target",
-        s(&tgt),
-        "--method",
-        "icp-point",
-    ]);
+    let err = fails(&register_args(s(&nan), s(&tgt), "icp-point", &[]));
     assert!(err.contains("dropping 2 non-finite"), "{err}");
-    let err = fails(&[
-        "register",
-        "--source",
+    let err = fails(&register_args(
         s(&src),
-        "--target",
         s(&tgt),
-        "--method",
         "ransac",
-        "--voxel",
-        "0",
-    ]);
+        &["--voxel", "0"],
+    ));
     assert!(err.contains("--voxel"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }

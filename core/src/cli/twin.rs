@@ -8,7 +8,7 @@ use spirit_core::cloud::ply::{PlyFormat, write_cloud};
 use spirit_core::eval::registration::TWIN_DENSITY_PER_M2;
 use spirit_core::twin::mesh_io::export_twin;
 use spirit_core::twin::{
-    DepthCamera, DepthNoise, OodParams, PinholeIntrinsics, TaskMode, ViewSamplingParams, ViewSplit,
+    DepthCamera, DepthNoise, OodParams, PinholeIntrinsics, TaskMode, ViewSamplingParams,
     corrupt_ood, sample_views,
 };
 
@@ -212,7 +212,8 @@ fn sample(
         );
     };
     let seed = views.seed ^ (view as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    let mut source = camera.capture(&twin.bvh()?, &world_from_sensor, seed)?;
+    let bvh = twin.bvh()?;
+    let mut source = camera.capture(&bvh, &world_from_sensor, seed)?;
     if ood {
         source = corrupt_ood(&source, &OodParams::default(), seed ^ 0x55);
     }
@@ -229,7 +230,7 @@ fn sample(
         PlyFormat::BinaryLittleEndian
     };
     let partition = twin.partition(mode);
-    let target = twin.partition_cloud(mode, &twin.bvh()?)?;
+    let target = twin.partition_cloud(mode, &bvh)?;
     write_cloud(&out.join("source.ply"), &source, format)?;
     write_cloud(&out.join("target.ply"), &target, format)?;
     write_cloud(&out.join("twin.ply"), &dense, format)?;
@@ -280,6 +281,5 @@ fn sample(
         target.len(),
         if ood { ", OOD-corrupted" } else { "" }
     );
-    let _ = ViewSplit::Test;
     Ok(())
 }

@@ -37,9 +37,8 @@ impl From<kiddo::QueryResultItem<(), u32, f64>> for Neighbour {
 /// stated. Should the tree ever fail to build, queries fall back to exhaustive search (logged),
 /// so answers are always exact.
 pub struct SpatialIndex {
+    /// `None` for an empty set, or if construction failed (then `points` is searched).
     tree: Option<Tree>,
-    fallback: Vec<Point3<f64>>,
-    len: usize,
     /// Built on the first nearest/2-NN query (ICP), since many indices never need it.
     nearest: std::sync::OnceLock<NearestTree>,
     points: Vec<Point3<f64>>,
@@ -49,45 +48,30 @@ impl SpatialIndex {
     /// Builds the tree. An empty slice gives an index whose queries return nothing.
     pub fn build(points: &[Point3<f64>]) -> Self {
         let coords: Vec<[f64; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
-        let nearest = std::sync::OnceLock::new();
-        if coords.is_empty() {
-            return Self {
-                tree: None,
-                fallback: Vec::new(),
-                len: 0,
-                nearest,
-                points: Vec::new(),
-            };
-        }
-        match Tree::new_from_slice(&coords) {
-            Ok(tree) => Self {
-                tree: Some(tree),
-                fallback: Vec::new(),
-                len: points.len(),
-                nearest,
-                points: points.to_vec(),
-            },
-            Err(e) => {
-                tracing::error!(points = points.len(), error = ?e, "k-d tree construction failed; using exhaustive search");
-                Self {
-                    tree: None,
-                    fallback: points.to_vec(),
-                    len: points.len(),
-                    nearest,
-                    points: points.to_vec(),
-                }
-            }
+        let tree = if coords.is_empty() {
+            None
+        } else {
+            Tree::new_from_slice(&coords)
+                .inspect_err(|e| {
+                    tracing::error!(points = points.len(), error = ?e, "k-d tree construction failed; using exhaustive search");
+                })
+                .ok()
+        };
+        Self {
+            tree,
+            nearest: std::sync::OnceLock::new(),
+            points: points.to_vec(),
         }
     }
 
     /// Number of indexed points.
     pub fn len(&self) -> usize {
-        self.len
+        self.points.len()
     }
 
     /// True when nothing is indexed.
     pub fn is_empty(&self) -> bool {
-        self.len == 0
+        self.points.len() == 0
     }
 
     fn nearest_tree(&self) -> &NearestTree {
@@ -108,8 +92,9 @@ impl SpatialIndex {
 
     /// The `k` nearest points, closest first (fewer if the index holds fewer).
     pub fn knn(&self, query: &Point3<f64>, k: usize) -> Vec<Neighbour> {
-        let (Some(tree), Some(k)) = (self.tree.as_ref(), NonZero::new(k.min(self.len))) else {
-            return brute_force_knn(&self.fallback, query, k);
+        let (Some(tree), Some(k)) = (self.tree.as_ref(), NonZero::new(k.min(self.points.len())))
+        else {
+            return brute_force_knn(&self.points, query, k);
         };
         let q = [query.x, query.y, query.z];
         tree.query(&q)
@@ -124,8 +109,11 @@ impl SpatialIndex {
     /// strictly closer than `radius_m`, closest first. The strict bound is Open3D's (k-NN cut by
     /// `lower_bound(r²)`); FPFH then agrees with Open3D neighbour for neighbour.
     pub fn knn_within(&self, query: &Point3<f64>, radius_m: f64, max_nn: usize) -> Vec<Neighbour> {
-        let (Some(tree), Some(k)) = (self.tree.as_ref(), NonZero::new(max_nn.min(self.len))) else {
-            let mut v = brute_force_knn(&self.fallback, query, max_nn);
+        let (Some(tree), Some(k)) = (
+            self.tree.as_ref(),
+            NonZero::new(max_nn.min(self.points.len())),
+        ) else {
+            let mut v = brute_force_knn(&self.points, query, max_nn);
             v.retain(|n| n.distance_sq < radius_m * radius_m);
             return v;
         };

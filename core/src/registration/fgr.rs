@@ -5,10 +5,10 @@ use nalgebra::{Isometry3, Matrix6, Point3, Translation3, Vector3, Vector6};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use super::RegistrationError;
 use super::alignment::add_point_to_point;
 use super::error::require_positive;
 use super::icp::apply_step;
-use super::{RegistrationError, Termination};
 use crate::features::Correspondence;
 
 /// FGR settings; defaults are Open3D's `FastGlobalRegistrationOption`, except that the final
@@ -183,6 +183,3 @@ pub fn fgr(
         iterations: steps,
     })
 }
-
-/// FGR always runs its full schedule.
-pub const FGR_TERMINATION: Termination = Termination::Completed;

@@ -213,14 +213,6 @@ impl PreparedCloud {
     }
 }
 
-/// Truncated least squares over *all* source points, `Σ min(dᵢ², τ²)` with τ = one voxel, from
-/// an ICP pass's statistics. It rewards overlap and precision together; fitness alone (the share
-/// within the correspondence distance) cannot tell a slid-along-the-pipe solution from the right
-/// one, and preferred it in 3.5 % of partitioned views.
-fn tls_score(stats: &super::AlignmentStats, tau_m: f64) -> f64 {
-    stats.truncated_sq_sum(tau_m)
-}
-
 /// What a pipeline run produced.
 #[derive(Debug, Clone)]
 pub struct PipelineOutput {
@@ -362,7 +354,10 @@ pub fn register_prepared(
             icp_params.max_iterations = params.icp_max_iterations;
             let t = Instant::now();
             // Refine the winner and RANSAC's distinct runners-up; keep the refinement with the
-            // lowest truncated-least-squares score. Only the winner's failure is fatal.
+            // lowest truncated least squares Σ min(dᵢ², voxel²) over all source points, which
+            // rewards overlap and precision together. Fitness alone cannot tell a solution slid
+            // along a pipe from the right one (it chose wrongly on 3.5 % of partitioned views).
+            // Only the winner's failure is fatal.
             let first = icp(
                 src_pts,
                 dst_pts,
@@ -371,7 +366,7 @@ pub fn register_prepared(
                 &global_pose,
                 &icp_params,
             )?;
-            let mut best_score = tls_score(&first.stats, params.voxel_m);
+            let mut best_score = first.stats.truncated_sq_sum(params.voxel_m);
             let mut best = first.result;
             for alt in &alternatives {
                 if let Ok(o) = icp(
@@ -382,7 +377,7 @@ pub fn register_prepared(
                     alt,
                     &icp_params,
                 ) {
-                    let score = tls_score(&o.stats, params.voxel_m);
+                    let score = o.stats.truncated_sq_sum(params.voxel_m);
                     if score < best_score {
                         best_score = score;
                         best = o.result;
