@@ -13,7 +13,7 @@
 //!    [`sim`] — the simulator's pure parts (delay, floating base, end effector, operator).
 //!
 //! Layer 6, [`msg`], holds the wire types (protobuf) and their conversions; layer 7, [`record`],
-//! writes them to MCAP.
+//! writes them to MCAP and [`net`] carries them over zenoh.
 //!
 //! Everything here is pure: no I/O beyond the explicit file readers and writers in
 //! [`cloud::ply`] and [`twin::mesh_io`], no clocks, no threads other than rayon's pool.
@@ -24,6 +24,7 @@ pub mod eval;
 pub mod features;
 pub mod lie;
 pub mod msg;
+pub mod net;
 pub mod record;
 pub mod registration;
 pub mod sim;

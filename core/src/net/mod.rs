@@ -1,0 +1,35 @@
+//! The zenoh layer (DESIGN §4, layer 7): typed publishers and latest-value subscribers over the
+//! key expressions `spirit/<robot>/…`, liveliness per node, one shared argument struct.
+//!
+//! - [`NetArgs`]: `--mode`, `--connect`, `--listen`, `--no-multicast-scouting`, `--zenoh-config`.
+//! - [`Topic`]: every key expression of DESIGN §4 with its delivery (latest-wins or reliable).
+//! - [`Node`]: a zenoh session with a liveliness token `spirit/<robot>/alive/<node>`.
+//! - [`TypedPublisher`], [`Latest`]: protobuf on the wire, encoding `application/protobuf;<schema>`;
+//!   subscribers never block the publisher and count what they reject, by cause.
+//!
+//! Not yet here: the router with authentication and ACL (issue #3).
+
+mod args;
+mod node;
+mod topic;
+
+pub use args::{NetArgs, ZenohMode};
+pub use node::{AliveNodes, Latest, Node, TypedPublisher};
+pub use topic::Topic;
+
+/// What went wrong opening a session or declaring an entity.
+#[derive(Debug, thiserror::Error)]
+pub enum NetError {
+    /// The zenoh configuration is invalid.
+    #[error("zenoh configuration: {0}")]
+    Config(String),
+    /// zenoh refused an operation.
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+}
+
+impl From<zenoh::Error> for NetError {
+    fn from(e: zenoh::Error) -> Self {
+        Self::Zenoh(e.to_string())
+    }
+}

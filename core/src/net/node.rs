@@ -1,0 +1,235 @@
+//! [`Node`], [`TypedPublisher`], [`Latest`], [`AliveNodes`].
+
+use std::collections::BTreeSet;
+use std::marker::PhantomData;
+use std::sync::{Arc, Mutex, PoisonError};
+
+use zenoh::Wait;
+use zenoh::bytes::Encoding;
+use zenoh::qos::CongestionControl;
+use zenoh::sample::{Sample, SampleKind};
+
+use super::{NetArgs, NetError, Topic};
+use crate::msg::DecodeStats;
+use crate::msg::schema::{WireMessage, decode};
+
+/// Wall-clock ns since the epoch: the receive stamp of network edges (never used by pure logic).
+fn wall_clock_ns() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX))
+}
+
+/// Rejections of one cause are logged at most once per this interval.
+const LOG_INTERVAL_NS: i64 = 5_000_000_000;
+
+/// A zenoh session for one spirit process, announcing itself with a liveliness token.
+pub struct Node {
+    session: zenoh::Session,
+    robot: String,
+    name: String,
+    _alive: zenoh::liveliness::LivelinessToken,
+}
+
+impl Node {
+    /// Opens a session with `args` and declares `spirit/<robot>/alive/<name>`.
+    pub fn open(args: &NetArgs, robot: &str, name: &str) -> Result<Self, NetError> {
+        let session = zenoh::open(args.to_config()?).wait()?;
+        let alive = session
+            .liveliness()
+            .declare_token(format!("spirit/{robot}/alive/{name}"))
+            .wait()?;
+        Ok(Self {
+            session,
+            robot: robot.to_string(),
+            name: name.to_string(),
+            _alive: alive,
+        })
+    }
+
+    /// The node's name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// A publisher of `M` on `topic`.
+    pub fn publisher<M: WireMessage>(&self, topic: Topic) -> Result<TypedPublisher<M>, NetError> {
+        let congestion = if topic.is_reliable() {
+            CongestionControl::Block
+        } else {
+            CongestionControl::Drop
+        };
+        let publisher = self
+            .session
+            .declare_publisher(topic.key(&self.robot))
+            .encoding(Encoding::APPLICATION_PROTOBUF.with_schema(M::SCHEMA_NAME))
+            .congestion_control(congestion)
+            .wait()?;
+        Ok(TypedPublisher {
+            publisher,
+            buffer: Vec::new(),
+            _message: PhantomData,
+        })
+    }
+
+    /// Publishes raw bytes on a topic with an explicit encoding (tools, tests, foreign schemas).
+    pub fn put_raw(
+        &self,
+        topic: Topic,
+        bytes: Vec<u8>,
+        encoding: Encoding,
+    ) -> Result<(), NetError> {
+        self.session
+            .put(topic.key(&self.robot), bytes)
+            .encoding(encoding)
+            .wait()?;
+        Ok(())
+    }
+
+    /// Keeps the newest valid `M` received on `topic`. Decoding happens in zenoh's callback;
+    /// the caller only ever takes a lock for a copy, so it never waits on the network.
+    pub fn latest<M: WireMessage + Clone + Send + 'static>(
+        &self,
+        topic: Topic,
+    ) -> Result<Latest<M>, NetError> {
+        let state: Arc<Mutex<LatestState<M>>> = Arc::new(Mutex::new(LatestState {
+            value: None,
+            stats: DecodeStats::default(),
+        }));
+        let sink = Arc::clone(&state);
+        let key = topic.key(&self.robot);
+        let subscriber = self
+            .session
+            .declare_subscriber(key.clone())
+            .callback(move |sample: Sample| {
+                let now = wall_clock_ns();
+                let outcome = check_schema::<M>(&sample).and_then(|()| {
+                    decode::<M>(&sample.payload().to_bytes()).map_err(|e| e.to_string())
+                });
+                let mut s = sink.lock().unwrap_or_else(PoisonError::into_inner);
+                match outcome {
+                    Ok(m) => {
+                        s.stats.accept();
+                        s.value = Some((m, now));
+                    }
+                    Err(cause) => {
+                        if s.stats.reject(&cause, now, LOG_INTERVAL_NS) {
+                            tracing::warn!(topic = %key, %cause, "rejected message");
+                        }
+                    }
+                }
+            })
+            .wait()?;
+        Ok(Latest {
+            state,
+            _subscriber: subscriber,
+        })
+    }
+
+    /// Tracks which nodes of this robot are alive.
+    pub fn alive_nodes(&self) -> Result<AliveNodes, NetError> {
+        let names = Arc::new(Mutex::new(BTreeSet::new()));
+        let sink = Arc::clone(&names);
+        let prefix = format!("spirit/{}/alive/", self.robot);
+        let subscriber = self
+            .session
+            .liveliness()
+            .declare_subscriber(format!("{prefix}**"))
+            .history(true)
+            .callback(move |sample: Sample| {
+                let key = sample.key_expr().as_str();
+                let name = key.strip_prefix(&prefix).unwrap_or(key).to_string();
+                let mut set = sink.lock().unwrap_or_else(PoisonError::into_inner);
+                if sample.kind() == SampleKind::Put {
+                    set.insert(name);
+                } else {
+                    set.remove(&name);
+                }
+            })
+            .wait()?;
+        Ok(AliveNodes {
+            names,
+            _subscriber: subscriber,
+        })
+    }
+}
+
+/// The encoding must be protobuf with `M`'s schema: another version or type is a rejection.
+fn check_schema<M: WireMessage>(sample: &Sample) -> Result<(), String> {
+    let encoding = sample.encoding();
+    if encoding != &Encoding::APPLICATION_PROTOBUF.with_schema(M::SCHEMA_NAME) {
+        return Err(format!(
+            "unexpected encoding {encoding}, expected application/protobuf;{}",
+            M::SCHEMA_NAME
+        ));
+    }
+    Ok(())
+}
+
+/// Publishes `M` on one topic.
+pub struct TypedPublisher<M> {
+    publisher: zenoh::pubsub::Publisher<'static>,
+    buffer: Vec<u8>,
+    _message: PhantomData<M>,
+}
+
+impl<M: WireMessage> TypedPublisher<M> {
+    /// Encodes and publishes one message.
+    pub fn put(&mut self, message: &M) -> Result<(), NetError> {
+        self.buffer.clear();
+        message
+            .encode(&mut self.buffer)
+            .map_err(|e| NetError::Zenoh(format!("encoding {}: {e}", M::SCHEMA_NAME)))?;
+        self.publisher.put(self.buffer.clone()).wait()?;
+        Ok(())
+    }
+}
+
+struct LatestState<M> {
+    value: Option<(M, i64)>,
+    stats: DecodeStats,
+}
+
+/// The newest valid message of a topic and what was rejected.
+pub struct Latest<M> {
+    state: Arc<Mutex<LatestState<M>>>,
+    _subscriber: zenoh::pubsub::Subscriber<()>,
+}
+
+impl<M: Clone> Latest<M> {
+    /// The newest valid message and its receive time (ns, wall clock), if any arrived.
+    pub fn get(&self) -> Option<(M, i64)> {
+        self.state
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .value
+            .clone()
+    }
+
+    /// Counters of accepted and rejected messages.
+    pub fn stats(&self) -> DecodeStats {
+        self.state
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .stats
+            .clone()
+    }
+}
+
+/// Names of this robot's live nodes.
+pub struct AliveNodes {
+    names: Arc<Mutex<BTreeSet<String>>>,
+    _subscriber: zenoh::pubsub::Subscriber<()>,
+}
+
+impl AliveNodes {
+    /// The nodes alive now, sorted.
+    pub fn names(&self) -> Vec<String> {
+        self.names
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .iter()
+            .cloned()
+            .collect()
+    }
+}

@@ -1,0 +1,148 @@
+//! The zenoh layer on loopback: two real sessions, multicast scouting off, every wait bounded.
+
+use std::time::{Duration, Instant};
+
+use nalgebra::{Isometry3, Matrix6};
+use spirit_core::msg::convert::{EstimateFields, estimate_from_wire, estimate_to_wire};
+use spirit_core::msg::v1;
+use spirit_core::net::{NetArgs, Node, Topic};
+use spirit_core::task_mode::TaskMode;
+use zenoh::bytes::Encoding;
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .expect("a free port")
+}
+
+/// Polls `f` until it returns `Some` or `timeout` passes.
+fn wait_for<T>(timeout: Duration, mut f: impl FnMut() -> Option<T>) -> Option<T> {
+    let start = Instant::now();
+    while start.elapsed() < timeout {
+        if let Some(v) = f() {
+            return Some(v);
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    None
+}
+
+fn pair(robot: &str) -> (Node, Node) {
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let a = Node::open(
+        &NetArgs::loopback(Some(endpoint.clone()), None),
+        robot,
+        "perceive",
+    )
+    .expect("listener opens");
+    let b =
+        Node::open(&NetArgs::loopback(None, Some(endpoint)), robot, "authority").expect("connects");
+    (a, b)
+}
+
+fn estimate(k: i64) -> v1::Estimate {
+    estimate_to_wire(&EstimateFields {
+        stamp_ns: k,
+        frame_id: "partition/pick_cage",
+        mode: TaskMode::PickCage,
+        target_from_sensor: Isometry3::translation(0.1, 0.2, 0.3),
+        covariance: Matrix6::identity() * 1e-4,
+        method: "ransac+icp",
+        latency_ns: 5,
+        error: None,
+    })
+}
+
+#[test]
+fn estimates_arrive_decoded_and_bad_messages_are_counted_by_cause() {
+    let (a, b) = pair("r1");
+    let latest = b
+        .latest::<v1::Estimate>(Topic::PerceptionEstimate)
+        .expect("subscribes");
+    let mut publisher = a
+        .publisher::<v1::Estimate>(Topic::PerceptionEstimate)
+        .expect("declares");
+    // Publish until the link is up and one arrives (discovery takes a moment).
+    let got = wait_for(Duration::from_secs(10), || {
+        publisher.put(&estimate(42)).ok()?;
+        latest.get()
+    })
+    .expect("an estimate arrives within 10 s");
+    let (input, _) = estimate_from_wire(&got.0).expect("valid");
+    assert_eq!((input.stamp_ns, input.mode), (42, TaskMode::PickCage));
+
+    // Garbage with the right encoding, and a valid message with another schema.
+    let schema = Encoding::APPLICATION_PROTOBUF.with_schema("spirit.v1.Estimate");
+    a.put_raw(
+        Topic::PerceptionEstimate,
+        vec![0xff, 0xff, 0xff, 0xff, 0x0f],
+        schema,
+    )
+    .expect("puts");
+    a.put_raw(
+        Topic::PerceptionEstimate,
+        vec![],
+        Encoding::APPLICATION_PROTOBUF.with_schema("spirit.v2.Estimate"),
+    )
+    .expect("puts");
+    let stats = wait_for(Duration::from_secs(10), || {
+        let s = latest.stats();
+        (s.rejected >= 2).then_some(s)
+    })
+    .expect("both rejections are counted");
+    assert!(
+        stats.by_cause.keys().any(|c| c.contains("cannot decode")),
+        "{:?}",
+        stats.by_cause
+    );
+    assert!(
+        stats
+            .by_cause
+            .keys()
+            .any(|c| c.contains("spirit.v2.Estimate")),
+        "{:?}",
+        stats.by_cause
+    );
+    // The last good value survives the bad ones.
+    assert_eq!(
+        estimate_from_wire(&latest.get().expect("kept").0)
+            .expect("valid")
+            .0
+            .stamp_ns,
+        42
+    );
+}
+
+#[test]
+fn liveliness_shows_who_is_alive_and_who_left() {
+    let (a, b) = pair("r2");
+    let alive = b.alive_nodes().expect("subscribes");
+    wait_for(Duration::from_secs(10), || {
+        alive
+            .names()
+            .contains(&"perceive".to_string())
+            .then_some(())
+    })
+    .expect("the other node shows up");
+    assert!(
+        alive.names().contains(&"authority".to_string()),
+        "a node sees itself"
+    );
+    drop(a);
+    wait_for(Duration::from_secs(10), || {
+        (!alive.names().contains(&"perceive".to_string())).then_some(())
+    })
+    .expect("a closed node disappears");
+}
+
+#[test]
+fn topics_follow_design_section_4() {
+    assert_eq!(Topic::CmdPedal.key("r1"), "spirit/r1/cmd/pedal");
+    assert!(Topic::CmdWrench.is_reliable() && Topic::AuthorityEvents.is_reliable());
+    assert!(!Topic::SensorPoints.is_reliable() && !Topic::AuthorityState.is_reliable());
+    let config = NetArgs::loopback(Some("tcp/127.0.0.1:7447".into()), None)
+        .to_config()
+        .expect("valid");
+    assert!(format!("{config}").contains("7447"));
+}
