@@ -60,7 +60,7 @@ fn estimates_arrive_decoded_and_bad_messages_are_counted_by_cause() {
     let latest = b
         .latest::<v1::Estimate>(Topic::PerceptionEstimate)
         .expect("subscribes");
-    let mut publisher = a
+    let publisher = a
         .publisher::<v1::Estimate>(Topic::PerceptionEstimate)
         .expect("declares");
     // Publish until the link is up and one arrives (discovery takes a moment).

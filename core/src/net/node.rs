@@ -67,7 +67,6 @@ impl Node {
             .wait()?;
         Ok(TypedPublisher {
             publisher,
-            buffer: Vec::new(),
             _message: PhantomData,
         })
     }
@@ -169,18 +168,13 @@ fn check_schema<M: WireMessage>(sample: &Sample) -> Result<(), String> {
 /// Publishes `M` on one topic.
 pub struct TypedPublisher<M> {
     publisher: zenoh::pubsub::Publisher<'static>,
-    buffer: Vec<u8>,
     _message: PhantomData<M>,
 }
 
 impl<M: WireMessage> TypedPublisher<M> {
     /// Encodes and publishes one message.
-    pub fn put(&mut self, message: &M) -> Result<(), NetError> {
-        self.buffer.clear();
-        message
-            .encode(&mut self.buffer)
-            .map_err(|e| NetError::Zenoh(format!("encoding {}: {e}", M::SCHEMA_NAME)))?;
-        self.publisher.put(self.buffer.clone()).wait()?;
+    pub fn put(&self, message: &M) -> Result<(), NetError> {
+        self.publisher.put(message.encode_to_vec()).wait()?;
         Ok(())
     }
 }
