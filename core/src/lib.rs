@@ -27,6 +27,7 @@ pub mod msg;
 pub mod net;
 pub mod record;
 pub mod registration;
+pub mod runtime;
 pub mod sim;
 pub mod task_mode;
 pub mod twin;

@@ -1,5 +1,7 @@
 //! Argument definitions and dispatch.
 
+mod calibrate;
+mod demo;
 mod eval;
 mod matrix_file;
 mod recover;
@@ -30,6 +32,10 @@ enum Command {
     Eval(eval::EvalCommand),
     /// Repair a truncated MCAP recording.
     Recover(recover::RecoverArgs),
+    /// Calibrate β (the uncertainty threshold) per task mode on nominal views.
+    Calibrate(calibrate::CalibrateArgs),
+    /// Run the whole simulated system: robot, sensor, operator, perception, authority.
+    Demo(demo::DemoArgs),
 }
 
 /// Where the twin comes from: the built-in mock-up, or a directory written by `twin export`.
@@ -58,6 +64,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Register(a) => register::run(&a),
         Command::Eval(c) => eval::run(c),
         Command::Recover(a) => recover::run(&a),
+        Command::Calibrate(a) => calibrate::run(&a),
+        Command::Demo(a) => demo::run(&a),
     }
 }
 

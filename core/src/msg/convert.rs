@@ -9,6 +9,7 @@ use super::{MsgError, v1};
 use crate::authority::{
     AuthorityEvent, Decision, EstimateInput, PedalRequest, Reason, Source, Twist6,
 };
+use crate::sim::{HapticSnapshot, RobotSnapshot};
 use crate::task_mode::TaskMode;
 
 /// ns since the epoch → protobuf `Timestamp`.
@@ -358,4 +359,95 @@ pub fn pedal_from_wire(m: &v1::Pedal) -> Result<(i64, PedalRequest), MsgError> {
         }
     };
     Ok((stamp, request))
+}
+
+fn twist_to_wire(t: &Twist6) -> (v1::Vector3, v1::Vector3) {
+    (
+        vector(&t.fixed_rows::<3>(0).into_owned()),
+        vector(&t.fixed_rows::<3>(3).into_owned()),
+    )
+}
+
+fn twist_from_wire(
+    linear: Option<&v1::Vector3>,
+    angular: Option<&v1::Vector3>,
+    message: &'static str,
+) -> Result<Twist6, MsgError> {
+    let v = vector_from(linear, message, "linear_velocity")?;
+    let w = vector_from(angular, message, "angular_velocity")?;
+    Ok(Twist6::new(v.x, v.y, v.z, w.x, w.y, w.z))
+}
+
+/// A robot snapshot → `RobotState` (frame "world").
+pub fn robot_state_to_wire(r: &RobotSnapshot) -> v1::RobotState {
+    let (linear, angular) = twist_to_wire(&r.twist);
+    v1::RobotState {
+        timestamp: Some(timestamp(r.stamp_ns)),
+        frame_id: "world".into(),
+        world_from_tool: Some(pose_to_wire(&r.world_from_tool)),
+        linear_velocity: Some(linear),
+        angular_velocity: Some(angular),
+        base_offset: Some(vector(&r.base_offset_m)),
+        mode: r.mode.map_or(v1::TaskMode::Unspecified, task_mode_to_wire) as i32,
+        valve_angle: r.valve_angle_rad,
+        holding: r.holding,
+        world_from_sensor: Some(pose_to_wire(&r.world_from_sensor)),
+        task_goal: r.task_goal.as_ref().map(pose_to_wire),
+    }
+}
+
+/// Wire → robot snapshot. Poses and velocities must be finite; an unspecified mode means the
+/// scenario is complete; an unknown one is an error.
+pub fn robot_state_from_wire(m: &v1::RobotState) -> Result<RobotSnapshot, MsgError> {
+    const MSG: &str = "spirit.v1.RobotState";
+    let mode = if m.mode == v1::TaskMode::Unspecified as i32 {
+        None
+    } else {
+        Some(task_mode_from_wire(m.mode, MSG)?)
+    };
+    if !m.valve_angle.is_finite() {
+        return Err(MsgError::Invalid {
+            message: MSG,
+            field: "valve_angle",
+            problem: format!("non-finite {}", m.valve_angle),
+        });
+    }
+    Ok(RobotSnapshot {
+        stamp_ns: stamp_ns(m.timestamp.as_ref(), MSG)?,
+        world_from_tool: pose_from_wire(m.world_from_tool.as_ref(), MSG, "world_from_tool")?,
+        twist: twist_from_wire(m.linear_velocity.as_ref(), m.angular_velocity.as_ref(), MSG)?,
+        base_offset_m: vector_from(m.base_offset.as_ref(), MSG, "base_offset")?,
+        mode,
+        valve_angle_rad: m.valve_angle,
+        holding: m.holding,
+        world_from_sensor: pose_from_wire(m.world_from_sensor.as_ref(), MSG, "world_from_sensor")?,
+        task_goal: m
+            .task_goal
+            .as_ref()
+            .map(|g| pose_from_wire(Some(g), MSG, "task_goal"))
+            .transpose()?,
+    })
+}
+
+/// A haptic snapshot → `HapticState` (frame "world").
+pub fn haptic_state_to_wire(h: &HapticSnapshot) -> v1::HapticState {
+    let (linear, angular) = twist_to_wire(&h.twist);
+    v1::HapticState {
+        timestamp: Some(timestamp(h.stamp_ns)),
+        frame_id: "world".into(),
+        world_from_hand: Some(pose_to_wire(&h.world_from_hand)),
+        linear_velocity: Some(linear),
+        angular_velocity: Some(angular),
+    }
+}
+
+/// Wire → haptic snapshot; NaN poses or velocities (a faulty device) are rejected here, so the
+/// control loop sees a missing device, never a NaN command.
+pub fn haptic_state_from_wire(m: &v1::HapticState) -> Result<HapticSnapshot, MsgError> {
+    const MSG: &str = "spirit.v1.HapticState";
+    Ok(HapticSnapshot {
+        stamp_ns: stamp_ns(m.timestamp.as_ref(), MSG)?,
+        world_from_hand: pose_from_wire(m.world_from_hand.as_ref(), MSG, "world_from_hand")?,
+        twist: twist_from_wire(m.linear_velocity.as_ref(), m.angular_velocity.as_ref(), MSG)?,
+    })
 }

@@ -37,6 +37,21 @@ wire!(
     HapticState
 );
 
+/// `foxglove.PointCloud` (topic `sensor/points`): Foxglove's well-known schema, with the
+/// descriptor set the `foxglove` crate ships.
+impl WireMessage for foxglove::messages::PointCloud {
+    const SCHEMA_NAME: &'static str = "foxglove.PointCloud";
+
+    fn descriptor() -> &'static [u8] {
+        static DESCRIPTOR: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
+        DESCRIPTOR.get_or_init(|| {
+            <Self as foxglove::Encode>::get_schema()
+                .map(|s| s.data.into_owned())
+                .unwrap_or_default()
+        })
+    }
+}
+
 /// Decodes `bytes` as `M`, naming the message in the error.
 pub fn decode<M: WireMessage>(bytes: &[u8]) -> Result<M, super::MsgError> {
     M::decode(bytes).map_err(|e| super::MsgError::Decode {

@@ -284,3 +284,64 @@ fn decode_stats_rate_limit_logging_per_cause() {
         (1, 4, 3)
     );
 }
+
+#[test]
+fn robot_and_haptic_states_round_trip_and_nan_device_poses_are_rejected() {
+    use crate::sim::{HapticSnapshot, RobotSnapshot};
+    let r = RobotSnapshot {
+        stamp_ns: 1_765_000_000_000_000_001,
+        world_from_tool: Isometry3::new(Vector3::new(0.1, 0.2, 1.5), Vector3::new(3.0, 0.1, 0.0)),
+        twist: Twist6::new(0.1, -0.2, 0.3, 0.01, 0.02, -0.03),
+        base_offset_m: Vector3::new(0.01, -0.02, 0.0),
+        mode: Some(TaskMode::PlaceCage),
+        valve_angle_rad: 0.25,
+        holding: true,
+        world_from_sensor: Isometry3::new(
+            Vector3::new(-1.0, 1.0, 2.0),
+            Vector3::new(0.0, 2.0, 0.0),
+        ),
+        task_goal: None,
+    };
+    let wire = robot_state_to_wire(&r);
+    let back =
+        robot_state_from_wire(&decode(&wire.encode_to_vec()).expect("decode")).expect("valid");
+    assert_eq!(back.mode, r.mode);
+    assert_eq!(back.task_goal, None);
+    assert!(
+        (back.world_from_tool.translation.vector - r.world_from_tool.translation.vector).norm()
+            < 1e-12
+    );
+    assert!(
+        back.world_from_sensor
+            .rotation
+            .angle_to(&r.world_from_sensor.rotation)
+            < 1e-12
+    );
+    assert_eq!(back.twist, r.twist);
+    let done = robot_state_from_wire(&v1::RobotState {
+        mode: 0,
+        ..wire.clone()
+    })
+    .expect("complete scenario");
+    assert_eq!(done.mode, None);
+    let err =
+        robot_state_from_wire(&v1::RobotState { mode: 17, ..wire }).expect_err("unknown mode");
+    assert!(err.to_string().contains("mode"), "{err}");
+
+    let h = HapticSnapshot {
+        stamp_ns: 5,
+        world_from_hand: Isometry3::translation(0.0, 0.0, 1.0),
+        twist: Twist6::zeros(),
+    };
+    let mut wire = haptic_state_to_wire(&h);
+    assert_eq!(haptic_state_from_wire(&wire).expect("valid"), h);
+    if let Some(p) = wire
+        .world_from_hand
+        .as_mut()
+        .and_then(|p| p.position.as_mut())
+    {
+        p.x = f64::NAN;
+    }
+    let err = haptic_state_from_wire(&wire).expect_err("NaN hand pose");
+    assert!(err.to_string().contains("world_from_hand"), "{err}");
+}

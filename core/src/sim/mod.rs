@@ -10,19 +10,23 @@
 //!
 //! - [`TaskSequence`]: the four tasks in scenario order with goals and success criteria.
 //!
-//! Not yet here: the sensor node, failure injection and the node wiring (issue #3).
+//! - [`RobotSnapshot`], [`HapticSnapshot`]: what the robot and the haptic device report.
 
 mod delay;
 mod end_effector;
 mod floating_base;
 mod operator;
+mod snapshot;
 mod task;
 
 pub use delay::DelayLine;
 pub use end_effector::{EndEffector, EndEffectorParams};
 pub use floating_base::{FloatingBase, FloatingBaseParams};
 pub use operator::{OperatorParams, ScriptedOperator};
-pub use task::{TaskResult, TaskSequence, TaskTolerances, cage_handle_pose, valve_knob_pose};
+pub use snapshot::{HapticSnapshot, RobotSnapshot};
+pub use task::{
+    TaskResult, TaskSequence, TaskTolerances, cage_handle_pose, twin_goal, valve_knob_pose,
+};
 
 #[cfg(test)]
 mod tests;

@@ -85,6 +85,23 @@ pub fn valve_knob_pose(angle: f64) -> Isometry3<f64> {
     )
 }
 
+/// The goal of `mode` as the twin defines it (world frame), with the handwheel at
+/// `valve_angle_rad`: what a virtual fixture is built from once perception has located the
+/// partition. Placing ignores how the cage sits in the gripper (a grasp offset below the 2 cm
+/// grasp tolerance).
+pub fn twin_goal(
+    mode: TaskMode,
+    valve_angle_rad: f64,
+    tolerances: &TaskTolerances,
+) -> Isometry3<f64> {
+    match mode {
+        TaskMode::PickCage => cage_handle_pose(CAGE_X_M),
+        TaskMode::PlaceCage => cage_handle_pose(CAGE_PLACE_X_M),
+        TaskMode::GraspValve => valve_knob_pose(valve_angle_rad),
+        TaskMode::TurnValve => valve_knob_pose(tolerances.valve_turn_rad),
+    }
+}
+
 impl TaskSequence {
     /// The scenario at its start, at time `now_ns`: the cage on the first pipe, valve open.
     pub fn new(tolerances: TaskTolerances, now_ns: i64) -> Self {
@@ -129,6 +146,26 @@ impl TaskSequence {
             TaskMode::GraspValve => valve_knob_pose(self.valve_angle_rad),
             TaskMode::TurnValve => valve_knob_pose(self.tolerances.valve_turn_rad),
         })
+    }
+
+    /// The tool pose that completes the active task: the goal itself, or while placing, the tool
+    /// pose that puts the held cage on its goal.
+    pub fn tool_goal(&self) -> Option<Isometry3<f64>> {
+        let goal = self.goal()?;
+        Some(match (self.mode()?, self.held_cage) {
+            (TaskMode::PlaceCage, Some(tool_from_cage)) => goal * tool_from_cage.inverse(),
+            _ => goal,
+        })
+    }
+
+    /// The tolerances.
+    pub fn tolerances(&self) -> &TaskTolerances {
+        &self.tolerances
+    }
+
+    /// Whether every task is done.
+    pub fn is_complete(&self) -> bool {
+        self.mode().is_none()
     }
 
     /// Whether the gripper holds something.

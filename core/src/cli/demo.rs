@@ -1,0 +1,201 @@
+//! `spirit demo`: the whole simulated system in one process.
+
+use std::path::PathBuf;
+
+use anyhow::Context as _;
+use spirit_core::runtime::{
+    BetaCalibration, DemoSetup, DemoSummary, Scenario, ScenarioConfig, Variant, run_lockstep,
+};
+
+use super::TwinSource;
+
+/// Arguments of `spirit demo`.
+#[derive(Debug, clap::Args)]
+pub struct DemoArgs {
+    /// What to run.
+    #[arg(long, value_enum, default_value_t = Scenario::Nominal)]
+    scenario: Scenario,
+    /// Longest run (s); a run ends early when the four tasks are done.
+    #[arg(long, default_value_t = 60.0)]
+    duration: f64,
+    /// Seed (operator tremor, sensor noise).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// set2: seeds per variant.
+    #[arg(long, default_value_t = 5)]
+    runs: u64,
+    /// Depth sensor rate (Hz, 10–30).
+    #[arg(long, default_value_t = 10.0)]
+    sensor_hz: f64,
+    /// Communication delay T between haptic device and robot (ms).
+    #[arg(long, default_value_t = 0.0)]
+    delay_ms: f64,
+    /// β calibration file (from `spirit calibrate`).
+    #[arg(
+        long,
+        value_name = "FILE",
+        default_value = "assets/authority/beta.json"
+    )]
+    beta: PathBuf,
+    /// Step every node in one thread on a simulated clock (deterministic, faster than real time)
+    /// instead of running them as zenoh nodes on loopback.
+    #[arg(long)]
+    lockstep: bool,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
+    #[command(flatten)]
+    twin: TwinSource,
+}
+
+fn load_beta(path: &std::path::Path) -> anyhow::Result<[f64; 4]> {
+    let text = std::fs::read_to_string(path).with_context(|| {
+        format!(
+            "reading β calibration {} (make it with `spirit calibrate`)",
+            path.display()
+        )
+    })?;
+    let cal: BetaCalibration = serde_json::from_str(&text)
+        .with_context(|| format!("{} is not a β calibration", path.display()))?;
+    cal.betas()
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+}
+
+pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        args.duration.is_finite() && args.duration > 0.0,
+        "--duration must be a positive number of seconds, got {}",
+        args.duration
+    );
+    anyhow::ensure!(
+        (10.0..=30.0).contains(&args.sensor_hz),
+        "--sensor-hz must lie in 10–30 Hz, got {}",
+        args.sensor_hz
+    );
+    anyhow::ensure!(
+        args.delay_ms.is_finite() && (0.0..=2000.0).contains(&args.delay_ms),
+        "--delay-ms must lie in 0–2000, got {}",
+        args.delay_ms
+    );
+    let beta = load_beta(&args.beta)?;
+    let setup = DemoSetup::new(args.twin.load()?, beta)?;
+    let mut estimator = setup.estimator()?;
+    let config = |variant, seed| {
+        let mut c = ScenarioConfig::new(args.scenario, (args.duration * 1e9) as i64, seed);
+        c.variant = variant;
+        c.sensor_hz = args.sensor_hz;
+        c.delay_ns = (args.delay_ms * 1e6) as i64;
+        c
+    };
+    let start_ns = 1_700_000_000_000_000_000;
+    if args.scenario == Scenario::Set2 {
+        let mut runs = Vec::new();
+        for variant in [Variant::VanillaVf, Variant::Spirit] {
+            for seed in args.seed..args.seed + args.runs {
+                let s = run_lockstep(&setup, &config(variant, seed), &mut estimator, start_ns)
+                    .map_err(anyhow::Error::msg)?;
+                eprintln!(
+                    "{variant:?} seed {seed}: done {} in {:.1} s, peak {:.1} N",
+                    s.all_tasks_done, s.duration_s, s.peak_force_n
+                );
+                runs.push(s);
+            }
+        }
+        if args.json {
+            println!("{}", serde_json::to_string_pretty(&runs)?);
+        } else {
+            print_set2(&runs);
+        }
+        return Ok(());
+    }
+    let summary = run_lockstep(
+        &setup,
+        &config(Variant::Spirit, args.seed),
+        &mut estimator,
+        start_ns,
+    )
+    .map_err(anyhow::Error::msg)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        print_summary(&summary);
+    }
+    Ok(())
+}
+
+fn print_summary(s: &DemoSummary) {
+    println!(
+        "scenario {:?} ({:?}), {:.1} s, transport {}",
+        s.scenario, s.variant, s.duration_s, s.transport
+    );
+    for t in &s.tasks {
+        println!(
+            "  {:<12} {:<7} {:6.1} s",
+            t.name,
+            if t.success { "done" } else { "FAILED" },
+            t.time_s
+        );
+    }
+    println!(
+        "failures injected {} detected {} (latency p50 {:.0} ms, max {:.0} ms; bound {:.0} ms)",
+        s.failures_injected,
+        s.failures_detected,
+        s.detection_latency_ms.p50,
+        s.detection_latency_ms.max,
+        s.detection_bound_ms
+    );
+    println!(
+        "false teleop switches {}, α switches {}, assist {:.0} % of ticks, peak force {:.1} N",
+        s.false_teleop_switches,
+        s.alpha_switches,
+        100.0 * s.assist_fraction,
+        s.peak_force_n
+    );
+    if let Some(p) = &s.perception {
+        println!(
+            "perception {} frames ({} failed), {:.1} ms p50; tr Σ nominal p50 {:.2e} max {:.2e}, in failures p50 {:.2e} min-side n/a",
+            p.frames,
+            p.failed,
+            p.compute_ms.p50,
+            p.trace_nominal.p50,
+            p.trace_nominal.max,
+            p.trace_failure.p50
+        );
+    }
+}
+
+fn print_set2(runs: &[DemoSummary]) {
+    println!("| set 2 (sim) | vanilla-VF | SPIRIT |");
+    println!("|---|---|---|");
+    let of = |v: Variant| runs.iter().filter(move |r| r.variant == v);
+    let mean_sd = |xs: Vec<f64>| {
+        let n = xs.len().max(1) as f64;
+        let m = xs.iter().sum::<f64>() / n;
+        let sd = (xs.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n).sqrt();
+        format!("{m:.2} ± {sd:.2}")
+    };
+    let rate = |v| {
+        let all: Vec<_> = of(v).collect();
+        100.0 * all.iter().filter(|r| r.all_tasks_done).count() as f64 / all.len().max(1) as f64
+    };
+    println!(
+        "| success rate [%] | {:.0} | {:.0} |",
+        rate(Variant::VanillaVf),
+        rate(Variant::Spirit)
+    );
+    println!(
+        "| time [s] | {} | {} |",
+        mean_sd(of(Variant::VanillaVf).map(|r| r.duration_s).collect()),
+        mean_sd(of(Variant::Spirit).map(|r| r.duration_s).collect())
+    );
+    println!(
+        "| mean force [N] | {} | {} |",
+        mean_sd(of(Variant::VanillaVf).map(|r| r.mean_force_n).collect()),
+        mean_sd(of(Variant::Spirit).map(|r| r.mean_force_n).collect())
+    );
+    println!(
+        "| peak force [N] | {} | {} |",
+        mean_sd(of(Variant::VanillaVf).map(|r| r.peak_force_n).collect()),
+        mean_sd(of(Variant::Spirit).map(|r| r.peak_force_n).collect())
+    );
+}

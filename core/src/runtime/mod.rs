@@ -1,0 +1,38 @@
+//! The running system (DESIGN §1 layer 8): the nodes' logic — simulated robot and sensor, haptic
+//! device with a scripted operator, perception, the authority loop — and the runners that wire
+//! them: [`run_lockstep`] in one thread on a sim clock, and the zenoh demo (every node its own
+//! session on loopback, wall clock).
+//!
+//! Each node is a plain struct stepped with explicit times (`RobotSim::step`,
+//! `ControlLoop::tick`, …); the runners own clocks, threads and transport.
+
+mod calibrate;
+mod control;
+mod failure;
+mod haptic;
+mod lockstep;
+mod perceive;
+mod robot;
+mod scenario;
+mod setup;
+
+pub use calibrate::{BetaCalibration, CalibrationParams, ModeCalibration, calibrate_beta};
+pub use control::{ControlInputs, ControlLoop, ControlOutput, ControlParams, ReceivedEstimate};
+pub use failure::{
+    FailureKind, FailureSchedule, FailureWindow, FixtureDisturbance, NoiseParams, add_noise,
+};
+pub use haptic::HapticSim;
+pub use lockstep::{TICK_NS, run_lockstep};
+pub use perceive::{
+    ClassicalEstimator, PerceptionOutput, PerceptionSetupError, PoseEstimator, PoseWithCovariance,
+    perceive,
+};
+pub use robot::{RobotParams, RobotSim, SensorSim, key_views, start_pose};
+pub use scenario::{
+    DemoSummary, Detection, FalseSwitch, Monitor, PerceptionFigures, Quantiles, RunFigures,
+    Scenario, ScenarioConfig, TaskOutcome, Variant,
+};
+pub use setup::{DEMO_VOXEL_M, DemoSetup};
+
+#[cfg(test)]
+mod tests;

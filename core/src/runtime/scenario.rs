@@ -1,0 +1,489 @@
+//! [`Scenario`], [`ScenarioConfig`]: what a demo run does; [`Monitor`] and [`DemoSummary`]: what
+//! it measured (the `spirit demo` summary and its `--json` object).
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use super::control::ControlOutput;
+use super::failure::{FailureKind, FailureSchedule, FixtureDisturbance};
+use crate::authority::{ALPHA_TELEOP, Reason, Source};
+use crate::sim::TaskResult;
+use crate::task_mode::TaskMode;
+
+/// The demo's scenarios.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum Scenario {
+    /// No failures: the four tasks under shared autonomy.
+    Nominal,
+    /// Perception failures (noise bursts, a dead sensor) injected on a schedule.
+    Failures,
+    /// The user study's second set: vanilla-VF vs SPIRIT under persistent perception failures.
+    Set2,
+}
+
+/// Shared control with uncertainty (SPIRIT) or the baseline without it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Variant {
+    /// α from tr Σ vs β (paper eq. 4).
+    Spirit,
+    /// α fixed at ½ whenever an estimate exists; Σ ignored (paper's vanilla-VF).
+    VanillaVf,
+}
+
+/// One run's settings.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ScenarioConfig {
+    /// Which scenario.
+    pub scenario: Scenario,
+    /// SPIRIT or vanilla-VF.
+    pub variant: Variant,
+    /// Longest run (ns); the run also ends when all four tasks are done.
+    pub duration_ns: i64,
+    /// Seed of the operator's tremor, the sensor noise and random schedules.
+    pub seed: u64,
+    /// Depth sensor rate (Hz, 10–30).
+    pub sensor_hz: f64,
+    /// Communication delay T (ns).
+    pub delay_ns: i64,
+    /// The failures.
+    pub schedule: FailureSchedule,
+    /// Lockstep only: cloud capture → estimate at the authority, on the sim clock (ns).
+    pub perception_latency_ns: i64,
+}
+
+impl ScenarioConfig {
+    /// The default settings of `scenario`: nominal has no failures; failures alternates noise
+    /// bursts and a dead sensor (1.5 s every 6 s from 4 s, the dead sensor every fourth);
+    /// set2 fails perception from a seeded onset to the end, with the user study's fixture
+    /// disturbance.
+    pub fn new(scenario: Scenario, duration_ns: i64, seed: u64) -> Self {
+        let schedule = match scenario {
+            Scenario::Nominal => FailureSchedule::none(),
+            Scenario::Failures => {
+                let mut s = FailureSchedule::periodic(
+                    4_000_000_000,
+                    6_000_000_000,
+                    1_500_000_000,
+                    duration_ns - 2_000_000_000,
+                    FailureKind::NoiseBurst,
+                );
+                for (i, w) in s.windows.iter_mut().enumerate() {
+                    if i % 4 == 3 {
+                        w.kind = FailureKind::DeadSensor;
+                    }
+                }
+                s
+            }
+            Scenario::Set2 => FailureSchedule {
+                windows: vec![super::failure::FailureWindow {
+                    // Onset 2–9 s into the run (by seed), then failed until the end, as the
+                    // study perturbed perception for the rest of the trial.
+                    onset_ns: 2_000_000_000 + (seed % 8) as i64 * 1_000_000_000,
+                    duration_ns,
+                    kind: FailureKind::NoiseBurst,
+                }],
+                fixture: Some(FixtureDisturbance::USER_STUDY),
+                ..FailureSchedule::default()
+            },
+        };
+        Self {
+            scenario,
+            variant: Variant::Spirit,
+            duration_ns,
+            seed,
+            sensor_hz: 10.0,
+            delay_ns: 0,
+            schedule,
+            perception_latency_ns: 30_000_000,
+        }
+    }
+
+    /// Sensor period (ns).
+    pub fn sensor_period_ns(&self) -> i64 {
+        (1e9 / self.sensor_hz.clamp(1.0, 100.0)) as i64
+    }
+}
+
+/// A switch to teleoperation nobody asked for and no failure explains.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct FalseSwitch {
+    /// Seconds after the start.
+    pub at_s: f64,
+    /// Why α went to 1.
+    pub reason: Reason,
+}
+
+/// Observes every control tick of a run and keeps the figures of the summary.
+pub struct Monitor {
+    start_ns: i64,
+    schedule: Arc<FailureSchedule>,
+    grace_ns: i64,
+    alpha: f64,
+    mode: Option<TaskMode>,
+    mode_changed_ns: i64,
+    alpha_switches: u64,
+    false_switches: Vec<FalseSwitch>,
+    explained_switches: BTreeMap<String, u64>,
+    detections: Vec<Option<i64>>,
+    peak_force_n: f64,
+    peak_torque_nm: f64,
+    force_sum: f64,
+    ticks: u64,
+    assist_ticks: u64,
+    braking_ticks: u64,
+    wrong_estimate_ticks: u64,
+    assist_on_wrong_ticks: u64,
+    end_ns: i64,
+}
+
+impl Monitor {
+    /// A monitor for a run starting at `start_ns`. A switch within `grace_ns` after a failure
+    /// ends or the task mode changes is explained by it (the next frame has not been seen yet).
+    pub fn new(start_ns: i64, schedule: Arc<FailureSchedule>, grace_ns: i64) -> Self {
+        let n = schedule.windows.len();
+        Self {
+            start_ns,
+            schedule,
+            grace_ns,
+            alpha: ALPHA_TELEOP,
+            mode: None,
+            mode_changed_ns: start_ns,
+            alpha_switches: 0,
+            false_switches: Vec::new(),
+            explained_switches: BTreeMap::new(),
+            detections: vec![None; n],
+            peak_force_n: 0.0,
+            peak_torque_nm: 0.0,
+            force_sum: 0.0,
+            ticks: 0,
+            assist_ticks: 0,
+            braking_ticks: 0,
+            wrong_estimate_ticks: 0,
+            assist_on_wrong_ticks: 0,
+            end_ns: start_ns,
+        }
+    }
+
+    /// Takes one tick's output at `now_ns`; `estimate_correct` says whether the estimate in use
+    /// is within 5°/0.1 m of the truth (the simulator knows it; `None` without an estimate).
+    pub fn observe(&mut self, now_ns: i64, out: &ControlOutput, estimate_correct: Option<bool>) {
+        self.end_ns = now_ns;
+        let t = now_ns - self.start_ns;
+        let alpha = out.decision.alpha;
+        if out.mode != self.mode {
+            self.mode = out.mode;
+            self.mode_changed_ns = now_ns;
+        }
+        for (w, d) in self.schedule.windows.iter().zip(&mut self.detections) {
+            if d.is_none() && t >= w.onset_ns && t <= w.end_ns() + self.grace_ns && alpha >= 1.0 {
+                *d = Some(t - w.onset_ns);
+            }
+        }
+        if (alpha - self.alpha).abs() > 0.0 {
+            self.alpha_switches += 1;
+            if alpha >= 1.0 {
+                self.classify_teleop_switch(now_ns, t, out, estimate_correct);
+            }
+        }
+        if estimate_correct == Some(false) {
+            self.wrong_estimate_ticks += 1;
+            if alpha < 1.0 {
+                self.assist_on_wrong_ticks += 1;
+            }
+        }
+        self.alpha = alpha;
+        let f = out.wrench.fixed_rows::<3>(0).norm();
+        self.peak_force_n = self.peak_force_n.max(f);
+        self.peak_torque_nm = self
+            .peak_torque_nm
+            .max(out.wrench.fixed_rows::<3>(3).norm());
+        self.force_sum += f;
+        self.ticks += 1;
+        if alpha < 1.0 {
+            self.assist_ticks += 1;
+        }
+        if out.braking.is_some() {
+            self.braking_ticks += 1;
+        }
+    }
+
+    fn classify_teleop_switch(
+        &mut self,
+        now_ns: i64,
+        t: i64,
+        out: &ControlOutput,
+        estimate_correct: Option<bool>,
+    ) {
+        let reason = &out.decision.reason;
+        let kind = crate::msg::convert::reason_text(reason).0;
+        let explained = if out.decision.source == Source::Pedal {
+            Some("pedal")
+        } else if self
+            .schedule
+            .windows
+            .iter()
+            .any(|w| t >= w.onset_ns && t <= w.end_ns() + self.grace_ns)
+        {
+            Some("injected_failure")
+        } else if out.decision.source == Source::Uncertainty && estimate_correct == Some(false) {
+            // A real registration failure (e.g. a flipped alignment) that Σ caught.
+            Some("wrong_estimate_caught")
+        } else if now_ns - self.mode_changed_ns <= self.grace_ns
+            && matches!(
+                reason,
+                Reason::ModeMismatch { .. } | Reason::NoEstimate | Reason::UnknownMode
+            )
+        {
+            Some("task_mode_change")
+        } else {
+            None
+        };
+        match explained {
+            Some(why) => {
+                *self
+                    .explained_switches
+                    .entry(format!("{why}:{kind}"))
+                    .or_insert(0) += 1;
+            }
+            None => self.false_switches.push(FalseSwitch {
+                at_s: t as f64 * 1e-9,
+                reason: reason.clone(),
+            }),
+        }
+    }
+
+    /// The summary, given the task results and what else the runner measured.
+    pub fn finish(&self, config: &ScenarioConfig, end_ns: i64, extra: RunFigures) -> DemoSummary {
+        let tasks = extra
+            .tasks
+            .iter()
+            .map(|r| TaskOutcome::from_result(r, end_ns))
+            .collect::<Vec<_>>();
+        let last_t = self.end_ns - self.start_ns;
+        let injected = self
+            .schedule
+            .windows
+            .iter()
+            .filter(|w| w.onset_ns <= last_t)
+            .count();
+        let mut latencies: Vec<f64> = self
+            .detections
+            .iter()
+            .flatten()
+            .map(|&ns| ns as f64 * 1e-6)
+            .collect();
+        latencies.sort_by(f64::total_cmp);
+        let detections = self
+            .schedule
+            .windows
+            .iter()
+            .zip(&self.detections)
+            .filter(|(w, _)| w.onset_ns <= last_t)
+            .map(|(w, d)| Detection {
+                kind: w.kind,
+                onset_s: w.onset_ns as f64 * 1e-9,
+                latency_ms: d.map(|ns| ns as f64 * 1e-6),
+            })
+            .collect();
+        DemoSummary {
+            scenario: config.scenario,
+            variant: config.variant,
+            seed: config.seed,
+            duration_s: (end_ns - self.start_ns) as f64 * 1e-9,
+            all_tasks_done: tasks.len() == 4 && tasks.iter().all(|t| t.success),
+            tasks,
+            failures_injected: injected,
+            failures_detected: latencies.len(),
+            detection_latency_ms: Quantiles::of(&latencies),
+            detection_bound_ms: extra.detection_bound_ms,
+            detection_bound_dead_sensor_ms: extra.detection_bound_dead_sensor_ms,
+            detections,
+            false_teleop_switches: self.false_switches.len(),
+            false_teleop_details: self.false_switches.clone(),
+            explained_teleop_switches: self.explained_switches.clone(),
+            alpha_switches: self.alpha_switches,
+            assist_fraction: self.assist_ticks as f64 / self.ticks.max(1) as f64,
+            braking_ticks: self.braking_ticks,
+            wrong_estimate_ticks: self.wrong_estimate_ticks,
+            assist_on_wrong_estimate_ticks: self.assist_on_wrong_ticks,
+            peak_force_n: self.peak_force_n,
+            mean_force_n: self.force_sum / self.ticks.max(1) as f64,
+            peak_torque_nm: self.peak_torque_nm,
+            perception: extra.perception,
+            loop_jitter_us: extra.loop_jitter_us,
+            estimate_to_state_ms: extra.estimate_to_state_ms,
+            messages_published: extra.messages_published,
+            transport: extra.transport,
+        }
+    }
+}
+
+/// p50 and max of a sample (NaN when empty).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Quantiles {
+    /// Median.
+    pub p50: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// Largest.
+    pub max: f64,
+}
+
+impl Quantiles {
+    /// Of an ascending-sorted sample.
+    pub fn of(sorted: &[f64]) -> Self {
+        let q = |f: f64| {
+            if sorted.is_empty() {
+                f64::NAN
+            } else {
+                sorted[((sorted.len() - 1) as f64 * f).round() as usize]
+            }
+        };
+        Self {
+            p50: q(0.5),
+            p99: q(0.99),
+            max: q(1.0),
+        }
+    }
+
+    /// Sorts `values` and takes its quantiles.
+    pub fn of_unsorted(mut values: Vec<f64>) -> Self {
+        values.sort_by(f64::total_cmp);
+        Self::of(&values)
+    }
+}
+
+/// One injected failure and its detection.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Detection {
+    /// What failed.
+    pub kind: FailureKind,
+    /// Onset (s after the start).
+    pub onset_s: f64,
+    /// Onset → α = 1 (ms), `None` if never detected.
+    pub latency_ms: Option<f64>,
+}
+
+/// One task's outcome.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct TaskOutcome {
+    /// Task name.
+    pub name: &'static str,
+    /// Completed.
+    pub success: bool,
+    /// Time from its start to completion, or to the end of the run if it did not complete (s).
+    pub time_s: f64,
+}
+
+impl TaskOutcome {
+    fn from_result(r: &TaskResult, end_ns: i64) -> Self {
+        Self {
+            name: r.mode.name(),
+            success: r.completed_ns.is_some(),
+            time_s: (r.completed_ns.unwrap_or(end_ns) - r.started_ns) as f64 * 1e-9,
+        }
+    }
+}
+
+/// Perception figures of a run.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct PerceptionFigures {
+    /// Clouds processed.
+    pub frames: u64,
+    /// Of which perception returned no estimate.
+    pub failed: u64,
+    /// Compute time per frame (ms).
+    pub compute_ms: Quantiles,
+    /// tr Σ on frames outside failures, and inside (the separation β relies on).
+    pub trace_nominal: Quantiles,
+    /// tr Σ on frames captured during a noise burst.
+    pub trace_failure: Quantiles,
+}
+
+/// What the runner measured besides the control ticks.
+#[derive(Debug, Clone, Default)]
+pub struct RunFigures {
+    /// Task results.
+    pub tasks: Vec<TaskResult>,
+    /// Detection bound of a corrupted cloud: sensor period + perception latency + one tick (ms).
+    pub detection_bound_ms: f64,
+    /// Detection bound of a dead sensor: the staleness limit + one tick (ms).
+    pub detection_bound_dead_sensor_ms: f64,
+    /// Perception figures.
+    pub perception: Option<PerceptionFigures>,
+    /// 1 kHz loop wake-up lateness (µs), over zenoh only.
+    pub loop_jitter_us: Option<Quantiles>,
+    /// Estimate published → authority state reflecting it (ms), over zenoh only.
+    pub estimate_to_state_ms: Option<Quantiles>,
+    /// Messages per key expression.
+    pub messages_published: BTreeMap<String, u64>,
+    /// "lockstep" (one thread, sim clock) or "zenoh" (every node a session, wall clock).
+    pub transport: &'static str,
+}
+
+/// The result of one demo run (`spirit demo --json`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct DemoSummary {
+    /// Scenario.
+    pub scenario: Scenario,
+    /// SPIRIT or vanilla-VF.
+    pub variant: Variant,
+    /// Seed.
+    pub seed: u64,
+    /// Length of the run (s).
+    pub duration_s: f64,
+    /// Per task, in order; tasks never reached are absent.
+    pub tasks: Vec<TaskOutcome>,
+    /// All four tasks completed.
+    pub all_tasks_done: bool,
+    /// Failure windows injected.
+    pub failures_injected: usize,
+    /// Windows during which α reached 1.
+    pub failures_detected: usize,
+    /// Onset → α = 1 (ms).
+    pub detection_latency_ms: Quantiles,
+    /// The bound a noise-burst detection must meet (ms): one sensor period + the perception
+    /// latency + one control tick.
+    pub detection_bound_ms: f64,
+    /// The bound a dead-sensor detection must meet (ms): staleness limit + one tick.
+    pub detection_bound_dead_sensor_ms: f64,
+    /// Every injected failure and when it was detected.
+    pub detections: Vec<Detection>,
+    /// Switches to teleoperation by the uncertainty rule or a fail-safe that no injected failure,
+    /// pedal, task-mode change or actually wrong estimate explains.
+    pub false_teleop_switches: usize,
+    /// When and why each happened.
+    pub false_teleop_details: Vec<FalseSwitch>,
+    /// Switches to teleoperation by cause (`cause:reason`).
+    pub explained_teleop_switches: BTreeMap<String, u64>,
+    /// Changes of α.
+    pub alpha_switches: u64,
+    /// Fraction of ticks with guidance on.
+    pub assist_fraction: f64,
+    /// Ticks the robot was braked for lack of input.
+    pub braking_ticks: u64,
+    /// Ticks whose estimate was wrong (beyond 5°/0.1 m of the truth).
+    pub wrong_estimate_ticks: u64,
+    /// Of those, ticks with guidance on: the fixture pulled toward a wrong target.
+    pub assist_on_wrong_estimate_ticks: u64,
+    /// Largest commanded force (N).
+    pub peak_force_n: f64,
+    /// Mean commanded force (N).
+    pub mean_force_n: f64,
+    /// Largest commanded torque (N·m).
+    pub peak_torque_nm: f64,
+    /// Perception figures.
+    pub perception: Option<PerceptionFigures>,
+    /// Loop jitter (µs), zenoh runs.
+    pub loop_jitter_us: Option<Quantiles>,
+    /// Estimate → authority state latency (ms), zenoh runs.
+    pub estimate_to_state_ms: Option<Quantiles>,
+    /// Messages published per key expression.
+    pub messages_published: BTreeMap<String, u64>,
+    /// How the nodes were connected.
+    pub transport: &'static str,
+}

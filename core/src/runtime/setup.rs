@@ -1,0 +1,79 @@
+//! [`DemoSetup`]: the parts every run shares (twin, sensor, parameters), built once.
+
+use std::sync::Arc;
+
+use nalgebra::Isometry3;
+
+use super::control::ControlParams;
+use super::perceive::{ClassicalEstimator, PerceptionSetupError};
+use super::robot::RobotParams;
+use super::scenario::{ScenarioConfig, Variant};
+use crate::sim::OperatorParams;
+use crate::task_mode::TaskMode;
+use crate::twin::{Bvh, DepthCamera, DigitalTwin};
+
+/// Voxel size of the perception pipeline in the demo (m), as in `spirit eval registration`.
+pub const DEMO_VOXEL_M: f64 = 0.05;
+
+/// The twin and every parameter of the simulated system.
+pub struct DemoSetup {
+    /// The twin.
+    pub twin: DigitalTwin,
+    /// Its ray-casting structure, shared with the sensor thread.
+    pub bvh: Arc<Bvh>,
+    /// `world_from_partition` per mode.
+    pub world_from_partition: [Isometry3<f64>; 4],
+    /// The robot's depth camera.
+    pub camera: DepthCamera,
+    /// The robot.
+    pub robot: RobotParams,
+    /// The scripted operator.
+    pub operator: OperatorParams,
+    /// The authority node (β per mode inside).
+    pub control: ControlParams,
+}
+
+impl DemoSetup {
+    /// The built-in mock-up with default parameters and the given β per mode.
+    pub fn new(twin: DigitalTwin, beta: [f64; 4]) -> Result<Self, PerceptionSetupError> {
+        let bvh = Arc::new(twin.bvh()?);
+        let mut world_from_partition = [Isometry3::identity(); 4];
+        for m in TaskMode::ALL {
+            world_from_partition[m.index()] = twin.partition(m).world_from_partition;
+        }
+        let mut control = ControlParams::default();
+        control.authority.beta = beta;
+        Ok(Self {
+            twin,
+            bvh,
+            world_from_partition,
+            camera: DepthCamera::default(),
+            robot: RobotParams::default(),
+            operator: OperatorParams::default(),
+            control,
+        })
+    }
+
+    /// The classical estimator over this twin.
+    pub fn estimator(&self) -> Result<ClassicalEstimator, PerceptionSetupError> {
+        ClassicalEstimator::new(&self.twin, &self.bvh, DEMO_VOXEL_M)
+    }
+
+    /// Control parameters for one run: vanilla-VF ignores uncertainty
+    /// ([`ControlParams::ignore_uncertainty`]), SPIRIT uses the calibrated β. The delay T comes
+    /// from the scenario.
+    pub fn control_for(&self, config: &ScenarioConfig) -> ControlParams {
+        let mut c = self.control.clone();
+        c.ignore_uncertainty = config.variant == Variant::VanillaVf;
+        c.delay_ns = config.delay_ns;
+        c
+    }
+
+    /// Operator parameters for one run (its own tremor seed).
+    pub fn operator_for(&self, config: &ScenarioConfig) -> OperatorParams {
+        OperatorParams {
+            seed: config.seed,
+            ..self.operator
+        }
+    }
+}

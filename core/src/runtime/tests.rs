@@ -1,0 +1,338 @@
+//! Tests of the runtime: failure schedules, the control loop's rules, and whole lockstep runs.
+
+#![allow(
+    clippy::float_cmp,
+    reason = "α takes exactly the values ½ and 1; exact comparison is the test"
+)]
+
+use std::sync::OnceLock;
+
+use nalgebra::{Isometry3, Matrix6, Point3, Translation3, UnitQuaternion, Vector3};
+
+use super::*;
+use crate::authority::{ALPHA_ASSIST, ALPHA_TELEOP, EstimateInput, PedalRequest, Reason, Twist6};
+use crate::cloud::PointCloud;
+use crate::sim::{HapticSnapshot, RobotSnapshot, TaskTolerances, twin_goal};
+use crate::task_mode::TaskMode;
+use crate::twin::DigitalTwin;
+
+fn setup() -> &'static DemoSetup {
+    static SETUP: OnceLock<DemoSetup> = OnceLock::new();
+    SETUP.get_or_init(|| {
+        let text = include_str!("../../../assets/authority/beta.json");
+        let cal: BetaCalibration = serde_json::from_str(text).expect("committed calibration");
+        DemoSetup::new(
+            DigitalTwin::mockup().expect("twin"),
+            cal.betas().expect("betas"),
+        )
+        .expect("setup")
+    })
+}
+
+#[test]
+fn periodic_and_random_schedules_are_disjoint_sorted_and_seeded() {
+    let p = FailureSchedule::periodic(1_000, 10_000, 3_000, 50_000, FailureKind::NoiseBurst);
+    assert_eq!(p.windows.len(), 5);
+    assert!(p.active(999).is_none());
+    assert_eq!(p.active(1_000).map(|w| w.onset_ns), Some(1_000));
+    assert!(p.active(4_000).is_none(), "end is exclusive");
+    let a = FailureSchedule::random(3, 2_000_000_000, 1_000_000_000, 60_000_000_000);
+    let b = FailureSchedule::random(3, 2_000_000_000, 1_000_000_000, 60_000_000_000);
+    assert_eq!(a, b);
+    assert_ne!(
+        a,
+        FailureSchedule::random(4, 2_000_000_000, 1_000_000_000, 60_000_000_000)
+    );
+    for pair in a.windows.windows(2) {
+        assert!(pair[0].end_ns() <= pair[1].onset_ns, "{pair:?}");
+    }
+    assert!(a.windows.iter().any(|w| w.kind == FailureKind::DeadSensor));
+}
+
+#[test]
+fn fixture_disturbance_is_the_user_study_sinusoid_only_inside_failures() {
+    let mut s =
+        FailureSchedule::periodic(0, 10_000_000_000, 1_000_000_000, 0, FailureKind::NoiseBurst);
+    assert_eq!(
+        s.fixture_offset_m(25_000_000),
+        Vector3::zeros(),
+        "no emulation configured"
+    );
+    s.fixture = Some(FixtureDisturbance::USER_STUDY);
+    // A quarter period of 10 Hz (25 ms) is the crest: 0.1 m.
+    assert!((s.fixture_offset_m(25_000_000).norm() - 0.1).abs() < 1e-12);
+    assert!(s.fixture_offset_m(50_000_000).norm() < 1e-12);
+    assert_eq!(
+        s.fixture_offset_m(1_500_000_000),
+        Vector3::zeros(),
+        "after the window"
+    );
+}
+
+#[test]
+fn noise_moves_exactly_the_requested_fraction_of_points() {
+    let points: Vec<Point3<f64>> = (0..1000)
+        .map(|i| Point3::new(f64::from(i), 0.0, 1.0))
+        .collect();
+    let cloud = PointCloud::new("sensor", points).with_stamp_ns(42);
+    let noisy = add_noise(
+        &cloud,
+        &NoiseParams {
+            fraction: 0.3,
+            std_m: 0.1,
+        },
+        9,
+    );
+    let moved = cloud
+        .points()
+        .iter()
+        .zip(noisy.points())
+        .filter(|(a, b)| (*a - *b).norm() > 0.0)
+        .count();
+    assert_eq!(moved, 300);
+    assert_eq!(noisy.stamp_ns(), 42);
+    assert_eq!(
+        noisy,
+        add_noise(
+            &cloud,
+            &NoiseParams {
+                fraction: 0.3,
+                std_m: 0.1
+            },
+            9
+        )
+    );
+}
+
+fn robot(now_ns: i64, mode: TaskMode) -> RobotSnapshot {
+    RobotSnapshot {
+        stamp_ns: now_ns,
+        world_from_tool: Isometry3::translation(0.0, 0.0, 1.5),
+        twist: Twist6::zeros(),
+        base_offset_m: Vector3::zeros(),
+        mode: Some(mode),
+        valve_angle_rad: 0.3,
+        holding: false,
+        world_from_sensor: Isometry3::from_parts(
+            Translation3::new(0.4, -1.2, 2.0),
+            UnitQuaternion::from_euler_angles(2.0, 0.1, -0.4),
+        ),
+        task_goal: None,
+    }
+}
+
+fn estimate_for(r: &RobotSnapshot, mode: TaskMode, cov: &Matrix6<f64>) -> ReceivedEstimate {
+    let s = setup();
+    ReceivedEstimate {
+        input: EstimateInput {
+            stamp_ns: r.stamp_ns,
+            mode,
+            covariance: *cov,
+            perception_error: None,
+        },
+        partition_from_sensor: s.world_from_partition[mode.index()].inverse() * r.world_from_sensor,
+    }
+}
+
+fn inputs<'a>(
+    now_ns: i64,
+    estimate: Option<&'a ReceivedEstimate>,
+    robot: Option<&'a RobotSnapshot>,
+) -> ControlInputs<'a> {
+    ControlInputs {
+        now_ns,
+        estimate,
+        robot,
+        pedal: None,
+        fixture_disturbance_m: Vector3::zeros(),
+    }
+}
+
+fn hand_at(now_ns: i64, pose: Isometry3<f64>) -> HapticSnapshot {
+    HapticSnapshot {
+        stamp_ns: now_ns,
+        world_from_hand: pose,
+        twist: Twist6::zeros(),
+    }
+}
+
+#[test]
+fn a_correct_estimate_puts_the_fixture_on_the_twin_goal() {
+    let s = setup();
+    let mut control = ControlLoop::new(s.control.clone(), s.world_from_partition).expect("loop");
+    for mode in TaskMode::ALL {
+        let r = robot(1_000, mode);
+        let e = estimate_for(&r, mode, &(Matrix6::identity() * 1e-7));
+        control.haptic(hand_at(1_000, r.world_from_tool));
+        let out = control.tick(&inputs(1_000, Some(&e), Some(&r)));
+        let goal = twin_goal(mode, r.valve_angle_rad, &TaskTolerances::default());
+        let target = out.fixture_target.expect("target");
+        assert!(
+            (target.translation.vector - goal.translation.vector).norm() < 1e-9,
+            "{mode}"
+        );
+        assert!(target.rotation.angle_to(&goal.rotation) < 1e-9, "{mode}");
+        assert_eq!(out.decision.alpha, ALPHA_ASSIST, "{mode}");
+        // α = ½ and the hand on the tool: the command is half the fixture's pull, and the
+        // operator feels that half.
+        assert!((out.wrench - out.feedback).norm() < 1e-9);
+        assert!(out.wrench.norm() > 0.0);
+    }
+}
+
+#[test]
+fn vanilla_vf_ignores_what_spirit_refuses() {
+    let s = setup();
+    let r = robot(1_000, TaskMode::GraspValve);
+    let good = estimate_for(&r, TaskMode::GraspValve, &(Matrix6::identity() * 1e-7));
+    let mut bad = estimate_for(&r, TaskMode::GraspValve, &(Matrix6::identity() * 1e3));
+    for variant in [false, true] {
+        let mut params = s.control.clone();
+        params.ignore_uncertainty = variant;
+        let mut control = ControlLoop::new(params, s.world_from_partition).expect("loop");
+        control.haptic(hand_at(1_000, r.world_from_tool));
+        assert_eq!(
+            control
+                .tick(&inputs(1_000, Some(&good), Some(&r)))
+                .decision
+                .alpha,
+            ALPHA_ASSIST
+        );
+        let huge = control.tick(&inputs(1_001, Some(&bad), Some(&r))).decision;
+        bad.input.perception_error = Some("registration failed".into());
+        let flagged = control.tick(&inputs(1_002, Some(&bad), Some(&r))).decision;
+        if variant {
+            assert_eq!((huge.alpha, flagged.alpha), (ALPHA_ASSIST, ALPHA_ASSIST));
+        } else {
+            assert_eq!(huge.alpha, ALPHA_TELEOP);
+            assert!(matches!(huge.reason, Reason::AboveThreshold { .. }));
+            assert!(matches!(flagged.reason, Reason::PerceptionError { .. }));
+        }
+        bad.input.perception_error = None;
+        // Force-teleop wins in both.
+        let mut i = inputs(1_003, Some(&good), Some(&r));
+        i.pedal = Some((1_003, PedalRequest::ForceTeleop));
+        assert_eq!(control.tick(&i).decision.alpha, ALPHA_TELEOP);
+    }
+}
+
+#[test]
+fn a_lost_haptic_device_brakes_the_robot_with_guidance_off() {
+    let s = setup();
+    let mut control = ControlLoop::new(s.control.clone(), s.world_from_partition).expect("loop");
+    let mut r = robot(0, TaskMode::PickCage);
+    r.twist = Twist6::new(0.2, 0.0, 0.0, 0.0, 0.0, 0.0);
+    let e = estimate_for(&r, TaskMode::PickCage, &(Matrix6::identity() * 1e-7));
+    control.haptic(hand_at(0, r.world_from_tool));
+    let now = 200_000_000; // 200 ms later: the device went silent
+    r.stamp_ns = now;
+    let mut e2 = e.clone();
+    e2.input.stamp_ns = now;
+    let out = control.tick(&inputs(now, Some(&e2), Some(&r)));
+    assert_eq!(out.braking, Some("no fresh haptic state"));
+    // Pure damping against the motion, no fixture term.
+    let d = s.control.human_gains[2];
+    assert!((out.wrench - Twist6::new(-0.2 * d, 0.0, 0.0, 0.0, 0.0, 0.0)).norm() < 1e-9);
+    assert_eq!(out.feedback, Twist6::zeros());
+    // No robot state at all: nothing is commanded.
+    let none = control.tick(&inputs(now + 1, Some(&e2), None));
+    assert_eq!(none.wrench, Twist6::zeros());
+    assert_eq!(none.decision.alpha, ALPHA_TELEOP);
+}
+
+#[test]
+fn a_stale_force_assist_pedal_lapses_but_force_teleop_does_not() {
+    let s = setup();
+    let mut control = ControlLoop::new(s.control.clone(), s.world_from_partition).expect("loop");
+    let mut r = robot(0, TaskMode::TurnValve);
+    let mut e = estimate_for(&r, TaskMode::TurnValve, &(Matrix6::identity() * 1.0));
+    let at =
+        |control: &mut ControlLoop, r: &mut RobotSnapshot, e: &mut ReceivedEstimate, now, pedal| {
+            r.stamp_ns = now;
+            e.input.stamp_ns = now;
+            control.haptic(hand_at(now, r.world_from_tool));
+            let mut i = inputs(now, Some(e), Some(r));
+            i.pedal = Some(pedal);
+            control.tick(&i).decision
+        };
+    // Above β, the operator forces assistance: honoured while the request is fresh…
+    let d = at(
+        &mut control,
+        &mut r,
+        &mut e,
+        10,
+        (0, PedalRequest::ForceAssist),
+    );
+    assert_eq!(d.alpha, ALPHA_ASSIST);
+    // …and lapses once the console stops repeating it.
+    let d = at(
+        &mut control,
+        &mut r,
+        &mut e,
+        2_000_000_000,
+        (0, PedalRequest::ForceAssist),
+    );
+    assert_eq!(d.alpha, ALPHA_TELEOP);
+    let d = at(
+        &mut control,
+        &mut r,
+        &mut e,
+        9_000_000_000,
+        (0, PedalRequest::ForceTeleop),
+    );
+    assert_eq!(
+        (d.alpha, d.reason),
+        (ALPHA_TELEOP, Reason::PedalForcedTeleop)
+    );
+}
+
+fn run(scenario: Scenario, seed: u64) -> DemoSummary {
+    let s = setup();
+    let mut estimator = s.estimator().expect("estimator");
+    let config = ScenarioConfig::new(scenario, 45_000_000_000, seed);
+    run_lockstep(s, &config, &mut estimator, 1_700_000_000_000_000_000).expect("run")
+}
+
+#[test]
+fn nominal_run_completes_every_task_with_no_false_teleop_switch_and_repeats_exactly() {
+    let a = run(Scenario::Nominal, 0);
+    assert!(a.all_tasks_done, "{:#?}", a.tasks);
+    assert_eq!(a.false_teleop_switches, 0, "{:#?}", a.false_teleop_details);
+    assert_eq!(a.assist_on_wrong_estimate_ticks, 0);
+    assert!(a.assist_fraction > 0.9, "{}", a.assist_fraction);
+    assert_eq!(
+        a.messages_published["spirit/demo/cmd/wrench"] as f64,
+        (a.duration_s * 1000.0).round() + 1.0
+    );
+    let b = run(Scenario::Nominal, 0);
+    assert_eq!(
+        a.tasks, b.tasks,
+        "lockstep runs are deterministic for a seed"
+    );
+    assert_eq!(a.alpha_switches, b.alpha_switches);
+}
+
+#[test]
+fn every_injected_failure_is_detected_within_its_bound() {
+    let s = run(Scenario::Failures, 1);
+    assert!(s.failures_injected >= 4, "{s:#?}");
+    assert_eq!(
+        s.failures_detected, s.failures_injected,
+        "{:#?}",
+        s.detections
+    );
+    for d in &s.detections {
+        let bound = match d.kind {
+            FailureKind::NoiseBurst => s.detection_bound_ms,
+            FailureKind::DeadSensor => s.detection_bound_dead_sensor_ms,
+        };
+        let latency = d.latency_ms.expect("detected");
+        assert!(latency <= bound, "{d:?} exceeds {bound} ms");
+    }
+    assert_eq!(s.false_teleop_switches, 0, "{:#?}", s.false_teleop_details);
+    assert_eq!(
+        s.assist_on_wrong_estimate_ticks, 0,
+        "guidance never followed a wrong estimate"
+    );
+    assert!(s.all_tasks_done, "{:#?}", s.tasks);
+}
