@@ -4,7 +4,8 @@ use std::path::PathBuf;
 
 use anyhow::Context as _;
 use spirit_core::runtime::{
-    BetaCalibration, DemoSetup, DemoSummary, Scenario, ScenarioConfig, Variant, run_lockstep,
+    BetaCalibration, DemoSetup, DemoSummary, LiveOptions, Scenario, ScenarioConfig, Variant,
+    run_lockstep, run_zenoh,
 };
 
 use super::TwinSource;
@@ -41,6 +42,13 @@ pub struct DemoArgs {
     /// instead of running them as zenoh nodes on loopback.
     #[arg(long)]
     lockstep: bool,
+    /// Extra zenoh endpoint(s) the demo listens on, so outside clients (a console, the Python
+    /// zenoh client, a router) can join its network, e.g. tcp/127.0.0.1:7447.
+    #[arg(long, value_name = "ENDPOINT")]
+    listen: Vec<String>,
+    /// Do not ask for SCHED_FIFO priority for the 1 kHz loops.
+    #[arg(long)]
+    no_realtime: bool,
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
@@ -88,6 +96,12 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         c
     };
     let start_ns = 1_700_000_000_000_000_000;
+    if args.scenario == Scenario::Set2 && !args.lockstep {
+        anyhow::bail!(
+            "--scenario set2 runs {} seeds × 2 variants and needs --lockstep (sim clock)",
+            args.runs
+        );
+    }
     if args.scenario == Scenario::Set2 {
         let mut runs = Vec::new();
         for variant in [Variant::VanillaVf, Variant::Spirit] {
@@ -108,13 +122,18 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         }
         return Ok(());
     }
-    let summary = run_lockstep(
-        &setup,
-        &config(Variant::Spirit, args.seed),
-        &mut estimator,
-        start_ns,
-    )
-    .map_err(anyhow::Error::msg)?;
+    let config = config(Variant::Spirit, args.seed);
+    let summary = if args.lockstep {
+        run_lockstep(&setup, &config, &mut estimator, start_ns).map_err(anyhow::Error::msg)?
+    } else {
+        let options = LiveOptions {
+            listen: args.listen.clone(),
+            status_every_s: (!args.json).then_some(1.0),
+            perception_threads: 1,
+            realtime: !args.no_realtime,
+        };
+        run_zenoh(&setup, &config, Box::new(estimator), &options).map_err(anyhow::Error::msg)?
+    };
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {

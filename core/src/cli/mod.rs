@@ -6,6 +6,7 @@ mod eval;
 mod matrix_file;
 mod recover;
 mod register;
+mod router;
 mod twin;
 
 use std::path::PathBuf;
@@ -36,6 +37,8 @@ enum Command {
     Calibrate(calibrate::CalibrateArgs),
     /// Run the whole simulated system: robot, sensor, operator, perception, authority.
     Demo(demo::DemoArgs),
+    /// Run the deployment zenoh router (user/password identities, default-deny ACL).
+    Router(router::RouterArgs),
 }
 
 /// Where the twin comes from: the built-in mock-up, or a directory written by `twin export`.
@@ -66,6 +69,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Recover(a) => recover::run(&a),
         Command::Calibrate(a) => calibrate::run(&a),
         Command::Demo(a) => demo::run(&a),
+        Command::Router(a) => router::run(&a),
     }
 }
 

@@ -31,6 +31,13 @@ pub struct NetArgs {
     /// A zenoh JSON5 configuration file; the flags above override it.
     #[arg(long, value_name = "FILE")]
     pub zenoh_config: Option<PathBuf>,
+    /// User name to authenticate to a router with (the role: robot, authority, operator,
+    /// supervisor, xr); needs --password-file.
+    #[arg(long, requires = "password_file")]
+    pub user: Option<String>,
+    /// File whose first line is the password for --user (kept off the command line).
+    #[arg(long, value_name = "FILE", requires = "user")]
+    pub password_file: Option<PathBuf>,
 }
 
 impl NetArgs {
@@ -42,6 +49,8 @@ impl NetArgs {
             listen: listen.into_iter().collect(),
             no_multicast_scouting: true,
             zenoh_config: None,
+            user: None,
+            password_file: None,
         }
     }
 
@@ -79,6 +88,19 @@ impl NetArgs {
         }
         if self.no_multicast_scouting {
             set(&mut config, "scouting/multicast/enabled", "false".into())?;
+        }
+        if let (Some(user), Some(path)) = (&self.user, &self.password_file) {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| NetError::Config(format!("password file {}: {e}", path.display())))?;
+            let password = text.lines().next().unwrap_or_default().trim();
+            if password.is_empty() {
+                return Err(NetError::Config(format!(
+                    "password file {} is empty",
+                    path.display()
+                )));
+            }
+            let usrpwd = serde_json::json!({ "user": user, "password": password });
+            set(&mut config, "transport/auth/usrpwd", usrpwd.to_string())?;
         }
         Ok(config)
     }

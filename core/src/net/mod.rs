@@ -7,14 +7,17 @@
 //! - [`TypedPublisher`], [`Latest`]: protobuf on the wire, encoding `application/protobuf;<schema>`;
 //!   subscribers never block the publisher and count what they reject, by cause.
 //!
-//! Not yet here: the router with authentication and ACL (issue #3).
+//! - [`open_router`]: the deployment router with user/password identities and a default-deny ACL
+//!   (`config/zenoh/router.json5`).
 
 mod args;
 mod node;
+mod router;
 mod topic;
 
 pub use args::{NetArgs, ZenohMode};
-pub use node::{AliveNodes, Latest, Node, TypedPublisher};
+pub use node::{AliveNodes, Latest, Node, TypedPublisher, wall_clock_ns};
+pub use router::open_router;
 pub use topic::Topic;
 
 /// What went wrong opening a session or declaring an entity.

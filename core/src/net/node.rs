@@ -14,7 +14,7 @@ use crate::msg::DecodeStats;
 use crate::msg::schema::{WireMessage, decode};
 
 /// Wall-clock ns since the epoch: the receive stamp of network edges (never used by pure logic).
-fn wall_clock_ns() -> i64 {
+pub fn wall_clock_ns() -> i64 {
     std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX))
@@ -198,6 +198,16 @@ impl<M: Clone> Latest<M> {
             .unwrap_or_else(PoisonError::into_inner)
             .value
             .clone()
+    }
+
+    /// The newest valid message if it arrived after `received_after_ns` (wall clock), without
+    /// copying an old one: for consumers that act once per message (perception per cloud).
+    pub fn newer_than(&self, received_after_ns: i64) -> Option<(M, i64)> {
+        let s = self.state.lock().unwrap_or_else(PoisonError::into_inner);
+        match &s.value {
+            Some((_, t)) if *t > received_after_ns => s.value.clone(),
+            _ => None,
+        }
     }
 
     /// Counters of accepted and rejected messages.

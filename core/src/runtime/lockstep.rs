@@ -59,6 +59,10 @@ impl PerceptionLog {
         }
     }
 
+    pub(crate) fn compute_max_ms(&self) -> f64 {
+        self.compute_ms.iter().copied().fold(0.0, f64::max)
+    }
+
     pub(crate) fn figures(&self) -> PerceptionFigures {
         PerceptionFigures {
             frames: self.frames,

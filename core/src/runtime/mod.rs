@@ -10,6 +10,7 @@ mod calibrate;
 mod control;
 mod failure;
 mod haptic;
+mod live;
 mod lockstep;
 mod perceive;
 mod robot;
@@ -22,6 +23,7 @@ pub use failure::{
     FailureKind, FailureSchedule, FailureWindow, FixtureDisturbance, NoiseParams, add_noise,
 };
 pub use haptic::HapticSim;
+pub use live::{DEMO_ROBOT, LiveOptions, free_loopback_port, run_zenoh};
 pub use lockstep::{TICK_NS, run_lockstep};
 pub use perceive::{
     ClassicalEstimator, PerceptionOutput, PerceptionSetupError, PoseEstimator, PoseWithCovariance,

@@ -232,6 +232,10 @@ impl Monitor {
         } else if out.decision.source == Source::Uncertainty && estimate_correct == Some(false) {
             // A real registration failure (e.g. a flipped alignment) that Σ caught.
             Some("wrong_estimate_caught")
+        } else if matches!(reason, Reason::StaleEstimate { .. }) {
+            // Perception fell behind the staleness limit (an overloaded machine): the fail-safe
+            // is right, the input really was old. Counted apart, never hidden.
+            Some("perception_overrun")
         } else if now_ns - self.mode_changed_ns <= self.grace_ns
             && matches!(
                 reason,
@@ -350,6 +354,16 @@ impl Quantiles {
         }
     }
 
+    /// Every figure times `factor` (unit changes).
+    #[must_use]
+    pub fn scaled(self, factor: f64) -> Self {
+        Self {
+            p50: self.p50 * factor,
+            p99: self.p99 * factor,
+            max: self.max * factor,
+        }
+    }
+
     /// Sorts `values` and takes its quantiles.
     pub fn of_unsorted(mut values: Vec<f64>) -> Self {
         values.sort_by(f64::total_cmp);
@@ -454,7 +468,8 @@ pub struct DemoSummary {
     /// Every injected failure and when it was detected.
     pub detections: Vec<Detection>,
     /// Switches to teleoperation by the uncertainty rule or a fail-safe that no injected failure,
-    /// pedal, task-mode change or actually wrong estimate explains.
+    /// pedal, task-mode change, actually wrong estimate or perception overrun (stale estimate,
+    /// listed in `explained_teleop_switches`) explains.
     pub false_teleop_switches: usize,
     /// When and why each happened.
     pub false_teleop_details: Vec<FalseSwitch>,
