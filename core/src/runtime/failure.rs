@@ -1,13 +1,12 @@
 //! [`FailureSchedule`]: when and how the simulated system is made to fail (issue #3's failure
 //! injection; paper §VI, user-study set 2).
 
-use nalgebra::{Point3, Vector3};
-use rand::seq::index::sample;
+use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, StandardNormal};
 
 use crate::cloud::PointCloud;
+use crate::twin::displace_fraction;
 
 /// What goes wrong during a failure window.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -176,16 +175,11 @@ impl FailureSchedule {
 /// `cloud` with a `fraction` of its points displaced by `N(0, std²)` per axis. Seeded.
 pub fn add_noise(cloud: &PointCloud, noise: &NoiseParams, seed: u64) -> PointCloud {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let n = cloud.len();
-    let k = ((noise.fraction.clamp(0.0, 1.0) * n as f64).round() as usize).min(n);
-    let mut points: Vec<Point3<f64>> = cloud.points().to_vec();
-    for i in sample(&mut rng, n, k) {
-        let g = Vector3::new(
-            StandardNormal.sample(&mut rng),
-            StandardNormal.sample(&mut rng),
-            StandardNormal.sample(&mut rng),
-        );
-        points[i] += g * noise.std_m.max(0.0);
-    }
-    PointCloud::new(cloud.frame_id(), points).with_stamp_ns(cloud.stamp_ns())
+    displace_fraction(
+        cloud,
+        noise.fraction,
+        &Vector3::zeros(),
+        noise.std_m,
+        &mut rng,
+    )
 }

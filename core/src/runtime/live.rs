@@ -256,14 +256,9 @@ pub fn run_zenoh(
         start_ns,
         config.seed,
     );
-    let cloud_pub = sensor_node
-        .publisher::<foxglove::messages::PointCloud>(Topic::SensorPoints)
+    let cloud_pub = counters
+        .publisher::<foxglove::messages::PointCloud>(&sensor_node, Topic::SensorPoints)
         .map_err(net)?;
-    let cloud_count = Arc::clone(
-        lock(&counters.0)
-            .entry(Topic::SensorPoints.key(DEMO_ROBOT))
-            .or_default(),
-    );
     let sensor_shared = Arc::clone(&shared);
     let sensor_workers = Arc::clone(&workers);
     let world_from_partition = setup.world_from_partition;
@@ -295,9 +290,7 @@ pub fn run_zenoh(
                                 truth.pop_front();
                             }
                         }
-                        if cloud_pub.put(&cloud_to_foxglove(&cloud)).is_ok() {
-                            cloud_count.fetch_add(1, Ordering::Relaxed);
-                        }
+                        cloud_pub.put(&cloud_to_foxglove(&cloud));
                     }
                     Ok(None) => {}
                     Err(e) => tracing::warn!(error = %e, "sensor capture failed"),

@@ -44,16 +44,28 @@ pub fn corrupt_ood(cloud: &PointCloud, params: &OodParams, seed: u64) -> PointCl
     .unwrap_or_else(Vector3::x);
     let mean = dir * rng.random_range(0.0..=params.max_mean_m.max(0.0));
     let std = rng.random_range(0.0..=params.max_std_m.max(0.0));
+    displace_fraction(cloud, params.fraction, &mean, std, &mut rng)
+}
+
+/// `cloud` with a random `fraction` of its points (drawn from `rng`) each moved by
+/// `mean + N(0, std²)` per axis; stamp and frame kept, normals dropped.
+pub fn displace_fraction(
+    cloud: &PointCloud,
+    fraction: f64,
+    mean: &Vector3<f64>,
+    std: f64,
+    rng: &mut ChaCha8Rng,
+) -> PointCloud {
     let n = cloud.len();
-    let k = ((params.fraction.clamp(0.0, 1.0) * n as f64).round() as usize).min(n);
+    let k = ((fraction.clamp(0.0, 1.0) * n as f64).round() as usize).min(n);
     let mut points: Vec<Point3<f64>> = cloud.points().to_vec();
-    for i in sample(&mut rng, n, k) {
+    for i in sample(rng, n, k) {
         let g = Vector3::new(
-            StandardNormal.sample(&mut rng),
-            StandardNormal.sample(&mut rng),
-            StandardNormal.sample(&mut rng),
+            StandardNormal.sample(rng),
+            StandardNormal.sample(rng),
+            StandardNormal.sample(rng),
         );
-        points[i] += mean + g * std;
+        points[i] += mean + g * std.max(0.0);
     }
     PointCloud::new(cloud.frame_id(), points).with_stamp_ns(cloud.stamp_ns())
 }

@@ -22,7 +22,7 @@ mod views;
 
 pub use crate::task_mode::TaskMode;
 pub use bvh::{Bvh, RayHit};
-pub use corruption::{OodParams, corrupt_ood};
+pub use corruption::{OodParams, corrupt_ood, displace_fraction};
 pub use depth_camera::{DepthCamera, DepthNoise, PinholeIntrinsics};
 pub use error::TwinError;
 pub use mesh::TriangleMesh;
