@@ -12,14 +12,12 @@ use std::time::{Duration, Instant};
 
 use nalgebra::Isometry3;
 
-use super::control::{ControlInputs, ControlLoop, ReceivedEstimate};
+use super::control::{ControlInputs, ReceivedEstimate};
 use super::failure::FailureKind;
-use super::haptic::HapticSim;
 use super::lockstep::{PerceptionLog, TICK_NS, is_correct};
 use super::perceive::{PoseEstimator, perceive};
-use super::robot::{RobotSim, SensorSim, start_pose};
 use super::scenario::{DemoSummary, Monitor, Quantiles, RunFigures, ScenarioConfig};
-use super::setup::DemoSetup;
+use super::setup::{DemoSetup, RunNodes};
 use crate::msg::cloud::{cloud_from_foxglove, cloud_to_foxglove};
 use crate::msg::convert::{
     authority_event_to_wire, authority_state_to_wire, estimate_from_wire, haptic_state_from_wire,
@@ -134,7 +132,7 @@ fn realtime_priority(loop_name: &str) {
 struct Shared {
     stop: AtomicBool,
     world_from_sensor: Mutex<Isometry3<f64>>,
-    /// Capture stamp → true `partition_from_sensor` (the simulator's ground truth, for scoring).
+    /// Capture stamp → true `world_from_sensor` (the simulator's ground truth, for scoring).
     truth: Mutex<VecDeque<(i64, Isometry3<f64>)>>,
     status: Mutex<String>,
 }
@@ -206,9 +204,14 @@ pub fn run_zenoh(
     let counters = Counters::default();
     let net = |e: NetError| e.to_string();
 
+    let RunNodes {
+        mut robot,
+        mut sensor,
+        mut haptic,
+        mut control,
+    } = setup.nodes(config, &schedule, start_ns)?;
+
     // sim: physics at 1 kHz, commanded by cmd/wrench.
-    let mut robot =
-        RobotSim::new(setup.robot.clone(), &setup.twin, start_ns).map_err(|e| e.to_string())?;
     *lock(&shared.world_from_sensor) = robot.world_from_sensor();
     let robot_pub = counters
         .publisher::<v1::RobotState>(&sim_node, Topic::RobotState)
@@ -249,23 +252,12 @@ pub fn run_zenoh(
         .map_err(|e| e.to_string())?;
 
     // sensor: frames at the configured rate from the robot's camera.
-    let mut sensor = SensorSim::new(
-        setup.camera,
-        Arc::clone(&setup.bvh),
-        Arc::clone(&schedule),
-        start_ns,
-        config.seed,
-    );
     let cloud_pub = counters
         .publisher::<foxglove::messages::PointCloud>(&sensor_node, Topic::SensorPoints)
         .map_err(net)?;
     let sensor_shared = Arc::clone(&shared);
     let sensor_workers = Arc::clone(&workers);
-    let world_from_partition = setup.world_from_partition;
     let period = config.sensor_period_ns();
-    let sensor_robot_sub = sensor_node
-        .latest::<v1::RobotState>(Topic::RobotState)
-        .map_err(net)?;
     let sensor = thread::Builder::new()
         .name("sensor".into())
         .spawn(move || {
@@ -276,20 +268,14 @@ pub fn run_zenoh(
                 k += 1;
                 let now = wall_clock_ns();
                 let pose = *lock(&sensor_shared.world_from_sensor);
-                let mode = sensor_robot_sub
-                    .get()
-                    .and_then(|(m, _)| robot_state_from_wire(&m).ok())
-                    .and_then(|r| r.mode);
                 match sensor_workers.install(|| sensor.capture(now, &pose)) {
                     Ok(Some(cloud)) => {
-                        if let Some(m) = mode {
-                            let mut truth = lock(&sensor_shared.truth);
-                            truth
-                                .push_back((now, world_from_partition[m.index()].inverse() * pose));
-                            if truth.len() > 64 {
-                                truth.pop_front();
-                            }
+                        let mut truth = lock(&sensor_shared.truth);
+                        truth.push_back((now, pose));
+                        if truth.len() > 64 {
+                            truth.pop_front();
                         }
+                        drop(truth);
                         cloud_pub.put(&cloud_to_foxglove(&cloud));
                     }
                     Ok(None) => {}
@@ -301,7 +287,6 @@ pub fn run_zenoh(
         .map_err(|e| e.to_string())?;
 
     // haptic: the operator at 1 kHz, feeling haptic/feedback.
-    let mut haptic = HapticSim::new(setup.operator_for(config), start_pose(), start_ns);
     let haptic_pub = counters
         .publisher::<v1::HapticState>(&haptic_node, Topic::HapticState)
         .map_err(net)?;
@@ -381,7 +366,6 @@ pub fn run_zenoh(
         .map_err(|e| e.to_string())?;
 
     // authority: the control loop at 1 kHz.
-    let mut control = ControlLoop::new(setup.control_for(config), setup.world_from_partition)?;
     let staleness_ns = control.params().authority.staleness_ns;
     let wrench_pub = counters
         .publisher::<v1::Wrench>(&authority_node, Topic::CmdWrench)
@@ -408,6 +392,7 @@ pub fn run_zenoh(
         .latest::<v1::Pedal>(Topic::CmdPedal)
         .map_err(net)?;
     let grace = period + 200_000_000;
+    let world_from_partition = setup.world_from_partition;
     let authority_shared = Arc::clone(&shared);
     let authority = thread::Builder::new()
         .name("authority".into())
@@ -437,7 +422,11 @@ pub fn run_zenoh(
                             lock(&authority_shared.truth)
                                 .iter()
                                 .find(|(t, _)| *t == input.stamp_ns)
-                                .map(|(_, truth)| is_correct(&pose, truth))
+                                .map(|(_, world_from_sensor)| {
+                                    let truth = world_from_partition[input.mode.index()].inverse()
+                                        * world_from_sensor;
+                                    is_correct(&pose, &truth)
+                                })
                         } else {
                             None
                         };

@@ -7,15 +7,13 @@
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::Arc;
 
-use super::control::{ControlInputs, ControlLoop, ReceivedEstimate};
+use super::control::{ControlInputs, ReceivedEstimate};
 use super::failure::FailureKind;
-use super::haptic::HapticSim;
 use super::perceive::{PerceptionOutput, PoseEstimator, perceive};
-use super::robot::{RobotSim, SensorSim, start_pose};
 use super::scenario::{
     DemoSummary, Monitor, PerceptionFigures, Quantiles, RunFigures, ScenarioConfig,
 };
-use super::setup::DemoSetup;
+use super::setup::{DemoSetup, RunNodes};
 use crate::msg::convert::estimate_from_wire;
 use crate::net::Topic;
 
@@ -92,17 +90,12 @@ pub fn run_lockstep(
     start_ns: i64,
 ) -> Result<DemoSummary, String> {
     let schedule = Arc::new(config.schedule.clone());
-    let mut robot =
-        RobotSim::new(setup.robot.clone(), &setup.twin, start_ns).map_err(|e| e.to_string())?;
-    let mut sensor = SensorSim::new(
-        setup.camera,
-        Arc::clone(&setup.bvh),
-        Arc::clone(&schedule),
-        start_ns,
-        config.seed,
-    );
-    let mut haptic = HapticSim::new(setup.operator_for(config), start_pose(), start_ns);
-    let mut control = ControlLoop::new(setup.control_for(config), setup.world_from_partition)?;
+    let RunNodes {
+        mut robot,
+        mut sensor,
+        mut haptic,
+        mut control,
+    } = setup.nodes(config, &schedule, start_ns)?;
     let period = config.sensor_period_ns();
     let mut monitor = Monitor::new(start_ns, Arc::clone(&schedule), period + 200_000_000);
     let mut pending: VecDeque<(i64, PerceptionOutput, Option<bool>)> = VecDeque::new();

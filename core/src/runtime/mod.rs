@@ -34,7 +34,7 @@ pub use scenario::{
     DemoSummary, Detection, FalseSwitch, Monitor, PerceptionFigures, Quantiles, RunFigures,
     Scenario, ScenarioConfig, TaskOutcome, Variant,
 };
-pub use setup::{DEMO_VOXEL_M, DemoSetup};
+pub use setup::{DEMO_VOXEL_M, DemoSetup, RunNodes};
 
 #[cfg(test)]
 mod tests;

@@ -4,9 +4,12 @@ use std::sync::Arc;
 
 use nalgebra::Isometry3;
 
-use super::control::ControlParams;
+use super::control::{ControlLoop, ControlParams};
+use super::failure::FailureSchedule;
+use super::haptic::HapticSim;
 use super::perceive::{ClassicalEstimator, PerceptionSetupError};
 use super::robot::RobotParams;
+use super::robot::{RobotSim, SensorSim, start_pose};
 use super::scenario::{ScenarioConfig, Variant};
 use crate::sim::OperatorParams;
 use crate::task_mode::TaskMode;
@@ -69,6 +72,28 @@ impl DemoSetup {
         c
     }
 
+    /// The nodes of one run starting at `start_ns`, as both runners step them.
+    pub fn nodes(
+        &self,
+        config: &ScenarioConfig,
+        schedule: &Arc<FailureSchedule>,
+        start_ns: i64,
+    ) -> Result<RunNodes, String> {
+        Ok(RunNodes {
+            robot: RobotSim::new(self.robot.clone(), &self.twin, start_ns)
+                .map_err(|e| e.to_string())?,
+            sensor: SensorSim::new(
+                self.camera,
+                Arc::clone(&self.bvh),
+                Arc::clone(schedule),
+                start_ns,
+                config.seed,
+            ),
+            haptic: HapticSim::new(self.operator_for(config), start_pose(), start_ns),
+            control: ControlLoop::new(self.control_for(config), self.world_from_partition)?,
+        })
+    }
+
     /// Operator parameters for one run (its own tremor seed).
     pub fn operator_for(&self, config: &ScenarioConfig) -> OperatorParams {
         OperatorParams {
@@ -76,4 +101,16 @@ impl DemoSetup {
             ..self.operator
         }
     }
+}
+
+/// The stepped parts of one run.
+pub struct RunNodes {
+    /// The robot.
+    pub robot: RobotSim,
+    /// Its depth sensor.
+    pub sensor: SensorSim,
+    /// The haptic device and its operator.
+    pub haptic: HapticSim,
+    /// The authority node's loop.
+    pub control: ControlLoop,
 }
