@@ -25,11 +25,13 @@ fn every_node_talks_over_zenoh_and_an_outside_session_can_watch() {
     let port = free_loopback_port().expect("port");
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let config = ScenarioConfig::new(Scenario::Nominal, 60_000_000_000, 0);
+    let recording = std::env::temp_dir().join(format!("spirit-demo-{}.mcap", std::process::id()));
     let options = LiveOptions {
         listen: vec![endpoint.clone()],
         status_every_s: None,
         perception_threads: 1,
         realtime: false,
+        record: Some(recording.clone()),
     };
     let watcher = std::thread::Builder::new()
         .name("outside-session".into())
@@ -80,6 +82,39 @@ fn every_node_talks_over_zenoh_and_an_outside_session_can_watch() {
     }
     let perception = summary.perception.expect("perception figures");
     assert!(perception.frames > 100, "{perception:?}");
+    // The recording holds every published topic with its schema, readable by the mcap crate.
+    let stats = summary.recording.as_ref().expect("recording stats");
+    assert_eq!(stats.dropped_queue_full, 0);
+    assert!(stats.skipped_unknown_schema.is_empty(), "{stats:?}");
+    let bytes = std::fs::read(&recording).expect("recording exists");
+    let mut per_topic = std::collections::BTreeMap::<String, u64>::new();
+    for message in mcap::MessageStream::new(&bytes).expect("valid MCAP") {
+        let message = message.expect("intact message");
+        let schema = message.channel.schema.as_ref().expect("schema");
+        assert_eq!(schema.encoding, "protobuf");
+        *per_topic.entry(message.channel.topic.clone()).or_insert(0) += 1;
+    }
+    for key in [
+        "sensor/points",
+        "perception/estimate",
+        "authority/state",
+        "cmd/wrench",
+    ] {
+        let recorded = per_topic[&format!("spirit/demo/{key}")];
+        let published = summary.messages_published[&format!("spirit/demo/{key}")];
+        // Latest-wins topics may drop under load; events and commands may not, and clouds at
+        // 10 Hz should not.
+        assert!(
+            recorded * 10 >= published * 9,
+            "{key}: recorded {recorded} of {published}"
+        );
+    }
+    assert_eq!(
+        per_topic["spirit/demo/authority/events"],
+        summary.messages_published["spirit/demo/authority/events"]
+    );
+    assert_eq!(stats.messages, per_topic.values().sum::<u64>());
+    let _ = std::fs::remove_file(&recording);
     let (alpha, alive) = watcher
         .join()
         .expect("watcher")

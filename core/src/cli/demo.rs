@@ -46,6 +46,9 @@ pub struct DemoArgs {
     /// zenoh client, a router) can join its network, e.g. tcp/127.0.0.1:7447.
     #[arg(long, value_name = "ENDPOINT")]
     listen: Vec<String>,
+    /// Record every topic to this MCAP file (zenoh runs only).
+    #[arg(long, value_name = "FILE.mcap")]
+    record: Option<PathBuf>,
     /// Do not ask for SCHED_FIFO priority for the 1 kHz loops.
     #[arg(long)]
     no_realtime: bool,
@@ -84,6 +87,10 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         args.delay_ms.is_finite() && (0.0..=2000.0).contains(&args.delay_ms),
         "--delay-ms must lie in 0–2000, got {}",
         args.delay_ms
+    );
+    anyhow::ensure!(
+        !(args.lockstep && args.record.is_some()),
+        "--record records zenoh traffic; a --lockstep run has none"
     );
     let beta = load_beta(&args.beta)?;
     let setup = DemoSetup::new(args.twin.load()?, beta)?;
@@ -131,6 +138,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
             status_every_s: (!args.json).then_some(1.0),
             perception_threads: 1,
             realtime: !args.no_realtime,
+            record: args.record.clone(),
         };
         run_zenoh(&setup, &config, Box::new(estimator), &options).map_err(anyhow::Error::msg)?
     };
@@ -170,6 +178,15 @@ fn print_summary(s: &DemoSummary) {
         100.0 * s.assist_fraction,
         s.peak_force_n
     );
+    if let Some(r) = &s.recording {
+        println!(
+            "recorded {} messages ({:.1} MB payload, {} dropped) to {}",
+            r.messages,
+            r.bytes as f64 / 1e6,
+            r.dropped_queue_full,
+            r.path.display()
+        );
+    }
     if let Some(p) = &s.perception {
         println!(
             "perception {} frames ({} failed), {:.1} ms p50; tr Σ nominal p50 {:.2e} max {:.2e}, in failures p50 {:.2e} min-side n/a",

@@ -4,6 +4,7 @@ mod calibrate;
 mod demo;
 mod eval;
 mod matrix_file;
+mod record;
 mod recover;
 mod register;
 mod router;
@@ -37,6 +38,8 @@ enum Command {
     Calibrate(calibrate::CalibrateArgs),
     /// Run the whole simulated system: robot, sensor, operator, perception, authority.
     Demo(demo::DemoArgs),
+    /// Record every topic of a robot to MCAP.
+    Record(record::RecordArgs),
     /// Run the deployment zenoh router (user/password identities, default-deny ACL).
     Router(router::RouterArgs),
 }
@@ -70,6 +73,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Calibrate(a) => calibrate::run(&a),
         Command::Demo(a) => demo::run(&a),
         Command::Router(a) => router::run(&a),
+        Command::Record(a) => record::run(&a),
     }
 }
 

@@ -52,6 +52,18 @@ impl WireMessage for foxglove::messages::PointCloud {
     }
 }
 
+/// The descriptor set of a schema spirit publishes, by its fully qualified name: what a recorder
+/// needs to register a channel for bytes it did not decode.
+pub fn descriptor_for(schema_name: &str) -> Option<&'static [u8]> {
+    if schema_name.starts_with("spirit.v1.") {
+        Some(SPIRIT_V1_DESCRIPTOR)
+    } else if schema_name == foxglove::messages::PointCloud::SCHEMA_NAME {
+        Some(foxglove::messages::PointCloud::descriptor())
+    } else {
+        None
+    }
+}
+
 /// Decodes `bytes` as `M`, naming the message in the error.
 pub fn decode<M: WireMessage>(bytes: &[u8]) -> Result<M, super::MsgError> {
     M::decode(bytes).map_err(|e| super::MsgError::Decode {

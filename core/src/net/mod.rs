@@ -16,7 +16,7 @@ mod router;
 mod topic;
 
 pub use args::{NetArgs, ZenohMode};
-pub use node::{AliveNodes, Latest, Node, TypedPublisher, wall_clock_ns};
+pub use node::{AliveNodes, Latest, Node, RawSample, RawSubscriber, TypedPublisher, wall_clock_ns};
 pub use router::open_router;
 pub use topic::Topic;
 

@@ -125,6 +125,38 @@ impl Node {
         })
     }
 
+    /// Calls `on_sample` with every sample under `spirit/<robot>/**` (liveliness excluded), raw:
+    /// for recorders and bridges that forward bytes without decoding them. The callback runs on
+    /// zenoh's thread and must not block.
+    pub fn raw_subscriber(
+        &self,
+        on_sample: impl Fn(RawSample) + Send + Sync + 'static,
+    ) -> Result<RawSubscriber, NetError> {
+        let prefix = format!("spirit/{}/", self.robot);
+        let subscriber = self
+            .session
+            .declare_subscriber(format!("{prefix}**"))
+            .callback(move |sample: Sample| {
+                if sample.kind() != SampleKind::Put {
+                    return;
+                }
+                let encoding = sample.encoding().to_string();
+                let schema = encoding
+                    .strip_prefix("application/protobuf;")
+                    .map(str::to_string);
+                on_sample(RawSample {
+                    key: sample.key_expr().as_str().to_string(),
+                    schema,
+                    payload: sample.payload().to_bytes().into_owned(),
+                    received_ns: wall_clock_ns(),
+                });
+            })
+            .wait()?;
+        Ok(RawSubscriber {
+            _subscriber: subscriber,
+        })
+    }
+
     /// Tracks which nodes of this robot are alive.
     pub fn alive_nodes(&self) -> Result<AliveNodes, NetError> {
         let names = Arc::new(Mutex::new(BTreeSet::new()));
@@ -236,4 +268,22 @@ impl AliveNodes {
             .cloned()
             .collect()
     }
+}
+
+/// One sample as it arrived.
+#[derive(Debug, Clone)]
+pub struct RawSample {
+    /// Full key expression.
+    pub key: String,
+    /// The protobuf schema from the encoding `application/protobuf;<schema>`, if it is one.
+    pub schema: Option<String>,
+    /// The bytes.
+    pub payload: Vec<u8>,
+    /// Receive time (ns, wall clock).
+    pub received_ns: i64,
+}
+
+/// Keeps a [`Node::raw_subscriber`] alive.
+pub struct RawSubscriber {
+    _subscriber: zenoh::pubsub::Subscriber<()>,
 }

@@ -5,7 +5,7 @@
 //! - [`Recorder`]: writes to any `Write + Seek` (a file in the CLI, memory in tests).
 //! - [`recover`]: reads a truncated recording's intact prefix and writes a valid file.
 //!
-//! Not yet here: the recorder *node* (zenoh subscriptions, issue #3) and replay.
+//! The recorder *node* (zenoh subscriptions) is `runtime::RecorderNode`.
 
 mod recorder;
 mod recovery;
@@ -22,6 +22,9 @@ pub enum RecordError {
     /// A message was written to a channel this recorder did not create.
     #[error("unknown channel {0}")]
     UnknownChannel(u16),
+    /// Writing the file failed outside the MCAP library.
+    #[error("recording: {0}")]
+    Writer(String),
     /// The input has no intact MCAP header.
     #[error("not an MCAP recording (no intact header): {0}")]
     NotMcap(String),

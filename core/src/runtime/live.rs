@@ -16,6 +16,7 @@ use super::control::{ControlInputs, ReceivedEstimate};
 use super::failure::FailureKind;
 use super::lockstep::{PerceptionLog, TICK_NS, is_correct};
 use super::perceive::{PoseEstimator, perceive};
+use super::recorder_node::RecorderNode;
 use super::scenario::{DemoSummary, Monitor, Quantiles, RunFigures, ScenarioConfig};
 use super::setup::{DemoSetup, RunNodes};
 use crate::msg::cloud::{cloud_from_foxglove, cloud_to_foxglove};
@@ -27,6 +28,7 @@ use crate::msg::convert::{
 use crate::msg::schema::WireMessage;
 use crate::msg::v1;
 use crate::net::{NetArgs, NetError, Node, Topic, TypedPublisher, wall_clock_ns};
+use crate::record::RecorderOptions;
 
 /// The robot name in key expressions of the demo: `spirit/demo/…`.
 pub const DEMO_ROBOT: &str = "demo";
@@ -42,6 +44,8 @@ pub struct LiveOptions {
     pub perception_threads: usize,
     /// Run the three 1 kHz loops with SCHED_FIFO priority (where permitted).
     pub realtime: bool,
+    /// Record every topic to this MCAP file (a sixth node, `recorder`).
+    pub record: Option<std::path::PathBuf>,
 }
 
 /// Picks a free TCP port on 127.0.0.1 (bind to :0 and release; zenoh cannot report the port it
@@ -166,6 +170,18 @@ pub fn run_zenoh(
         }
         nodes.push(Node::open(&args, DEMO_ROBOT, name).map_err(|e| format!("node {name}: {e}"))?);
     }
+    let recorder = match &options.record {
+        Some(path) => {
+            let mut args = NetArgs::loopback(None, None);
+            args.connect = ports.iter().map(|p| format!("tcp/127.0.0.1:{p}")).collect();
+            let node = Node::open(&args, DEMO_ROBOT, "recorder")
+                .map_err(|e| format!("node recorder: {e}"))?;
+            let recorder = RecorderNode::start(&node, path, RecorderOptions::default())
+                .map_err(|e| e.to_string())?;
+            Some((recorder, node))
+        }
+        None => None,
+    };
     let mut nodes = nodes.into_iter();
     let (
         Some(sim_node),
@@ -501,7 +517,12 @@ pub fn run_zenoh(
     let (monitor, jitter, est_latency, _authority_node) =
         authority.join().map_err(|_| joined("authority"))?;
     let end_ns = wall_clock_ns();
+    let recording = match recorder {
+        Some((r, _node)) => Some(r.stop().map_err(|e| format!("recording: {e}"))?),
+        None => None,
+    };
     let figures = RunFigures {
+        recording,
         tasks,
         detection_bound_ms: (period + TICK_NS) as f64 * 1e-6 + log.compute_max_ms(),
         detection_bound_dead_sensor_ms: (staleness_ns + TICK_NS) as f64 * 1e-6,

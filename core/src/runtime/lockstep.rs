@@ -182,6 +182,7 @@ pub fn run_lockstep(
         estimate_to_state_ms: None,
         messages_published: published.0,
         transport: "lockstep",
+        recording: None,
     };
     Ok(monitor.finish(config, now, figures))
 }

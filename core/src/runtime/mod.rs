@@ -13,6 +13,7 @@ mod haptic;
 mod live;
 mod lockstep;
 mod perceive;
+mod recorder_node;
 mod robot;
 mod scenario;
 mod setup;
@@ -29,6 +30,7 @@ pub use perceive::{
     ClassicalEstimator, PerceptionOutput, PerceptionSetupError, PoseEstimator, PoseWithCovariance,
     perceive,
 };
+pub use recorder_node::{RECORDER_QUEUE, RecorderNode, RecorderNodeError, RecordingStats};
 pub use robot::{RobotParams, RobotSim, SensorSim, key_views, start_pose};
 pub use scenario::{
     DemoSummary, Detection, FalseSwitch, Monitor, PerceptionFigures, Quantiles, RunFigures,

@@ -322,6 +322,7 @@ impl Monitor {
             estimate_to_state_ms: extra.estimate_to_state_ms,
             messages_published: extra.messages_published,
             transport: extra.transport,
+            recording: extra.recording,
         }
     }
 }
@@ -437,6 +438,8 @@ pub struct RunFigures {
     pub messages_published: BTreeMap<String, u64>,
     /// "lockstep" (one thread, sim clock) or "zenoh" (every node a session, wall clock).
     pub transport: &'static str,
+    /// The recording, if one was made.
+    pub recording: Option<super::recorder_node::RecordingStats>,
 }
 
 /// The result of one demo run (`spirit demo --json`).
@@ -501,4 +504,6 @@ pub struct DemoSummary {
     pub messages_published: BTreeMap<String, u64>,
     /// How the nodes were connected.
     pub transport: &'static str,
+    /// What was recorded (`--record`).
+    pub recording: Option<super::recorder_node::RecordingStats>,
 }
