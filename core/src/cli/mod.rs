@@ -7,6 +7,7 @@ mod matrix_file;
 mod record;
 mod recover;
 mod register;
+mod replay;
 mod router;
 mod twin;
 
@@ -40,6 +41,8 @@ enum Command {
     Demo(demo::DemoArgs),
     /// Record every topic of a robot to MCAP.
     Record(record::RecordArgs),
+    /// Publish a recording back onto zenoh.
+    Replay(replay::ReplayArgs),
     /// Run the deployment zenoh router (user/password identities, default-deny ACL).
     Router(router::RouterArgs),
 }
@@ -74,6 +77,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Demo(a) => demo::run(&a),
         Command::Router(a) => router::run(&a),
         Command::Record(a) => record::run(&a),
+        Command::Replay(a) => replay::run(&a),
     }
 }
 

@@ -85,6 +85,18 @@ impl Node {
         Ok(())
     }
 
+    /// Publishes already-encoded protobuf bytes of `schema` on `spirit/<robot>/<suffix>`, blocking
+    /// under congestion (replay and tools: nothing may be lost, and nothing here is the control
+    /// path).
+    pub fn put_suffix(&self, suffix: &str, bytes: Vec<u8>, schema: &str) -> Result<(), NetError> {
+        self.session
+            .put(format!("spirit/{}/{suffix}", self.robot), bytes)
+            .encoding(Encoding::APPLICATION_PROTOBUF.with_schema(schema))
+            .congestion_control(CongestionControl::Block)
+            .wait()?;
+        Ok(())
+    }
+
     /// Keeps the newest valid `M` received on `topic`. Decoding happens in zenoh's callback;
     /// the caller only ever takes a lock for a copy, so it never waits on the network.
     pub fn latest<M: WireMessage + Clone + Send + 'static>(

@@ -14,6 +14,7 @@ mod live;
 mod lockstep;
 mod perceive;
 mod recorder_node;
+mod replay;
 mod robot;
 mod scenario;
 mod setup;
@@ -31,6 +32,7 @@ pub use perceive::{
     perceive,
 };
 pub use recorder_node::{RECORDER_QUEUE, RecorderNode, RecorderNodeError, RecordingStats};
+pub use replay::{ReplayOptions, ReplayStats, replay};
 pub use robot::{RobotParams, RobotSim, SensorSim, key_views, start_pose};
 pub use scenario::{
     DemoSummary, Detection, FalseSwitch, Monitor, PerceptionFigures, Quantiles, RunFigures,

@@ -1,0 +1,50 @@
+//! `spirit replay`: a recording back onto zenoh.
+
+use std::path::PathBuf;
+
+use anyhow::Context as _;
+use spirit_core::net::{NetArgs, Node};
+use spirit_core::runtime::{ReplayOptions, replay};
+
+/// Arguments of `spirit replay`.
+#[derive(Debug, clap::Args)]
+pub struct ReplayArgs {
+    /// The MCAP recording.
+    input: PathBuf,
+    /// Speed: 1 real time, 4 four times faster, 0 as fast as possible.
+    #[arg(long, default_value_t = 1.0)]
+    speed: f64,
+    /// Publish under `spirit/<robot>/…` (whatever robot the file was recorded from).
+    #[arg(long, default_value = "replay")]
+    robot: String,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
+    #[command(flatten)]
+    net: NetArgs,
+}
+
+pub fn run(args: &ReplayArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        args.speed.is_finite(),
+        "--speed must be a number, got {}",
+        args.speed
+    );
+    let bytes =
+        std::fs::read(&args.input).with_context(|| format!("reading {}", args.input.display()))?;
+    let node = Node::open(&args.net, &args.robot, "replay")?;
+    let stats = replay(&node, &bytes, ReplayOptions { speed: args.speed })
+        .map_err(|e| anyhow::anyhow!("{}: {e}", args.input.display()))?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&stats)?);
+    } else {
+        println!(
+            "replayed {} messages ({:.1} s recorded in {:.1} s) as spirit/{}/…",
+            stats.messages, stats.recorded_span_s, stats.wall_s, args.robot
+        );
+        if let Some(t) = &stats.truncated {
+            println!("the file ends early ({t}); run `spirit recover` to repair it");
+        }
+    }
+    Ok(())
+}
