@@ -78,7 +78,10 @@ fn a_killed_recorder_loses_at_most_its_last_flush_interval() {
         let w: v1::Wrench = prost::Message::decode(&*m.data).expect("a wrench");
         stamps.push(w.timestamp.map_or(-1, |t| i64::from(t.nanos)));
     }
-    assert!(!cut.ends_with(mcap::MAGIC), "the kill left the file without its footer");
+    assert!(
+        !cut.ends_with(mcap::MAGIC),
+        "the kill left the file without its footer"
+    );
     assert_eq!(
         stamps,
         (0..sent).collect::<Vec<_>>(),

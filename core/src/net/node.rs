@@ -52,6 +52,11 @@ impl Node {
         &self.name
     }
 
+    /// The robot whose topics `spirit/<robot>/…` this node uses.
+    pub fn robot(&self) -> &str {
+        &self.robot
+    }
+
     /// A publisher of `M` on `topic`.
     pub fn publisher<M: WireMessage>(&self, topic: Topic) -> Result<TypedPublisher<M>, NetError> {
         let congestion = if topic.is_reliable() {

@@ -1,33 +1,29 @@
 //! [`run_zenoh`]: every node a zenoh session of its own in one process, on loopback, on the wall
 //! clock — the embedded demo. Nodes: `sim` (robot physics at 1 kHz), `sensor` (depth frames),
 //! `haptic` (device + scripted operator at 1 kHz), `perceive` (one estimate per cloud),
-//! `authority` (the 1 kHz control loop). Peer links form a full mesh on `tcp/127.0.0.1`; there is
-//! no router, so no ACL applies here (DESIGN §4) — deployments use `spirit router`.
+//! `authority` (the 1 kHz control loop); their loops are in `nodes.rs`. Peer links form a full
+//! mesh on `tcp/127.0.0.1`; there is no router, so no ACL applies here (DESIGN §4) — deployments
+//! use `spirit router`.
 
-use std::collections::{BTreeMap, VecDeque};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, Mutex, PoisonError};
+use std::collections::VecDeque;
+use std::sync::atomic::Ordering;
+use std::sync::{Arc, Mutex};
 use std::thread;
 use std::time::{Duration, Instant};
 
 use nalgebra::Isometry3;
 
-use super::control::{ControlInputs, ReceivedEstimate};
 use super::failure::FailureKind;
 use super::lockstep::{PerceptionLog, TICK_NS, is_correct};
-use super::perceive::{PoseEstimator, perceive};
-use super::recorder_node::RecorderNode;
-use super::scenario::{DemoSummary, Monitor, Quantiles, RunFigures, ScenarioConfig};
-use super::setup::{DemoSetup, RunNodes};
-use crate::msg::cloud::{cloud_from_foxglove, cloud_to_foxglove};
-use crate::msg::convert::{
-    authority_event_to_wire, authority_state_to_wire, estimate_from_wire, haptic_state_from_wire,
-    haptic_state_to_wire, pedal_from_wire, robot_state_from_wire, robot_state_to_wire,
-    wrench_from_wire, wrench_to_wire,
+use super::nodes::{
+    AuthorityHooks, FrameTruth, LoopContext, authority_loop, haptic_loop, lock, perceive_loop,
+    sensor_loop, sim_loop, status_line,
 };
-use crate::msg::schema::WireMessage;
-use crate::msg::v1;
-use crate::net::{NetArgs, NetError, Node, Topic, TypedPublisher, wall_clock_ns};
+use super::perceive::PoseEstimator;
+use super::recorder_node::RecorderNode;
+use super::scenario::{DemoSummary, Monitor, RunFigures, ScenarioConfig};
+use super::setup::{DemoSetup, RunNodes};
+use crate::net::{NetArgs, Node, wall_clock_ns};
 use crate::record::RecorderOptions;
 
 /// The robot name in key expressions of the demo: `spirit/demo/…`.
@@ -56,93 +52,13 @@ pub fn free_loopback_port() -> std::io::Result<u16> {
         .port())
 }
 
-/// A publisher that counts what it sent.
-struct Counted<M> {
-    publisher: TypedPublisher<M>,
-    key: String,
-    sent: Arc<AtomicU64>,
-}
-
-impl<M: WireMessage> Counted<M> {
-    fn put(&self, m: &M) {
-        match self.publisher.put(m) {
-            Ok(()) => {
-                self.sent.fetch_add(1, Ordering::Relaxed);
-            }
-            Err(e) => tracing::warn!(key = %self.key, error = %e, "publish failed"),
-        }
-    }
-}
-
-/// Per-key publication counters shared by the nodes.
-#[derive(Default, Clone)]
-struct Counters(Arc<Mutex<BTreeMap<String, Arc<AtomicU64>>>>);
-
-impl Counters {
-    fn publisher<M: WireMessage>(&self, node: &Node, topic: Topic) -> Result<Counted<M>, NetError> {
-        let key = topic.key(DEMO_ROBOT);
-        let sent = Arc::clone(
-            self.0
-                .lock()
-                .unwrap_or_else(PoisonError::into_inner)
-                .entry(key.clone())
-                .or_default(),
-        );
-        Ok(Counted {
-            publisher: node.publisher::<M>(topic)?,
-            key,
-            sent,
-        })
-    }
-
-    fn snapshot(&self) -> BTreeMap<String, u64> {
-        self.0
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .iter()
-            .map(|(k, v)| (k.clone(), v.load(Ordering::Relaxed)))
-            .collect()
-    }
-}
-
-/// Sleeps until `deadline` and returns how late it woke (µs).
-fn sleep_until(deadline: Instant) -> f64 {
-    let now = Instant::now();
-    if deadline > now {
-        thread::sleep(deadline - now);
-    }
-    Instant::now()
-        .saturating_duration_since(deadline)
-        .as_secs_f64()
-        * 1e6
-}
-
-/// Asks for real-time (SCHED_FIFO) scheduling of the calling 1 kHz loop thread. Needs
-/// CAP_SYS_NICE or root; without it the loop runs at normal priority and this is logged once.
-fn realtime_priority(loop_name: &str) {
-    use thread_priority::{
-        RealtimeThreadSchedulePolicy, ThreadPriority, ThreadSchedulePolicy,
-        set_thread_priority_and_policy, thread_native_id,
-    };
-    let priority = ThreadPriority::Crossplatform(80u8.try_into().unwrap_or_default());
-    let policy = ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo);
-    if let Err(e) = set_thread_priority_and_policy(thread_native_id(), priority, policy) {
-        tracing::warn!(loop_name, error = ?e, "no real-time priority for the control loop; jitter will be higher");
-    }
-}
-
-/// State the nodes share inside the process only for measurement and the sensor's pose (the
-/// camera is part of the robot); everything the control path uses travels over zenoh.
+/// What the demo's nodes share inside the process: the camera pose (the sensor is part of the
+/// robot) and, for scoring only, the truth of each frame and the status line. Everything the
+/// control path uses travels over zenoh.
 struct Shared {
-    stop: AtomicBool,
-    world_from_sensor: Mutex<Isometry3<f64>>,
-    /// Capture stamp → true `world_from_sensor` (the simulator's ground truth, for scoring).
-    truth: Mutex<VecDeque<(i64, Isometry3<f64>)>>,
+    camera: Mutex<Isometry3<f64>>,
+    truth: FrameTruth,
     status: Mutex<String>,
-}
-
-fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(PoisonError::into_inner)
 }
 
 /// Runs `config` with every node on zenoh until the tasks are done or the duration passes.
@@ -208,299 +124,122 @@ pub fn run_zenoh(
             .build()
             .map_err(|e| format!("perception worker pool: {e}"))?,
     );
-    let realtime = options.realtime;
+    let ctx = LoopContext {
+        realtime: options.realtime,
+        ..LoopContext::default()
+    };
     let start_ns = wall_clock_ns();
     let schedule = Arc::new(config.schedule.clone());
-    let shared = Arc::new(Shared {
-        stop: AtomicBool::new(false),
-        world_from_sensor: Mutex::new(Isometry3::identity()),
-        truth: Mutex::new(VecDeque::new()),
-        status: Mutex::new(String::new()),
-    });
-    let counters = Counters::default();
-    let net = |e: NetError| e.to_string();
-
     let RunNodes {
         mut robot,
         mut sensor,
         mut haptic,
         mut control,
     } = setup.nodes(config, &schedule, start_ns)?;
+    let shared = Arc::new(Shared {
+        camera: Mutex::new(robot.world_from_sensor()),
+        truth: Mutex::new(VecDeque::new()),
+        status: Mutex::new(String::new()),
+    });
+    let spawn = |name: &str| thread::Builder::new().name(name.into());
+    let failed = |name: &'static str| move |e: crate::net::NetError| format!("node {name}: {e}");
 
-    // sim: physics at 1 kHz, commanded by cmd/wrench.
-    *lock(&shared.world_from_sensor) = robot.world_from_sensor();
-    let robot_pub = counters
-        .publisher::<v1::RobotState>(&sim_node, Topic::RobotState)
-        .map_err(net)?;
-    let wrench_sub = sim_node
-        .latest::<v1::Wrench>(Topic::CmdWrench)
-        .map_err(net)?;
-    let duration_ns = config.duration_ns;
-    let sim_shared = Arc::clone(&shared);
-    let sim = thread::Builder::new()
-        .name("sim".into())
+    let (c, sh, end) = (
+        ctx.clone(),
+        Arc::clone(&shared),
+        start_ns + config.duration_ns,
+    );
+    let sim = spawn("sim")
         .spawn(move || {
-            if realtime {
-                realtime_priority("sim");
-            }
-            let t0 = Instant::now();
-            let mut k: u32 = 0;
-            let mut last_cmd = 0;
-            while !sim_shared.stop.load(Ordering::Relaxed) {
-                k += 1;
-                sleep_until(t0 + Duration::from_millis(u64::from(k)));
-                let now = wall_clock_ns();
-                if let Some((m, received)) = wrench_sub.newer_than(last_cmd) {
-                    last_cmd = received;
-                    if let Ok((_, w)) = wrench_from_wire(&m) {
-                        robot.command(received, w);
-                    }
-                }
-                robot.step(now, TICK_NS as f64 * 1e-9);
-                *lock(&sim_shared.world_from_sensor) = robot.world_from_sensor();
-                robot_pub.put(&robot_state_to_wire(&robot.snapshot()));
-                if robot.task().is_complete() || now - start_ns >= duration_ns {
-                    sim_shared.stop.store(true, Ordering::Relaxed);
-                }
-            }
-            (robot.task().results().to_vec(), sim_node)
+            let r = sim_loop(&sim_node, &mut robot, &sh.camera, Some(end), &c);
+            c.stop.store(true, Ordering::Relaxed);
+            r.map(|()| robot.task().results().to_vec())
+                .map_err(failed("sim"))
         })
         .map_err(|e| e.to_string())?;
 
-    // sensor: frames at the configured rate from the robot's camera.
-    let cloud_pub = counters
-        .publisher::<foxglove::messages::PointCloud>(&sensor_node, Topic::SensorPoints)
-        .map_err(net)?;
-    let sensor_shared = Arc::clone(&shared);
-    let sensor_workers = Arc::clone(&workers);
     let period = config.sensor_period_ns();
-    let sensor = thread::Builder::new()
-        .name("sensor".into())
+    let (c, sh, w) = (ctx.clone(), Arc::clone(&shared), Arc::clone(&workers));
+    let sensor = spawn("sensor")
         .spawn(move || {
-            let t0 = Instant::now();
-            let mut k: u64 = 0;
-            while !sensor_shared.stop.load(Ordering::Relaxed) {
-                sleep_until(t0 + Duration::from_nanos(k * period as u64));
-                k += 1;
-                let now = wall_clock_ns();
-                let pose = *lock(&sensor_shared.world_from_sensor);
-                match sensor_workers.install(|| sensor.capture(now, &pose)) {
-                    Ok(Some(cloud)) => {
-                        let mut truth = lock(&sensor_shared.truth);
-                        truth.push_back((now, pose));
-                        if truth.len() > 64 {
-                            truth.pop_front();
-                        }
-                        drop(truth);
-                        cloud_pub.put(&cloud_to_foxglove(&cloud));
-                    }
-                    Ok(None) => {}
-                    Err(e) => tracing::warn!(error = %e, "sensor capture failed"),
-                }
-            }
-            sensor_node
+            sensor_loop(
+                &sensor_node,
+                &mut sensor,
+                &sh.camera,
+                period,
+                &w,
+                Some(&sh.truth),
+                &c,
+            )
+            .map_err(failed("sensor"))
         })
         .map_err(|e| e.to_string())?;
 
-    // haptic: the operator at 1 kHz, feeling haptic/feedback.
-    let haptic_pub = counters
-        .publisher::<v1::HapticState>(&haptic_node, Topic::HapticState)
-        .map_err(net)?;
-    let haptic_robot_sub = haptic_node
-        .latest::<v1::RobotState>(Topic::RobotState)
-        .map_err(net)?;
-    let feedback_sub = haptic_node
-        .latest::<v1::Wrench>(Topic::HapticFeedback)
-        .map_err(net)?;
-    let haptic_shared = Arc::clone(&shared);
-    let haptic = thread::Builder::new()
-        .name("haptic".into())
-        .spawn(move || {
-            if realtime {
-                realtime_priority("haptic");
-            }
-            let t0 = Instant::now();
-            let mut k: u32 = 0;
-            while !haptic_shared.stop.load(Ordering::Relaxed) {
-                k += 1;
-                sleep_until(t0 + Duration::from_millis(u64::from(k)));
-                let now = wall_clock_ns();
-                let goal = haptic_robot_sub
-                    .get()
-                    .and_then(|(m, _)| robot_state_from_wire(&m).ok())
-                    .and_then(|r| r.task_goal);
-                if let Some((w, _)) = feedback_sub.get()
-                    && let Ok((_, w)) = wrench_from_wire(&w)
-                {
-                    haptic.feedback(w);
-                }
-                haptic.step(now, goal.as_ref(), TICK_NS as f64 * 1e-9);
-                haptic_pub.put(&haptic_state_to_wire(&haptic.snapshot()));
-            }
-            haptic_node
-        })
+    let c = ctx.clone();
+    let haptic = spawn("haptic")
+        .spawn(move || haptic_loop(&haptic_node, &mut haptic, &c).map_err(failed("haptic")))
         .map_err(|e| e.to_string())?;
 
-    // perceive: one estimate per new cloud, for the robot's current mode.
-    let estimate_pub = counters
-        .publisher::<v1::Estimate>(&perceive_node, Topic::PerceptionEstimate)
-        .map_err(net)?;
-    let cloud_sub = perceive_node
-        .latest::<foxglove::messages::PointCloud>(Topic::SensorPoints)
-        .map_err(net)?;
-    let perceive_robot_sub = perceive_node
-        .latest::<v1::RobotState>(Topic::RobotState)
-        .map_err(net)?;
-    let perceive_shared = Arc::clone(&shared);
-    let monitor_schedule = Arc::clone(&schedule);
-    let perceive_thread = thread::Builder::new()
-        .name("perceive".into())
+    let (c, sc) = (ctx.clone(), Arc::clone(&schedule));
+    let perceive_thread = spawn("perceive")
         .spawn(move || {
-            let mut last = 0;
             let mut log = PerceptionLog::default();
-            while !perceive_shared.stop.load(Ordering::Relaxed) {
-                let Some((m, received)) = cloud_sub.newer_than(last) else {
-                    thread::sleep(Duration::from_micros(500));
-                    continue;
-                };
-                last = received;
-                let mode = perceive_robot_sub
-                    .get()
-                    .and_then(|(r, _)| robot_state_from_wire(&r).ok())
-                    .and_then(|r| r.mode);
-                let (Ok(cloud), Some(mode)) = (cloud_from_foxglove(&m), mode) else {
-                    continue;
-                };
-                let out = workers.install(|| perceive(estimator.as_mut(), mode, &cloud));
-                let noisy = schedule.active(cloud.stamp_ns() - start_ns).map(|w| w.kind)
-                    == Some(FailureKind::NoiseBurst);
-                log.add(&out, noisy);
-                estimate_pub.put(&out.to_wire(estimator.method(), wall_clock_ns()));
-            }
-            (log, perceive_node)
+            perceive_loop(
+                &perceive_node,
+                estimator.as_mut(),
+                &workers,
+                &c,
+                &mut |out| {
+                    let noisy = sc.active(out.stamp_ns - start_ns).map(|w| w.kind)
+                        == Some(FailureKind::NoiseBurst);
+                    log.add(out, noisy);
+                },
+            )
+            .map(|()| log)
+            .map_err(failed("perceive"))
         })
         .map_err(|e| e.to_string())?;
 
-    // authority: the control loop at 1 kHz.
     let staleness_ns = control.params().authority.staleness_ns;
-    let wrench_pub = counters
-        .publisher::<v1::Wrench>(&authority_node, Topic::CmdWrench)
-        .map_err(net)?;
-    let state_pub = counters
-        .publisher::<v1::AuthorityState>(&authority_node, Topic::AuthorityState)
-        .map_err(net)?;
-    let events_pub = counters
-        .publisher::<v1::AuthorityEvent>(&authority_node, Topic::AuthorityEvents)
-        .map_err(net)?;
-    let feedback_pub = counters
-        .publisher::<v1::Wrench>(&authority_node, Topic::HapticFeedback)
-        .map_err(net)?;
-    let estimate_sub = authority_node
-        .latest::<v1::Estimate>(Topic::PerceptionEstimate)
-        .map_err(net)?;
-    let robot_sub = authority_node
-        .latest::<v1::RobotState>(Topic::RobotState)
-        .map_err(net)?;
-    let hand_sub = authority_node
-        .latest::<v1::HapticState>(Topic::HapticState)
-        .map_err(net)?;
-    let pedal_sub = authority_node
-        .latest::<v1::Pedal>(Topic::CmdPedal)
-        .map_err(net)?;
     let grace = period + 200_000_000;
     let world_from_partition = setup.world_from_partition;
-    let authority_shared = Arc::clone(&shared);
-    let authority = thread::Builder::new()
-        .name("authority".into())
+    let (c, sh, sc) = (ctx.clone(), Arc::clone(&shared), Arc::clone(&schedule));
+    let authority = spawn("authority")
         .spawn(move || {
-            if realtime {
-                realtime_priority("authority");
-            }
-            let mut monitor = Monitor::new(start_ns, Arc::clone(&monitor_schedule), grace);
-            let mut jitter = Histogram::default();
-            let mut est_latency = Histogram::default();
-            let mut estimate: Option<ReceivedEstimate> = None;
-            let mut estimate_correct = None;
-            let (mut last_est, mut last_hand) = (0, 0);
-            let t0 = Instant::now();
-            let mut k: u64 = 0;
-            while !authority_shared.stop.load(Ordering::Relaxed) {
-                k += 1;
-                jitter.add(sleep_until(t0 + Duration::from_millis(k)));
-                let now = wall_clock_ns();
-                let mut published_ns = None;
-                if let Some((m, received)) = estimate_sub.newer_than(last_est) {
-                    last_est = received;
-                    if let Ok((input, pose)) = estimate_from_wire(&m) {
-                        published_ns =
-                            Some(input.stamp_ns + i64::try_from(m.latency_ns).unwrap_or(0));
-                        estimate_correct = if input.perception_error.is_none() {
-                            lock(&authority_shared.truth)
-                                .iter()
-                                .find(|(t, _)| *t == input.stamp_ns)
-                                .map(|(_, world_from_sensor)| {
-                                    let truth = world_from_partition[input.mode.index()].inverse()
-                                        * world_from_sensor;
-                                    is_correct(&pose, &truth)
-                                })
-                        } else {
-                            None
-                        };
-                        estimate = Some(ReceivedEstimate {
-                            input,
-                            partition_from_sensor: pose,
-                        });
-                    }
-                }
-                if let Some((m, received)) = hand_sub.newer_than(last_hand) {
-                    last_hand = received;
-                    if let Ok(h) = haptic_state_from_wire(&m) {
-                        control.haptic(h);
-                    }
-                }
-                let robot = robot_sub
-                    .get()
-                    .and_then(|(m, _)| robot_state_from_wire(&m).ok());
-                let pedal = pedal_sub.get().and_then(|(m, _)| pedal_from_wire(&m).ok());
-                let out = control.tick(&ControlInputs {
-                    now_ns: now,
-                    estimate: estimate.as_ref(),
-                    robot: robot.as_ref(),
-                    pedal,
-                    fixture_disturbance_m: monitor_schedule.fixture_offset_m(now - start_ns),
-                });
-                wrench_pub.put(&wrench_to_wire(now, "world", &out.wrench));
-                state_pub.put(&authority_state_to_wire(now, &out.decision, out.mode));
-                if let Some(p) = published_ns {
-                    est_latency.add((wall_clock_ns() - p) as f64 * 1e-3);
-                }
-                for e in &out.events {
-                    events_pub.put(&authority_event_to_wire(e));
-                }
-                feedback_pub.put(&wrench_to_wire(now, "world", &out.feedback));
-                monitor.observe(now, &out, estimate_correct);
-                if k.is_multiple_of(250) {
-                    *lock(&authority_shared.status) = format!(
-                        "t {:5.1} s  mode {:<11}  α {}  tr Σ {:9.2e} / β {:9.2e}  {}",
-                        (now - start_ns) as f64 * 1e-9,
-                        out.mode.map_or("done", |m| m.name()),
-                        if out.decision.alpha < 1.0 {
-                            "½ assist"
-                        } else {
-                            "1 teleop"
-                        },
-                        out.decision.metric.unwrap_or(f64::NAN),
-                        out.decision.beta.unwrap_or(f64::NAN),
-                        crate::msg::convert::reason_text(&out.decision.reason).0,
-                    );
-                }
-            }
-            (monitor, jitter, est_latency, authority_node)
+            let mut monitor = Monitor::new(start_ns, Arc::clone(&sc), grace);
+            let mut ticks: u64 = 0;
+            let figures = authority_loop(
+                &authority_node,
+                &mut control,
+                &c,
+                &mut AuthorityHooks {
+                    disturbance: &|now| sc.fixture_offset_m(now - start_ns),
+                    judge: &|input, pose| {
+                        lock(&sh.truth)
+                            .iter()
+                            .find(|(t, _)| *t == input.stamp_ns)
+                            .map(|(_, world_from_sensor)| {
+                                let truth = world_from_partition[input.mode.index()].inverse()
+                                    * world_from_sensor;
+                                is_correct(pose, &truth)
+                            })
+                    },
+                    observe: &mut |now, out, correct| {
+                        monitor.observe(now, out, correct);
+                        ticks += 1;
+                        if ticks.is_multiple_of(250) {
+                            *lock(&sh.status) = status_line(now - start_ns, out);
+                        }
+                    },
+                },
+            );
+            c.stop.store(true, Ordering::Relaxed);
+            figures.map(|f| (monitor, f)).map_err(failed("authority"))
         })
         .map_err(|e| e.to_string())?;
 
     let mut last_status = Instant::now();
-    while !shared.stop.load(Ordering::Relaxed) {
+    while !ctx.stop.load(Ordering::Relaxed) {
         thread::sleep(Duration::from_millis(50));
         if let Some(every) = options.status_every_s
             && last_status.elapsed().as_secs_f64() >= every
@@ -510,12 +249,11 @@ pub fn run_zenoh(
         }
     }
     let joined = |name: &str| format!("node thread {name} panicked");
-    let (tasks, _sim_node) = sim.join().map_err(|_| joined("sim"))?;
-    let _sensor_node = sensor.join().map_err(|_| joined("sensor"))?;
-    let _haptic_node = haptic.join().map_err(|_| joined("haptic"))?;
-    let (log, _perceive_node) = perceive_thread.join().map_err(|_| joined("perceive"))?;
-    let (monitor, jitter, est_latency, _authority_node) =
-        authority.join().map_err(|_| joined("authority"))?;
+    let tasks = sim.join().map_err(|_| joined("sim"))??;
+    sensor.join().map_err(|_| joined("sensor"))??;
+    haptic.join().map_err(|_| joined("haptic"))??;
+    let log = perceive_thread.join().map_err(|_| joined("perceive"))??;
+    let (monitor, loop_figures) = authority.join().map_err(|_| joined("authority"))??;
     let end_ns = wall_clock_ns();
     let recording = match recorder {
         Some((r, _node)) => Some(r.stop().map_err(|e| format!("recording: {e}"))?),
@@ -527,58 +265,10 @@ pub fn run_zenoh(
         detection_bound_ms: (period + TICK_NS) as f64 * 1e-6 + log.compute_max_ms(),
         detection_bound_dead_sensor_ms: (staleness_ns + TICK_NS) as f64 * 1e-6,
         perception: Some(log.figures()),
-        loop_jitter_us: Some(jitter.quantiles()),
-        estimate_to_state_ms: Some(est_latency.quantiles().scaled(1e-3)),
-        messages_published: counters.snapshot(),
+        loop_jitter_us: Some(loop_figures.lateness_us.quantiles()),
+        estimate_to_state_ms: Some(loop_figures.estimate_to_state_us.quantiles().scaled(1e-3)),
+        messages_published: ctx.counters.snapshot(),
         transport: "zenoh",
     };
     Ok(monitor.finish(config, end_ns, figures))
-}
-
-/// A fixed-size histogram of microseconds (1 µs bins up to 50 ms, one overflow bin): quantiles
-/// of a 10-minute run without a growing buffer.
-struct Histogram {
-    bins: Vec<u64>,
-    max: f64,
-}
-
-impl Default for Histogram {
-    fn default() -> Self {
-        Self {
-            bins: vec![0; 50_001],
-            max: 0.0,
-        }
-    }
-}
-
-impl Histogram {
-    fn add(&mut self, us: f64) {
-        let us = us.max(0.0);
-        self.max = self.max.max(us);
-        let i = (us as usize).min(self.bins.len() - 1);
-        self.bins[i] += 1;
-    }
-
-    fn quantiles(&self) -> Quantiles {
-        let n: u64 = self.bins.iter().sum();
-        let at = |f: f64| {
-            if n == 0 {
-                return f64::NAN;
-            }
-            let target = ((n - 1) as f64 * f).round() as u64;
-            let mut seen = 0;
-            for (i, c) in self.bins.iter().enumerate() {
-                seen += c;
-                if seen > target {
-                    return i as f64;
-                }
-            }
-            self.max
-        };
-        Quantiles {
-            p50: at(0.5),
-            p99: at(0.99),
-            max: self.max,
-        }
-    }
 }

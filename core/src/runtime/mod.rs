@@ -12,6 +12,7 @@ mod failure;
 mod haptic;
 mod live;
 mod lockstep;
+mod nodes;
 mod perceive;
 mod recorder_node;
 mod replay;
@@ -27,6 +28,10 @@ pub use failure::{
 pub use haptic::HapticSim;
 pub use live::{DEMO_ROBOT, LiveOptions, free_loopback_port, run_zenoh};
 pub use lockstep::{TICK_NS, run_lockstep};
+pub use nodes::{
+    AuthorityFigures, AuthorityHooks, Counted, Counters, FrameTruth, Histogram, LoopContext,
+    authority_loop, haptic_loop, perceive_loop, sensor_loop, sim_loop, status_line,
+};
 pub use perceive::{
     ClassicalEstimator, PerceptionOutput, PerceptionSetupError, PoseEstimator, PoseWithCovariance,
     perceive,

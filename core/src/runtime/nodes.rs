@@ -1,0 +1,451 @@
+//! The nodes' zenoh loops: each declares its publishers and subscribers on a [`Node`] and runs
+//! until `stop` is set. The embedded demo runs them as threads of one process; `spirit sim`,
+//! `spirit haptic`, `spirit perceive` and `spirit authority` run one each (DESIGN §6).
+
+use std::collections::{BTreeMap, VecDeque};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
+use std::thread;
+use std::time::{Duration, Instant};
+
+use nalgebra::{Isometry3, Vector3};
+
+use super::control::{ControlInputs, ControlLoop, ControlOutput, ReceivedEstimate};
+use super::haptic::HapticSim;
+use super::lockstep::TICK_NS;
+use super::perceive::{PerceptionOutput, PoseEstimator, perceive};
+use super::robot::{RobotSim, SensorSim};
+use super::scenario::Quantiles;
+use crate::authority::EstimateInput;
+use crate::msg::cloud::{cloud_from_foxglove, cloud_to_foxglove};
+use crate::msg::convert::{
+    authority_event_to_wire, authority_state_to_wire, estimate_from_wire, haptic_state_from_wire,
+    haptic_state_to_wire, pedal_from_wire, robot_state_from_wire, robot_state_to_wire,
+    wrench_from_wire, wrench_to_wire,
+};
+use crate::msg::schema::WireMessage;
+use crate::msg::v1;
+use crate::net::{NetError, Node, Topic, TypedPublisher, wall_clock_ns};
+
+/// The last frames' capture stamps with the true camera pose (`world_from_sensor`), for scoring.
+pub type FrameTruth = Mutex<VecDeque<(i64, Isometry3<f64>)>>;
+
+pub(crate) fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(PoisonError::into_inner)
+}
+
+/// A publisher that counts what it sent; a failed put is logged, never fatal to a loop.
+pub struct Counted<M> {
+    publisher: TypedPublisher<M>,
+    key: String,
+    sent: Arc<AtomicU64>,
+}
+
+impl<M: WireMessage> Counted<M> {
+    /// Publishes one message.
+    pub fn put(&self, m: &M) {
+        match self.publisher.put(m) {
+            Ok(()) => {
+                self.sent.fetch_add(1, Ordering::Relaxed);
+            }
+            Err(e) => tracing::warn!(key = %self.key, error = %e, "publish failed"),
+        }
+    }
+}
+
+/// Per-key publication counters shared by the nodes of a process.
+#[derive(Default, Clone)]
+pub struct Counters(Arc<Mutex<BTreeMap<String, Arc<AtomicU64>>>>);
+
+impl Counters {
+    /// A counted publisher of `M` on `topic`.
+    pub fn publisher<M: WireMessage>(
+        &self,
+        node: &Node,
+        topic: Topic,
+    ) -> Result<Counted<M>, NetError> {
+        let key = topic.key(node.robot());
+        let sent = Arc::clone(lock(&self.0).entry(key.clone()).or_default());
+        Ok(Counted {
+            publisher: node.publisher::<M>(topic)?,
+            key,
+            sent,
+        })
+    }
+
+    /// Messages sent per key so far.
+    pub fn snapshot(&self) -> BTreeMap<String, u64> {
+        lock(&self.0)
+            .iter()
+            .map(|(k, v)| (k.clone(), v.load(Ordering::Relaxed)))
+            .collect()
+    }
+}
+
+/// What every loop shares: when to stop, the counters, whether to ask for real-time priority.
+#[derive(Clone, Default)]
+pub struct LoopContext {
+    /// Set to end every loop (any loop may set it: the sim does when the tasks are done).
+    pub stop: Arc<AtomicBool>,
+    /// Publication counters.
+    pub counters: Counters,
+    /// Ask for SCHED_FIFO in the 1 kHz loops.
+    pub realtime: bool,
+}
+
+impl LoopContext {
+    fn running(&self) -> bool {
+        !self.stop.load(Ordering::Relaxed)
+    }
+}
+
+/// Sleeps until `deadline` and returns how late it woke (µs).
+fn sleep_until(deadline: Instant) -> f64 {
+    let now = Instant::now();
+    if deadline > now {
+        thread::sleep(deadline - now);
+    }
+    Instant::now()
+        .saturating_duration_since(deadline)
+        .as_secs_f64()
+        * 1e6
+}
+
+/// Asks for real-time (SCHED_FIFO) scheduling of the calling 1 kHz loop thread. Needs
+/// CAP_SYS_NICE or root; without it the loop runs at normal priority and this is logged once.
+fn realtime_priority(loop_name: &str) {
+    use thread_priority::{
+        RealtimeThreadSchedulePolicy, ThreadPriority, ThreadSchedulePolicy,
+        set_thread_priority_and_policy, thread_native_id,
+    };
+    let priority = ThreadPriority::Crossplatform(80u8.try_into().unwrap_or_default());
+    let policy = ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo);
+    if let Err(e) = set_thread_priority_and_policy(thread_native_id(), priority, policy) {
+        tracing::warn!(
+            loop_name,
+            error = ?e,
+            "no real-time priority for the control loop; jitter will be higher"
+        );
+    }
+}
+
+/// A fixed-size histogram of microseconds (1 µs bins up to 50 ms, one overflow bin): quantiles
+/// of a 10-minute run without a growing buffer.
+pub struct Histogram {
+    bins: Vec<u64>,
+    max: f64,
+}
+
+impl Default for Histogram {
+    fn default() -> Self {
+        Self {
+            bins: vec![0; 50_001],
+            max: 0.0,
+        }
+    }
+}
+
+impl Histogram {
+    /// Adds one value (µs).
+    pub fn add(&mut self, us: f64) {
+        let us = us.max(0.0);
+        self.max = self.max.max(us);
+        let i = (us as usize).min(self.bins.len() - 1);
+        self.bins[i] += 1;
+    }
+
+    /// p50, p99 (to the µs bin) and the exact maximum.
+    pub fn quantiles(&self) -> Quantiles {
+        let n: u64 = self.bins.iter().sum();
+        let at = |f: f64| {
+            if n == 0 {
+                return f64::NAN;
+            }
+            let target = ((n - 1) as f64 * f).round() as u64;
+            let mut seen = 0;
+            for (i, c) in self.bins.iter().enumerate() {
+                seen += c;
+                if seen > target {
+                    return i as f64;
+                }
+            }
+            self.max
+        };
+        Quantiles {
+            p50: at(0.5),
+            p99: at(0.99),
+            max: self.max,
+        }
+    }
+}
+
+/// The robot at 1 kHz: `cmd/wrench` in, `robot/state` out; keeps `camera` (the depth camera's
+/// pose, for the sensor in the same process) current. Sets `stop` when the tasks are done or at
+/// `end_ns` (wall clock).
+pub fn sim_loop(
+    node: &Node,
+    robot: &mut RobotSim,
+    camera: &Mutex<Isometry3<f64>>,
+    end_ns: Option<i64>,
+    ctx: &LoopContext,
+) -> Result<(), NetError> {
+    let robot_pub = ctx
+        .counters
+        .publisher::<v1::RobotState>(node, Topic::RobotState)?;
+    let wrench_sub = node.latest::<v1::Wrench>(Topic::CmdWrench)?;
+    if ctx.realtime {
+        realtime_priority("sim");
+    }
+    let t0 = Instant::now();
+    let mut k: u64 = 0;
+    let mut last_cmd = 0;
+    while ctx.running() {
+        k += 1;
+        sleep_until(t0 + Duration::from_millis(k));
+        let now = wall_clock_ns();
+        if let Some((m, received)) = wrench_sub.newer_than(last_cmd) {
+            last_cmd = received;
+            if let Ok((_, w)) = wrench_from_wire(&m) {
+                robot.command(received, w);
+            }
+        }
+        robot.step(now, TICK_NS as f64 * 1e-9);
+        *lock(camera) = robot.world_from_sensor();
+        robot_pub.put(&robot_state_to_wire(&robot.snapshot()));
+        if robot.task().is_complete() || end_ns.is_some_and(|e| now >= e) {
+            ctx.stop.store(true, Ordering::Relaxed);
+        }
+    }
+    Ok(())
+}
+
+/// Depth frames every `period_ns` from `camera` on `workers`: `sensor/points` out. Each frame's
+/// stamp and true camera pose go to `truth` (the last 64), for scoring.
+pub fn sensor_loop(
+    node: &Node,
+    sensor: &mut SensorSim,
+    camera: &Mutex<Isometry3<f64>>,
+    period_ns: i64,
+    workers: &rayon::ThreadPool,
+    truth: Option<&FrameTruth>,
+    ctx: &LoopContext,
+) -> Result<(), NetError> {
+    let cloud_pub = ctx
+        .counters
+        .publisher::<foxglove::messages::PointCloud>(node, Topic::SensorPoints)?;
+    let t0 = Instant::now();
+    let mut k: u64 = 0;
+    while ctx.running() {
+        sleep_until(t0 + Duration::from_nanos(k * period_ns.max(1) as u64));
+        k += 1;
+        let now = wall_clock_ns();
+        let pose = *lock(camera);
+        match workers.install(|| sensor.capture(now, &pose)) {
+            Ok(Some(cloud)) => {
+                if let Some(truth) = truth {
+                    let mut t = lock(truth);
+                    t.push_back((now, pose));
+                    if t.len() > 64 {
+                        t.pop_front();
+                    }
+                }
+                cloud_pub.put(&cloud_to_foxglove(&cloud));
+            }
+            Ok(None) => {}
+            Err(e) => tracing::warn!(error = %e, "sensor capture failed"),
+        }
+    }
+    Ok(())
+}
+
+/// The haptic device at 1 kHz: `robot/state` (the goal shown to the operator) and
+/// `haptic/feedback` in, `haptic/state` out.
+pub fn haptic_loop(node: &Node, haptic: &mut HapticSim, ctx: &LoopContext) -> Result<(), NetError> {
+    let haptic_pub = ctx
+        .counters
+        .publisher::<v1::HapticState>(node, Topic::HapticState)?;
+    let robot_sub = node.latest::<v1::RobotState>(Topic::RobotState)?;
+    let feedback_sub = node.latest::<v1::Wrench>(Topic::HapticFeedback)?;
+    if ctx.realtime {
+        realtime_priority("haptic");
+    }
+    let t0 = Instant::now();
+    let mut k: u64 = 0;
+    while ctx.running() {
+        k += 1;
+        sleep_until(t0 + Duration::from_millis(k));
+        let now = wall_clock_ns();
+        let goal = robot_sub
+            .get()
+            .and_then(|(m, _)| robot_state_from_wire(&m).ok())
+            .and_then(|r| r.task_goal);
+        if let Some((w, _)) = feedback_sub.get()
+            && let Ok((_, w)) = wrench_from_wire(&w)
+        {
+            haptic.feedback(w);
+        }
+        haptic.step(now, goal.as_ref(), TICK_NS as f64 * 1e-9);
+        haptic_pub.put(&haptic_state_to_wire(&haptic.snapshot()));
+    }
+    Ok(())
+}
+
+/// One estimate per new cloud for the robot's current mode: `sensor/points` and `robot/state`
+/// in, `perception/estimate` out. `observe` sees every output with its cloud's stamp.
+pub fn perceive_loop(
+    node: &Node,
+    estimator: &mut dyn PoseEstimator,
+    workers: &rayon::ThreadPool,
+    ctx: &LoopContext,
+    observe: &mut dyn FnMut(&PerceptionOutput),
+) -> Result<(), NetError> {
+    let estimate_pub = ctx
+        .counters
+        .publisher::<v1::Estimate>(node, Topic::PerceptionEstimate)?;
+    let cloud_sub = node.latest::<foxglove::messages::PointCloud>(Topic::SensorPoints)?;
+    let robot_sub = node.latest::<v1::RobotState>(Topic::RobotState)?;
+    let mut last = 0;
+    while ctx.running() {
+        let Some((m, received)) = cloud_sub.newer_than(last) else {
+            thread::sleep(Duration::from_micros(500));
+            continue;
+        };
+        last = received;
+        let mode = robot_sub
+            .get()
+            .and_then(|(r, _)| robot_state_from_wire(&r).ok())
+            .and_then(|r| r.mode);
+        let (Ok(cloud), Some(mode)) = (cloud_from_foxglove(&m), mode) else {
+            continue;
+        };
+        let out = workers.install(|| perceive(estimator, mode, &cloud));
+        observe(&out);
+        estimate_pub.put(&out.to_wire(estimator.method(), wall_clock_ns()));
+    }
+    Ok(())
+}
+
+/// What the authority loop lets its host measure or inject (the demo's scoring; nothing for a
+/// deployed node).
+pub struct AuthorityHooks<'a> {
+    /// Experiment injection: the fixture-target offset at a time (ns).
+    pub disturbance: &'a dyn Fn(i64) -> Vector3<f64>,
+    /// Whether an estimate is right (the simulator's truth), when known.
+    pub judge: &'a dyn Fn(&EstimateInput, &Isometry3<f64>) -> Option<bool>,
+    /// Every tick's output, with the judgement of the estimate in use.
+    pub observe: &'a mut dyn FnMut(i64, &ControlOutput, Option<bool>),
+}
+
+/// Loop timing figures of the authority node.
+#[derive(Default)]
+pub struct AuthorityFigures {
+    /// Wake-up lateness of each tick (µs).
+    pub lateness_us: Histogram,
+    /// Estimate published → the authority state that used it published (µs).
+    pub estimate_to_state_us: Histogram,
+}
+
+/// The authority node at 1 kHz: `perception/estimate`, `robot/state`, `haptic/state`, `cmd/pedal`
+/// in; `cmd/wrench`, `authority/state`, `authority/events`, `haptic/feedback` out.
+pub fn authority_loop(
+    node: &Node,
+    control: &mut ControlLoop,
+    ctx: &LoopContext,
+    hooks: &mut AuthorityHooks<'_>,
+) -> Result<AuthorityFigures, NetError> {
+    let wrench_pub = ctx
+        .counters
+        .publisher::<v1::Wrench>(node, Topic::CmdWrench)?;
+    let state_pub = ctx
+        .counters
+        .publisher::<v1::AuthorityState>(node, Topic::AuthorityState)?;
+    let events_pub = ctx
+        .counters
+        .publisher::<v1::AuthorityEvent>(node, Topic::AuthorityEvents)?;
+    let feedback_pub = ctx
+        .counters
+        .publisher::<v1::Wrench>(node, Topic::HapticFeedback)?;
+    let estimate_sub = node.latest::<v1::Estimate>(Topic::PerceptionEstimate)?;
+    let robot_sub = node.latest::<v1::RobotState>(Topic::RobotState)?;
+    let hand_sub = node.latest::<v1::HapticState>(Topic::HapticState)?;
+    let pedal_sub = node.latest::<v1::Pedal>(Topic::CmdPedal)?;
+    if ctx.realtime {
+        realtime_priority("authority");
+    }
+    let mut figures = AuthorityFigures::default();
+    let mut estimate: Option<ReceivedEstimate> = None;
+    let mut estimate_correct = None;
+    let (mut last_est, mut last_hand) = (0, 0);
+    let t0 = Instant::now();
+    let mut k: u64 = 0;
+    while ctx.running() {
+        k += 1;
+        figures
+            .lateness_us
+            .add(sleep_until(t0 + Duration::from_millis(k)));
+        let now = wall_clock_ns();
+        let mut published_ns = None;
+        if let Some((m, received)) = estimate_sub.newer_than(last_est) {
+            last_est = received;
+            if let Ok((input, pose)) = estimate_from_wire(&m) {
+                published_ns = Some(input.stamp_ns + i64::try_from(m.latency_ns).unwrap_or(0));
+                estimate_correct = if input.perception_error.is_none() {
+                    (hooks.judge)(&input, &pose)
+                } else {
+                    None
+                };
+                estimate = Some(ReceivedEstimate {
+                    input,
+                    partition_from_sensor: pose,
+                });
+            }
+        }
+        if let Some((m, received)) = hand_sub.newer_than(last_hand) {
+            last_hand = received;
+            if let Ok(h) = haptic_state_from_wire(&m) {
+                control.haptic(h);
+            }
+        }
+        let robot = robot_sub
+            .get()
+            .and_then(|(m, _)| robot_state_from_wire(&m).ok());
+        let pedal = pedal_sub.get().and_then(|(m, _)| pedal_from_wire(&m).ok());
+        let out = control.tick(&ControlInputs {
+            now_ns: now,
+            estimate: estimate.as_ref(),
+            robot: robot.as_ref(),
+            pedal,
+            fixture_disturbance_m: (hooks.disturbance)(now),
+        });
+        wrench_pub.put(&wrench_to_wire(now, "world", &out.wrench));
+        state_pub.put(&authority_state_to_wire(now, &out.decision, out.mode));
+        if let Some(p) = published_ns {
+            figures
+                .estimate_to_state_us
+                .add((wall_clock_ns() - p) as f64 * 1e-3);
+        }
+        for e in &out.events {
+            events_pub.put(&authority_event_to_wire(e));
+        }
+        feedback_pub.put(&wrench_to_wire(now, "world", &out.feedback));
+        (hooks.observe)(now, &out, estimate_correct);
+    }
+    Ok(figures)
+}
+
+/// A one-line status of a tick, for consoles that have no GUI.
+pub fn status_line(elapsed_ns: i64, out: &ControlOutput) -> String {
+    format!(
+        "t {:5.1} s  mode {:<11}  α {}  tr Σ {:9.2e} / β {:9.2e}  {}",
+        elapsed_ns as f64 * 1e-9,
+        out.mode.map_or("done", |m| m.name()),
+        if out.decision.alpha < 1.0 {
+            "½ assist"
+        } else {
+            "1 teleop"
+        },
+        out.decision.metric.unwrap_or(f64::NAN),
+        out.decision.beta.unwrap_or(f64::NAN),
+        crate::msg::convert::reason_text(&out.decision.reason).0,
+    )
+}
