@@ -59,7 +59,7 @@ pub struct DemoArgs {
     twin: TwinSource,
 }
 
-fn load_beta(path: &std::path::Path) -> anyhow::Result<[f64; 4]> {
+pub fn load_beta(path: &std::path::Path) -> anyhow::Result<[f64; 4]> {
     let text = std::fs::read_to_string(path).with_context(|| {
         format!(
             "reading β calibration {} (make it with `spirit calibrate`)",

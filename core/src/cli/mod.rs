@@ -4,6 +4,7 @@ mod calibrate;
 mod demo;
 mod eval;
 mod matrix_file;
+mod node;
 mod record;
 mod recover;
 mod register;
@@ -39,6 +40,14 @@ enum Command {
     Calibrate(calibrate::CalibrateArgs),
     /// Run the whole simulated system: robot, sensor, operator, perception, authority.
     Demo(demo::DemoArgs),
+    /// The simulated robot and its depth sensor, as a zenoh node.
+    Sim(node::NodeArgs),
+    /// The simulated haptic device with its scripted operator, as a zenoh node.
+    Haptic(node::NodeArgs),
+    /// Perception (points + task mode in, estimate out), as a zenoh node.
+    Perceive(node::NodeArgs),
+    /// The 1 kHz authority loop (estimate, robot, haptic, pedal in; wrench, α out), as a zenoh node.
+    Authority(node::NodeArgs),
     /// Record every topic of a robot to MCAP.
     Record(record::RecordArgs),
     /// Publish a recording back onto zenoh.
@@ -77,6 +86,10 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Demo(a) => demo::run(&a),
         Command::Router(a) => router::run(&a),
         Command::Record(a) => record::run(&a),
+        Command::Sim(a) => node::run(node::Role::Sim, &a),
+        Command::Haptic(a) => node::run(node::Role::Haptic, &a),
+        Command::Perceive(a) => node::run(node::Role::Perceive, &a),
+        Command::Authority(a) => node::run(node::Role::Authority, &a),
         Command::Replay(a) => replay::run(&a),
     }
 }
