@@ -32,6 +32,7 @@ fn every_node_talks_over_zenoh_and_an_outside_session_can_watch() {
         perception_threads: 1,
         realtime: false,
         record: Some(recording.clone()),
+        repeat: false,
     };
     let watcher = std::thread::Builder::new()
         .name("outside-session".into())

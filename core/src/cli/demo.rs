@@ -12,6 +12,10 @@ use super::TwinSource;
 
 /// Arguments of `spirit demo`.
 #[derive(Debug, clap::Args)]
+#[allow(
+    clippy::struct_excessive_bools,
+    reason = "each bool is an independent command-line switch"
+)]
 pub struct DemoArgs {
     /// What to run.
     #[arg(long, value_enum, default_value_t = Scenario::Nominal)]
@@ -46,6 +50,10 @@ pub struct DemoArgs {
     /// zenoh client, a router) can join its network, e.g. tcp/127.0.0.1:7447.
     #[arg(long, value_name = "ENDPOINT")]
     listen: Vec<String>,
+    /// Start the four tasks again when they are done, until --duration (zenoh runs; for long
+    /// runs such as the memory measurement).
+    #[arg(long)]
+    repeat: bool,
     /// Record every topic to this MCAP file (zenoh runs only).
     #[arg(long, value_name = "FILE.mcap")]
     record: Option<PathBuf>,
@@ -139,6 +147,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
             perception_threads: 1,
             realtime: !args.no_realtime,
             record: args.record.clone(),
+            repeat: args.repeat,
         };
         run_zenoh(&setup, &config, Box::new(estimator), &options).map_err(anyhow::Error::msg)?
     };

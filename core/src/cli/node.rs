@@ -154,6 +154,7 @@ pub fn run(role: Role, args: &NodeArgs) -> anyhow::Result<()> {
                     &mut robot,
                     &camera,
                     Some(start_ns + duration_ns),
+                    false,
                     &ctx,
                 );
                 ctx.stop.store(true, Ordering::Relaxed);

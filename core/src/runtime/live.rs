@@ -42,6 +42,8 @@ pub struct LiveOptions {
     pub realtime: bool,
     /// Record every topic to this MCAP file (a sixth node, `recorder`).
     pub record: Option<std::path::PathBuf>,
+    /// Start the four tasks again when they are done, until the duration (long runs).
+    pub repeat: bool,
 }
 
 /// Picks a free TCP port on 127.0.0.1 (bind to :0 and release; zenoh cannot report the port it
@@ -144,6 +146,7 @@ pub fn run_zenoh(
     let spawn = |name: &str| thread::Builder::new().name(name.into());
     let failed = |name: &'static str| move |e: crate::net::NetError| format!("node {name}: {e}");
 
+    let repeat = options.repeat;
     let (c, sh, end) = (
         ctx.clone(),
         Arc::clone(&shared),
@@ -151,10 +154,9 @@ pub fn run_zenoh(
     );
     let sim = spawn("sim")
         .spawn(move || {
-            let r = sim_loop(&sim_node, &mut robot, &sh.camera, Some(end), &c);
+            let r = sim_loop(&sim_node, &mut robot, &sh.camera, Some(end), repeat, &c);
             c.stop.store(true, Ordering::Relaxed);
-            r.map(|()| robot.task().results().to_vec())
-                .map_err(failed("sim"))
+            r.map(|()| robot.all_results()).map_err(failed("sim"))
         })
         .map_err(|e| e.to_string())?;
 

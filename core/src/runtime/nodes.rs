@@ -180,13 +180,14 @@ impl Histogram {
 }
 
 /// The robot at 1 kHz: `cmd/wrench` in, `robot/state` out; keeps `camera` (the depth camera's
-/// pose, for the sensor in the same process) current. Sets `stop` when the tasks are done or at
-/// `end_ns` (wall clock).
+/// pose, for the sensor in the same process) current. Sets `stop` at `end_ns` (wall clock) and
+/// when the tasks are done, unless `repeat`: then the sequence starts again.
 pub fn sim_loop(
     node: &Node,
     robot: &mut RobotSim,
     camera: &Mutex<Isometry3<f64>>,
     end_ns: Option<i64>,
+    repeat: bool,
     ctx: &LoopContext,
 ) -> Result<(), NetError> {
     let robot_pub = ctx
@@ -212,7 +213,9 @@ pub fn sim_loop(
         robot.step(now, TICK_NS as f64 * 1e-9);
         *lock(camera) = robot.world_from_sensor();
         robot_pub.put(&robot_state_to_wire(&robot.snapshot()));
-        if robot.task().is_complete() || end_ns.is_some_and(|e| now >= e) {
+        if robot.task().is_complete() && repeat {
+            robot.restart_tasks(now);
+        } else if robot.task().is_complete() || end_ns.is_some_and(|e| now >= e) {
             ctx.stop.store(true, Ordering::Relaxed);
         }
     }

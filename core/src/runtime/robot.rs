@@ -73,6 +73,8 @@ pub struct RobotSim {
     base: FloatingBase,
     tool: EndEffector,
     task: TaskSequence,
+    /// Results of earlier cycles (see [`RobotSim::restart_tasks`]).
+    past_results: Vec<crate::sim::TaskResult>,
     command: Option<(i64, Twist6)>,
     key_views: [Isometry3<f64>; 4],
     last_mode: TaskMode,
@@ -88,6 +90,7 @@ impl RobotSim {
             base: FloatingBase::new(params.base),
             tool: EndEffector::new(params.end_effector, start_pose()),
             task,
+            past_results: Vec::new(),
             command: None,
             key_views: key_views(twin)?,
             last_mode,
@@ -130,6 +133,20 @@ impl RobotSim {
     /// The task state machine.
     pub fn task(&self) -> &TaskSequence {
         &self.task
+    }
+
+    /// Starts the four tasks again from the scenario's initial state (cage back on the first
+    /// pipe, valve closed) wherever the tool is: long runs repeat the sequence.
+    pub fn restart_tasks(&mut self, now_ns: i64) {
+        self.past_results.extend_from_slice(self.task.results());
+        self.task = TaskSequence::new(self.params.tolerances, now_ns);
+    }
+
+    /// Every task result of every cycle so far, in order.
+    pub fn all_results(&self) -> Vec<crate::sim::TaskResult> {
+        let mut all = self.past_results.clone();
+        all.extend_from_slice(self.task.results());
+        all
     }
 
     /// The state to publish.

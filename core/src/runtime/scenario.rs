@@ -232,6 +232,10 @@ impl Monitor {
         } else if out.decision.source == Source::Uncertainty && estimate_correct == Some(false) {
             // A real registration failure (e.g. a flipped alignment) that Σ caught.
             Some("wrong_estimate_caught")
+        } else if matches!(reason, Reason::PerceptionError { .. }) {
+            // Registration itself failed (no pose at all): a real failure, caught by the
+            // fail-safe rather than by Σ.
+            Some("perception_error")
         } else if matches!(reason, Reason::StaleEstimate { .. }) {
             // Perception fell behind the staleness limit (an overloaded machine): the fail-safe
             // is right, the input really was old. Counted apart, never hidden.
@@ -471,8 +475,8 @@ pub struct DemoSummary {
     /// Every injected failure and when it was detected.
     pub detections: Vec<Detection>,
     /// Switches to teleoperation by the uncertainty rule or a fail-safe that no injected failure,
-    /// pedal, task-mode change, actually wrong estimate or perception overrun (stale estimate,
-    /// listed in `explained_teleop_switches`) explains.
+    /// pedal, task-mode change, actually wrong estimate, failed registration or perception
+    /// overrun (stale estimate) explains; those are listed in `explained_teleop_switches`.
     pub false_teleop_switches: usize,
     /// When and why each happened.
     pub false_teleop_details: Vec<FalseSwitch>,
