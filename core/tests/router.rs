@@ -1,5 +1,6 @@
 //! The shipped router configuration on loopback: identities are authenticated, the ACL denies by
-//! default, a supervisor's pedal never reaches the authority node, a wrong password cannot join.
+//! default, a supervisor's pedal never reaches the authority node, a wrong password cannot join;
+//! a router that goes away and comes back is rejoined by its clients on their own.
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -146,5 +147,61 @@ fn the_acl_keeps_a_supervisor_off_the_pedal_and_a_wrong_password_out() {
     assert!(started.elapsed() < Duration::from_secs(30));
     // An unknown user neither.
     assert!(Node::open(&client(&dir, &endpoint, "mallory", "x"), "r1", "intruder").is_err());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// While the router is gone the authority node hears no pedal (a force-assist request lapses,
+/// DESIGN §3.3); once it is back the clients reconnect by themselves.
+#[test]
+fn clients_reconnect_when_the_router_comes_back() {
+    let dir = std::env::temp_dir().join(format!("spirit-router-restart-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let config = router_config(&dir);
+    let endpoint = format!("tcp/127.0.0.1:{}", free_loopback_port().expect("port"));
+    let router = open_router(&config, std::slice::from_ref(&endpoint)).expect("router");
+    let authority = Node::open(
+        &client(&dir, &endpoint, "authority", "change-me-authority"),
+        "rr",
+        "authority",
+    )
+    .expect("a");
+    let pedal = authority.latest::<v1::Pedal>(Topic::CmdPedal).expect("sub");
+    let operator = Node::open(
+        &client(&dir, &endpoint, "operator", "change-me-operator"),
+        "rr",
+        "operator",
+    )
+    .expect("o");
+    let pedal_pub = operator
+        .publisher::<v1::Pedal>(Topic::CmdPedal)
+        .expect("pub");
+    let deliver = |stamp: i64, timeout: Duration| {
+        let start = Instant::now();
+        while start.elapsed() < timeout {
+            let _ = pedal_pub.put(&pedal_to_wire(stamp, PedalRequest::ForceTeleop, true));
+            if pedal
+                .get()
+                .is_some_and(|(m, _)| m.timestamp.is_some_and(|t| i64::from(t.nanos) == stamp))
+            {
+                return true;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        false
+    };
+    assert!(
+        deliver(1, Duration::from_secs(10)),
+        "pedal through the first router"
+    );
+
+    drop(router);
+    std::thread::sleep(Duration::from_millis(500));
+    assert!(!deliver(2, Duration::from_secs(2)), "no router, no pedal");
+
+    let _router = open_router(&config, std::slice::from_ref(&endpoint)).expect("router again");
+    assert!(
+        deliver(3, Duration::from_secs(30)),
+        "clients reconnected by themselves"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
