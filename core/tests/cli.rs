@@ -277,3 +277,45 @@ fn recover_repairs_a_truncated_recording_and_refuses_garbage() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn settings_files_supply_flags_and_the_command_line_wins() {
+    let dir = std::env::temp_dir().join(format!("spirit-settings-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let file = dir.join("views.toml");
+    std::fs::write(&file, "mode = \"pick-cage\"\ncount = 7\nseed = 3\n").expect("write");
+    let path = file.display().to_string();
+    let from_file = ok(&["twin", "views", "--settings", &path]);
+    let typed = ok(&[
+        "twin",
+        "views",
+        "--mode",
+        "pick-cage",
+        "--count",
+        "7",
+        "--seed",
+        "3",
+    ]);
+    assert_eq!(from_file, typed);
+    let overridden = ok(&["twin", "views", "--settings", &path, "--count", "4"]);
+    let typed4 = ok(&[
+        "twin",
+        "views",
+        "--mode",
+        "pick-cage",
+        "--count",
+        "4",
+        "--seed",
+        "3",
+    ]);
+    assert_eq!(overridden, typed4);
+    std::fs::write(&file, "[net]\nmode = \"client\"\n").expect("write");
+    let err = fails(&["twin", "views", "--settings", &path]);
+    assert!(err.contains("`net`"), "{err}");
+    std::fs::write(&file, "cuont = 7\n").expect("write");
+    let err = fails(&["twin", "views", "--settings", &path]);
+    assert!(err.contains("--cuont"), "{err}");
+    let err = fails(&["twin", "views", "--settings", "/nonexistent/views.toml"]);
+    assert!(err.contains("/nonexistent/views.toml"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

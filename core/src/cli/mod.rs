@@ -10,6 +10,7 @@ mod recover;
 mod register;
 mod replay;
 mod router;
+pub mod settings;
 mod twin;
 
 use std::path::PathBuf;
