@@ -68,7 +68,8 @@ impl ScenarioConfig {
                     4_000_000_000,
                     6_000_000_000,
                     1_500_000_000,
-                    duration_ns - 2_000_000_000,
+                    // A run without an end (a node process) still gets a finite schedule: a day.
+                    duration_ns.min(86_400_000_000_000) - 2_000_000_000,
                     FailureKind::NoiseBurst,
                 );
                 for (i, w) in s.windows.iter_mut().enumerate() {
