@@ -10,10 +10,7 @@ use spirit_core::task_mode::TaskMode;
 use zenoh::bytes::Encoding;
 
 fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .expect("a free port")
+    spirit_core::runtime::free_loopback_port().expect("a free port")
 }
 
 /// Polls `f` until it returns `Some` or `timeout` passes.

@@ -46,12 +46,40 @@ pub struct LiveOptions {
     pub repeat: bool,
 }
 
-/// Picks a free TCP port on 127.0.0.1 (bind to :0 and release; zenoh cannot report the port it
-/// bound without its unstable API, TOOLCHAIN.md).
+/// Picks a free TCP port on 127.0.0.1 for a zenoh listener. zenoh cannot report the port it
+/// bound without its unstable API (TOOLCHAIN.md), so the port is chosen first and bound later.
+/// It is taken *below* the kernel's ephemeral range: a port handed out by `bind(:0)` can be
+/// reused as the local port of an outgoing connection (another node connecting) before our
+/// listener binds it — seen once in CI as "address already in use".
 pub fn free_loopback_port() -> std::io::Result<u16> {
-    Ok(std::net::TcpListener::bind("127.0.0.1:0")?
-        .local_addr()?
-        .port())
+    use std::sync::atomic::{AtomicU32, Ordering};
+    static NEXT: AtomicU32 = AtomicU32::new(0);
+    let low = std::fs::read_to_string("/proc/sys/net/ipv4/ip_local_port_range")
+        .ok()
+        .and_then(|r| {
+            r.split_whitespace()
+                .next()
+                .and_then(|v| v.parse::<u32>().ok())
+        })
+        .unwrap_or(32768)
+        .clamp(2048, 65535);
+    let span = (low - 1024).min(12_000);
+    // Processes start at different offsets so parallel test binaries rarely probe the same ports.
+    let offset = std::process::id().wrapping_mul(7919);
+    for _ in 0..span {
+        let k = NEXT.fetch_add(1, Ordering::Relaxed);
+        let port = low - 1 - (offset.wrapping_add(k.wrapping_mul(97)) % span);
+        let Ok(port) = u16::try_from(port) else {
+            continue;
+        };
+        if std::net::TcpListener::bind(("127.0.0.1", port)).is_ok() {
+            return Ok(port);
+        }
+    }
+    Err(std::io::Error::new(
+        std::io::ErrorKind::AddrNotAvailable,
+        format!("no free port below the ephemeral range (starts at {low})"),
+    ))
 }
 
 /// What the demo's nodes share inside the process: the camera pose (the sensor is part of the
