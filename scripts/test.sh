@@ -9,6 +9,17 @@ if ! command -v cargo >/dev/null 2>&1; then
     exit 1
 fi
 
+echo "== headless rendering (Mesa lavapipe)"
+bash scripts/setup-headless.sh
+# wgpu warns without a runtime dir; a private one per run keeps the log clean.
+if [ -z "${XDG_RUNTIME_DIR:-}" ]; then
+    XDG_RUNTIME_DIR=$(mktemp -d)
+    chmod 0700 "$XDG_RUNTIME_DIR"
+    export XDG_RUNTIME_DIR
+fi
+# No display: the tests must not depend on one.
+unset DISPLAY WAYLAND_DISPLAY
+
 echo "== cargo fmt --check"
 cargo fmt --all -- --check
 echo "== cargo clippy (all targets, warnings are errors)"

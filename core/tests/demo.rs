@@ -33,6 +33,7 @@ fn every_node_talks_over_zenoh_and_an_outside_session_can_watch() {
         realtime: false,
         record: Some(recording.clone()),
         repeat: false,
+        stop: None,
     };
     let watcher = std::thread::Builder::new()
         .name("outside-session".into())

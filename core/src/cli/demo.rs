@@ -148,6 +148,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
             realtime: !args.no_realtime,
             record: args.record.clone(),
             repeat: args.repeat,
+            stop: None,
         };
         run_zenoh(&setup, &config, Box::new(estimator), &options).map_err(anyhow::Error::msg)?
     };

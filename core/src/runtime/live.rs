@@ -44,6 +44,8 @@ pub struct LiveOptions {
     pub record: Option<std::path::PathBuf>,
     /// Start the four tasks again when they are done, until the duration (long runs).
     pub repeat: bool,
+    /// Set from outside to end the run early (an embedding console closing).
+    pub stop: Option<Arc<std::sync::atomic::AtomicBool>>,
 }
 
 /// Picks a free TCP port on 127.0.0.1 for a zenoh listener. zenoh cannot report the port it
@@ -271,6 +273,13 @@ pub fn run_zenoh(
     let mut last_status = Instant::now();
     while !ctx.stop.load(Ordering::Relaxed) {
         thread::sleep(Duration::from_millis(50));
+        if options
+            .stop
+            .as_ref()
+            .is_some_and(|s| s.load(Ordering::Relaxed))
+        {
+            ctx.stop.store(true, Ordering::Relaxed);
+        }
         if let Some(every) = options.status_every_s
             && last_status.elapsed().as_secs_f64() >= every
         {

@@ -1,0 +1,216 @@
+//! Console figures (issue #4): the 3D view's frame rate with many points, the UI's CPU time per
+//! frame with all panels and 60 s of 1 kHz data, and peak memory with 1 M points.
+//!
+//! `cargo bench -p spirit-console --bench console -- [view N…] [ui] [--gpu]`
+//! (no arguments: `view 200000 1000000` and `ui` on the software rasteriser).
+
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use eframe::egui;
+use eframe::egui_wgpu::wgpu;
+use spirit_console::app::{Clock, ConsoleApp, Feed};
+use spirit_console::headless::{AdapterPreference, render_state};
+use spirit_console::model::{ConsoleModel, TwinView};
+use spirit_console::render::{
+    CameraPreset, OrbitCamera, PointVertex, Renderer3d, SceneDrawData, ViewFrame,
+};
+use spirit_console::source::Role;
+use spirit_console::synthetic::SyntheticSession;
+use spirit_core::authority::PedalConfig;
+
+fn peak_rss_mb() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|kb| kb.parse::<f64>().ok())
+        })
+        .map_or(f64::NAN, |kb| kb / 1024.0)
+}
+
+/// A cloud of `n` points on a 3 m × 3 m wavy sheet, coloured by height.
+fn cloud(n: usize) -> SceneDrawData {
+    let side = (n as f64).sqrt().ceil() as usize;
+    let mut d = SceneDrawData::default();
+    for i in 0..n {
+        let (u, v) = (
+            (i % side) as f64 / side as f64,
+            (i / side) as f64 / side as f64,
+        );
+        let z = 0.8 + 0.2 * (u * 12.0).sin() * (v * 9.0).cos();
+        d.points.push(PointVertex {
+            position_in_world: [(u * 3.0 - 1.5) as f32, (v * 3.0 - 1.5) as f32, z as f32],
+            color: spirit_console::ui::theme::ramp(z - 0.5),
+        });
+    }
+    d
+}
+
+fn view(n: usize, preference: AdapterPreference) -> Result<(), String> {
+    let state = render_state(preference)?;
+    let info = state.adapter.get_info();
+    let mut renderer = Renderer3d::new(&state.device, state.target_format);
+    let data = cloud(n);
+    let size_px = [1280, 720];
+    let empty = SceneDrawData::default();
+    let frames = if n >= 1_000_000 { 20 } else { 40 };
+    let mut camera = OrbitCamera::preset(
+        CameraPreset::Robot,
+        nalgebra::Point3::new(0.0, 0.0, 0.8),
+        None,
+    );
+    let mut run = |frames: usize, upload_every_frame: bool| {
+        let t = Instant::now();
+        for f in 0..frames {
+            camera.orbit(0.01, 0.0);
+            let frame = ViewFrame {
+                clip_from_world: camera.clip_from_world(1280.0 / 720.0),
+                size_px,
+                point_radius_px: 1.5,
+            };
+            let generation = if upload_every_frame { f as u64 + 10 } else { 1 };
+            let mut encoder = state
+                .device
+                .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
+            renderer.render_offscreen(
+                &state.device,
+                &state.queue,
+                &mut encoder,
+                1,
+                &[(0, &empty), (generation, &data)],
+                &frame,
+                [0, 0, 0, 255],
+            );
+            let index = state.queue.submit([encoder.finish()]);
+            let _ = state.device.poll(wgpu::PollType::Wait {
+                submission_index: Some(index),
+                timeout: None,
+            });
+        }
+        t.elapsed().as_secs_f64() / frames as f64
+    };
+    run(3, false);
+    let static_s = run(frames, false);
+    let upload_s = run(frames / 2, true);
+    println!(
+        "view3d {n} points 1280x720 on {} ({:?}, {:?}): {:.1} frames/s camera moving \
+         ({:.1} ms/frame); {:.1} frames/s re-uploading the cloud every frame; peak RSS {:.0} MB",
+        info.name,
+        info.device_type,
+        info.backend,
+        1.0 / static_s,
+        static_s * 1e3,
+        1.0 / upload_s,
+        peak_rss_mb()
+    );
+    Ok(())
+}
+
+fn ui() -> Result<(), String> {
+    let twin = Arc::new(TwinView::mockup()?);
+    let session = SyntheticSession {
+        duration_s: 60.0,
+        failure_s: Some(20.0..25.0),
+        ..SyntheticSession::default()
+    };
+    let t = Instant::now();
+    let samples = session.messages(&twin)?;
+    let gen_s = t.elapsed().as_secs_f64();
+    let mut model = ConsoleModel::new("demo", twin);
+    let t = Instant::now();
+    for s in &samples {
+        model.ingest(s);
+    }
+    let ingest_us = t.elapsed().as_secs_f64() * 1e6 / samples.len() as f64;
+    let now = model.latest_ns.unwrap_or(0);
+    let kept = model.plots.alpha.len();
+    let mut app = ConsoleApp::new(
+        Arc::new(Mutex::new(model)),
+        Feed::Fixed,
+        Role::Operator,
+        None,
+        PedalConfig::default(),
+    )
+    .with_clock(Clock::Fixed(now));
+    let ctx = egui::Context::default();
+    let input = || egui::RawInput {
+        screen_rect: Some(egui::Rect::from_min_size(
+            egui::Pos2::ZERO,
+            egui::vec2(1280.0, 720.0),
+        )),
+        ..egui::RawInput::default()
+    };
+    for _ in 0..5 {
+        let _ = ctx.run_ui(input(), |ui| {
+            app.logic(ui.ctx());
+            app.show(ui);
+        });
+    }
+    let mut ui_ms = Vec::new();
+    let mut tess_ms = Vec::new();
+    for _ in 0..200 {
+        let t = Instant::now();
+        let out = ctx.run_ui(input(), |ui| {
+            app.logic(ui.ctx());
+            app.show(ui);
+        });
+        ui_ms.push(t.elapsed().as_secs_f64() * 1e3);
+        let t = Instant::now();
+        let _ = ctx.tessellate(out.shapes, 1.0);
+        tess_ms.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    let q = |v: &mut Vec<f64>, p: f64| {
+        v.sort_by(f64::total_cmp);
+        v[((v.len() - 1) as f64 * p) as usize]
+    };
+    println!(
+        "ui: {} messages over 60 s ({gen_s:.1} s to make, ingest {ingest_us:.2} µs each), \
+         {kept} α samples kept; UI CPU per frame (all panels, 1280x720): median {:.2} ms, \
+         p95 {:.2} ms; tessellation median {:.2} ms",
+        samples.len(),
+        q(&mut ui_ms, 0.5),
+        q(&mut ui_ms, 0.95),
+        q(&mut tess_ms, 0.5)
+    );
+    Ok(())
+}
+
+fn main() -> Result<(), String> {
+    let args: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| a != "--bench")
+        .collect();
+    let preference = if args.iter().any(|a| a == "--gpu") {
+        AdapterPreference::Gpu
+    } else {
+        AdapterPreference::Cpu
+    };
+    let mut sizes: Vec<usize> = Vec::new();
+    let mut run_ui = args.is_empty();
+    let mut it = args.iter().filter(|a| *a != "--gpu").peekable();
+    while let Some(a) = it.next() {
+        match a.as_str() {
+            "view" => {
+                while let Some(n) = it.peek().and_then(|n| n.parse().ok()) {
+                    sizes.push(n);
+                    it.next();
+                }
+            }
+            "ui" => run_ui = true,
+            other => return Err(format!("unknown argument {other}: use view N…, ui, --gpu")),
+        }
+    }
+    if args.is_empty() {
+        sizes = vec![200_000, 1_000_000];
+    }
+    for n in sizes {
+        view(n, preference)?;
+    }
+    if run_ui {
+        ui()?;
+    }
+    Ok(())
+}

@@ -1,0 +1,20 @@
+//! spirit console: the operator's and supervisor's view of a running system (paper Fig. 6,
+//! §III-C) — egui/eframe on wgpu, also rendering offscreen for CI.
+//!
+//! - [`render`]: our own wgpu point/line/mesh renderer for the 3D view; knows nothing of the app.
+//! - [`model`]: everything the console knows, fed by decoded messages; no GUI, no I/O.
+//! - [`source`]: where messages come from — a live zenoh link, an embedded demo, a replay.
+//! - [`pedal`]: the pedal override input (keyboard key, Linux evdev, a fake for tests).
+//! - [`ui`]: panels and the 3D view's scene building; UI code sends [`app::Command`]s.
+//! - [`app`]: the console application (state, commands, eframe glue).
+//! - [`headless`]: offscreen frames to PNG without a window.
+//! - [`synthetic`]: deterministic sessions for tests, benchmarks and screenshots.
+
+pub mod app;
+pub mod headless;
+pub mod model;
+pub mod pedal;
+pub mod render;
+pub mod source;
+pub mod synthetic;
+pub mod ui;

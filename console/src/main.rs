@@ -1,0 +1,321 @@
+//! `spirit-console`: the operator/supervisor console (see the README for every flag).
+//!
+//! Modes: `--demo` embeds the whole simulated system; `--connect ENDPOINT` joins a running one;
+//! `--replay FILE.mcap` plays a recording. `--headless` renders frames to PNG without a window.
+
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context as _, bail};
+use clap::Parser;
+use spirit_console::app::{ConsoleApp, Feed};
+use spirit_console::headless::{AdapterPreference, HeadlessRenderer};
+use spirit_console::model::{ConsoleModel, TwinView};
+use spirit_console::pedal::{KeyPedal, PedalController, PedalInput};
+use spirit_console::source::{EmbeddedDemo, LiveLink, ReplayPlayer, Role};
+use spirit_core::authority::{PedalConfig, PedalMode};
+use spirit_core::net::NetArgs;
+use spirit_core::runtime::{DEMO_ROBOT, Scenario};
+
+/// spirit console: shows the robot, perception, its uncertainty and the authority state.
+// Command-line switches are independent booleans by nature.
+#[allow(clippy::struct_excessive_bools)]
+#[derive(Debug, Parser)]
+#[command(name = "spirit-console", version)]
+struct Args {
+    /// Embed the whole simulated system (sim, sensor, haptic, perception, authority on zenoh
+    /// loopback) and show it.
+    #[arg(long, conflicts_with = "replay")]
+    demo: bool,
+    /// Scenario of the embedded demo.
+    #[arg(long, value_enum, default_value = "failures", requires = "demo")]
+    scenario: Scenario,
+    /// Longest run of the embedded demo (s); its tasks repeat until then.
+    #[arg(long, default_value_t = 3600.0)]
+    duration: f64,
+    /// Seed of the embedded demo.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// β calibration for the embedded demo.
+    #[arg(
+        long,
+        value_name = "FILE",
+        default_value = "assets/authority/beta.json"
+    )]
+    beta: PathBuf,
+    /// Play a recording (MCAP) on a timeline instead of a live link.
+    #[arg(long, value_name = "FILE.mcap")]
+    replay: Option<PathBuf>,
+    /// Who sits at the console: only an operator publishes the pedal.
+    #[arg(long, value_enum, default_value = "operator")]
+    role: Role,
+    /// Robot name (`spirit/<robot>/…`).
+    #[arg(long, default_value = DEMO_ROBOT)]
+    robot: String,
+    #[command(flatten)]
+    net: NetArgs,
+    /// Pedal key of the focused window (an egui key name: Space, F12, P, …).
+    #[arg(long, default_value = "Space")]
+    pedal_key: String,
+    /// Read the pedal from this evdev device regardless of focus (Linux), e.g.
+    /// /dev/input/by-id/usb-…-event-kbd.
+    #[arg(long, value_name = "PATH")]
+    pedal_device: Option<PathBuf>,
+    /// Only this key code of the evdev device counts (Linux KEY_* number); any key by default.
+    #[arg(long, requires = "pedal_device")]
+    pedal_code: Option<u16>,
+    /// Do not grab the evdev device (its presses then also reach other programs).
+    #[arg(long, requires = "pedal_device")]
+    no_grab: bool,
+    /// Pedal mode.
+    #[arg(long, value_enum, default_value = "hold")]
+    pedal_mode: PedalModeArg,
+    /// Pedal debounce (ms).
+    #[arg(long, default_value_t = 20.0)]
+    pedal_debounce_ms: f64,
+    /// Folder for recordings started from the console.
+    #[arg(long, value_name = "DIR", default_value = "recordings")]
+    record_dir: PathBuf,
+    /// Render offscreen to PNG (no window, no display).
+    #[arg(long)]
+    headless: bool,
+    /// Headless: frames to render.
+    #[arg(long, default_value_t = 10, requires = "headless")]
+    frames: u32,
+    /// Headless: frame size in pixels, WIDTHxHEIGHT.
+    #[arg(long, default_value = "1280x720", requires = "headless")]
+    size: String,
+    /// Headless: output folder.
+    #[arg(
+        long,
+        value_name = "DIR",
+        default_value = "frames",
+        requires = "headless"
+    )]
+    out: PathBuf,
+    /// Headless: time between frames (ms) — wall time for live data, log time for replays.
+    #[arg(long, default_value_t = 200, requires = "headless")]
+    frame_interval_ms: u64,
+    /// Headless live/demo: wait at most this long (s) for the first estimate and authority state.
+    #[arg(long, default_value_t = 30.0, requires = "headless")]
+    warmup_s: f64,
+    /// Headless: use a GPU adapter if there is one (default: the software rasteriser, as CI).
+    #[arg(long, requires = "headless")]
+    gpu: bool,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum PedalModeArg {
+    Hold,
+    Toggle,
+}
+
+fn parse_size(s: &str) -> anyhow::Result<[u32; 2]> {
+    let (w, h) = s
+        .split_once('x')
+        .with_context(|| format!("--size {s}: expected WIDTHxHEIGHT, e.g. 1280x720"))?;
+    let w: u32 = w.parse().with_context(|| format!("--size {s}: width"))?;
+    let h: u32 = h.parse().with_context(|| format!("--size {s}: height"))?;
+    Ok([w, h])
+}
+
+fn pedal_input(args: &Args) -> anyhow::Result<Box<dyn PedalInput>> {
+    if let Some(path) = &args.pedal_device {
+        #[cfg(target_os = "linux")]
+        {
+            let p = spirit_console::pedal::EvdevPedal::open(path, args.pedal_code, !args.no_grab)
+                .map_err(anyhow::Error::msg)?;
+            return Ok(Box::new(p));
+        }
+        #[cfg(not(target_os = "linux"))]
+        bail!(
+            "--pedal-device {}: evdev input is Linux only",
+            path.display()
+        );
+    }
+    let key = eframe::egui::Key::from_name(&args.pedal_key).with_context(|| {
+        format!(
+            "--pedal-key {}: not a key name (Space, Enter, F1–F35, A–Z, …)",
+            args.pedal_key
+        )
+    })?;
+    Ok(Box::new(KeyPedal::new(key)))
+}
+
+fn main() -> anyhow::Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| "warn,spirit_console=info".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let args = Args::parse();
+    anyhow::ensure!(
+        args.duration.is_finite() && args.duration > 0.0,
+        "--duration must be a positive number of seconds, got {}",
+        args.duration
+    );
+    anyhow::ensure!(
+        args.pedal_debounce_ms.is_finite() && (0.0..=1000.0).contains(&args.pedal_debounce_ms),
+        "--pedal-debounce-ms must lie in 0–1000, got {}",
+        args.pedal_debounce_ms
+    );
+    let size = parse_size(&args.size)?;
+    let pedal_config = PedalConfig {
+        mode: match args.pedal_mode {
+            PedalModeArg::Hold => PedalMode::Hold,
+            PedalModeArg::Toggle => PedalMode::Toggle,
+        },
+        debounce_ns: (args.pedal_debounce_ms * 1e6) as i64,
+        ..PedalConfig::default()
+    };
+    let twin = Arc::new(TwinView::mockup().map_err(anyhow::Error::msg)?);
+    let replay = match &args.replay {
+        Some(path) => Some(ReplayPlayer::open(path)?),
+        None => None,
+    };
+    let robot = replay
+        .as_ref()
+        .map_or(args.robot.clone(), |r| r.robot.clone());
+    let model = Arc::new(Mutex::new(ConsoleModel::new(robot.clone(), twin)));
+    let pedal = match args.role {
+        Role::Operator if replay.is_none() => {
+            Some(PedalController::new(pedal_input(&args)?, pedal_config))
+        }
+        _ => None,
+    };
+    let wake = eframe::egui::Context::default();
+    let feed = if let Some(player) = replay {
+        Feed::Replay(player)
+    } else if args.demo {
+        let demo = EmbeddedDemo::start(args.scenario, args.duration, args.seed, &args.beta, true)
+            .map_err(anyhow::Error::msg)?;
+        let mut net = args.net.clone();
+        net.connect = vec![demo.endpoint().to_string()];
+        net.no_multicast_scouting = true;
+        let link = LiveLink::connect(
+            &net,
+            &robot,
+            args.role,
+            Arc::clone(&model),
+            Some(wake.clone()),
+        )
+        .map_err(anyhow::Error::msg)?;
+        Feed::Live {
+            link,
+            demo: Some(demo),
+        }
+    } else {
+        if args.net.connect.is_empty() && args.net.zenoh_config.is_none() {
+            bail!(
+                "say where the data comes from: --demo, --connect ENDPOINT or --replay FILE.mcap"
+            );
+        }
+        let link = LiveLink::connect(
+            &args.net,
+            &robot,
+            args.role,
+            Arc::clone(&model),
+            Some(wake.clone()),
+        )
+        .map_err(anyhow::Error::msg)?;
+        Feed::Live { link, demo: None }
+    };
+    let app = ConsoleApp::new(model, feed, args.role, pedal, pedal_config)
+        .with_record_dir(args.record_dir.clone());
+    if args.headless {
+        return headless(app, &args, size);
+    }
+    let options = eframe::NativeOptions {
+        viewport: eframe::egui::ViewportBuilder::default()
+            .with_inner_size([1600.0, 900.0])
+            .with_title("spirit console"),
+        renderer: eframe::Renderer::Wgpu,
+        ..eframe::NativeOptions::default()
+    };
+    eframe::run_native(
+        "spirit console",
+        options,
+        Box::new(move |cc| {
+            let Some(state) = cc.wgpu_render_state.as_ref() else {
+                return Err("eframe did not create a wgpu render state".into());
+            };
+            spirit_console::render::install(state);
+            cc.egui_ctx.set_theme(eframe::egui::Theme::Dark);
+            Ok(Box::new(app))
+        }),
+    )
+    .map_err(|e| anyhow::anyhow!("console window: {e}"))
+}
+
+fn headless(mut app: ConsoleApp, args: &Args, size: [u32; 2]) -> anyhow::Result<()> {
+    let preference = if args.gpu {
+        AdapterPreference::Gpu
+    } else {
+        AdapterPreference::Cpu
+    };
+    let mut renderer = HeadlessRenderer::new(size, preference).map_err(anyhow::Error::msg)?;
+    let info = renderer.adapter_info();
+    eprintln!(
+        "adapter: {} ({:?}, {:?})",
+        info.name, info.device_type, info.backend
+    );
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let interval = Duration::from_millis(args.frame_interval_ms);
+    let replaying = matches!(app.feed, Feed::Replay(_));
+    if replaying {
+        app.replay_step_secs = Some(interval.as_secs_f64());
+    } else {
+        // Live: wait until the system is up so the first frame shows it.
+        let started = Instant::now();
+        loop {
+            let ready = {
+                let m = spirit_console::source::lock(&app.model);
+                m.scene.estimate.is_some() && m.scene.authority.is_some() && m.scene.cloud.is_some()
+            };
+            if ready {
+                break;
+            }
+            if started.elapsed().as_secs_f64() > args.warmup_s {
+                eprintln!(
+                    "no estimate/authority state within {} s: rendering what there is",
+                    args.warmup_s
+                );
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+    let t0 = Instant::now();
+    let mut render_ms = Vec::new();
+    for i in 0..args.frames {
+        let t = Instant::now();
+        let image = renderer
+            .render(&mut app, t0.elapsed().as_secs_f64())
+            .map_err(anyhow::Error::msg)?;
+        render_ms.push(t.elapsed().as_secs_f64() * 1e3);
+        let path = args.out.join(format!("frame_{i:04}.png"));
+        image
+            .save(&path)
+            .with_context(|| format!("writing {}", path.display()))?;
+        if !replaying {
+            std::thread::sleep(interval.saturating_sub(t.elapsed()));
+        }
+    }
+    let mean = render_ms.iter().sum::<f64>() / render_ms.len().max(1) as f64;
+    println!(
+        "{}",
+        serde_json::json!({
+            "frames": args.frames,
+            "out": args.out,
+            "size": size,
+            "adapter": info.name,
+            "device_type": format!("{:?}", info.device_type),
+            "mean_frame_ms": mean,
+        })
+    );
+    Ok(())
+}

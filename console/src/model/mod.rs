@@ -1,0 +1,428 @@
+//! The console's model: everything it knows, fed by decoded messages ([`ConsoleModel::ingest`]),
+//! with no GUI and no I/O. Live links, replays and tests all feed it the same way.
+//!
+//! Bad input never stops it: a message that does not decode, carries another schema, or holds a
+//! NaN/empty cloud or a non-positive-definite Σ is counted on its topic, shown as a [`Notice`]
+//! and logged; the rest keeps working.
+
+mod covariance_glyph;
+mod events;
+mod link;
+mod scene;
+mod series;
+mod twin_view;
+
+pub use covariance_glyph::{
+    Ellipsoid, GlyphError, axis_tip_covariance, ring, rotation_ellipses, translation_ellipsoid,
+};
+pub use events::{Event, EventKind, EventLog};
+pub use link::{LinkHealth, TopicHealth};
+pub use scene::{AuthorityView, EstimateView, SceneState};
+pub use series::TimeSeries;
+pub use twin_view::TwinView;
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::sync::Arc;
+
+use spirit_core::msg::cloud::cloud_from_foxglove;
+use spirit_core::msg::convert::{
+    estimate_from_wire, haptic_state_from_wire, pedal_from_wire, robot_state_from_wire, stamp_ns,
+    wrench_from_wire,
+};
+use spirit_core::msg::schema::{WireMessage, decode};
+use spirit_core::msg::v1;
+use spirit_core::net::RawSample;
+use spirit_core::net::Topic;
+
+/// Seconds of history the plots keep.
+pub const PLOT_WINDOW_SECS: f64 = 60.0;
+
+/// A visible, specific problem with the input (shown in the UI until good data replaces it).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Notice {
+    /// When it last happened (ns, receive time).
+    pub stamp_ns: i64,
+    /// What was wrong, naming the topic and the field.
+    pub text: String,
+    /// How often.
+    pub count: u64,
+}
+
+/// The plotted series (paper Fig. 5's plots).
+#[derive(Debug, Clone)]
+pub struct Plots {
+    /// tr Σ of the authority's metric.
+    pub metric: TimeSeries,
+    /// β of the active mode.
+    pub beta: TimeSeries,
+    /// α.
+    pub alpha: TimeSeries,
+    /// ‖F‖ of the commanded wrench (N).
+    pub wrench_n: TimeSeries,
+    /// Tool → perceived fixture target: translation (m).
+    pub distance_m: TimeSeries,
+    /// Tool → perceived fixture target: rotation angle (rad).
+    pub angle_rad: TimeSeries,
+}
+
+impl Default for Plots {
+    fn default() -> Self {
+        let s = || TimeSeries::new(PLOT_WINDOW_SECS);
+        Self {
+            metric: s(),
+            beta: s(),
+            alpha: s(),
+            wrench_n: s(),
+            distance_m: s(),
+            angle_rad: s(),
+        }
+    }
+}
+
+/// Everything the console shows.
+pub struct ConsoleModel {
+    /// The robot's name (`spirit/<robot>/…`).
+    pub robot: String,
+    /// The twin.
+    pub twin: Arc<TwinView>,
+    /// Latest cloud, estimate, robot and authority state, and what is derived from them.
+    pub scene: SceneState,
+    /// Time series.
+    pub plots: Plots,
+    /// Link health.
+    pub link: LinkHealth,
+    /// Events.
+    pub events: EventLog,
+    /// Active input problems by area (`sensor/points`, `covariance`, …).
+    pub notices: BTreeMap<String, Notice>,
+    /// Time origin of the plots (ns): the first message's stamp.
+    pub t0_ns: Option<i64>,
+    /// Latest message time seen (ns): the console's "now" in replays.
+    pub latest_ns: Option<i64>,
+}
+
+impl ConsoleModel {
+    /// An empty model for `robot`.
+    pub fn new(robot: impl Into<String>, twin: Arc<TwinView>) -> Self {
+        Self {
+            robot: robot.into(),
+            scene: SceneState::new(Arc::clone(&twin)),
+            twin,
+            plots: Plots::default(),
+            link: LinkHealth::default(),
+            events: EventLog::new(2000),
+            notices: BTreeMap::new(),
+            t0_ns: None,
+            latest_ns: None,
+        }
+    }
+
+    /// Seconds since the plot origin of a stamp.
+    fn t_secs(&mut self, stamp_ns: i64) -> f64 {
+        let t0 = *self.t0_ns.get_or_insert(stamp_ns);
+        self.latest_ns = Some(self.latest_ns.map_or(stamp_ns, |l| l.max(stamp_ns)));
+        (stamp_ns - t0) as f64 * 1e-9
+    }
+
+    fn notice(&mut self, area: &str, stamp_ns: i64, text: String) {
+        let entry = self.notices.entry(area.to_string()).or_insert(Notice {
+            stamp_ns,
+            text: String::new(),
+            count: 0,
+        });
+        let first = entry.count == 0 || entry.text != text;
+        entry.stamp_ns = stamp_ns;
+        entry.count += 1;
+        if first {
+            entry.text.clone_from(&text);
+            self.events.push(stamp_ns, EventKind::Input, text);
+        }
+    }
+
+    fn clear_notice(&mut self, area: &str) {
+        self.notices.remove(area);
+    }
+
+    /// Updates the alive node set (from zenoh liveliness); joins and departures are events.
+    pub fn set_alive(&mut self, alive: BTreeSet<String>, now_ns: i64) {
+        let (joined, left) = self.link.set_alive(alive);
+        for n in joined {
+            self.events
+                .push(now_ns, EventKind::Link, format!("node {n} is alive"));
+            self.clear_notice(&format!("node {n}"));
+        }
+        for n in left {
+            self.events
+                .push(now_ns, EventKind::Link, format!("node {n} disappeared"));
+            self.notice(
+                &format!("node {n}"),
+                now_ns,
+                format!("node {n} disappeared (liveliness token gone)"),
+            );
+        }
+    }
+
+    /// Logs a console-side event (recording, pedal).
+    pub fn log(&mut self, stamp_ns: i64, kind: EventKind, text: impl Into<String>) {
+        self.events.push(stamp_ns, kind, text);
+    }
+
+    /// Takes one sample off the link (live or replayed). Returns what changed, so a caller can
+    /// repaint at once for an estimate or an authority change.
+    pub fn ingest(&mut self, sample: &RawSample) -> Changed {
+        let prefix = format!("spirit/{}/", self.robot);
+        let Some(suffix) = sample.key.strip_prefix(&prefix) else {
+            return Changed::Nothing;
+        };
+        let suffix = suffix.to_string();
+        match self.ingest_topic(&suffix, sample) {
+            Ok((changed, stamp)) => {
+                self.link.accept(&suffix, sample.received_ns, stamp);
+                self.clear_notice(&suffix);
+                changed
+            }
+            Err(problem) => {
+                let cause = problem.cause;
+                self.link.reject(&suffix, cause);
+                self.notice(
+                    &suffix,
+                    sample.received_ns,
+                    format!("{suffix}: {}", problem.detail),
+                );
+                Changed::Nothing
+            }
+        }
+    }
+
+    fn ingest_topic(
+        &mut self,
+        suffix: &str,
+        sample: &RawSample,
+    ) -> Result<(Changed, Option<i64>), Problem> {
+        let topic = [
+            Topic::SensorPoints,
+            Topic::RobotState,
+            Topic::HapticState,
+            Topic::HapticFeedback,
+            Topic::PerceptionEstimate,
+            Topic::AuthorityState,
+            Topic::AuthorityEvents,
+            Topic::CmdWrench,
+            Topic::CmdPedal,
+        ]
+        .into_iter()
+        .find(|t| t.suffix() == suffix);
+        let Some(topic) = topic else {
+            // Topics the console does not show (task/mode, scene, cameras) are only counted.
+            return Ok((Changed::Nothing, None));
+        };
+        match topic {
+            Topic::SensorPoints => {
+                let m: foxglove::messages::PointCloud = typed(sample)?;
+                let cloud = cloud_from_foxglove(&m).map_err(Problem::invalid)?;
+                let stamp = cloud.stamp_ns();
+                if cloud.non_finite_dropped() > 0 {
+                    self.notice(
+                        "sensor/points finite",
+                        sample.received_ns,
+                        format!(
+                            "sensor/points: {} non-finite points dropped from a cloud of {}",
+                            cloud.non_finite_dropped(),
+                            cloud.len() + cloud.non_finite_dropped()
+                        ),
+                    );
+                } else {
+                    self.clear_notice("sensor/points finite");
+                }
+                if cloud.is_empty() {
+                    return Err(Problem {
+                        cause: "empty cloud",
+                        detail: "empty cloud (no finite points): nothing to show".into(),
+                    });
+                }
+                self.t_secs(stamp);
+                self.scene.set_cloud(cloud);
+                Ok((Changed::Cloud, Some(stamp)))
+            }
+            Topic::RobotState => {
+                let m: v1::RobotState = typed(sample)?;
+                let r = robot_state_from_wire(&m).map_err(Problem::invalid)?;
+                let stamp = r.stamp_ns;
+                let t = self.t_secs(stamp);
+                self.scene.set_robot(r);
+                if let Some((d, a)) = self.scene.tool_to_fixture() {
+                    self.plots.distance_m.push(t, d);
+                    self.plots.angle_rad.push(t, a);
+                }
+                Ok((Changed::Robot, Some(stamp)))
+            }
+            Topic::HapticState => {
+                let m: v1::HapticState = typed(sample)?;
+                let h = haptic_state_from_wire(&m).map_err(Problem::invalid)?;
+                self.scene.haptic = Some(h);
+                Ok((Changed::Robot, Some(h.stamp_ns)))
+            }
+            Topic::HapticFeedback => {
+                let m: v1::Wrench = typed(sample)?;
+                let (stamp, _) = wrench_from_wire(&m).map_err(Problem::invalid)?;
+                Ok((Changed::Nothing, Some(stamp)))
+            }
+            Topic::PerceptionEstimate => {
+                let m: v1::Estimate = typed(sample)?;
+                let (input, pose) = estimate_from_wire(&m).map_err(Problem::invalid)?;
+                let stamp = input.stamp_ns;
+                self.t_secs(stamp);
+                let view = EstimateView::new(input, pose, m.method.clone(), m.latency_ns);
+                if let Some(problem) = &view.glyph_error {
+                    self.notice(
+                        "covariance",
+                        sample.received_ns,
+                        format!("perception/estimate: Σ cannot be drawn: {problem}"),
+                    );
+                } else if let Some(e) = &view.input.perception_error {
+                    self.notice(
+                        "covariance",
+                        sample.received_ns,
+                        format!("perception/estimate: flagged invalid by perception: {e}"),
+                    );
+                } else {
+                    self.clear_notice("covariance");
+                }
+                self.scene.set_estimate(view);
+                Ok((Changed::Estimate, Some(stamp)))
+            }
+            Topic::AuthorityState => {
+                let m: v1::AuthorityState = typed(sample)?;
+                let a = AuthorityView::from_wire(&m).map_err(Problem::invalid)?;
+                let t = self.t_secs(a.stamp_ns);
+                self.plots.alpha.push(t, a.alpha);
+                self.plots.metric.push(t, a.metric);
+                self.plots.beta.push(t, a.beta);
+                let stamp = a.stamp_ns;
+                let changed =
+                    if self.scene.authority.as_ref().is_none_or(|old| {
+                        old.is_teleop() != a.is_teleop() || old.source != a.source
+                    }) {
+                        Changed::Authority
+                    } else {
+                        Changed::Nothing
+                    };
+                self.scene.authority = Some(a);
+                Ok((changed, Some(stamp)))
+            }
+            Topic::AuthorityEvents => {
+                let m: v1::AuthorityEvent = typed(sample)?;
+                let stamp = stamp_ns(m.timestamp.as_ref(), "spirit.v1.AuthorityEvent")
+                    .map_err(Problem::invalid)?;
+                let source = source_label(m.source);
+                if m.refusal {
+                    self.events.push(
+                        stamp,
+                        EventKind::Refusal,
+                        format!("refused ({source}): {} — {}", m.reason, m.reason_detail),
+                    );
+                } else {
+                    self.events.push(
+                        stamp,
+                        EventKind::Authority,
+                        format!(
+                            "α {} -> {} ({source}: {}) {}",
+                            m.old_alpha, m.new_alpha, m.reason, m.reason_detail
+                        ),
+                    );
+                    self.events.push(
+                        stamp,
+                        EventKind::Cue,
+                        format!("cue: {}", cue_name(m.new_alpha)),
+                    );
+                }
+                Ok((Changed::Authority, Some(stamp)))
+            }
+            Topic::CmdWrench => {
+                let m: v1::Wrench = typed(sample)?;
+                let (stamp, w) = wrench_from_wire(&m).map_err(Problem::invalid)?;
+                let t = self.t_secs(stamp);
+                let force = w.fixed_rows::<3>(0).norm();
+                self.plots.wrench_n.push(t, force);
+                self.scene.wrench_n = Some(force);
+                Ok((Changed::Nothing, Some(stamp)))
+            }
+            Topic::CmdPedal => {
+                let m: v1::Pedal = typed(sample)?;
+                let (stamp, request) = pedal_from_wire(&m).map_err(Problem::invalid)?;
+                self.scene.pedal_seen = Some((request, m.pressed, stamp));
+                Ok((Changed::Nothing, Some(stamp)))
+            }
+            _ => Ok((Changed::Nothing, None)),
+        }
+    }
+}
+
+/// The cue's name for an authority change to `alpha`.
+pub fn cue_name(alpha: f64) -> &'static str {
+    if alpha >= 1.0 {
+        "teleop (guidance off)"
+    } else {
+        "assist (guidance on)"
+    }
+}
+
+/// Label of a wire authority source.
+pub fn source_label(source: i32) -> &'static str {
+    match v1::AuthoritySource::try_from(source) {
+        Ok(v1::AuthoritySource::Uncertainty) => "uncertainty",
+        Ok(v1::AuthoritySource::Pedal) => "pedal",
+        Ok(v1::AuthoritySource::Failsafe) => "fail-safe",
+        _ => "unknown",
+    }
+}
+
+/// What an ingested sample changed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Changed {
+    /// Nothing on screen.
+    Nothing,
+    /// A new cloud.
+    Cloud,
+    /// Robot or haptic state.
+    Robot,
+    /// A new estimate: show it within one frame.
+    Estimate,
+    /// α or its source changed, or an authority event.
+    Authority,
+}
+
+/// Why a sample was refused: a short cause for counters, a sentence for the notice.
+struct Problem {
+    cause: &'static str,
+    detail: String,
+}
+
+impl Problem {
+    #[allow(clippy::needless_pass_by_value)] // used as `map_err(Problem::invalid)`
+    fn invalid(e: spirit_core::msg::MsgError) -> Self {
+        Self {
+            cause: "invalid field",
+            detail: e.to_string(),
+        }
+    }
+}
+
+/// Decodes a sample as `M`, refusing another schema before looking at the bytes.
+fn typed<M: WireMessage>(sample: &RawSample) -> Result<M, Problem> {
+    if let Some(schema) = &sample.schema
+        && schema != M::SCHEMA_NAME
+    {
+        return Err(Problem {
+            cause: "unknown schema",
+            detail: format!(
+                "schema {schema} is not one this console knows (expected {})",
+                M::SCHEMA_NAME
+            ),
+        });
+    }
+    decode::<M>(&sample.payload).map_err(|e| Problem {
+        cause: "garbage bytes",
+        detail: e.to_string(),
+    })
+}

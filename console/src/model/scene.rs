@@ -1,0 +1,303 @@
+//! [`SceneState`]: the latest cloud, robot, estimate and authority state, and the world-frame
+//! poses derived from them for the 3D view.
+//!
+//! Frames (DESIGN §2): the cloud arrives in the sensor frame; the robot reports
+//! `world_from_sensor`; the estimate is `partition_from_sensor` (`target_from_sensor` on the
+//! wire). The perceived partition is `world_from_sensor · partition_from_sensor⁻¹` and the
+//! perceived fixture target `s_a = world_from_sensor · partition_from_sensor⁻¹ ·
+//! partition_from_goal`, exactly as the authority node builds it (runtime/control.rs).
+
+use std::collections::VecDeque;
+use std::sync::Arc;
+
+use nalgebra::{Isometry3, Matrix3, Point3};
+use spirit_core::authority::{EstimateInput, PedalRequest};
+use spirit_core::cloud::PointCloud;
+use spirit_core::msg::convert::{stamp_ns, task_mode_from_wire};
+use spirit_core::msg::{MsgError, v1};
+use spirit_core::sim::{HapticSnapshot, RobotSnapshot, TaskTolerances, twin_goal};
+use spirit_core::task_mode::TaskMode;
+
+use super::covariance_glyph::GlyphError;
+use super::twin_view::TwinView;
+
+/// One estimate as the console shows it.
+#[derive(Debug, Clone)]
+pub struct EstimateView {
+    /// Stamp, mode, Σ and perception's error flag.
+    pub input: EstimateInput,
+    /// `partition_from_sensor`.
+    pub partition_from_sensor: Isometry3<f64>,
+    /// Method label (`ransac+icp`, `gp`, …).
+    pub method: String,
+    /// Cloud stamp → estimate published (ms).
+    pub latency_ms: f64,
+    /// tr Σ.
+    pub trace: f64,
+    /// Why Σ cannot be drawn (non-finite, not positive definite), if so.
+    pub glyph_error: Option<GlyphError>,
+}
+
+impl EstimateView {
+    /// Wraps a decoded estimate and checks its Σ.
+    pub fn new(
+        input: EstimateInput,
+        partition_from_sensor: Isometry3<f64>,
+        method: String,
+        latency_ns: u64,
+    ) -> Self {
+        let s = &input.covariance;
+        let glyph_error = if s.iter().any(|v| !v.is_finite()) {
+            Some(GlyphError::NonFinite)
+        } else if ((s + s.transpose()) * 0.5).cholesky().is_none() {
+            let min = nalgebra::SymmetricEigen::new((s + s.transpose()) * 0.5)
+                .eigenvalues
+                .min();
+            Some(GlyphError::NotPositive(min))
+        } else {
+            None
+        };
+        Self {
+            trace: s.trace(),
+            input,
+            partition_from_sensor,
+            method,
+            latency_ms: latency_ns as f64 * 1e-6,
+            glyph_error,
+        }
+    }
+
+    /// Σ_tt (translation block).
+    pub fn sigma_tt(&self) -> Matrix3<f64> {
+        self.input.covariance.fixed_view::<3, 3>(0, 0).into_owned()
+    }
+
+    /// Σ_ωω (rotation block).
+    pub fn sigma_ww(&self) -> Matrix3<f64> {
+        self.input.covariance.fixed_view::<3, 3>(3, 3).into_owned()
+    }
+}
+
+/// Where α comes from, as shown.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SourceView {
+    /// tr Σ against β.
+    Uncertainty,
+    /// The operator's pedal.
+    Pedal,
+    /// A fail-safe rule.
+    Failsafe,
+    /// Not set on the wire.
+    Unknown,
+}
+
+impl SourceView {
+    /// Label.
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::Uncertainty => "uncertainty",
+            Self::Pedal => "pedal",
+            Self::Failsafe => "fail-safe",
+            Self::Unknown => "unknown",
+        }
+    }
+}
+
+/// The authority node's latest state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AuthorityView {
+    /// Stamp (ns).
+    pub stamp_ns: i64,
+    /// α (½ assist, 1 teleop).
+    pub alpha: f64,
+    /// Its source.
+    pub source: SourceView,
+    /// Machine-readable reason.
+    pub reason: String,
+    /// Human-readable reason.
+    pub reason_detail: String,
+    /// ‖Σ‖ (NaN without a valid estimate).
+    pub metric: f64,
+    /// β of the mode (NaN when unknown).
+    pub beta: f64,
+    /// Active task mode.
+    pub mode: Option<TaskMode>,
+    /// Non-empty: a force-assist request is being refused, and why.
+    pub refused: String,
+}
+
+impl AuthorityView {
+    /// From the wire; α must be finite and in [0, 1].
+    pub fn from_wire(m: &v1::AuthorityState) -> Result<Self, MsgError> {
+        const MSG: &str = "spirit.v1.AuthorityState";
+        if !(m.alpha.is_finite() && (0.0..=1.0).contains(&m.alpha)) {
+            return Err(MsgError::Invalid {
+                message: MSG,
+                field: "alpha",
+                problem: format!("{} is not in [0, 1]", m.alpha),
+            });
+        }
+        let source = match v1::AuthoritySource::try_from(m.source) {
+            Ok(v1::AuthoritySource::Uncertainty) => SourceView::Uncertainty,
+            Ok(v1::AuthoritySource::Pedal) => SourceView::Pedal,
+            Ok(v1::AuthoritySource::Failsafe) => SourceView::Failsafe,
+            _ => SourceView::Unknown,
+        };
+        Ok(Self {
+            stamp_ns: stamp_ns(m.timestamp.as_ref(), MSG)?,
+            alpha: m.alpha,
+            source,
+            reason: m.reason.clone(),
+            reason_detail: m.reason_detail.clone(),
+            metric: m.metric,
+            beta: m.beta,
+            mode: task_mode_from_wire(m.mode, MSG).ok(),
+            refused: m.refused.clone(),
+        })
+    }
+
+    /// Whether guidance is off (α = 1).
+    pub fn is_teleop(&self) -> bool {
+        self.alpha >= 1.0
+    }
+}
+
+/// Robot states kept to place each cloud with the camera pose of its own instant.
+const ROBOT_HISTORY: usize = 2000;
+
+/// The latest of everything the 3D view and panels show.
+pub struct SceneState {
+    twin: Arc<TwinView>,
+    /// Latest sensor cloud (sensor frame).
+    pub cloud: Option<Arc<PointCloud>>,
+    /// `world_from_sensor` at the cloud's stamp (nearest robot state).
+    pub cloud_world_from_sensor: Option<Isometry3<f64>>,
+    /// Latest robot state.
+    pub robot: Option<RobotSnapshot>,
+    robot_history: VecDeque<(i64, Isometry3<f64>)>,
+    /// Latest estimate.
+    pub estimate: Option<EstimateView>,
+    /// Latest authority state.
+    pub authority: Option<AuthorityView>,
+    /// Latest haptic state.
+    pub haptic: Option<HapticSnapshot>,
+    /// Latest pedal message seen on the link (request, pressed, stamp).
+    pub pedal_seen: Option<(PedalRequest, bool, i64)>,
+    /// Latest commanded force norm (N).
+    pub wrench_n: Option<f64>,
+    /// Bumped when the cloud or the estimate changes (the 3D view re-uploads its cloud layer).
+    pub cloud_generation: u64,
+}
+
+impl SceneState {
+    /// Empty, over `twin`.
+    pub fn new(twin: Arc<TwinView>) -> Self {
+        Self {
+            twin,
+            cloud: None,
+            cloud_world_from_sensor: None,
+            robot: None,
+            robot_history: VecDeque::new(),
+            estimate: None,
+            authority: None,
+            haptic: None,
+            pedal_seen: None,
+            wrench_n: None,
+            cloud_generation: 0,
+        }
+    }
+
+    /// The twin.
+    pub fn twin(&self) -> &TwinView {
+        &self.twin
+    }
+
+    /// A new cloud.
+    pub fn set_cloud(&mut self, cloud: PointCloud) {
+        self.cloud_world_from_sensor = self.world_from_sensor_at(cloud.stamp_ns());
+        self.cloud = Some(Arc::new(cloud));
+        self.cloud_generation += 1;
+    }
+
+    /// A new robot state.
+    pub fn set_robot(&mut self, r: RobotSnapshot) {
+        if self.robot_history.len() == ROBOT_HISTORY {
+            self.robot_history.pop_front();
+        }
+        self.robot_history
+            .push_back((r.stamp_ns, r.world_from_sensor));
+        if self.cloud_world_from_sensor.is_none()
+            && let Some(c) = &self.cloud
+        {
+            self.cloud_world_from_sensor = self.world_from_sensor_at(c.stamp_ns());
+            self.cloud_generation += 1;
+        }
+        self.robot = Some(r);
+    }
+
+    /// A new estimate.
+    pub fn set_estimate(&mut self, e: EstimateView) {
+        self.estimate = Some(e);
+        self.cloud_generation += 1;
+    }
+
+    /// `world_from_sensor` of the robot state nearest to `stamp_ns`.
+    pub fn world_from_sensor_at(&self, stamp_ns: i64) -> Option<Isometry3<f64>> {
+        self.robot_history
+            .iter()
+            .min_by_key(|(t, _)| (t - stamp_ns).unsigned_abs())
+            .map(|(_, w)| *w)
+    }
+
+    /// The active mode: the estimate's, else the authority's, else the robot's.
+    pub fn mode(&self) -> Option<TaskMode> {
+        self.authority
+            .as_ref()
+            .and_then(|a| a.mode)
+            .or_else(|| self.robot.as_ref().and_then(|r| r.mode))
+            .or_else(|| self.estimate.as_ref().map(|e| e.input.mode))
+    }
+
+    /// The perceived partition `world_from_partition` of the latest estimate, placed with the
+    /// camera pose of the estimate's cloud.
+    pub fn perceived_world_from_partition(&self) -> Option<Isometry3<f64>> {
+        let e = self.estimate.as_ref()?;
+        let world_from_sensor = self.world_from_sensor_at(e.input.stamp_ns)?;
+        Some(world_from_sensor * e.partition_from_sensor.inverse())
+    }
+
+    /// The perceived fixture target `s_a` (world), as the authority node builds it.
+    pub fn fixture_target(&self) -> Option<Isometry3<f64>> {
+        let e = self.estimate.as_ref()?;
+        let mode = e.input.mode;
+        let valve = self.robot.as_ref().map_or(0.0, |r| r.valve_angle_rad);
+        let goal = twin_goal(mode, valve, &TaskTolerances::default());
+        let partition_from_goal = self.twin.world_from_partition[mode.index()].inverse() * goal;
+        Some(self.perceived_world_from_partition()? * partition_from_goal)
+    }
+
+    /// Tool → fixture target: (translation m, rotation angle rad).
+    pub fn tool_to_fixture(&self) -> Option<(f64, f64)> {
+        let tool = self.robot.as_ref()?.world_from_tool;
+        let target = self.fixture_target()?;
+        let d = tool.inverse() * target;
+        Some((d.translation.vector.norm(), d.rotation.angle()))
+    }
+
+    /// The cloud in the world with the robot's kinematics (`world_from_sensor · p`).
+    pub fn cloud_in_world(&self) -> Option<Vec<Point3<f64>>> {
+        let c = self.cloud.as_ref()?;
+        let w = self.cloud_world_from_sensor?;
+        Some(c.points().iter().map(|p| w * p).collect())
+    }
+
+    /// The cloud registered onto the twin: `world_from_partition · partition_from_sensor · p`,
+    /// with the estimate's mode's true partition pose — where the cloud lands if the estimate is
+    /// right (on the twin) or wrong (off it).
+    pub fn aligned_cloud(&self) -> Option<Vec<Point3<f64>>> {
+        let c = self.cloud.as_ref()?;
+        let e = self.estimate.as_ref()?;
+        let w = self.twin.world_from_partition[e.input.mode.index()] * e.partition_from_sensor;
+        Some(c.points().iter().map(|p| w * p).collect())
+    }
+}

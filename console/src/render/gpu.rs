@@ -1,0 +1,498 @@
+//! [`Renderer3d`]: pipelines and per-view GPU state. One offscreen colour + depth target per view
+//! (egui's pass has no depth buffer, TOOLCHAIN.md), drawn in `prepare` and composited in `paint`.
+
+use std::collections::HashMap;
+
+use eframe::egui_wgpu::wgpu;
+
+use super::draw_data::{
+    FrameUniform, LineVertex, MeshVertex, PointVertex, SceneDrawData, ViewFrame,
+};
+use super::shaders;
+
+/// Colour format of the offscreen targets. Colours are written in gamma space, like egui's, so
+/// a plain (non-sRGB) format keeps them unchanged through the composite.
+pub const OFFSCREEN_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
+const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+
+/// Pipelines shared by all views and the GPU state of each view, keyed by a view id.
+pub struct Renderer3d {
+    points: wgpu::RenderPipeline,
+    lines: wgpu::RenderPipeline,
+    mesh: wgpu::RenderPipeline,
+    composite: wgpu::RenderPipeline,
+    frame_layout: wgpu::BindGroupLayout,
+    composite_layout: wgpu::BindGroupLayout,
+    sampler: wgpu::Sampler,
+    views: HashMap<u64, ViewGpu>,
+}
+
+/// A vertex buffer that grows (doubling) and is rewritten in place.
+struct GrowBuffer {
+    buffer: Option<wgpu::Buffer>,
+    len: u32,
+    label: &'static str,
+}
+
+impl GrowBuffer {
+    fn new(label: &'static str) -> Self {
+        Self {
+            buffer: None,
+            len: 0,
+            label,
+        }
+    }
+
+    fn write(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, bytes: &[u8], len: usize) {
+        self.len = len as u32;
+        if bytes.is_empty() {
+            return;
+        }
+        let size = bytes.len() as u64;
+        let fits = self.buffer.as_ref().is_some_and(|b| b.size() >= size);
+        if !fits {
+            self.buffer = Some(device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(self.label),
+                size: size.next_power_of_two().max(4096),
+                usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            }));
+        }
+        if let Some(b) = &self.buffer {
+            queue.write_buffer(b, 0, bytes);
+        }
+    }
+
+    fn slice(&self) -> Option<wgpu::BufferSlice<'_>> {
+        if self.len == 0 {
+            return None;
+        }
+        self.buffer.as_ref().map(|b| b.slice(..))
+    }
+}
+
+struct Target {
+    size_px: [u32; 2],
+    color: wgpu::Texture,
+    color_view: wgpu::TextureView,
+    depth_view: wgpu::TextureView,
+    composite_group: wgpu::BindGroup,
+}
+
+/// One layer's buffers (the app splits static, per-cloud and per-frame content into layers so
+/// a 1 M-point cloud is not re-uploaded when only the robot moved).
+struct LayerGpu {
+    points: GrowBuffer,
+    lines: GrowBuffer,
+    triangles: GrowBuffer,
+    generation: Option<u64>,
+}
+
+impl LayerGpu {
+    fn new() -> Self {
+        Self {
+            points: GrowBuffer::new("view3d points"),
+            lines: GrowBuffer::new("view3d lines"),
+            triangles: GrowBuffer::new("view3d triangles"),
+            generation: None,
+        }
+    }
+}
+
+struct ViewGpu {
+    uniform: wgpu::Buffer,
+    frame_group: wgpu::BindGroup,
+    layers: Vec<LayerGpu>,
+    target: Option<Target>,
+}
+
+fn unorm8(color: [u8; 4]) -> wgpu::Color {
+    let c = |v: u8| f64::from(v) / 255.0;
+    wgpu::Color {
+        r: c(color[0]),
+        g: c(color[1]),
+        b: c(color[2]),
+        a: c(color[3]),
+    }
+}
+
+impl Renderer3d {
+    /// Creates the pipelines; `composite_format` is the format of egui's render target.
+    pub fn new(device: &wgpu::Device, composite_format: wgpu::TextureFormat) -> Self {
+        let frame_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("view3d frame"),
+            entries: &[wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::VERTEX | wgpu::ShaderStages::FRAGMENT,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Uniform,
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            }],
+        });
+        let composite_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("view3d composite"),
+            entries: &[
+                wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                    count: None,
+                },
+            ],
+        });
+        let layout = |group: &wgpu::BindGroupLayout| {
+            device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("view3d"),
+                bind_group_layouts: &[Some(group)],
+                immediate_size: 0,
+            })
+        };
+        let scene_layout = layout(&frame_layout);
+        let depth = wgpu::DepthStencilState {
+            format: DEPTH_FORMAT,
+            depth_write_enabled: Some(true),
+            depth_compare: Some(wgpu::CompareFunction::Less),
+            stencil: wgpu::StencilState::default(),
+            bias: wgpu::DepthBiasState::default(),
+        };
+        let color_target = |format| {
+            [Some(wgpu::ColorTargetState {
+                format,
+                blend: Some(wgpu::BlendState::ALPHA_BLENDING),
+                write_mask: wgpu::ColorWrites::ALL,
+            })]
+        };
+        let module = |label: &str, source: &str| {
+            device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some(label),
+                source: wgpu::ShaderSource::Wgsl(source.into()),
+            })
+        };
+        let position_color = wgpu::vertex_attr_array![0 => Float32x3, 1 => Unorm8x4];
+        let mesh_attributes =
+            wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Unorm8x4];
+
+        let scene_pipeline = |label: &str,
+                              source: &str,
+                              buffer: wgpu::VertexBufferLayout<'_>,
+                              topology: wgpu::PrimitiveTopology| {
+            let m = module(label, source);
+            let targets = color_target(OFFSCREEN_FORMAT);
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some(label),
+                layout: Some(&scene_layout),
+                vertex: wgpu::VertexState {
+                    module: &m,
+                    entry_point: Some("vs_main"),
+                    compilation_options: wgpu::PipelineCompilationOptions::default(),
+                    buffers: &[Some(buffer)],
+                },
+                primitive: wgpu::PrimitiveState {
+                    topology,
+                    ..wgpu::PrimitiveState::default()
+                },
+                depth_stencil: Some(depth.clone()),
+                multisample: wgpu::MultisampleState::default(),
+                fragment: Some(wgpu::FragmentState {
+                    module: &m,
+                    entry_point: Some("fs_main"),
+                    compilation_options: wgpu::PipelineCompilationOptions::default(),
+                    targets: &targets,
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let points = scene_pipeline(
+            "view3d points",
+            shaders::POINTS,
+            wgpu::VertexBufferLayout {
+                array_stride: size_of::<PointVertex>() as u64,
+                step_mode: wgpu::VertexStepMode::Instance,
+                attributes: &position_color,
+            },
+            wgpu::PrimitiveTopology::TriangleList,
+        );
+        let lines = scene_pipeline(
+            "view3d lines",
+            shaders::LINES,
+            wgpu::VertexBufferLayout {
+                array_stride: size_of::<LineVertex>() as u64,
+                step_mode: wgpu::VertexStepMode::Vertex,
+                attributes: &position_color,
+            },
+            wgpu::PrimitiveTopology::LineList,
+        );
+        let mesh = scene_pipeline(
+            "view3d mesh",
+            shaders::MESH,
+            wgpu::VertexBufferLayout {
+                array_stride: size_of::<MeshVertex>() as u64,
+                step_mode: wgpu::VertexStepMode::Vertex,
+                attributes: &mesh_attributes,
+            },
+            wgpu::PrimitiveTopology::TriangleList,
+        );
+        let composite_pipeline_layout = layout(&composite_layout);
+        let cm = module("view3d composite", shaders::COMPOSITE);
+        let composite_targets = [Some(wgpu::ColorTargetState {
+            format: composite_format,
+            blend: None,
+            write_mask: wgpu::ColorWrites::ALL,
+        })];
+        let composite = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("view3d composite"),
+            layout: Some(&composite_pipeline_layout),
+            vertex: wgpu::VertexState {
+                module: &cm,
+                entry_point: Some("vs_main"),
+                compilation_options: wgpu::PipelineCompilationOptions::default(),
+                buffers: &[],
+            },
+            primitive: wgpu::PrimitiveState::default(),
+            depth_stencil: None,
+            multisample: wgpu::MultisampleState::default(),
+            fragment: Some(wgpu::FragmentState {
+                module: &cm,
+                entry_point: Some("fs_main"),
+                compilation_options: wgpu::PipelineCompilationOptions::default(),
+                targets: &composite_targets,
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("view3d composite"),
+            mag_filter: wgpu::FilterMode::Nearest,
+            min_filter: wgpu::FilterMode::Nearest,
+            ..wgpu::SamplerDescriptor::default()
+        });
+        Self {
+            points,
+            lines,
+            mesh,
+            composite,
+            frame_layout,
+            composite_layout,
+            sampler,
+            views: HashMap::new(),
+        }
+    }
+
+    /// Uploads each layer whose generation is new for this view, then draws the layers in order
+    /// into the view's offscreen target (created or resized to `frame.size_px`), cleared to
+    /// `background` (RGBA8, gamma space).
+    #[allow(clippy::too_many_arguments)] // one call site per frontend; a struct would only rename them
+    pub fn render_offscreen(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        encoder: &mut wgpu::CommandEncoder,
+        view_id: u64,
+        layers: &[(u64, &SceneDrawData)],
+        frame: &ViewFrame,
+        background: [u8; 4],
+    ) {
+        let frame_layout = &self.frame_layout;
+        let view = self.views.entry(view_id).or_insert_with(|| {
+            let uniform = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("view3d frame"),
+                size: size_of::<FrameUniform>() as u64,
+                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            let frame_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("view3d frame"),
+                layout: frame_layout,
+                entries: &[wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: uniform.as_entire_binding(),
+                }],
+            });
+            ViewGpu {
+                uniform,
+                frame_group,
+                layers: Vec::new(),
+                target: None,
+            }
+        });
+        view.layers.truncate(layers.len());
+        while view.layers.len() < layers.len() {
+            view.layers.push(LayerGpu::new());
+        }
+        for (gpu, (generation, data)) in view.layers.iter_mut().zip(layers) {
+            if gpu.generation == Some(*generation) {
+                continue;
+            }
+            gpu.points.write(
+                device,
+                queue,
+                bytemuck::cast_slice(&data.points),
+                data.points.len(),
+            );
+            gpu.lines.write(
+                device,
+                queue,
+                bytemuck::cast_slice(&data.lines),
+                data.lines.len(),
+            );
+            gpu.triangles.write(
+                device,
+                queue,
+                bytemuck::cast_slice(&data.triangles),
+                data.triangles.len(),
+            );
+            gpu.generation = Some(*generation);
+        }
+        queue.write_buffer(
+            &view.uniform,
+            0,
+            bytemuck::bytes_of(&FrameUniform::from(frame)),
+        );
+        let size_px = [frame.size_px[0].max(1), frame.size_px[1].max(1)];
+        if view.target.as_ref().is_none_or(|t| t.size_px != size_px) {
+            view.target = Some(make_target(
+                device,
+                &self.composite_layout,
+                &self.sampler,
+                size_px,
+            ));
+        }
+        let Some(target) = &view.target else {
+            return;
+        };
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("view3d"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: &target.color_view,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(unorm8(background)),
+                    store: wgpu::StoreOp::Store,
+                },
+                depth_slice: None,
+            })],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: &target.depth_view,
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(1.0),
+                    store: wgpu::StoreOp::Discard,
+                }),
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_bind_group(0, &view.frame_group, &[]);
+        for layer in &view.layers {
+            if let Some(slice) = layer.triangles.slice() {
+                pass.set_pipeline(&self.mesh);
+                pass.set_vertex_buffer(0, slice);
+                pass.draw(0..layer.triangles.len, 0..1);
+            }
+            if let Some(slice) = layer.lines.slice() {
+                pass.set_pipeline(&self.lines);
+                pass.set_vertex_buffer(0, slice);
+                pass.draw(0..layer.lines.len, 0..1);
+            }
+            if let Some(slice) = layer.points.slice() {
+                pass.set_pipeline(&self.points);
+                pass.set_vertex_buffer(0, slice);
+                pass.draw(0..6, 0..layer.points.len);
+            }
+        }
+    }
+
+    /// Draws the view's offscreen target into egui's pass (whose viewport egui has set to the
+    /// view's rectangle). Nothing is drawn for a view never rendered.
+    pub fn composite(&self, pass: &mut wgpu::RenderPass<'_>, view_id: u64) {
+        let Some(target) = self.views.get(&view_id).and_then(|v| v.target.as_ref()) else {
+            return;
+        };
+        pass.set_pipeline(&self.composite);
+        pass.set_bind_group(0, &target.composite_group, &[]);
+        pass.draw(0..3, 0..1);
+    }
+
+    /// The offscreen colour texture of a view (for reading the 3D view back alone).
+    pub fn view_texture(&self, view_id: u64) -> Option<&wgpu::Texture> {
+        self.views
+            .get(&view_id)
+            .and_then(|v| v.target.as_ref())
+            .map(|t| &t.color)
+    }
+}
+
+fn make_target(
+    device: &wgpu::Device,
+    layout: &wgpu::BindGroupLayout,
+    sampler: &wgpu::Sampler,
+    size_px: [u32; 2],
+) -> Target {
+    let size = wgpu::Extent3d {
+        width: size_px[0],
+        height: size_px[1],
+        depth_or_array_layers: 1,
+    };
+    let texture = |label, format, usage| {
+        device.create_texture(&wgpu::TextureDescriptor {
+            label: Some(label),
+            size,
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format,
+            usage,
+            view_formats: &[],
+        })
+    };
+    let color = texture(
+        "view3d color",
+        OFFSCREEN_FORMAT,
+        wgpu::TextureUsages::RENDER_ATTACHMENT
+            | wgpu::TextureUsages::TEXTURE_BINDING
+            | wgpu::TextureUsages::COPY_SRC,
+    );
+    let depth = texture(
+        "view3d depth",
+        DEPTH_FORMAT,
+        wgpu::TextureUsages::RENDER_ATTACHMENT,
+    );
+    let color_view = color.create_view(&wgpu::TextureViewDescriptor::default());
+    let depth_view = depth.create_view(&wgpu::TextureViewDescriptor::default());
+    let composite_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("view3d composite"),
+        layout,
+        entries: &[
+            wgpu::BindGroupEntry {
+                binding: 0,
+                resource: wgpu::BindingResource::TextureView(&color_view),
+            },
+            wgpu::BindGroupEntry {
+                binding: 1,
+                resource: wgpu::BindingResource::Sampler(sampler),
+            },
+        ],
+    });
+    Target {
+        size_px,
+        color,
+        color_view,
+        depth_view,
+        composite_group,
+    }
+}

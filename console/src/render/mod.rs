@@ -1,0 +1,38 @@
+//! The 3D view's renderer: points, lines and meshes on wgpu, drawn into an offscreen target with
+//! depth and composited into egui. It knows nothing of the app, the panels or spirit's messages
+//! (DESIGN §1): callers hand it [`SceneDrawData`] in world coordinates and a [`ViewFrame`].
+//!
+//! Long-lived GPU state (pipelines, buffers, targets) lives in [`Renderer3d`], which sits in
+//! egui_wgpu's `CallbackResources`; per-frame draw data is shared behind an `Arc` with a
+//! generation number, so a cloud is uploaded once, not every frame.
+
+mod camera;
+mod draw_data;
+mod egui_callback;
+mod gpu;
+mod readback;
+
+pub use camera::{CameraPreset, OrbitCamera, perspective_zero_to_one};
+pub use draw_data::{LineVertex, MeshVertex, PointVertex, SceneDrawData, ViewFrame};
+pub use egui_callback::{View3dCallback, install};
+pub use gpu::{OFFSCREEN_FORMAT, Renderer3d};
+pub use readback::{ReadbackError, texture_to_image};
+
+/// The WGSL sources, for the CPU-only validation test and for pipeline creation.
+pub mod shaders {
+    /// Point sprites.
+    pub const POINTS: &str = include_str!("shaders/points.wgsl");
+    /// Line lists.
+    pub const LINES: &str = include_str!("shaders/lines.wgsl");
+    /// Lit triangle meshes.
+    pub const MESH: &str = include_str!("shaders/mesh.wgsl");
+    /// Offscreen target → egui pass.
+    pub const COMPOSITE: &str = include_str!("shaders/composite.wgsl");
+    /// All of them with their names.
+    pub const ALL: [(&str, &str); 4] = [
+        ("points.wgsl", POINTS),
+        ("lines.wgsl", LINES),
+        ("mesh.wgsl", MESH),
+        ("composite.wgsl", COMPOSITE),
+    ];
+}

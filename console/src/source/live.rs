@@ -1,0 +1,236 @@
+//! [`LiveLink`]: the console as a zenoh node — a raw subscription to `spirit/<robot>/**`
+//! decoded on an ingest thread into the shared model, liveliness of the other nodes, the pedal
+//! publisher (operator only) and recording to MCAP.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError, sync_channel};
+use std::sync::{Arc, Mutex, PoisonError};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use eframe::egui;
+use spirit_core::authority::PedalRequest;
+use spirit_core::msg::convert::pedal_to_wire;
+use spirit_core::msg::v1;
+use spirit_core::net::{AliveNodes, NetArgs, Node, RawSample, RawSubscriber, TypedPublisher};
+use spirit_core::net::{Topic, wall_clock_ns};
+use spirit_core::record::RecorderOptions;
+use spirit_core::runtime::{RecorderNode, RecordingStats};
+
+use crate::model::{Changed, ConsoleModel, EventKind};
+
+/// Who sits at the console (DESIGN §4 roles).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+pub enum Role {
+    /// May press the pedal (publishes `cmd/pedal`).
+    Operator,
+    /// Read-only: publishes nothing.
+    Supervisor,
+}
+
+impl Role {
+    /// Label.
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::Operator => "operator",
+            Self::Supervisor => "supervisor",
+        }
+    }
+}
+
+/// Samples queued between zenoh's callback and the ingest thread. At 1 kHz × six topics this is
+/// over a second of slack; a full queue is counted, never blocks zenoh.
+const INGEST_QUEUE: usize = 16_384;
+
+/// A live link to a running system.
+pub struct LiveLink {
+    node: Node,
+    _subscriber: RawSubscriber,
+    alive: AliveNodes,
+    pedal: Option<TypedPublisher<v1::Pedal>>,
+    recorder: Option<RecorderNode>,
+    recording_path: Option<PathBuf>,
+    dropped: Arc<AtomicU64>,
+    stop: Arc<AtomicBool>,
+    ingest: Option<JoinHandle<()>>,
+    role: Role,
+}
+
+/// Locks the shared model (a panicked holder leaves usable data: the model has no invariants a
+/// half-applied sample breaks).
+pub fn lock(model: &Mutex<ConsoleModel>) -> std::sync::MutexGuard<'_, ConsoleModel> {
+    model.lock().unwrap_or_else(PoisonError::into_inner)
+}
+
+impl LiveLink {
+    /// Opens a zenoh session with `args` for `robot` as `role` and feeds `model`; `wake` is
+    /// asked to repaint when an estimate, cloud or authority change arrives.
+    pub fn connect(
+        args: &NetArgs,
+        robot: &str,
+        role: Role,
+        model: Arc<Mutex<ConsoleModel>>,
+        wake: Option<egui::Context>,
+    ) -> Result<Self, String> {
+        let name = format!("console-{}-{}", role.label(), std::process::id());
+        let node = Node::open(args, robot, &name).map_err(|e| format!("zenoh: {e}"))?;
+        let (tx, rx): (SyncSender<RawSample>, Receiver<RawSample>) = sync_channel(INGEST_QUEUE);
+        let dropped = Arc::new(AtomicU64::new(0));
+        let d = Arc::clone(&dropped);
+        let subscriber = node
+            .raw_subscriber(move |s| {
+                if let Err(TrySendError::Full(_)) = tx.try_send(s) {
+                    d.fetch_add(1, Ordering::Relaxed);
+                }
+            })
+            .map_err(|e| format!("zenoh subscriber: {e}"))?;
+        let alive = node
+            .alive_nodes()
+            .map_err(|e| format!("zenoh liveliness: {e}"))?;
+        let pedal = match role {
+            Role::Operator => Some(
+                node.publisher::<v1::Pedal>(Topic::CmdPedal)
+                    .map_err(|e| format!("zenoh pedal publisher: {e}"))?,
+            ),
+            Role::Supervisor => None,
+        };
+        let stop = Arc::new(AtomicBool::new(false));
+        let s = Arc::clone(&stop);
+        let ingest = std::thread::Builder::new()
+            .name("console-ingest".into())
+            .spawn(move || ingest_loop(&rx, &model, wake.as_ref(), &s))
+            .map_err(|e| format!("ingest thread: {e}"))?;
+        Ok(Self {
+            node,
+            _subscriber: subscriber,
+            alive,
+            pedal,
+            recorder: None,
+            recording_path: None,
+            dropped,
+            stop,
+            ingest: Some(ingest),
+            role,
+        })
+    }
+
+    /// The role.
+    pub fn role(&self) -> Role {
+        self.role
+    }
+
+    /// Samples dropped because the ingest queue was full.
+    pub fn dropped(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+
+    /// Nodes alive now.
+    pub fn alive(&self) -> std::collections::BTreeSet<String> {
+        self.alive.names().into_iter().collect()
+    }
+
+    /// Publishes the pedal; a supervisor link refuses (and the router's ACL would too).
+    pub fn publish_pedal(&self, request: PedalRequest, pressed: bool) -> Result<(), String> {
+        let Some(p) = &self.pedal else {
+            return Err("supervisor console: the pedal is not published".into());
+        };
+        p.put(&pedal_to_wire(wall_clock_ns(), request, pressed))
+            .map_err(|e| format!("publishing cmd/pedal: {e}"))
+    }
+
+    /// Starts recording every topic to `path` (MCAP).
+    pub fn start_recording(&mut self, path: &Path) -> Result<(), String> {
+        if self.recorder.is_some() {
+            return Err("already recording".into());
+        }
+        let r = RecorderNode::start(&self.node, path, RecorderOptions::default())
+            .map_err(|e| format!("recording to {}: {e}", path.display()))?;
+        self.recorder = Some(r);
+        self.recording_path = Some(path.to_path_buf());
+        Ok(())
+    }
+
+    /// Stops recording; returns what was written.
+    pub fn stop_recording(&mut self) -> Result<Option<RecordingStats>, String> {
+        self.recording_path = None;
+        match self.recorder.take() {
+            Some(r) => r.stop().map(Some).map_err(|e| format!("recording: {e}")),
+            None => Ok(None),
+        }
+    }
+
+    /// The file being recorded, if any.
+    pub fn recording_path(&self) -> Option<&Path> {
+        self.recording_path.as_deref()
+    }
+}
+
+impl Drop for LiveLink {
+    fn drop(&mut self) {
+        if let Some(r) = self.recorder.take()
+            && let Err(e) = r.stop()
+        {
+            tracing::error!("closing the recording: {e}");
+        }
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(h) = self.ingest.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+fn ingest_loop(
+    rx: &Receiver<RawSample>,
+    model: &Mutex<ConsoleModel>,
+    wake: Option<&egui::Context>,
+    stop: &AtomicBool,
+) {
+    while !stop.load(Ordering::Relaxed) {
+        let first = match rx.recv_timeout(Duration::from_millis(50)) {
+            Ok(s) => s,
+            Err(RecvTimeoutError::Timeout) => continue,
+            Err(RecvTimeoutError::Disconnected) => return,
+        };
+        let mut urgent = false;
+        let mut any = false;
+        {
+            // Drain what is queued under one lock: fewer lock round trips at 1 kHz.
+            let mut m = lock(model);
+            for s in std::iter::once(first).chain(rx.try_iter().take(4096)) {
+                let changed = m.ingest(&s);
+                urgent |= matches!(
+                    changed,
+                    Changed::Estimate | Changed::Authority | Changed::Cloud
+                );
+                any |= changed != Changed::Nothing;
+            }
+        }
+        if let Some(ctx) = wake {
+            if urgent {
+                ctx.request_repaint();
+            } else if any {
+                ctx.request_repaint_after(Duration::from_millis(33));
+            }
+        }
+    }
+}
+
+/// Logs a recording's end into the model.
+pub fn log_recording(model: &mut ConsoleModel, stats: &RecordingStats) {
+    model.log(
+        wall_clock_ns(),
+        EventKind::Recording,
+        format!(
+            "recording stopped: {} — {} messages, {} bytes{}",
+            stats.path.display(),
+            stats.messages,
+            stats.bytes,
+            if stats.dropped_queue_full > 0 {
+                format!(", {} dropped (queue full)", stats.dropped_queue_full)
+            } else {
+                String::new()
+            }
+        ),
+    );
+}

@@ -1,0 +1,80 @@
+//! Link health: which nodes are alive, per-topic rates, latencies and refusals.
+
+use eframe::egui::{self, RichText};
+
+use super::theme;
+use crate::model::ConsoleModel;
+
+/// Nodes a complete system has (the demo's five).
+pub const EXPECTED_NODES: [&str; 5] = ["sim", "sensor", "haptic", "perceive", "authority"];
+
+/// Draws the panel; `now_ns` is the console's clock (log time in replays). Without a `live`
+/// link, liveliness is unknown (recordings hold no liveliness tokens) and is not shown as DOWN.
+pub fn show(ui: &mut egui::Ui, model: &ConsoleModel, now_ns: i64, ingest_dropped: u64, live: bool) {
+    if !live {
+        ui.label(
+            RichText::new("nodes: no live link, liveliness unknown (recordings hold none)")
+                .color(theme::MUTED),
+        );
+    }
+    ui.horizontal_wrapped(|ui| {
+        if !live {
+            return;
+        }
+        ui.label("nodes:");
+        for n in EXPECTED_NODES {
+            let alive = model.link.alive.contains(n);
+            let (state, color) = if alive {
+                ("up", theme::OK)
+            } else {
+                ("DOWN", theme::ALARM)
+            };
+            ui.label(RichText::new(format!("{n} {state}")).color(color));
+        }
+        for n in model
+            .link
+            .alive
+            .iter()
+            .filter(|n| !EXPECTED_NODES.contains(&n.as_str()))
+        {
+            ui.label(RichText::new(format!("{n} up")).color(theme::MUTED));
+        }
+    });
+    if ingest_dropped > 0 {
+        ui.label(
+            RichText::new(format!(
+                "console ingest queue full: {ingest_dropped} samples dropped"
+            ))
+            .color(theme::ALARM),
+        );
+    }
+    ui.label(
+        RichText::new("rate (Hz); latency stamp to receipt (ms): last, max over 1 s")
+            .small()
+            .color(theme::MUTED),
+    );
+    egui::Grid::new("link_topics")
+        .num_columns(5)
+        .striped(true)
+        .show(ui, |ui| {
+            for h in ["topic", "Hz", "ms", "max", "refused"] {
+                ui.label(RichText::new(h).strong());
+            }
+            ui.end_row();
+            for (topic, t) in &model.link.topics {
+                ui.label(topic);
+                ui.label(format!("{:.0}", t.rate_hz(now_ns)));
+                ui.label(t.last_latency_ms.map_or("–".into(), |l| format!("{l:.1}")));
+                ui.label(format!("{:.1}", t.max_latency_ms));
+                let refused = t.rejected_total();
+                if refused > 0 {
+                    let causes: Vec<String> =
+                        t.rejected.iter().map(|(c, n)| format!("{c} {n}")).collect();
+                    ui.label(RichText::new(causes.join(", ")).color(theme::ALARM));
+                } else {
+                    ui.label("0");
+                }
+                ui.end_row();
+            }
+        });
+}

@@ -1,0 +1,201 @@
+//! Bad input never stops the console: each problem is counted on its topic, shown as a specific
+//! notice, and the rest keeps working.
+
+mod support;
+
+use nalgebra::{Matrix6, Point3};
+use prost::Message;
+use spirit_console::model::EventKind;
+use spirit_console::source::ReplayPlayer;
+use spirit_console::synthetic::{SyntheticSession, to_mcap};
+use spirit_core::cloud::PointCloud;
+use spirit_core::msg::cloud::cloud_to_foxglove;
+use spirit_core::msg::convert::{EstimateFields, estimate_to_wire};
+use spirit_core::net::RawSample;
+use spirit_core::task_mode::TaskMode;
+use support::{messages, model_of};
+
+fn raw(suffix: &str, schema: &str, payload: Vec<u8>, t: i64) -> RawSample {
+    RawSample {
+        key: format!("spirit/demo/{suffix}"),
+        schema: Some(schema.into()),
+        payload,
+        received_ns: t,
+    }
+}
+
+fn good() -> Vec<RawSample> {
+    messages(&SyntheticSession {
+        duration_s: 1.0,
+        ..SyntheticSession::default()
+    })
+}
+
+fn estimate(t: i64, covariance: &Matrix6<f64>) -> RawSample {
+    let fields = EstimateFields {
+        stamp_ns: t,
+        frame_id: "partition",
+        mode: TaskMode::PickCage,
+        target_from_sensor: nalgebra::Isometry3::identity(),
+        covariance: *covariance,
+        method: "test",
+        latency_ns: 0,
+        error: None,
+    };
+    raw(
+        "perception/estimate",
+        "spirit.v1.Estimate",
+        estimate_to_wire(&fields).encode_to_vec(),
+        t,
+    )
+}
+
+#[test]
+fn garbage_and_unknown_schemas_are_refused_by_name_and_counted() {
+    let samples = good();
+    let t = samples.last().map_or(0, |s| s.received_ns);
+    let mut m = model_of(&samples);
+    let before = m.scene.estimate.as_ref().map(|e| e.input.stamp_ns);
+    m.ingest(&raw(
+        "perception/estimate",
+        "spirit.v1.Estimate",
+        vec![0xff; 5],
+        t,
+    ));
+    m.ingest(&raw(
+        "authority/state",
+        "spirit.v2.AuthorityState",
+        vec![],
+        t,
+    ));
+    let est = &m.link.topics["perception/estimate"];
+    assert_eq!(est.rejected.get("garbage bytes"), Some(&1));
+    let auth = &m.link.topics["authority/state"];
+    assert_eq!(auth.rejected.get("unknown schema"), Some(&1));
+    let text = &m.notices["authority/state"].text;
+    assert!(text.contains("spirit.v2.AuthorityState"), "{text}");
+    assert!(
+        m.notices["perception/estimate"]
+            .text
+            .contains("cannot decode")
+    );
+    // The last good estimate is still shown.
+    assert_eq!(m.scene.estimate.as_ref().map(|e| e.input.stamp_ns), before);
+    // Good data clears the notice.
+    m.ingest(&samples[samples.len() - 3..][0]);
+    for s in samples.iter().rev().take(10) {
+        m.ingest(s);
+    }
+    assert!(m.events.count(EventKind::Input) >= 2);
+}
+
+#[test]
+fn nan_and_empty_clouds_are_named() {
+    let t = 1_700_000_000_000_000_000;
+    let mut m = model_of(&good());
+    // PointCloud itself refuses NaN, so the NaN is written into the wire bytes, as a faulty
+    // sensor driver would.
+    let finite = PointCloud::new(
+        "sensor",
+        vec![Point3::new(0.5, 0.0, 1.0), Point3::new(0.0, 0.0, 1.0)],
+    )
+    .with_stamp_ns(t);
+    let mut wire = cloud_to_foxglove(&finite);
+    let x = wire.fields.iter().find(|f| f.name == "x").expect("x field");
+    let offset = x.offset as usize;
+    let mut data = wire.data.to_vec();
+    if x.r#type == foxglove::messages::packed_element_field::NumericType::Float64 as i32 {
+        data[offset..offset + 8].copy_from_slice(&f64::NAN.to_le_bytes());
+    } else {
+        data[offset..offset + 4].copy_from_slice(&f32::NAN.to_le_bytes());
+    }
+    wire.data = data.into();
+    m.ingest(&raw(
+        "sensor/points",
+        "foxglove.PointCloud",
+        wire.encode_to_vec(),
+        t,
+    ));
+    let n = m
+        .notices
+        .get("sensor/points finite")
+        .map(|n| n.text.clone())
+        .unwrap_or_default();
+    assert!(n.contains("1 non-finite points dropped"), "{n}");
+    let empty = PointCloud::new("sensor", vec![]).with_stamp_ns(t);
+    m.ingest(&raw(
+        "sensor/points",
+        "foxglove.PointCloud",
+        cloud_to_foxglove(&empty).encode_to_vec(),
+        t,
+    ));
+    assert!(m.notices["sensor/points"].text.contains("empty cloud"));
+    assert_eq!(
+        m.link.topics["sensor/points"].rejected.get("empty cloud"),
+        Some(&1)
+    );
+    // The last finite cloud is still the one shown.
+    assert_eq!(m.scene.cloud.as_ref().map(|c| c.len()), Some(1));
+}
+
+#[test]
+fn a_non_positive_definite_covariance_is_not_drawn_and_is_shown() {
+    let samples = good();
+    let t = samples.last().map_or(0, |s| s.received_ns);
+    let mut m = model_of(&samples);
+    let mut sigma = Matrix6::identity() * 1e-4;
+    sigma[(2, 2)] = -1e-3;
+    m.ingest(&estimate(t, &sigma));
+    let e = m
+        .scene
+        .estimate
+        .as_ref()
+        .expect("estimate kept for display");
+    assert!(e.glyph_error.is_some());
+    assert!(
+        m.notices["covariance"]
+            .text
+            .contains("not positive semi-definite")
+    );
+    m.ingest(&estimate(t + 1, &(Matrix6::identity() * 1e-4)));
+    assert!(!m.notices.contains_key("covariance"), "a good Σ clears it");
+}
+
+#[test]
+fn a_peer_that_disappears_is_an_event_and_a_notice() {
+    let mut m = model_of(&good());
+    m.set_alive(["sim".to_string(), "perceive".to_string()].into(), 1);
+    m.set_alive(["sim".to_string()].into(), 2);
+    assert!(m.notices["node perceive"].text.contains("disappeared"));
+    m.set_alive(["sim".to_string(), "perceive".to_string()].into(), 3);
+    assert!(!m.notices.contains_key("node perceive"));
+}
+
+#[test]
+fn missing_corrupt_and_truncated_recordings() {
+    let missing = ReplayPlayer::open(std::path::Path::new("/nonexistent/x.mcap"));
+    let e = missing.err().map(|e| e.to_string()).unwrap_or_default();
+    assert!(e.contains("/nonexistent/x.mcap"), "{e}");
+    let junk = ReplayPlayer::from_bytes("junk.mcap", b"not an mcap file at all");
+    let e = junk.err().map(|e| e.to_string()).unwrap_or_default();
+    assert!(
+        e.contains("junk.mcap") && e.contains("not an MCAP file"),
+        "{e}"
+    );
+    let long = messages(&SyntheticSession {
+        duration_s: 4.0,
+        ..SyntheticSession::default()
+    });
+    let bytes = to_mcap(&long).expect("mcap");
+    let cut = &bytes[..bytes.len() / 2];
+    let p = ReplayPlayer::from_bytes("cut.mcap", cut).expect("the prefix plays");
+    assert!(p.truncated.is_some());
+    assert!(
+        !p.is_empty() && p.len() < long.len(),
+        "{} of {}",
+        p.len(),
+        long.len()
+    );
+    let nothing = ReplayPlayer::from_bytes("head.mcap", &bytes[..40]);
+    assert!(nothing.is_err());
+}

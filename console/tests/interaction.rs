@@ -1,0 +1,100 @@
+//! Interaction without a GPU: egui_kittest drives the console by key events and accessible
+//! labels; the pedal goes through the same [`KeyPedal`] a foot switch (a HID keyboard) uses.
+
+mod support;
+
+use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable;
+use spirit_console::app::{ConsoleApp, Feed};
+use spirit_console::source::Role;
+use spirit_console::synthetic::SyntheticSession;
+use spirit_core::authority::PedalRequest;
+use support::{app_of, messages, model_of};
+
+fn harness(app: ConsoleApp) -> Harness<'static, ConsoleApp> {
+    Harness::builder()
+        .with_size([1280.0, 720.0])
+        .build_ui_state(
+            |ui, app: &mut ConsoleApp| {
+                app.logic(ui.ctx());
+                app.show(ui);
+            },
+            app,
+        )
+}
+
+fn session() -> Vec<spirit_core::net::RawSample> {
+    messages(&SyntheticSession {
+        duration_s: 2.0,
+        ..SyntheticSession::default()
+    })
+}
+
+#[test]
+fn holding_the_pedal_key_requests_teleop_and_releasing_ends_it() {
+    let app = app_of(model_of(&session()), Feed::Fixed, Role::Operator);
+    let mut h = harness(app);
+    h.run();
+    assert_eq!(h.state().pedal_status().map(|s| s.pressed), Some(false));
+    h.key_down(eframe::egui::Key::Space);
+    h.run();
+    let s = h.state().pedal_status().expect("operator pedal");
+    assert!(s.pressed);
+    assert_eq!(s.request, PedalRequest::ForceTeleop);
+    assert!(h.query_by_label_contains("PRESSED").is_some());
+    h.key_up(eframe::egui::Key::Space);
+    h.run();
+    assert_eq!(
+        h.state().pedal_status().map(|s| s.request),
+        Some(PedalRequest::None)
+    );
+}
+
+#[test]
+fn the_supervisor_console_has_no_pedal_and_says_so() {
+    let app = app_of(model_of(&session()), Feed::Fixed, Role::Supervisor);
+    let mut h = harness(app);
+    h.run();
+    h.key_down(eframe::egui::Key::Space);
+    h.run();
+    assert!(h.state().pedal_status().is_none());
+    assert!(
+        h.query_by_label_contains("read-only: no pedal, no commands published")
+            .is_some()
+    );
+    assert!(
+        h.query_by_label("toggle pedal mode (hold/toggle)")
+            .is_none()
+    );
+}
+
+#[test]
+fn pausing_the_plots_freezes_them() {
+    let app = app_of(model_of(&session()), Feed::Fixed, Role::Operator);
+    let mut h = harness(app);
+    h.run();
+    h.get_by_label("pause").click();
+    h.run();
+    assert!(h.state().settings.plots_paused);
+    h.get_by_label("resume").click();
+    h.run();
+    assert!(!h.state().settings.plots_paused);
+}
+
+#[test]
+fn colour_mode_and_camera_presets_are_buttons() {
+    let app = app_of(model_of(&session()), Feed::Fixed, Role::Operator);
+    let mut h = harness(app);
+    h.run();
+    h.get_by_label("residual").click();
+    h.run();
+    assert_eq!(
+        h.state().settings.color_mode,
+        spirit_console::ui::ColorMode::Residual
+    );
+    let before = h.state().settings.camera;
+    h.get_by_label("top").click();
+    h.run();
+    assert_ne!(h.state().settings.camera, before);
+    assert!(h.state().settings.camera.pitch_rad > 1.5);
+}

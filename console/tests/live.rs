@@ -1,0 +1,98 @@
+//! The console on a real zenoh link to the embedded demo: an operator console and a supervisor
+//! console both see the system; the operator's pedal reaches the authority node, the
+//! supervisor's console refuses to publish; recording from the console writes a file the replay
+//! reads.
+
+mod support;
+
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use spirit_console::model::ConsoleModel;
+use spirit_console::source::{EmbeddedDemo, LiveLink, ReplayPlayer, Role, lock};
+use spirit_core::authority::PedalRequest;
+use spirit_core::net::NetArgs;
+use spirit_core::runtime::Scenario;
+
+fn wait_until(what: &str, timeout: Duration, mut ok: impl FnMut() -> bool) {
+    let start = Instant::now();
+    while !ok() {
+        assert!(start.elapsed() < timeout, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+#[test]
+fn operator_and_supervisor_consoles_on_the_embedded_demo() {
+    let beta =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/authority/beta.json");
+    let demo = EmbeddedDemo::start(Scenario::Nominal, 120.0, 3, &beta, false).expect("demo");
+    let args = NetArgs::loopback(None, Some(demo.endpoint().to_string()));
+    let model = || Arc::new(Mutex::new(ConsoleModel::new("demo", support::twin())));
+    let (op_model, sup_model) = (model(), model());
+    let mut operator =
+        LiveLink::connect(&args, "demo", Role::Operator, Arc::clone(&op_model), None)
+            .expect("operator");
+    let supervisor = LiveLink::connect(
+        &args,
+        "demo",
+        Role::Supervisor,
+        Arc::clone(&sup_model),
+        None,
+    )
+    .expect("supervisor");
+    let timeout = Duration::from_mins(1);
+    for (name, m) in [("operator", &op_model), ("supervisor", &sup_model)] {
+        wait_until(
+            &format!("{name}: estimate, cloud and authority state"),
+            timeout,
+            || {
+                let m = lock(m);
+                m.scene.estimate.is_some() && m.scene.cloud.is_some() && m.scene.authority.is_some()
+            },
+        );
+    }
+    wait_until("all five nodes alive", timeout, || {
+        let alive = operator.alive();
+        ["sim", "sensor", "haptic", "perceive", "authority"]
+            .iter()
+            .all(|n| alive.contains(*n))
+    });
+
+    let dir = std::env::temp_dir().join(format!("spirit-console-live-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let file = dir.join("session.mcap");
+    operator.start_recording(&file).expect("recording");
+
+    // The operator holds the pedal (teleop) for a while: the authority node says so.
+    wait_until("authority source pedal", timeout, || {
+        operator
+            .publish_pedal(PedalRequest::ForceTeleop, true)
+            .expect("operator may publish the pedal");
+        let m = lock(&op_model);
+        m.scene
+            .authority
+            .as_ref()
+            .is_some_and(|a| a.is_teleop() && a.reason == "pedal_forced_teleop")
+    });
+    let refused = supervisor.publish_pedal(PedalRequest::ForceTeleop, true);
+    assert!(refused.is_err(), "a supervisor console must not publish");
+    operator
+        .publish_pedal(PedalRequest::None, false)
+        .expect("release");
+    std::thread::sleep(Duration::from_millis(500));
+    let stats = operator
+        .stop_recording()
+        .expect("stop")
+        .expect("a recording was running");
+    assert!(stats.messages > 100, "{stats:?}");
+    let player = ReplayPlayer::open(&file).expect("the console's recording replays");
+    assert_eq!(player.robot, "demo");
+    assert!(player.len() as u64 >= stats.messages / 2);
+    let _ = std::fs::remove_dir_all(&dir);
+
+    drop(supervisor);
+    drop(operator);
+    let summary = demo.stop().expect("demo summary");
+    let _ = summary;
+}
