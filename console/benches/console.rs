@@ -1,8 +1,8 @@
 //! Console figures (issue #4): the 3D view's frame rate with many points, the UI's CPU time per
 //! frame with all panels and 60 s of 1 kHz data, and peak memory with 1 M points.
 //!
-//! `cargo bench -p spirit-console --bench console -- [view N…] [ui] [--gpu]`
-//! (no arguments: `view 200000 1000000` and `ui` on the software rasteriser).
+//! `cargo bench -p spirit-console --bench console -- [view N…] [ui] [latency] [--gpu]`
+//! (no arguments: `view 200000 1000000`, `ui` and `latency` on the software rasteriser).
 
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
@@ -56,15 +56,18 @@ fn view(n: usize, preference: AdapterPreference) -> Result<(), String> {
     let data = cloud(n);
     let size_px = [1280, 720];
     let empty = SceneDrawData::default();
-    let frames = if n >= 1_000_000 { 20 } else { 40 };
-    let mut camera = OrbitCamera::preset(
-        CameraPreset::Robot,
-        nalgebra::Point3::new(0.0, 0.0, 0.8),
-        None,
-    );
+    let frames = if n >= 1_000_000 { 30 } else { 120 };
     let mut run = |frames: usize, upload_every_frame: bool| {
-        let t = Instant::now();
+        // The same camera path for every run: the cost depends on how much of the view the
+        // cloud covers.
+        let mut camera = OrbitCamera::preset(
+            CameraPreset::Robot,
+            nalgebra::Point3::new(0.0, 0.0, 0.8),
+            None,
+        );
+        let mut times = Vec::with_capacity(frames);
         for f in 0..frames {
+            let t = Instant::now();
             camera.orbit(0.01, 0.0);
             let frame = ViewFrame {
                 clip_from_world: camera.clip_from_world(1280.0 / 720.0),
@@ -89,15 +92,18 @@ fn view(n: usize, preference: AdapterPreference) -> Result<(), String> {
                 submission_index: Some(index),
                 timeout: None,
             });
+            times.push(t.elapsed().as_secs_f64());
         }
-        t.elapsed().as_secs_f64() / frames as f64
+        // The median frame: this VM's timing noise is ±20 % from run to run.
+        times.sort_by(f64::total_cmp);
+        times[times.len() / 2]
     };
     run(3, false);
     let static_s = run(frames, false);
     let upload_s = run(frames / 2, true);
     println!(
         "view3d {n} points 1280x720 on {} ({:?}, {:?}): {:.1} frames/s camera moving \
-         ({:.1} ms/frame); {:.1} frames/s re-uploading the cloud every frame; peak RSS {:.0} MB",
+         (median frame {:.1} ms); {:.1} frames/s re-uploading the cloud every frame; peak RSS {:.0} MB",
         info.name,
         info.device_type,
         info.backend,
@@ -178,6 +184,69 @@ fn ui() -> Result<(), String> {
     Ok(())
 }
 
+/// A new estimate → the first frame that shows it: ingest, UI, 3D view, readback (the frame is
+/// compared with the previous one to check the estimate is visible, not only processed).
+fn estimate_latency(preference: AdapterPreference) -> Result<(), String> {
+    use spirit_console::headless::HeadlessRenderer;
+    let twin = Arc::new(TwinView::mockup()?);
+    let make = |failure: bool| {
+        SyntheticSession {
+            duration_s: 2.0,
+            failure_s: failure.then_some(0.0..10.0),
+            ..SyntheticSession::default()
+        }
+        .messages(&twin)
+    };
+    let (calm, failing) = (make(false)?, make(true)?);
+    let estimates: Vec<_> = failing
+        .iter()
+        .filter(|s| s.key.ends_with("perception/estimate"))
+        .cloned()
+        .collect();
+    let mut model = ConsoleModel::new("demo", Arc::clone(&twin));
+    for s in &calm {
+        model.ingest(s);
+    }
+    let model = Arc::new(Mutex::new(model));
+    let mut app = ConsoleApp::new(
+        Arc::clone(&model),
+        Feed::Fixed,
+        Role::Operator,
+        None,
+        PedalConfig::default(),
+    );
+    let mut renderer = HeadlessRenderer::new([1280, 720], preference)?;
+    let mut previous = renderer.render(&mut app, 0.0)?;
+    let mut ms = Vec::new();
+    let mut visible = 0;
+    for (i, e) in estimates.iter().take(15).enumerate() {
+        let mut e = e.clone();
+        // Alternate calm and failing Σ so every estimate changes the glyphs.
+        if i % 2 == 1 {
+            if let Some(c) = calm.iter().find(|s| s.key.ends_with("perception/estimate")) {
+                e.payload.clone_from(&c.payload);
+            }
+        }
+        let t = Instant::now();
+        spirit_console::source::lock(&model).ingest(&e);
+        let frame = renderer.render(&mut app, 0.1 * (i + 1) as f64)?;
+        ms.push(t.elapsed().as_secs_f64() * 1e3);
+        if frame.as_raw() != previous.as_raw() {
+            visible += 1;
+        }
+        previous = frame;
+    }
+    ms.sort_by(f64::total_cmp);
+    println!(
+        "estimate → frame on screen (1280x720, ingest + UI + 3D + readback, {} adapter): median {:.1} ms, max {:.1} ms; {visible}/{} frames changed",
+        renderer.adapter_info().name,
+        ms[ms.len() / 2],
+        ms[ms.len() - 1],
+        ms.len()
+    );
+    Ok(())
+}
+
 fn main() -> Result<(), String> {
     let args: Vec<String> = std::env::args()
         .skip(1)
@@ -190,6 +259,7 @@ fn main() -> Result<(), String> {
     };
     let mut sizes: Vec<usize> = Vec::new();
     let mut run_ui = args.is_empty();
+    let mut run_latency = args.is_empty();
     let mut it = args.iter().filter(|a| *a != "--gpu").peekable();
     while let Some(a) = it.next() {
         match a.as_str() {
@@ -200,7 +270,12 @@ fn main() -> Result<(), String> {
                 }
             }
             "ui" => run_ui = true,
-            other => return Err(format!("unknown argument {other}: use view N…, ui, --gpu")),
+            "latency" => run_latency = true,
+            other => {
+                return Err(format!(
+                    "unknown argument {other}: use view N…, ui, latency, --gpu"
+                ));
+            }
         }
     }
     if args.is_empty() {
@@ -211,6 +286,9 @@ fn main() -> Result<(), String> {
     }
     if run_ui {
         ui()?;
+    }
+    if run_latency {
+        estimate_latency(preference)?;
     }
     Ok(())
 }

@@ -403,7 +403,14 @@ impl ConsoleApp {
     }
 }
 
+/// Storage key of the persisted [`ViewSettings`].
+pub const SETTINGS_KEY: &str = "spirit-console/view-settings";
+
 impl eframe::App for ConsoleApp {
+    fn save(&mut self, storage: &mut dyn eframe::Storage) {
+        eframe::set_value(storage, SETTINGS_KEY, &self.settings);
+    }
+
     fn logic(&mut self, ctx: &egui::Context, _frame: &mut eframe::Frame) {
         ConsoleApp::logic(self, ctx);
     }

@@ -223,7 +223,7 @@ fn main() -> anyhow::Result<()> {
         .map_err(anyhow::Error::msg)?;
         Feed::Live { link, demo: None }
     };
-    let app = ConsoleApp::new(model, feed, args.role, pedal, pedal_config)
+    let mut app = ConsoleApp::new(model, feed, args.role, pedal, pedal_config)
         .with_record_dir(args.record_dir.clone());
     if args.headless {
         return headless(app, &args, size);
@@ -243,6 +243,13 @@ fn main() -> anyhow::Result<()> {
                 return Err("eframe did not create a wgpu render state".into());
             };
             spirit_console::render::install(state);
+            // The view the operator left last time (camera, colours, k, filters).
+            if let Some(settings) = cc
+                .storage
+                .and_then(|s| eframe::get_value(s, spirit_console::app::SETTINGS_KEY))
+            {
+                app.settings = settings;
+            }
             cc.egui_ctx.set_theme(eframe::egui::Theme::Dark);
             Ok(Box::new(app))
         }),

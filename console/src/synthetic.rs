@@ -61,6 +61,26 @@ impl Default for SyntheticSession {
     }
 }
 
+/// `n` points of `surface`: every k-th point when there are more, else the points repeated with
+/// deterministic millimetre offsets (large clouds for benchmarks).
+fn sample_points(surface: &[Point3<f64>], n: usize) -> Vec<Point3<f64>> {
+    if surface.is_empty() || n == 0 {
+        return Vec::new();
+    }
+    if n <= surface.len() {
+        let step = surface.len() / n;
+        return surface.iter().step_by(step).take(n).copied().collect();
+    }
+    (0..n)
+        .map(|i| {
+            let p = surface[i % surface.len()];
+            let k = (i / surface.len()) as f64;
+            let jitter = |phi: f64| ((k * phi).fract() - 0.5) * 0.004;
+            p + Vector3::new(jitter(0.618_034), jitter(0.754_877), jitter(0.569_840))
+        })
+        .collect()
+}
+
 fn sample<M: WireMessage>(robot: &str, suffix: &str, m: &M, stamp_ns: i64) -> RawSample {
     RawSample {
         key: format!("spirit/{robot}/{suffix}"),
@@ -82,12 +102,10 @@ impl SyntheticSession {
         let world_from_sensor = twin.key_views[m];
         let partition_from_sensor = twin.world_from_partition[m].inverse() * world_from_sensor;
         let partition = &twin.partition_in_world[m];
-        let step = (partition.len() / self.cloud_points.max(1)).max(1);
-        let points_in_sensor: Vec<Point3<f64>> = partition
-            .iter()
-            .step_by(step)
+        let points_in_sensor = sample_points(partition, self.cloud_points)
+            .into_iter()
             .map(|p| world_from_sensor.inverse() * p)
-            .collect();
+            .collect::<Vec<_>>();
         let tick_ns = (1e9 / self.tick_hz) as i64;
         let cloud_every = (self.tick_hz / self.cloud_hz).round().max(1.0) as i64;
         let ticks = (self.duration_s * self.tick_hz) as i64;

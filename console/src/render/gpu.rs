@@ -22,6 +22,7 @@ pub struct Renderer3d {
     mesh: wgpu::RenderPipeline,
     composite: wgpu::RenderPipeline,
     frame_layout: wgpu::BindGroupLayout,
+    points_layout: wgpu::BindGroupLayout,
     composite_layout: wgpu::BindGroupLayout,
     sampler: wgpu::Sampler,
     views: HashMap<u64, ViewGpu>,
@@ -32,14 +33,19 @@ struct GrowBuffer {
     buffer: Option<wgpu::Buffer>,
     len: u32,
     label: &'static str,
+    usage: wgpu::BufferUsages,
+    /// Bumped when the buffer is reallocated (bind groups over it must be rebuilt).
+    allocation: u64,
 }
 
 impl GrowBuffer {
-    fn new(label: &'static str) -> Self {
+    fn new(label: &'static str, usage: wgpu::BufferUsages) -> Self {
         Self {
             buffer: None,
             len: 0,
             label,
+            usage: usage | wgpu::BufferUsages::COPY_DST,
+            allocation: 0,
         }
     }
 
@@ -54,9 +60,10 @@ impl GrowBuffer {
             self.buffer = Some(device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(self.label),
                 size: size.next_power_of_two().max(4096),
-                usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+                usage: self.usage,
                 mapped_at_creation: false,
             }));
+            self.allocation += 1;
         }
         if let Some(b) = &self.buffer {
             queue.write_buffer(b, 0, bytes);
@@ -83,6 +90,8 @@ struct Target {
 /// a 1 M-point cloud is not re-uploaded when only the robot moved).
 struct LayerGpu {
     points: GrowBuffer,
+    /// The points' storage binding and the allocation it was made for.
+    points_group: Option<(u64, wgpu::BindGroup)>,
     lines: GrowBuffer,
     triangles: GrowBuffer,
     generation: Option<u64>,
@@ -91,9 +100,10 @@ struct LayerGpu {
 impl LayerGpu {
     fn new() -> Self {
         Self {
-            points: GrowBuffer::new("view3d points"),
-            lines: GrowBuffer::new("view3d lines"),
-            triangles: GrowBuffer::new("view3d triangles"),
+            points: GrowBuffer::new("view3d points", wgpu::BufferUsages::STORAGE),
+            points_group: None,
+            lines: GrowBuffer::new("view3d lines", wgpu::BufferUsages::VERTEX),
+            triangles: GrowBuffer::new("view3d triangles", wgpu::BufferUsages::VERTEX),
             generation: None,
         }
     }
@@ -132,6 +142,19 @@ impl Renderer3d {
                 count: None,
             }],
         });
+        let points_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("view3d points"),
+            entries: &[wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::VERTEX,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Storage { read_only: true },
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            }],
+        });
         let composite_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("view3d composite"),
             entries: &[
@@ -153,14 +176,15 @@ impl Renderer3d {
                 },
             ],
         });
-        let layout = |group: &wgpu::BindGroupLayout| {
+        let layout = |groups: &[Option<&wgpu::BindGroupLayout>]| {
             device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
                 label: Some("view3d"),
-                bind_group_layouts: &[Some(group)],
+                bind_group_layouts: groups,
                 immediate_size: 0,
             })
         };
-        let scene_layout = layout(&frame_layout);
+        let scene_layout = layout(&[Some(&frame_layout)]);
+        let points_pipeline_layout = layout(&[Some(&frame_layout), Some(&points_layout)]);
         let depth = wgpu::DepthStencilState {
             format: DEPTH_FORMAT,
             depth_write_enabled: Some(true),
@@ -168,10 +192,12 @@ impl Renderer3d {
             stencil: wgpu::StencilState::default(),
             bias: wgpu::DepthBiasState::default(),
         };
+        // Everything in the 3D view is opaque: no blending (it costs a read-modify-write per
+        // fragment, 25 % of the frame on a software rasteriser).
         let color_target = |format| {
             [Some(wgpu::ColorTargetState {
                 format,
-                blend: Some(wgpu::BlendState::ALPHA_BLENDING),
+                blend: None,
                 write_mask: wgpu::ColorWrites::ALL,
             })]
         };
@@ -187,18 +213,25 @@ impl Renderer3d {
 
         let scene_pipeline = |label: &str,
                               source: &str,
-                              buffer: wgpu::VertexBufferLayout<'_>,
+                              buffer: Option<wgpu::VertexBufferLayout<'_>>,
                               topology: wgpu::PrimitiveTopology| {
             let m = module(label, source);
             let targets = color_target(OFFSCREEN_FORMAT);
+            let buffers = [buffer];
+            let (pipeline_layout, buffers): (_, &[Option<wgpu::VertexBufferLayout<'_>>]) =
+                if buffers[0].is_some() {
+                    (&scene_layout, &buffers)
+                } else {
+                    (&points_pipeline_layout, &[])
+                };
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some(label),
-                layout: Some(&scene_layout),
+                layout: Some(pipeline_layout),
                 vertex: wgpu::VertexState {
                     module: &m,
                     entry_point: Some("vs_main"),
                     compilation_options: wgpu::PipelineCompilationOptions::default(),
-                    buffers: &[Some(buffer)],
+                    buffers,
                 },
                 primitive: wgpu::PrimitiveState {
                     topology,
@@ -216,37 +249,35 @@ impl Renderer3d {
                 cache: None,
             })
         };
+        // Points are read from a storage buffer (see points.wgsl), so no vertex buffer.
+        const _: () = assert!(size_of::<PointVertex>() == 16);
         let points = scene_pipeline(
             "view3d points",
             shaders::POINTS,
-            wgpu::VertexBufferLayout {
-                array_stride: size_of::<PointVertex>() as u64,
-                step_mode: wgpu::VertexStepMode::Instance,
-                attributes: &position_color,
-            },
+            None,
             wgpu::PrimitiveTopology::TriangleList,
         );
         let lines = scene_pipeline(
             "view3d lines",
             shaders::LINES,
-            wgpu::VertexBufferLayout {
+            Some(wgpu::VertexBufferLayout {
                 array_stride: size_of::<LineVertex>() as u64,
                 step_mode: wgpu::VertexStepMode::Vertex,
                 attributes: &position_color,
-            },
+            }),
             wgpu::PrimitiveTopology::LineList,
         );
         let mesh = scene_pipeline(
             "view3d mesh",
             shaders::MESH,
-            wgpu::VertexBufferLayout {
+            Some(wgpu::VertexBufferLayout {
                 array_stride: size_of::<MeshVertex>() as u64,
                 step_mode: wgpu::VertexStepMode::Vertex,
                 attributes: &mesh_attributes,
-            },
+            }),
             wgpu::PrimitiveTopology::TriangleList,
         );
-        let composite_pipeline_layout = layout(&composite_layout);
+        let composite_pipeline_layout = layout(&[Some(&composite_layout)]);
         let cm = module("view3d composite", shaders::COMPOSITE);
         let composite_targets = [Some(wgpu::ColorTargetState {
             format: composite_format,
@@ -286,6 +317,7 @@ impl Renderer3d {
             mesh,
             composite,
             frame_layout,
+            points_layout,
             composite_layout,
             sampler,
             views: HashMap::new(),
@@ -356,6 +388,23 @@ impl Renderer3d {
                 data.triangles.len(),
             );
             gpu.generation = Some(*generation);
+            let allocation = gpu.points.allocation;
+            if gpu
+                .points_group
+                .as_ref()
+                .is_none_or(|(a, _)| *a != allocation)
+                && let Some(buffer) = &gpu.points.buffer
+            {
+                let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("view3d points"),
+                    layout: &self.points_layout,
+                    entries: &[wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: buffer.as_entire_binding(),
+                    }],
+                });
+                gpu.points_group = Some((allocation, group));
+            }
         }
         queue.write_buffer(
             &view.uniform,
@@ -409,10 +458,12 @@ impl Renderer3d {
                 pass.set_vertex_buffer(0, slice);
                 pass.draw(0..layer.lines.len, 0..1);
             }
-            if let Some(slice) = layer.points.slice() {
+            if layer.points.len > 0
+                && let Some((_, group)) = &layer.points_group
+            {
                 pass.set_pipeline(&self.points);
-                pass.set_vertex_buffer(0, slice);
-                pass.draw(0..6, 0..layer.points.len);
+                pass.set_bind_group(1, group, &[]);
+                pass.draw(0..3 * layer.points.len, 0..1);
             }
         }
     }

@@ -21,11 +21,20 @@ pub use readback::{ReadbackError, texture_to_image};
 /// The WGSL sources, for the CPU-only validation test and for pipeline creation.
 pub mod shaders {
     /// Point sprites.
-    pub const POINTS: &str = include_str!("shaders/points.wgsl");
+    pub const POINTS: &str = concat!(
+        include_str!("shaders/frame.wgsl"),
+        include_str!("shaders/points.wgsl")
+    );
     /// Line lists.
-    pub const LINES: &str = include_str!("shaders/lines.wgsl");
+    pub const LINES: &str = concat!(
+        include_str!("shaders/frame.wgsl"),
+        include_str!("shaders/lines.wgsl")
+    );
     /// Lit triangle meshes.
-    pub const MESH: &str = include_str!("shaders/mesh.wgsl");
+    pub const MESH: &str = concat!(
+        include_str!("shaders/frame.wgsl"),
+        include_str!("shaders/mesh.wgsl")
+    );
     /// Offscreen target → egui pass.
     pub const COMPOSITE: &str = include_str!("shaders/composite.wgsl");
     /// All of them with their names.

@@ -273,7 +273,8 @@ fn twin_layer(model: &ConsoleModel) -> SceneDrawData {
     d
 }
 
-fn axes(d: &mut SceneDrawData, pose: &Isometry3<f64>, length_m: f64, alpha: u8) {
+/// Axes of `pose`; `brightness` (0–255) dims secondary frames (the view is opaque: no alpha).
+fn axes(d: &mut SceneDrawData, pose: &Isometry3<f64>, length_m: f64, brightness: u8) {
     let o = Point3::from(pose.translation.vector);
     for (i, dir) in [Vector3::x(), Vector3::y(), Vector3::z()]
         .iter()
@@ -281,7 +282,9 @@ fn axes(d: &mut SceneDrawData, pose: &Isometry3<f64>, length_m: f64, alpha: u8) 
     {
         let tip = o + pose.rotation * dir * length_m;
         let mut c = theme::AXES[i];
-        c[3] = alpha;
+        for v in &mut c[..3] {
+            *v = (u16::from(*v) * u16::from(brightness) / 255) as u8;
+        }
         d.line(p32(&o), p32(&tip), c);
     }
 }

@@ -1,14 +1,5 @@
 // Lines (grid, axes, covariance ellipses) as a line list, one pixel wide.
 
-struct Frame {
-    clip_from_world: mat4x4<f32>,
-    viewport_px: vec2<f32>,
-    point_radius_px: f32,
-    _pad: f32,
-};
-
-@group(0) @binding(0) var<uniform> frame: Frame;
-
 struct LineIn {
     @location(0) position_in_world: vec3<f32>,
     @location(1) color: vec4<f32>,

@@ -1,15 +1,6 @@
 // Triangle meshes (the twin, the robot's parts), flat colour with a headlight-free two-sided
 // Lambert term so both faces of the twin's thin plates read.
 
-struct Frame {
-    clip_from_world: mat4x4<f32>,
-    viewport_px: vec2<f32>,
-    point_radius_px: f32,
-    _pad: f32,
-};
-
-@group(0) @binding(0) var<uniform> frame: Frame;
-
 struct MeshIn {
     @location(0) position_in_world: vec3<f32>,
     @location(1) normal_in_world: vec3<f32>,
