@@ -1,8 +1,8 @@
 //! Console figures (issue #4): the 3D view's frame rate with many points, the UI's CPU time per
 //! frame with all panels and 60 s of 1 kHz data, and peak memory with 1 M points.
 //!
-//! `cargo bench -p spirit-console --bench console -- [view N…] [ui] [latency] [--gpu]`
-//! (no arguments: `view 200000 1000000`, `ui` and `latency` on the software rasteriser).
+//! `cargo bench -p spirit-console --bench console -- [view N…] [ui] [latency] [memory] [--gpu]`
+//! (no arguments: all of them, `view 200000 1000000`, on the software rasteriser).
 
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
@@ -222,10 +222,10 @@ fn estimate_latency(preference: AdapterPreference) -> Result<(), String> {
     for (i, e) in estimates.iter().take(15).enumerate() {
         let mut e = e.clone();
         // Alternate calm and failing Σ so every estimate changes the glyphs.
-        if i % 2 == 1 {
-            if let Some(c) = calm.iter().find(|s| s.key.ends_with("perception/estimate")) {
-                e.payload.clone_from(&c.payload);
-            }
+        if i % 2 == 1
+            && let Some(c) = calm.iter().find(|s| s.key.ends_with("perception/estimate"))
+        {
+            e.payload.clone_from(&c.payload);
         }
         let t = Instant::now();
         spirit_console::source::lock(&model).ingest(&e);
@@ -247,6 +247,111 @@ fn estimate_latency(preference: AdapterPreference) -> Result<(), String> {
     Ok(())
 }
 
+/// The whole console with 1 M-point clouds arriving at 10 Hz for 0.5 s, drawn offscreen: peak
+/// memory of model + draw data + GPU buffers (the software rasteriser's are in process memory).
+fn memory(preference: AdapterPreference) -> Result<(), String> {
+    use spirit_console::headless::HeadlessRenderer;
+    let twin = Arc::new(TwinView::mockup()?);
+    let samples = SyntheticSession {
+        duration_s: 0.5,
+        cloud_points: 1_000_000,
+        ..SyntheticSession::default()
+    }
+    .messages(&twin)?;
+    let model = Arc::new(Mutex::new(ConsoleModel::new("demo", twin)));
+    let mut app = ConsoleApp::new(
+        Arc::clone(&model),
+        Feed::Fixed,
+        Role::Operator,
+        None,
+        PedalConfig::default(),
+    );
+    let mut renderer = HeadlessRenderer::new([1280, 720], preference)?;
+    let mut frames = 0;
+    let mut on_screen = 0;
+    for chunk in samples.chunks(100) {
+        for s in chunk {
+            spirit_console::source::lock(&model).ingest(s);
+        }
+        renderer.render(&mut app, f64::from(frames) * 0.1)?;
+        on_screen = on_screen.max(app.view_mut().cloud_points);
+        frames += 1;
+    }
+    let held_mb = samples.iter().map(|s| s.payload.len()).sum::<usize>() as f64 / 1e6;
+    drop(samples);
+    println!(
+        "memory: {frames} frames with 1 M-point clouds (10 Hz, {on_screen} points on screen: sensor + registered + partition), peak RSS {:.0} MB including the {held_mb:.0} MB of \
+         messages made in advance",
+        peak_rss_mb()
+    );
+    Ok(())
+}
+
+/// Soak: `frames` offscreen frames of the whole console over a fixed model, RSS every 100, to
+/// tell a leak in the render path from growth in the data path.
+fn soak(frames: u32, preference: AdapterPreference) -> Result<(), String> {
+    use spirit_console::headless::HeadlessRenderer;
+    let twin = Arc::new(TwinView::mockup()?);
+    let samples = SyntheticSession {
+        duration_s: 2.0,
+        ..SyntheticSession::default()
+    }
+    .messages(&twin)?;
+    let model = Arc::new(Mutex::new(ConsoleModel::new("demo", twin)));
+    for s in &samples {
+        spirit_console::source::lock(&model).ingest(s);
+    }
+    let mut app = ConsoleApp::new(
+        Arc::clone(&model),
+        Feed::Fixed,
+        Role::Operator,
+        None,
+        PedalConfig::default(),
+    );
+    let mut renderer = HeadlessRenderer::new([1280, 720], preference)?;
+    for f in 0..frames {
+        renderer.render(&mut app, f64::from(f) * 0.2)?;
+        if f % 100 == 0 {
+            println!("soak frame {f}: RSS {:.1} MB", rss_mb());
+        }
+    }
+    Ok(())
+}
+
+/// Soak of the data path alone: `seconds` of synthetic 1 kHz telemetry ingested, RSS every 60 s.
+fn soak_ingest(seconds: u32) -> Result<(), String> {
+    let twin = Arc::new(TwinView::mockup()?);
+    let mut model = ConsoleModel::new("demo", Arc::clone(&twin));
+    let start = SyntheticSession::default().start_ns;
+    for k in 0..seconds / 2 {
+        let samples = SyntheticSession {
+            duration_s: 2.0,
+            start_ns: start + i64::from(k) * 2_000_000_000,
+            ..SyntheticSession::default()
+        }
+        .messages(&twin)?;
+        for s in &samples {
+            model.ingest(s);
+        }
+        if k % 30 == 0 {
+            println!("soak-ingest {} s: RSS {:.1} MB", k * 2, rss_mb());
+        }
+    }
+    Ok(())
+}
+
+fn rss_mb() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmRSS:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|kb| kb.parse::<f64>().ok())
+        })
+        .map_or(f64::NAN, |kb| kb / 1024.0)
+}
+
 fn main() -> Result<(), String> {
     let args: Vec<String> = std::env::args()
         .skip(1)
@@ -260,6 +365,7 @@ fn main() -> Result<(), String> {
     let mut sizes: Vec<usize> = Vec::new();
     let mut run_ui = args.is_empty();
     let mut run_latency = args.is_empty();
+    let mut run_memory = args.is_empty();
     let mut it = args.iter().filter(|a| *a != "--gpu").peekable();
     while let Some(a) = it.next() {
         match a.as_str() {
@@ -271,9 +377,18 @@ fn main() -> Result<(), String> {
             }
             "ui" => run_ui = true,
             "latency" => run_latency = true,
+            "memory" => run_memory = true,
+            "soak-ingest" => {
+                let seconds = it.peek().and_then(|n| n.parse().ok()).unwrap_or(600);
+                return soak_ingest(seconds);
+            }
+            "soak" => {
+                let frames = it.peek().and_then(|n| n.parse().ok()).unwrap_or(1000);
+                return soak(frames, preference);
+            }
             other => {
                 return Err(format!(
-                    "unknown argument {other}: use view N…, ui, latency, --gpu"
+                    "unknown argument {other}: use view N…, ui, latency, memory, --gpu"
                 ));
             }
         }
@@ -289,6 +404,9 @@ fn main() -> Result<(), String> {
     }
     if run_latency {
         estimate_latency(preference)?;
+    }
+    if run_memory {
+        memory(preference)?;
     }
     Ok(())
 }

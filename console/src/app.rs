@@ -193,6 +193,7 @@ impl ConsoleApp {
                 }
             }
             Feed::Live { link, demo } => {
+                link.frame_started();
                 let poll_due = self
                     .last_alive_poll
                     .is_none_or(|t| (now - t).as_secs_f64() > 0.2);

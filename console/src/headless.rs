@@ -100,6 +100,11 @@ impl HeadlessRenderer {
         })
     }
 
+    /// The egui context the frames run in (to wake, as a window's would be).
+    pub fn context(&self) -> &egui::Context {
+        &self.ctx
+    }
+
     /// The adapter in use (CI asserts it is a CPU one).
     pub fn adapter_info(&self) -> wgpu::AdapterInfo {
         self.state.adapter.get_info()

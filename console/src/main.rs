@@ -186,7 +186,6 @@ fn main() -> anyhow::Result<()> {
         }
         _ => None,
     };
-    let wake = eframe::egui::Context::default();
     let feed = if let Some(player) = replay {
         Feed::Replay(player)
     } else if args.demo {
@@ -195,14 +194,8 @@ fn main() -> anyhow::Result<()> {
         let mut net = args.net.clone();
         net.connect = vec![demo.endpoint().to_string()];
         net.no_multicast_scouting = true;
-        let link = LiveLink::connect(
-            &net,
-            &robot,
-            args.role,
-            Arc::clone(&model),
-            Some(wake.clone()),
-        )
-        .map_err(anyhow::Error::msg)?;
+        let link = LiveLink::connect(&net, &robot, args.role, Arc::clone(&model))
+            .map_err(anyhow::Error::msg)?;
         Feed::Live {
             link,
             demo: Some(demo),
@@ -213,14 +206,8 @@ fn main() -> anyhow::Result<()> {
                 "say where the data comes from: --demo, --connect ENDPOINT or --replay FILE.mcap"
             );
         }
-        let link = LiveLink::connect(
-            &args.net,
-            &robot,
-            args.role,
-            Arc::clone(&model),
-            Some(wake.clone()),
-        )
-        .map_err(anyhow::Error::msg)?;
+        let link = LiveLink::connect(&args.net, &robot, args.role, Arc::clone(&model))
+            .map_err(anyhow::Error::msg)?;
         Feed::Live { link, demo: None }
     };
     let mut app = ConsoleApp::new(model, feed, args.role, pedal, pedal_config)
@@ -243,6 +230,9 @@ fn main() -> anyhow::Result<()> {
                 return Err("eframe did not create a wgpu render state".into());
             };
             spirit_console::render::install(state);
+            if let Feed::Live { link, .. } = &app.feed {
+                link.wake_on(&cc.egui_ctx);
+            }
             // The view the operator left last time (camera, colours, k, filters).
             if let Some(settings) = cc
                 .storage
@@ -264,6 +254,10 @@ fn headless(mut app: ConsoleApp, args: &Args, size: [u32; 2]) -> anyhow::Result<
         AdapterPreference::Cpu
     };
     let mut renderer = HeadlessRenderer::new(size, preference).map_err(anyhow::Error::msg)?;
+    // Arrivals wake this context as they would a window's (the same path, measurable here).
+    if let Feed::Live { link, .. } = &app.feed {
+        link.wake_on(renderer.context());
+    }
     let info = renderer.adapter_info();
     eprintln!(
         "adapter: {} ({:?}, {:?})",

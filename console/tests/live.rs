@@ -31,16 +31,9 @@ fn operator_and_supervisor_consoles_on_the_embedded_demo() {
     let model = || Arc::new(Mutex::new(ConsoleModel::new("demo", support::twin())));
     let (op_model, sup_model) = (model(), model());
     let mut operator =
-        LiveLink::connect(&args, "demo", Role::Operator, Arc::clone(&op_model), None)
-            .expect("operator");
-    let supervisor = LiveLink::connect(
-        &args,
-        "demo",
-        Role::Supervisor,
-        Arc::clone(&sup_model),
-        None,
-    )
-    .expect("supervisor");
+        LiveLink::connect(&args, "demo", Role::Operator, Arc::clone(&op_model)).expect("operator");
+    let supervisor = LiveLink::connect(&args, "demo", Role::Supervisor, Arc::clone(&sup_model))
+        .expect("supervisor");
     let timeout = Duration::from_mins(1);
     for (name, m) in [("operator", &op_model), ("supervisor", &sup_model)] {
         wait_until(

@@ -286,18 +286,31 @@ impl SceneState {
 
     /// The cloud in the world with the robot's kinematics (`world_from_sensor · p`).
     pub fn cloud_in_world(&self) -> Option<Vec<Point3<f64>>> {
-        let c = self.cloud.as_ref()?;
-        let w = self.cloud_world_from_sensor?;
+        let (c, w) = self.sensor_placement()?;
         Some(c.points().iter().map(|p| w * p).collect())
+    }
+
+    /// The cloud and `world_from_sensor` from the robot's kinematics (callers that transform
+    /// points one by one avoid a copy of a 1 M-point cloud).
+    pub fn sensor_placement(&self) -> Option<(&PointCloud, Isometry3<f64>)> {
+        Some((self.cloud.as_deref()?, self.cloud_world_from_sensor?))
     }
 
     /// The cloud registered onto the twin: `world_from_partition · partition_from_sensor · p`,
     /// with the estimate's mode's true partition pose — where the cloud lands if the estimate is
     /// right (on the twin) or wrong (off it).
     pub fn aligned_cloud(&self) -> Option<Vec<Point3<f64>>> {
-        let c = self.cloud.as_ref()?;
-        let e = self.estimate.as_ref()?;
-        let w = self.twin.world_from_partition[e.input.mode.index()] * e.partition_from_sensor;
+        let (c, w) = self.aligned_placement()?;
         Some(c.points().iter().map(|p| w * p).collect())
+    }
+
+    /// The cloud and the transform that registers it onto the twin (see [`Self::aligned_cloud`]).
+    pub fn aligned_placement(&self) -> Option<(&PointCloud, Isometry3<f64>)> {
+        let c = self.cloud.as_deref()?;
+        let e = self.estimate.as_ref()?;
+        Some((
+            c,
+            self.twin.world_from_partition[e.input.mode.index()] * e.partition_from_sensor,
+        ))
     }
 }

@@ -10,6 +10,9 @@ use super::draw_data::{
 };
 use super::shaders;
 
+// points.wgsl reads `PointVertex` as four 32-bit words.
+const _: () = assert!(size_of::<PointVertex>() == 16);
+
 /// Colour format of the offscreen targets. Colours are written in gamma space, like egui's, so
 /// a plain (non-sRGB) format keeps them unchanged through the composite.
 pub const OFFSCREEN_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
@@ -59,7 +62,9 @@ impl GrowBuffer {
         if !fits {
             self.buffer = Some(device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(self.label),
-                size: size.next_power_of_two().max(4096),
+                // A quarter of headroom, in whole MiB: clouds grow a little frame to frame, and
+                // doubling would hold up to twice a 1 M-point cloud.
+                size: (size + size / 4).div_ceil(1 << 20) * (1 << 20),
                 usage: self.usage,
                 mapped_at_creation: false,
             }));
@@ -250,7 +255,6 @@ impl Renderer3d {
             })
         };
         // Points are read from a storage buffer (see points.wgsl), so no vertex buffer.
-        const _: () = assert!(size_of::<PointVertex>() == 16);
         let points = scene_pipeline(
             "view3d points",
             shaders::POINTS,

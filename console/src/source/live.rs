@@ -3,9 +3,9 @@
 //! publisher (operator only) and recording to MCAP.
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError, sync_channel};
-use std::sync::{Arc, Mutex, PoisonError};
+use std::sync::{Arc, Mutex, OnceLock, PoisonError};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
@@ -55,6 +55,32 @@ pub struct LiveLink {
     stop: Arc<AtomicBool>,
     ingest: Option<JoinHandle<()>>,
     role: Role,
+    wake: Arc<Wake>,
+}
+
+/// Wakes the GUI when samples arrive, with at most two outstanding requests between frames:
+/// egui keeps every request's cause until its next frame, and a hidden window may run none.
+#[derive(Default)]
+struct Wake {
+    ctx: OnceLock<egui::Context>,
+    /// 0 none, 1 a delayed repaint requested, 2 an immediate one.
+    requested: AtomicU8,
+}
+
+impl Wake {
+    fn request(&self, urgent: bool) {
+        let Some(ctx) = self.ctx.get() else {
+            return;
+        };
+        let level = if urgent { 2 } else { 1 };
+        if self.requested.fetch_max(level, Ordering::AcqRel) < level {
+            if urgent {
+                ctx.request_repaint();
+            } else {
+                ctx.request_repaint_after(Duration::from_millis(33));
+            }
+        }
+    }
 }
 
 /// Locks the shared model (a panicked holder leaves usable data: the model has no invariants a
@@ -64,14 +90,13 @@ pub fn lock(model: &Mutex<ConsoleModel>) -> std::sync::MutexGuard<'_, ConsoleMod
 }
 
 impl LiveLink {
-    /// Opens a zenoh session with `args` for `robot` as `role` and feeds `model`; `wake` is
-    /// asked to repaint when an estimate, cloud or authority change arrives.
+    /// Opens a zenoh session with `args` for `robot` as `role` and feeds `model`. Call
+    /// [`Self::wake_on`] with the GUI's context so arrivals repaint it.
     pub fn connect(
         args: &NetArgs,
         robot: &str,
         role: Role,
         model: Arc<Mutex<ConsoleModel>>,
-        wake: Option<egui::Context>,
     ) -> Result<Self, String> {
         let name = format!("console-{}-{}", role.label(), std::process::id());
         let node = Node::open(args, robot, &name).map_err(|e| format!("zenoh: {e}"))?;
@@ -97,9 +122,11 @@ impl LiveLink {
         };
         let stop = Arc::new(AtomicBool::new(false));
         let s = Arc::clone(&stop);
+        let wake = Arc::new(Wake::default());
+        let w = Arc::clone(&wake);
         let ingest = std::thread::Builder::new()
             .name("console-ingest".into())
-            .spawn(move || ingest_loop(&rx, &model, wake.as_ref(), &s))
+            .spawn(move || ingest_loop(&rx, &model, &w, &s))
             .map_err(|e| format!("ingest thread: {e}"))?;
         Ok(Self {
             node,
@@ -112,7 +139,20 @@ impl LiveLink {
             stop,
             ingest: Some(ingest),
             role,
+            wake,
         })
+    }
+
+    /// Repaints `ctx` when samples arrive: at once for an estimate, a cloud or an authority
+    /// change (on screen within one frame), within 33 ms otherwise. Only a context that runs
+    /// frames may be given: egui keeps every repaint request's cause until its next frame.
+    pub fn wake_on(&self, ctx: &egui::Context) {
+        let _ = self.wake.ctx.set(ctx.clone());
+    }
+
+    /// Called at the start of every frame: the requests made so far are being served.
+    pub fn frame_started(&self) {
+        self.wake.requested.store(0, Ordering::Release);
     }
 
     /// The role.
@@ -183,7 +223,7 @@ impl Drop for LiveLink {
 fn ingest_loop(
     rx: &Receiver<RawSample>,
     model: &Mutex<ConsoleModel>,
-    wake: Option<&egui::Context>,
+    wake: &Wake,
     stop: &AtomicBool,
 ) {
     while !stop.load(Ordering::Relaxed) {
@@ -206,12 +246,8 @@ fn ingest_loop(
                 any |= changed != Changed::Nothing;
             }
         }
-        if let Some(ctx) = wake {
-            if urgent {
-                ctx.request_repaint();
-            } else if any {
-                ctx.request_repaint_after(Duration::from_millis(33));
-            }
+        if urgent || any {
+            wake.request(urgent);
         }
     }
 }
@@ -233,4 +269,38 @@ pub fn log_recording(model: &mut ConsoleModel, stats: &RecordingStats) {
             }
         ),
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn causes_after(requests: impl Fn(&Wake)) -> usize {
+        let wake = Wake::default();
+        let ctx = egui::Context::default();
+        let _ = wake.ctx.set(ctx.clone());
+        requests(&wake);
+        let mut n = 0;
+        let mut out = ctx.run_ui(egui::RawInput::default(), |ui| {
+            n = ui.ctx().repaint_causes().len();
+        });
+        out.textures_delta.clear();
+        n
+    }
+
+    #[test]
+    fn a_burst_of_samples_leaves_at_most_two_repaint_requests_per_frame() {
+        // 1 kHz robot state for 10 s with no frame in between (a hidden window): egui would
+        // keep 10 000 causes without the latch.
+        let n = causes_after(|w| {
+            for i in 0..10_000 {
+                w.request(i % 100 == 0);
+            }
+        });
+        assert!(n <= 2, "{n} repaint causes kept");
+        assert!(
+            causes_after(|w| w.request(false)) >= 1,
+            "a sample still wakes the GUI"
+        );
+    }
 }

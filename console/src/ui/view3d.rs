@@ -85,7 +85,12 @@ impl View3d {
             return;
         }
         self.cloud_key = Some(key);
+        // The old layer is on the GPU already: free it before building the next, so a 1 M-point
+        // cloud is held once, not twice.
+        self.cloud_layer = Arc::new(SceneDrawData::default());
         let mut data = SceneDrawData::default();
+        let expected = model.scene.cloud.as_ref().map_or(0, |c| c.len()) * 2;
+        data.points.reserve_exact(expected + 20_000);
         let height = |p: &Point3<f64>| theme::ramp(p.z / 3.0);
         if settings.show_partition
             && let Some(mode) = model.scene.mode()
@@ -98,9 +103,10 @@ impl View3d {
             }
         }
         if settings.show_sensor
-            && let Some(points) = model.scene.cloud_in_world()
+            && let Some((cloud, world_from_sensor)) = model.scene.sensor_placement()
         {
-            for p in &points {
+            for p in cloud.points().iter().map(|p| world_from_sensor * p) {
+                let p = &p;
                 let color = match settings.color_mode {
                     ColorMode::Height => height(p),
                     ColorMode::Source => theme::SENSOR_CLOUD,
@@ -113,12 +119,15 @@ impl View3d {
             }
         }
         if settings.show_aligned
-            && let (Some(points), Some(e)) =
-                (model.scene.aligned_cloud(), model.scene.estimate.as_ref())
+            && let (Some((cloud, world_from_sensor)), Some(e)) = (
+                model.scene.aligned_placement(),
+                model.scene.estimate.as_ref(),
+            )
         {
             let tree = (settings.color_mode == ColorMode::Residual)
                 .then(|| self.residual_tree(model, e.input.mode));
-            for p in &points {
+            for p in cloud.points().iter().map(|p| world_from_sensor * p) {
+                let p = &p;
                 let color = match settings.color_mode {
                     ColorMode::Height => height(p),
                     ColorMode::Source => theme::ALIGNED_CLOUD,
