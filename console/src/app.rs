@@ -102,6 +102,9 @@ pub struct ConsoleApp {
     record_dir: PathBuf,
     last_alive_poll: Option<Instant>,
     commands: Vec<Command>,
+    cue_player: Option<Box<dyn crate::cue::CuePlayer>>,
+    /// Cues sounded (or, without a player, consumed) so far.
+    pub cues_played: u64,
 }
 
 impl ConsoleApp {
@@ -141,6 +144,8 @@ impl ConsoleApp {
             record_dir: PathBuf::from("recordings"),
             last_alive_poll: None,
             commands: Vec::new(),
+            cue_player: None,
+            cues_played: 0,
         }
     }
 
@@ -148,6 +153,13 @@ impl ConsoleApp {
     #[must_use]
     pub fn with_clock(mut self, clock: Clock) -> Self {
         self.clock = clock;
+        self
+    }
+
+    /// Sounds authority cues with `player` (a replay is silent).
+    #[must_use]
+    pub fn with_cue_player(mut self, player: Option<Box<dyn crate::cue::CuePlayer>>) -> Self {
+        self.cue_player = player;
         self
     }
 
@@ -236,6 +248,15 @@ impl ConsoleApp {
         }
         for c in std::mem::take(&mut self.commands) {
             self.apply(c);
+        }
+        let cues: Vec<f64> = lock(&self.model).pending_cues.drain(..).collect();
+        // A replay is silent: nothing it shows is happening now.
+        let audible = !matches!(self.feed, Feed::Replay(_));
+        for alpha in cues {
+            self.cues_played += 1;
+            if audible && let Some(p) = &mut self.cue_player {
+                p.play(crate::cue::Cue::for_alpha(alpha));
+            }
         }
     }
 

@@ -4,6 +4,7 @@
 //! - [`render`]: our own wgpu point/line/mesh renderer for the 3D view; knows nothing of the app.
 //! - [`model`]: everything the console knows, fed by decoded messages; no GUI, no I/O.
 //! - [`source`]: where messages come from — a live zenoh link, an embedded demo, a replay.
+//! - [`cue`]: the audible cue on every authority change (`audio` feature).
 //! - [`pedal`]: the pedal override input (keyboard key, Linux evdev, a fake for tests).
 //! - [`ui`]: panels and the 3D view's scene building; UI code sends [`app::Command`]s.
 //! - [`app`]: the console application (state, commands, eframe glue).
@@ -11,6 +12,7 @@
 //! - [`synthetic`]: deterministic sessions for tests, benchmarks and screenshots.
 
 pub mod app;
+pub mod cue;
 pub mod headless;
 pub mod model;
 pub mod pedal;

@@ -211,7 +211,12 @@ fn main() -> anyhow::Result<()> {
         Feed::Live { link, demo: None }
     };
     let mut app = ConsoleApp::new(model, feed, args.role, pedal, pedal_config)
-        .with_record_dir(args.record_dir.clone());
+        .with_record_dir(args.record_dir.clone())
+        .with_cue_player(if args.headless {
+            None
+        } else {
+            spirit_console::cue::default_player()
+        });
     if args.headless {
         return headless(app, &args, size);
     }

@@ -98,3 +98,35 @@ fn colour_mode_and_camera_presets_are_buttons() {
     assert_ne!(h.state().settings.camera, before);
     assert!(h.state().settings.camera.pitch_rad > 1.5);
 }
+
+#[test]
+fn every_authority_change_is_cued_once() {
+    use spirit_console::cue::{Cue, CuePlayer};
+    use std::sync::{Arc, Mutex};
+    struct Recorder(Arc<Mutex<Vec<Cue>>>);
+    impl CuePlayer for Recorder {
+        fn play(&mut self, cue: Cue) {
+            self.0.lock().expect("cue log").push(cue);
+        }
+    }
+    let samples = messages(&SyntheticSession {
+        duration_s: 3.0,
+        failure_s: Some(1.0..2.0),
+        ..SyntheticSession::default()
+    });
+    let model = model_of(&samples);
+    let changes = model.pending_cues.len();
+    assert_eq!(changes, 3, "assist at start, teleop at 1 s, assist after 2 s");
+    // The recorder stands in for the speaker.
+    let played = Arc::new(Mutex::new(Vec::new()));
+    let app = app_of(model, Feed::Fixed, Role::Operator)
+        .with_cue_player(Some(Box::new(Recorder(Arc::clone(&played)))));
+    let mut h = harness(app);
+    h.run();
+    h.run();
+    assert_eq!(h.state().cues_played, 3, "each change consumed once, none twice");
+    assert_eq!(
+        *played.lock().expect("cue log"),
+        [Cue::GuidanceOn, Cue::GuidanceOff, Cue::GuidanceOn]
+    );
+}

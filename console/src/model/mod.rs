@@ -99,6 +99,8 @@ pub struct ConsoleModel {
     pub t0_ns: Option<i64>,
     /// Latest message time seen (ns): the console's "now" in replays.
     pub latest_ns: Option<i64>,
+    /// Authority changes not yet cued (the new α of each, oldest first; at most 16 kept).
+    pub pending_cues: std::collections::VecDeque<f64>,
 }
 
 impl ConsoleModel {
@@ -114,6 +116,7 @@ impl ConsoleModel {
             notices: BTreeMap::new(),
             t0_ns: None,
             latest_ns: None,
+            pending_cues: std::collections::VecDeque::new(),
         }
     }
 
@@ -335,6 +338,10 @@ impl ConsoleModel {
                         EventKind::Cue,
                         format!("cue: {}", cue_name(m.new_alpha)),
                     );
+                    if self.pending_cues.len() == 16 {
+                        self.pending_cues.pop_front();
+                    }
+                    self.pending_cues.push_back(m.new_alpha);
                 }
                 Ok((Changed::Authority, Some(stamp)))
             }
