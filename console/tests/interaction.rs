@@ -116,7 +116,10 @@ fn every_authority_change_is_cued_once() {
     });
     let model = model_of(&samples);
     let changes = model.pending_cues.len();
-    assert_eq!(changes, 3, "assist at start, teleop at 1 s, assist after 2 s");
+    assert_eq!(
+        changes, 3,
+        "assist at start, teleop at 1 s, assist after 2 s"
+    );
     // The recorder stands in for the speaker.
     let played = Arc::new(Mutex::new(Vec::new()));
     let app = app_of(model, Feed::Fixed, Role::Operator)
@@ -124,7 +127,11 @@ fn every_authority_change_is_cued_once() {
     let mut h = harness(app);
     h.run();
     h.run();
-    assert_eq!(h.state().cues_played, 3, "each change consumed once, none twice");
+    assert_eq!(
+        h.state().cues_played,
+        3,
+        "each change consumed once, none twice"
+    );
     assert_eq!(
         *played.lock().expect("cue log"),
         [Cue::GuidanceOn, Cue::GuidanceOff, Cue::GuidanceOn]
