@@ -19,16 +19,25 @@ use spirit_console::source::Role;
 use spirit_console::synthetic::SyntheticSession;
 use spirit_core::authority::PedalConfig;
 
-fn peak_rss_mb() -> f64 {
+/// A memory line of `/proc/self/status` (`VmHWM`: peak, `VmRSS`: now) in MiB; NaN elsewhere.
+fn status_mb(key: &str) -> f64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
         .and_then(|s| {
             s.lines()
-                .find(|l| l.starts_with("VmHWM:"))
+                .find(|l| l.starts_with(key))
                 .and_then(|l| l.split_whitespace().nth(1))
                 .and_then(|kb| kb.parse::<f64>().ok())
         })
         .map_or(f64::NAN, |kb| kb / 1024.0)
+}
+
+fn peak_rss_mb() -> f64 {
+    status_mb("VmHWM:")
+}
+
+fn rss_mb() -> f64 {
+    status_mb("VmRSS:")
 }
 
 /// A cloud of `n` points on a 3 m × 3 m wavy sheet, coloured by height.
@@ -338,18 +347,6 @@ fn soak_ingest(seconds: u32) -> Result<(), String> {
         }
     }
     Ok(())
-}
-
-fn rss_mb() -> f64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("VmRSS:"))
-                .and_then(|l| l.split_whitespace().nth(1))
-                .and_then(|kb| kb.parse::<f64>().ok())
-        })
-        .map_or(f64::NAN, |kb| kb / 1024.0)
 }
 
 fn main() -> Result<(), String> {

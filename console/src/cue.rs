@@ -22,6 +22,14 @@ impl Cue {
         }
     }
 
+    /// Its name in the events log.
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::GuidanceOff => "teleop (guidance off)",
+            Self::GuidanceOn => "assist (guidance on)",
+        }
+    }
+
     /// The two tones (Hz), in order.
     pub fn tones_hz(self) -> [f32; 2] {
         match self {

@@ -17,7 +17,7 @@ pub use covariance_glyph::{
 };
 pub use events::{Event, EventKind, EventLog};
 pub use link::{LinkHealth, TopicHealth};
-pub use scene::{AuthorityView, EstimateView, SceneState};
+pub use scene::{AuthorityView, EstimateView, SceneState, SourceView};
 pub use series::TimeSeries;
 pub use twin_view::TwinView;
 
@@ -317,7 +317,7 @@ impl ConsoleModel {
                 let m: v1::AuthorityEvent = typed(sample)?;
                 let stamp = stamp_ns(m.timestamp.as_ref(), "spirit.v1.AuthorityEvent")
                     .map_err(Problem::invalid)?;
-                let source = source_label(m.source);
+                let source = SourceView::from_wire(m.source).label();
                 if m.refusal {
                     self.events.push(
                         stamp,
@@ -336,7 +336,7 @@ impl ConsoleModel {
                     self.events.push(
                         stamp,
                         EventKind::Cue,
-                        format!("cue: {}", cue_name(m.new_alpha)),
+                        format!("cue: {}", crate::cue::Cue::for_alpha(m.new_alpha).label()),
                     );
                     if self.pending_cues.len() == 16 {
                         self.pending_cues.pop_front();
@@ -362,25 +362,6 @@ impl ConsoleModel {
             }
             _ => Ok((Changed::Nothing, None)),
         }
-    }
-}
-
-/// The cue's name for an authority change to `alpha`.
-pub fn cue_name(alpha: f64) -> &'static str {
-    if alpha >= 1.0 {
-        "teleop (guidance off)"
-    } else {
-        "assist (guidance on)"
-    }
-}
-
-/// Label of a wire authority source.
-pub fn source_label(source: i32) -> &'static str {
-    match v1::AuthoritySource::try_from(source) {
-        Ok(v1::AuthoritySource::Uncertainty) => "uncertainty",
-        Ok(v1::AuthoritySource::Pedal) => "pedal",
-        Ok(v1::AuthoritySource::Failsafe) => "fail-safe",
-        _ => "unknown",
     }
 }
 

@@ -10,7 +10,7 @@
 use std::collections::VecDeque;
 use std::sync::Arc;
 
-use nalgebra::{Isometry3, Matrix3, Point3};
+use nalgebra::{Isometry3, Matrix3};
 use spirit_core::authority::{EstimateInput, PedalRequest};
 use spirit_core::cloud::PointCloud;
 use spirit_core::msg::convert::{stamp_ns, task_mode_from_wire};
@@ -92,6 +92,16 @@ pub enum SourceView {
 }
 
 impl SourceView {
+    /// From the wire's `AuthoritySource`.
+    pub fn from_wire(source: i32) -> Self {
+        match v1::AuthoritySource::try_from(source) {
+            Ok(v1::AuthoritySource::Uncertainty) => Self::Uncertainty,
+            Ok(v1::AuthoritySource::Pedal) => Self::Pedal,
+            Ok(v1::AuthoritySource::Failsafe) => Self::Failsafe,
+            _ => Self::Unknown,
+        }
+    }
+
     /// Label.
     pub fn label(self) -> &'static str {
         match self {
@@ -137,12 +147,7 @@ impl AuthorityView {
                 problem: format!("{} is not in [0, 1]", m.alpha),
             });
         }
-        let source = match v1::AuthoritySource::try_from(m.source) {
-            Ok(v1::AuthoritySource::Uncertainty) => SourceView::Uncertainty,
-            Ok(v1::AuthoritySource::Pedal) => SourceView::Pedal,
-            Ok(v1::AuthoritySource::Failsafe) => SourceView::Failsafe,
-            _ => SourceView::Unknown,
-        };
+        let source = SourceView::from_wire(m.source);
         Ok(Self {
             stamp_ns: stamp_ns(m.timestamp.as_ref(), MSG)?,
             alpha: m.alpha,
@@ -284,27 +289,17 @@ impl SceneState {
         Some((d.translation.vector.norm(), d.rotation.angle()))
     }
 
-    /// The cloud in the world with the robot's kinematics (`world_from_sensor · p`).
-    pub fn cloud_in_world(&self) -> Option<Vec<Point3<f64>>> {
-        let (c, w) = self.sensor_placement()?;
-        Some(c.points().iter().map(|p| w * p).collect())
-    }
-
-    /// The cloud and `world_from_sensor` from the robot's kinematics (callers that transform
-    /// points one by one avoid a copy of a 1 M-point cloud).
+    /// The cloud and `world_from_sensor` from the robot's kinematics: the cloud in the world is
+    /// `world_from_sensor · p` (transformed point by point by the caller: no copy of a 1 M-point
+    /// cloud).
     pub fn sensor_placement(&self) -> Option<(&PointCloud, Isometry3<f64>)> {
         Some((self.cloud.as_deref()?, self.cloud_world_from_sensor?))
     }
 
-    /// The cloud registered onto the twin: `world_from_partition · partition_from_sensor · p`,
-    /// with the estimate's mode's true partition pose — where the cloud lands if the estimate is
-    /// right (on the twin) or wrong (off it).
-    pub fn aligned_cloud(&self) -> Option<Vec<Point3<f64>>> {
-        let (c, w) = self.aligned_placement()?;
-        Some(c.points().iter().map(|p| w * p).collect())
-    }
-
-    /// The cloud and the transform that registers it onto the twin (see [`Self::aligned_cloud`]).
+    /// The cloud and the transform that registers it onto the twin:
+    /// `world_from_partition · partition_from_sensor · p`, with the estimate's mode's true
+    /// partition pose — where the cloud lands if the estimate is right (on the twin) or wrong
+    /// (off it).
     pub fn aligned_placement(&self) -> Option<(&PointCloud, Isometry3<f64>)> {
         let c = self.cloud.as_deref()?;
         let e = self.estimate.as_ref()?;

@@ -57,14 +57,6 @@ impl View3d {
         }
     }
 
-    /// Replaces the cloud layer with `data` (benchmarks and tests of big clouds).
-    pub fn set_cloud_layer(&mut self, data: SceneDrawData) {
-        self.cloud_points = data.points.len();
-        self.cloud_layer = Arc::new(data);
-        self.cloud_generation += 1;
-        self.cloud_key = Some((u64::MAX, ColorMode::Source, [true; 3]));
-    }
-
     fn residual_tree(&mut self, model: &ConsoleModel, mode: TaskMode) -> Arc<NearestTree> {
         let slot = &mut self.residual_trees[mode.index()];
         Arc::clone(slot.get_or_insert_with(|| {
@@ -81,7 +73,7 @@ impl View3d {
             settings.show_partition,
         ];
         let key = (model.scene.cloud_generation, settings.color_mode, toggles);
-        if self.cloud_key == Some(key) || self.cloud_key.is_some_and(|k| k.0 == u64::MAX) {
+        if self.cloud_key == Some(key) {
             return;
         }
         self.cloud_key = Some(key);
