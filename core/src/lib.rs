@@ -20,6 +20,7 @@
 
 pub mod authority;
 pub mod cloud;
+pub mod dataset;
 pub mod eval;
 pub mod features;
 pub mod lie;

@@ -319,3 +319,29 @@ fn settings_files_supply_flags_and_the_command_line_wins() {
     assert!(err.contains("/nonexistent/views.toml"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn dataset_writes_a_file_per_mode_that_reads_back() {
+    let dir = temp_dir("dataset");
+    let report = ok(&[
+        "dataset",
+        "--out",
+        s(&dir),
+        "--mode",
+        "turn-valve",
+        "--count",
+        "12",
+        "--validation-every",
+        "3",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&report).expect("json");
+    assert_eq!(v["format_version"], 1);
+    let bytes = std::fs::read(dir.join("turn_valve.spds")).expect("the mode's file");
+    let data = spirit_core::dataset::format::decode(&bytes).expect("it reads back");
+    assert_eq!(data.samples.len(), 12);
+    assert_eq!(data.header.counts.iter().sum::<usize>(), 12);
+    assert!(data.header.counts[1] > 0, "a validation slice");
+    let e = fails(&["dataset", "--out", s(&dir), "--voxel", "0"]);
+    assert!(e.contains("--voxel"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1,6 +1,7 @@
 //! Argument definitions and dispatch.
 
 mod calibrate;
+mod dataset;
 mod demo;
 mod eval;
 mod matrix_file;
@@ -37,6 +38,8 @@ enum Command {
     Eval(eval::EvalCommand),
     /// Repair a truncated MCAP recording.
     Recover(recover::RecoverArgs),
+    /// Write the learned registration's data: views, synthetic clouds, ground truth per mode.
+    Dataset(dataset::DatasetArgs),
     /// Calibrate β (the uncertainty threshold) per task mode on nominal views.
     Calibrate(calibrate::CalibrateArgs),
     /// Run the whole simulated system: robot, sensor, operator, perception, authority.
@@ -84,6 +87,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Eval(c) => eval::run(c),
         Command::Recover(a) => recover::run(&a),
         Command::Calibrate(a) => calibrate::run(&a),
+        Command::Dataset(a) => dataset::run(&a),
         Command::Demo(a) => demo::run(&a),
         Command::Router(a) => router::run(&a),
         Command::Record(a) => record::run(&a),

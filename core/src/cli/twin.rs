@@ -79,7 +79,7 @@ pub struct ViewArgs {
 }
 
 impl ViewArgs {
-    fn params(&self) -> ViewSamplingParams {
+    pub(crate) fn params(&self) -> ViewSamplingParams {
         ViewSamplingParams {
             count: self.count,
             seed: self.seed,
