@@ -11,6 +11,7 @@
 //! 3. [`features`], [`twin`] — FPFH and correspondences; the mock-up, its sensor and views.
 //! 4. [`registration`] — Procrustes, ICP, RANSAC, FGR, pipelines; [`eval`] scores them on the twin;
 //!    [`sim`] — the simulator's pure parts (delay, floating base, end effector, operator).
+//!    [`dataset`] — the learned registration's data (views, clouds, ground truth) and its format.
 //!
 //! Layer 6, [`msg`], holds the wire types (protobuf) and their conversions; layer 7, [`record`],
 //! writes them to MCAP and [`net`] carries them over zenoh.
