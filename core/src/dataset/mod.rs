@@ -3,7 +3,7 @@
 //! `partition_from_sensor` (the regressor's `target_from_source`).
 //!
 //! - [`build`]: draws the views and renders the clouds (pure: the twin in, samples out).
-//! - [`format`]: the versioned on-disk format, as bytes (the CLI does the file I/O).
+//! - [`format`](mod@format): the versioned on-disk format, as bytes (the CLI does the file I/O).
 //!
 //! Status: the data only — the regressor, the GP and the ablation that consume it are not built.
 
