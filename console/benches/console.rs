@@ -40,6 +40,17 @@ fn rss_mb() -> f64 {
     status_mb("VmRSS:")
 }
 
+/// An operator console over `model` with no live feed (the benchmark fills the model).
+fn fixed_app(model: &Arc<Mutex<ConsoleModel>>) -> ConsoleApp {
+    ConsoleApp::new(
+        Arc::clone(model),
+        Feed::Fixed,
+        Role::Operator,
+        None,
+        PedalConfig::default(),
+    )
+}
+
 /// A cloud of `n` points on a 3 m × 3 m wavy sheet, coloured by height.
 fn cloud(n: usize) -> SceneDrawData {
     let side = (n as f64).sqrt().ceil() as usize;
@@ -142,14 +153,7 @@ fn ui() -> Result<(), String> {
     let ingest_us = t.elapsed().as_secs_f64() * 1e6 / samples.len() as f64;
     let now = model.latest_ns.unwrap_or(0);
     let kept = model.plots.alpha.len();
-    let mut app = ConsoleApp::new(
-        Arc::new(Mutex::new(model)),
-        Feed::Fixed,
-        Role::Operator,
-        None,
-        PedalConfig::default(),
-    )
-    .with_clock(Clock::Fixed(now));
+    let mut app = fixed_app(&Arc::new(Mutex::new(model))).with_clock(Clock::Fixed(now));
     let ctx = egui::Context::default();
     let input = || egui::RawInput {
         screen_rect: Some(egui::Rect::from_min_size(
@@ -217,13 +221,7 @@ fn estimate_latency(preference: AdapterPreference) -> Result<(), String> {
         model.ingest(s);
     }
     let model = Arc::new(Mutex::new(model));
-    let mut app = ConsoleApp::new(
-        Arc::clone(&model),
-        Feed::Fixed,
-        Role::Operator,
-        None,
-        PedalConfig::default(),
-    );
+    let mut app = fixed_app(&model);
     let mut renderer = HeadlessRenderer::new([1280, 720], preference)?;
     let mut previous = renderer.render(&mut app, 0.0)?;
     let mut ms = Vec::new();
@@ -268,13 +266,7 @@ fn memory(preference: AdapterPreference) -> Result<(), String> {
     }
     .messages(&twin)?;
     let model = Arc::new(Mutex::new(ConsoleModel::new("demo", twin)));
-    let mut app = ConsoleApp::new(
-        Arc::clone(&model),
-        Feed::Fixed,
-        Role::Operator,
-        None,
-        PedalConfig::default(),
-    );
+    let mut app = fixed_app(&model);
     let mut renderer = HeadlessRenderer::new([1280, 720], preference)?;
     let mut frames = 0;
     let mut on_screen = 0;
@@ -310,13 +302,7 @@ fn soak(frames: u32, preference: AdapterPreference) -> Result<(), String> {
     for s in &samples {
         spirit_console::source::lock(&model).ingest(s);
     }
-    let mut app = ConsoleApp::new(
-        Arc::clone(&model),
-        Feed::Fixed,
-        Role::Operator,
-        None,
-        PedalConfig::default(),
-    );
+    let mut app = fixed_app(&model);
     let mut renderer = HeadlessRenderer::new([1280, 720], preference)?;
     for f in 0..frames {
         renderer.render(&mut app, f64::from(f) * 0.2)?;
