@@ -11,7 +11,9 @@
 //! 3. [`features`], [`twin`] — FPFH and correspondences; the mock-up, its sensor and views.
 //! 4. [`registration`] — Procrustes, ICP, RANSAC, FGR, pipelines; [`eval`] scores them on the twin;
 //!    [`sim`] — the simulator's pure parts (delay, floating base, end effector, operator).
-//!    [`dataset`] — the learned registration's data (views, clouds, ground truth) and its format.
+//!    [`dataset`] — the learned registration's data (views, clouds, ground truth) and its format;
+//!    [`uncertainty`] — GP posteriors, aleatoric fit, conformal, metrics (pure numerics).
+//! 5. [`learned`] — the regressor, its NTK Jacobians, candle training, experts and the gate.
 //!
 //! Layer 6, [`msg`], holds the wire types (protobuf) and their conversions; layer 7, [`record`],
 //! writes them to MCAP and [`net`] carries them over zenoh.
@@ -24,6 +26,7 @@ pub mod cloud;
 pub mod dataset;
 pub mod eval;
 pub mod features;
+pub mod learned;
 pub mod lie;
 pub mod msg;
 pub mod net;
@@ -33,3 +36,4 @@ pub mod runtime;
 pub mod sim;
 pub mod task_mode;
 pub mod twin;
+pub mod uncertainty;

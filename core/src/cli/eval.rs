@@ -43,10 +43,13 @@ pub enum EvalCommand {
         #[command(flatten)]
         twin: TwinSource,
     },
+    /// The paper's ablation (Fig. 4): RG, FG, RP, FP, RP+ICP-geo, RT, CP, GP-homo, GP on ID and
+    /// OOD test views: rotation/translation MSE, NLL, AUROC of tr Σ, 1σ/2σ coverage, frames/s.
+    Ablation(super::ablation::AblationArgs),
 }
 
 pub fn run(cmd: EvalCommand) -> anyhow::Result<()> {
-    let EvalCommand::Registration {
+    let (
         scenes,
         ood,
         voxel,
@@ -57,7 +60,32 @@ pub fn run(cmd: EvalCommand) -> anyhow::Result<()> {
         json,
         camera,
         twin,
-    } = cmd;
+    ) = match cmd {
+        EvalCommand::Ablation(a) => return super::ablation::run(&a),
+        EvalCommand::Registration {
+            scenes,
+            ood,
+            voxel,
+            icp_distance,
+            ransac_alternatives,
+            fgr_no_crosscheck,
+            seed,
+            json,
+            camera,
+            twin,
+        } => (
+            scenes,
+            ood,
+            voxel,
+            icp_distance,
+            ransac_alternatives,
+            fgr_no_crosscheck,
+            seed,
+            json,
+            camera,
+            twin,
+        ),
+    };
     anyhow::ensure!(
         voxel.is_finite() && voxel > 0.0,
         "--voxel must be a positive number of metres, got {voxel}"

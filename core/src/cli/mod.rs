@@ -1,10 +1,12 @@
 //! Argument definitions and dispatch.
 
+mod ablation;
 mod calibrate;
 mod dataset;
 mod demo;
 mod eval;
 mod matrix_file;
+mod models;
 mod node;
 mod record;
 mod recover;
@@ -12,6 +14,7 @@ mod register;
 mod replay;
 mod router;
 pub mod settings;
+mod train;
 mod twin;
 
 use std::path::PathBuf;
@@ -40,6 +43,8 @@ enum Command {
     Recover(recover::RecoverArgs),
     /// Write the learned registration's data: views, synthetic clouds, ground truth per mode.
     Dataset(dataset::DatasetArgs),
+    /// Train the learned regressor's experts (one per mode) with their NTK GP.
+    Train(train::TrainArgs),
     /// Calibrate β (the uncertainty threshold) per task mode on nominal views.
     Calibrate(calibrate::CalibrateArgs),
     /// Run the whole simulated system: robot, sensor, operator, perception, authority.
@@ -88,6 +93,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Recover(a) => recover::run(&a),
         Command::Calibrate(a) => calibrate::run(&a),
         Command::Dataset(a) => dataset::run(&a),
+        Command::Train(a) => train::run(&a),
         Command::Demo(a) => demo::run(&a),
         Command::Router(a) => router::run(&a),
         Command::Record(a) => record::run(&a),

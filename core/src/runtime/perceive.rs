@@ -172,3 +172,22 @@ impl PerceptionOutput {
         })
     }
 }
+
+impl PoseEstimator for crate::learned::Mixture {
+    fn method(&self) -> &'static str {
+        "rt+gp"
+    }
+
+    fn estimate(
+        &mut self,
+        mode: TaskMode,
+        cloud: &PointCloud,
+    ) -> Result<PoseWithCovariance, String> {
+        let (pose, sigma) =
+            crate::learned::Mixture::estimate(self, mode, cloud).map_err(|e| e.to_string())?;
+        Ok(PoseWithCovariance {
+            partition_from_sensor: pose,
+            covariance: *sigma.matrix(),
+        })
+    }
+}

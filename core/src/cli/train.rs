@@ -1,0 +1,163 @@
+//! `spirit train`: one expert per task mode from a `spirit dataset` folder, written as
+//! `<mode>.safetensors` (format: `spirit_core::learned::model_file`).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context as _;
+use indicatif::{ProgressBar, ProgressStyle};
+use spirit_core::dataset::{ModeDataset, format};
+use spirit_core::learned::fit::fit_expert;
+use spirit_core::learned::input::prepare_target;
+use spirit_core::learned::model_file;
+use spirit_core::learned::train::TrainParams;
+use spirit_core::learned::{BayesianLayers, GpConfig, InputParams};
+use spirit_core::twin::TaskMode;
+use spirit_core::uncertainty::PosteriorForm;
+
+use super::TwinSource;
+
+#[derive(Debug, clap::Args)]
+pub struct TrainArgs {
+    /// Dataset folder written by `spirit dataset` (`<mode>.spds`).
+    #[arg(long, value_name = "DIR")]
+    data: PathBuf,
+    /// Output folder for `<mode>.safetensors` (default: assets/models).
+    #[arg(long, value_name = "DIR", default_value = "assets/models")]
+    out: PathBuf,
+    /// Train this mode only.
+    #[arg(long, value_enum, conflicts_with = "all")]
+    mode: Option<TaskMode>,
+    /// Train all four modes (the default when --mode is not given).
+    #[arg(long)]
+    all: bool,
+    /// Passes over the training views.
+    #[arg(long, default_value_t = TrainParams::default().epochs)]
+    epochs: usize,
+    /// Views per optimiser step.
+    #[arg(long, default_value_t = TrainParams::default().batch_size)]
+    batch_size: usize,
+    /// Initial learning rate.
+    #[arg(long, default_value_t = TrainParams::default().learning_rate)]
+    learning_rate: f64,
+    /// Seed of the initial weights and the batch order.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Correspondences per view fed to the network.
+    #[arg(long, default_value_t = InputParams::default().correspondences)]
+    correspondences: usize,
+    /// Voxel size of the features (m).
+    #[arg(long, default_value_t = InputParams::default().voxel_m)]
+    voxel: f64,
+    /// Bayesian layers of the NTK GP.
+    #[arg(long, value_enum, default_value_t = BayesianLayers::Last)]
+    bayesian_layers: BayesianLayers,
+    /// Prior variance σ₀² of the Bayesian parameters.
+    #[arg(long, default_value_t = GpConfig::default().prior_variance)]
+    prior_variance: f64,
+    #[command(flatten)]
+    twin: TwinSource,
+}
+
+pub fn read_dataset(dir: &Path, mode: TaskMode) -> anyhow::Result<ModeDataset> {
+    let path = dir.join(format!("{mode}.spds"));
+    let bytes = std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
+    let data = format::decode(&bytes).with_context(|| format!("decoding {}", path.display()))?;
+    anyhow::ensure!(
+        data.header.mode == mode,
+        "{} holds mode {}, expected {mode}",
+        path.display(),
+        data.header.mode
+    );
+    Ok(data)
+}
+
+pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        args.voxel.is_finite() && args.voxel > 0.0,
+        "--voxel must be a positive number of metres, got {}",
+        args.voxel
+    );
+    anyhow::ensure!(
+        args.correspondences > 0,
+        "--correspondences must be at least 1"
+    );
+    anyhow::ensure!(
+        args.prior_variance.is_finite() && args.prior_variance > 0.0,
+        "--prior-variance must be a positive number, got {}",
+        args.prior_variance
+    );
+    let twin = args.twin.load()?;
+    let bvh = twin.bvh()?;
+    let modes = args
+        .mode
+        .map_or_else(|| TaskMode::ALL.to_vec(), |m| vec![m]);
+    let params = TrainParams {
+        epochs: args.epochs,
+        batch_size: args.batch_size,
+        learning_rate: args.learning_rate,
+        seed: args.seed,
+        ..TrainParams::default()
+    };
+    let input = InputParams {
+        voxel_m: args.voxel,
+        correspondences: args.correspondences,
+    };
+    let gp = GpConfig {
+        layers: args.bayesian_layers,
+        prior_variance: args.prior_variance,
+        form: PosteriorForm::Auto,
+    };
+    let command = std::env::args().collect::<Vec<_>>().join(" ");
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let bar = ProgressBar::new((modes.len() * params.epochs) as u64);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} epochs {pos}/{len} [{elapsed_precise} < {eta_precise}] {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let mut summary = Vec::new();
+    for mode in modes {
+        let data = read_dataset(&args.data, mode)?;
+        bar.set_message(format!("{mode}: features"));
+        let q = twin.partition_cloud(mode, &bvh)?;
+        let target = prepare_target(&q, &input)?;
+        let expert = fit_expert(
+            &data,
+            &target,
+            input,
+            &params,
+            gp,
+            command.clone(),
+            &mut |r| {
+                bar.set_message(format!(
+                    "{mode}: loss {:.4} (validation {:.4})",
+                    r.train_loss, r.validation_loss
+                ));
+                bar.inc(1);
+            },
+        )
+        .with_context(|| format!("training the {mode} expert"))?;
+        let bytes = model_file::encode(&expert)?;
+        let path = args.out.join(format!("{mode}.safetensors"));
+        std::fs::write(&path, &bytes).with_context(|| format!("writing {}", path.display()))?;
+        summary.push(serde_json::json!({
+            "mode": mode,
+            "file": path.display().to_string(),
+            "bytes": bytes.len(),
+            "train_views": expert.training.train_views,
+            "validation_views": expert.training.validation_views,
+            "final_train_loss": expert.training.final_train_loss,
+            "final_validation_loss": expert.training.final_validation_loss,
+            "posterior": expert.posterior_form(),
+            "calibration": expert.calibration,
+        }));
+    }
+    bar.finish_and_clear();
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&serde_json::json!({ "experts": summary }))?
+    );
+    Ok(())
+}

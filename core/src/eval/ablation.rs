@@ -1,0 +1,412 @@
+//! The paper's ablation (Fig. 4, §V-A) on this machine: every registration method and every
+//! uncertainty method, on in-distribution test views and on the same views OOD-corrupted.
+//!
+//! Each method yields, per view, an error vector δ (DESIGN §2, estimate → truth) and a Σ; every
+//! metric is computed from those records alone ([`summarize`]), so the `--dump` of the records
+//! reproduces the table. Deterministic methods get the fixed isotropic Σ fitted by NLL on the
+//! calibration (validation) views of the same mode.
+
+use std::time::Instant;
+
+use nalgebra::{Isometry3, Matrix6, Point3, Vector6};
+
+use crate::cloud::PointCloud;
+use crate::dataset::{ModeDataset, Split};
+use crate::learned::fit::sample_cloud;
+use crate::learned::input::correspondences;
+use crate::learned::{Expert, UncertaintyKind};
+use crate::lie::{Covariance6, pose_error};
+use crate::registration::CloudRole;
+use crate::registration::pipeline::{
+    Method, PipelineParams, PreparedCloud, StageTimings, register_prepared,
+};
+use crate::task_mode::TaskMode;
+use crate::twin::OodParams;
+use crate::uncertainty::isotropic::fit_isotropic;
+use crate::uncertainty::metrics::{auroc, coverage};
+
+/// A method of the ablation, with the paper's two-letter names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
+pub enum AblationMethod {
+    /// RANSAC on FPFH against the whole twin.
+    RG,
+    /// Fast Global Registration against the whole twin.
+    FG,
+    /// RANSAC against the mode's partition.
+    RP,
+    /// FGR against the partition.
+    FP,
+    /// Partitioned RANSAC + point-to-plane ICP with the geometric covariance σ̂²H⁻¹ (beyond the
+    /// paper: the learning-free uncertainty baseline).
+    #[serde(rename = "RP+ICP-geo")]
+    RpIcpGeometric,
+    /// The regressor with a fixed isotropic Σ.
+    RT,
+    /// The regressor with split-conformal per-output variances.
+    CP,
+    /// The regressor with the NTK GP, epistemic + σ_n² only (c(x,x) ablated).
+    #[serde(rename = "GP-homo")]
+    GpHomoscedastic,
+    /// The regressor with the NTK GP, epistemic + σ_n² + c(x,x): the paper's method.
+    GP,
+}
+
+impl AblationMethod {
+    /// Table order.
+    pub const ALL: [Self; 9] = [
+        Self::RG,
+        Self::FG,
+        Self::RP,
+        Self::FP,
+        Self::RpIcpGeometric,
+        Self::RT,
+        Self::CP,
+        Self::GpHomoscedastic,
+        Self::GP,
+    ];
+
+    /// The label in tables and dumps.
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::RG => "RG",
+            Self::FG => "FG",
+            Self::RP => "RP",
+            Self::FP => "FP",
+            Self::RpIcpGeometric => "RP+ICP-geo",
+            Self::RT => "RT",
+            Self::CP => "CP",
+            Self::GpHomoscedastic => "GP-homo",
+            Self::GP => "GP",
+        }
+    }
+
+    fn classical(self) -> Option<(Method, bool)> {
+        match self {
+            Self::RG => Some((Method::Ransac, false)),
+            Self::FG => Some((Method::Fgr, false)),
+            Self::RP => Some((Method::Ransac, true)),
+            Self::FP => Some((Method::Fgr, true)),
+            Self::RpIcpGeometric => Some((Method::RansacIcp, true)),
+            _ => None,
+        }
+    }
+}
+
+/// One method on one view: what `--dump` writes.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct AblationRecord {
+    /// Method label.
+    pub method: &'static str,
+    /// `id` or `ood`.
+    pub split: &'static str,
+    /// Task mode.
+    pub mode: TaskMode,
+    /// Sample index in the mode's dataset.
+    pub sample: usize,
+    /// δ = pose_error(estimate, truth), `[δt (m); δω (rad)]`; `None` when the method failed.
+    pub error: Option<[f64; 6]>,
+    /// Σ row-major (DESIGN §2); `None` when the method failed.
+    pub covariance: Option<Vec<f64>>,
+    /// Wall-clock time of the estimate with its Σ (ms).
+    pub time_ms: f64,
+}
+
+/// The per-mode inputs of the ablation.
+pub struct ModeSetup<'a> {
+    /// The mode's data (validation views calibrate, test views evaluate).
+    pub data: &'a ModeDataset,
+    /// The mode's expert.
+    pub expert: &'a Expert,
+    /// The partition, prepared with FPFH at the pipeline's voxel.
+    pub partition: &'a PreparedCloud,
+    /// The whole twin, prepared (for RG, FG).
+    pub global: &'a PreparedCloud,
+    /// `world_from_partition` of the mode (global methods estimate `world_from_sensor`).
+    pub world_from_partition: Isometry3<f64>,
+}
+
+/// How many views and which corruption.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct AblationParams {
+    /// Test views per mode (each also run OOD-corrupted).
+    pub test_views: usize,
+    /// Calibration views per mode for the deterministic methods' isotropic Σ.
+    pub calibration_views: usize,
+    /// The OOD corruption.
+    pub ood: OodParams,
+    /// Seed of the corruption.
+    pub seed: u64,
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+fn classical_estimate(
+    setup: &ModeSetup<'_>,
+    params: &PipelineParams,
+    cloud: &PointCloud,
+    method: Method,
+    partitioned: bool,
+) -> Option<(Isometry3<f64>, Option<Covariance6>)> {
+    let mut timings = StageTimings::default();
+    let source = PreparedCloud::prepare(
+        cloud,
+        CloudRole::Source,
+        params,
+        &Point3::origin(),
+        true,
+        &mut timings,
+    )
+    .ok()?;
+    let target = if partitioned {
+        setup.partition
+    } else {
+        setup.global
+    };
+    let out = register_prepared(&source, target, &Isometry3::identity(), method, params).ok()?;
+    let pose = if partitioned {
+        out.result.target_from_source
+    } else {
+        // Global methods estimate world_from_sensor; compare in the partition frame.
+        setup.world_from_partition.inverse() * out.result.target_from_source
+    };
+    Some((pose, out.result.covariance))
+}
+
+fn indices(data: &ModeDataset, split: Split, n: usize) -> Vec<usize> {
+    let all: Vec<usize> = (0..data.samples.len())
+        .filter(|&i| data.samples[i].split == split)
+        .collect();
+    if all.len() <= n {
+        return all;
+    }
+    (0..n).map(|k| all[k * all.len() / n]).collect()
+}
+
+/// Runs every method on one mode; `on_view` is called once per evaluated view (progress).
+pub fn run_mode(
+    setup: &ModeSetup<'_>,
+    pipeline: &PipelineParams,
+    params: &AblationParams,
+    on_view: &mut dyn FnMut(),
+) -> Vec<AblationRecord> {
+    let mode = setup.data.header.mode;
+    let expert = setup.expert;
+    // Isotropic Σ of each classical method from its calibration errors (failures are left out:
+    // they have no error to fit).
+    let cal = indices(setup.data, Split::Validation, params.calibration_views);
+    let mut isotropic = std::collections::HashMap::new();
+    for m in AblationMethod::ALL {
+        let Some((method, partitioned)) = m.classical() else {
+            continue;
+        };
+        if m == AblationMethod::RpIcpGeometric {
+            continue;
+        }
+        let errors: Vec<Vector6<f64>> = cal
+            .iter()
+            .filter_map(|&i| {
+                let (pose, _) = classical_estimate(
+                    setup,
+                    pipeline,
+                    &sample_cloud(setup.data, i, None),
+                    method,
+                    partitioned,
+                )?;
+                Some(pose_error(
+                    &pose,
+                    &setup.data.samples[i].partition_from_sensor,
+                ))
+            })
+            .collect();
+        on_view();
+        isotropic.insert(m, fit_isotropic(&errors));
+    }
+    let mut records = Vec::new();
+    let test = indices(setup.data, Split::Test, params.test_views);
+    for (split, ood) in [("id", None), ("ood", Some((&params.ood, params.seed)))] {
+        for &i in &test {
+            let cloud = sample_cloud(setup.data, i, ood);
+            let truth = setup.data.samples[i].partition_from_sensor;
+            let mut push =
+                |m: AblationMethod, est: Option<(Isometry3<f64>, Matrix6<f64>)>, time_ms: f64| {
+                    let (error, covariance) = match est {
+                        Some((pose, sigma)) => {
+                            let e = pose_error(&pose, &truth);
+                            (
+                                Some(std::array::from_fn(|k| e[k])),
+                                Some((0..36).map(|k| sigma[(k / 6, k % 6)]).collect()),
+                            )
+                        }
+                        None => (None, None),
+                    };
+                    records.push(AblationRecord {
+                        method: m.label(),
+                        split,
+                        mode,
+                        sample: i,
+                        error,
+                        covariance,
+                        time_ms,
+                    });
+                };
+            for m in AblationMethod::ALL {
+                let Some((method, partitioned)) = m.classical() else {
+                    continue;
+                };
+                let t = Instant::now();
+                let est = classical_estimate(setup, pipeline, &cloud, method, partitioned);
+                let time_ms = ms(t);
+                let est = est.and_then(|(pose, geometric)| {
+                    let sigma = if m == AblationMethod::RpIcpGeometric {
+                        geometric
+                    } else {
+                        isotropic.get(&m).copied().flatten()
+                    }?;
+                    Some((pose, *sigma.matrix()))
+                });
+                push(m, est, time_ms);
+            }
+            // The learned methods share one correspondence step; each is timed as it would run
+            // online (correspondences + network [+ GP]).
+            let t = Instant::now();
+            let raw = correspondences(&cloud, setup.partition, &expert.input);
+            let corr_ms = ms(t);
+            let t = Instant::now();
+            let regressed = raw.as_ref().ok().and_then(|r| expert.regress(r).ok());
+            let rt_ms = corr_ms + ms(t);
+            let t = Instant::now();
+            let predicted = raw.as_ref().ok().and_then(|r| expert.predict(r).ok());
+            let gp_ms = corr_ms + ms(t);
+            for m in [
+                AblationMethod::RT,
+                AblationMethod::CP,
+                AblationMethod::GpHomoscedastic,
+                AblationMethod::GP,
+            ] {
+                let kind = match m {
+                    AblationMethod::RT => UncertaintyKind::Isotropic,
+                    AblationMethod::CP => UncertaintyKind::Conformal,
+                    AblationMethod::GpHomoscedastic => UncertaintyKind::GpHomoscedastic,
+                    _ => UncertaintyKind::Gp,
+                };
+                let time_ms = if matches!(m, AblationMethod::RT | AblationMethod::CP) {
+                    rt_ms
+                } else {
+                    gp_ms
+                };
+                let est = match (m, &regressed, &predicted) {
+                    (AblationMethod::RT | AblationMethod::CP, Some(_), Some(p))
+                    | (AblationMethod::GP | AblationMethod::GpHomoscedastic, _, Some(p)) => {
+                        Some((p.partition_from_sensor, expert.covariance(p, kind)))
+                    }
+                    _ => None,
+                };
+                push(m, est, time_ms);
+            }
+            on_view();
+        }
+    }
+    records
+}
+
+/// One row of the ablation table.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct AblationSummary {
+    /// Method label.
+    pub method: &'static str,
+    /// Mean ‖δω‖² on ID views that produced an estimate (rad²).
+    pub id_rotation_mse: f64,
+    /// Mean ‖δt‖² on ID views (m²).
+    pub id_translation_mse: f64,
+    /// Mean Gaussian NLL on ID views.
+    pub id_nll: f64,
+    /// Mean ‖δω‖² on OOD views (rad²).
+    pub ood_rotation_mse: f64,
+    /// Mean ‖δt‖² on OOD views (m²).
+    pub ood_translation_mse: f64,
+    /// Mean Gaussian NLL on OOD views.
+    pub ood_nll: f64,
+    /// Failure detection: AUROC of tr Σ, OOD (failed estimates count as infinite) vs ID.
+    pub auroc: f64,
+    /// Fraction of ID errors inside the 1σ region (calibrated: 0.683).
+    pub id_coverage_1sigma: f64,
+    /// Fraction of ID errors inside the 2σ region (calibrated: 0.954).
+    pub id_coverage_2sigma: f64,
+    /// Frames per second (1000 / mean time per view, ID and OOD).
+    pub fps: f64,
+    /// Views without an estimate (ID + OOD).
+    pub failures: usize,
+}
+
+fn mean(v: impl Iterator<Item = f64>) -> f64 {
+    let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    if n == 0 { f64::NAN } else { s / n as f64 }
+}
+
+/// The table from the records (what a reader of the dump can recompute).
+pub fn summarize(records: &[AblationRecord]) -> Vec<AblationSummary> {
+    AblationMethod::ALL
+        .iter()
+        .map(|m| {
+            let of = |split: &'static str| {
+                records
+                    .iter()
+                    .filter(move |r| r.method == m.label() && r.split == split)
+            };
+            let err = |r: &AblationRecord| r.error.map(|e| Vector6::from_column_slice(&e));
+            let sigma = |r: &AblationRecord| {
+                r.covariance
+                    .as_ref()
+                    .and_then(|c| Covariance6::new(Matrix6::from_row_slice(c)).ok())
+            };
+            let rot = |split| {
+                mean(
+                    of(split)
+                        .filter_map(err)
+                        .map(|e| e.fixed_rows::<3>(3).norm_squared()),
+                )
+            };
+            let trans = |split| {
+                mean(
+                    of(split)
+                        .filter_map(err)
+                        .map(|e| e.fixed_rows::<3>(0).norm_squared()),
+                )
+            };
+            let nll = |split| {
+                mean(of(split).filter_map(|r| Some(sigma(r)?.negative_log_likelihood(&err(r)?))))
+            };
+            let score = |r: &AblationRecord| sigma(r).map_or(f64::INFINITY, |s| s.trace());
+            let id_scores: Vec<f64> = of("id").map(score).collect();
+            let ood_scores: Vec<f64> = of("ood").map(score).collect();
+            let maha: Vec<f64> = of("id")
+                .filter_map(|r| Some(sigma(r)?.mahalanobis_sq(&err(r)?)))
+                .collect();
+            AblationSummary {
+                method: m.label(),
+                id_rotation_mse: rot("id"),
+                id_translation_mse: trans("id"),
+                id_nll: nll("id"),
+                ood_rotation_mse: rot("ood"),
+                ood_translation_mse: trans("ood"),
+                ood_nll: nll("ood"),
+                auroc: auroc(&ood_scores, &id_scores).unwrap_or(f64::NAN),
+                id_coverage_1sigma: coverage(&maha, 1.0).unwrap_or(f64::NAN),
+                id_coverage_2sigma: coverage(&maha, 2.0).unwrap_or(f64::NAN),
+                fps: 1000.0
+                    / mean(
+                        records
+                            .iter()
+                            .filter(|r| r.method == m.label())
+                            .map(|r| r.time_ms),
+                    ),
+                failures: records
+                    .iter()
+                    .filter(|r| r.method == m.label() && r.error.is_none())
+                    .count(),
+            }
+        })
+        .collect()
+}

@@ -1,0 +1,421 @@
+//! One expert of the mixture (paper appendix "Gating function"): the regressor of one task mode
+//! with its NTK GP, its calibrated aleatoric noise and the baselines' calibration.
+
+use nalgebra::{DMatrix, DVector, Isometry3, Matrix6, Vector6};
+
+use super::input::{InputNormalizer, InputParams};
+use super::model_file::{ExpertHeader, MODEL_FORMAT, MODEL_VERSION, TrainingRecord};
+use super::network::{HeadActivations, OUTPUT_DIM, Regressor};
+use super::ntk::{BayesianLayers, TangentSummary, ntk_kernel, tangent_features};
+use super::train::Examples;
+use super::{LearnedError, OutputCoding};
+use crate::lie::pose_error;
+use crate::task_mode::TaskMode;
+use crate::uncertainty::conformal::{CP_MISCOVERAGE, conformal_quantile, conformal_std};
+use crate::uncertainty::isotropic::fit_isotropic;
+use crate::uncertainty::{AleatoricNoise, GpPosterior, PosteriorForm};
+
+/// The GP's configuration.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct GpConfig {
+    /// Which head layers are Bayesian.
+    pub layers: BayesianLayers,
+    /// Prior variance σ₀² of the Bayesian parameters (standardised output units).
+    pub prior_variance: f64,
+    /// Posterior form (auto: weight space when N ≥ P).
+    pub form: PosteriorForm,
+}
+
+impl Default for GpConfig {
+    fn default() -> Self {
+        Self {
+            layers: BayesianLayers::Last,
+            prior_variance: 1.0,
+            form: PosteriorForm::Auto,
+        }
+    }
+}
+
+/// What was fitted on the training and calibration views besides the weights.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Calibration {
+    /// σ² of each output in the GP posterior: the mean squared training residual.
+    pub training_noise: [f64; OUTPUT_DIM],
+    /// σ_n² and γ per output, fitted on the calibration slice.
+    pub aleatoric: [AleatoricNoise; OUTPUT_DIM],
+    /// σ_n² per output fitted with γ = 0 (the homoscedastic ablation).
+    pub homoscedastic: [AleatoricNoise; OUTPUT_DIM],
+    /// The CP baseline's per-output standard deviation (standardised units) at
+    /// [`CP_MISCOVERAGE`].
+    pub conformal_std: [f64; OUTPUT_DIM],
+    /// The fixed Σ of RT as a deterministic method: σ_t² (m²) and σ_ω² (rad²).
+    pub isotropic: [f64; 2],
+}
+
+/// The uncertainty an expert attaches to its pose, for the ablation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
+pub enum UncertaintyKind {
+    /// NTK GP: epistemic + σ_n² + c(x, x) (the paper's method, "GP").
+    Gp,
+    /// Epistemic and homoscedastic σ_n² only (ablation of c).
+    GpHomoscedastic,
+    /// Split conformal (CP).
+    Conformal,
+    /// Fixed isotropic Σ (RT as a deterministic method).
+    Isotropic,
+}
+
+/// One prediction with everything the covariances are made from.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prediction {
+    /// The estimate.
+    pub partition_from_sensor: Isometry3<f64>,
+    /// Standardised outputs.
+    pub output: [f64; OUTPUT_DIM],
+    /// Epistemic variance per output (standardised units²).
+    pub epistemic: [f64; OUTPUT_DIM],
+    /// Prior self-kernel k(x, x) per output.
+    pub prior_kernel: [f64; OUTPUT_DIM],
+}
+
+/// An expert: network, coding, GP and calibration of one mode.
+#[derive(Debug, Clone)]
+pub struct Expert {
+    /// Its task mode.
+    pub mode: TaskMode,
+    /// Correspondence construction.
+    pub input: InputParams,
+    /// Input standardisation.
+    pub normalizer: InputNormalizer,
+    /// Output coding.
+    pub coding: OutputCoding,
+    /// The network.
+    pub net: Regressor,
+    /// GP configuration.
+    pub gp: GpConfig,
+    /// Calibration.
+    pub calibration: Calibration,
+    /// β, when calibrated.
+    pub beta: Option<f64>,
+    /// Provenance.
+    pub training: TrainingRecord,
+    train_global: Vec<DVector<f64>>,
+    gp_state: Gp,
+}
+
+/// NaN would pass through the ReLUs as 0 (`f64::max` ignores NaN) and come out as a finite,
+/// confident-looking estimate: refuse it at the door.
+fn check_finite(raw: &DMatrix<f64>) -> Result<(), LearnedError> {
+    match raw
+        .row_iter()
+        .position(|r| r.iter().any(|v| !v.is_finite()))
+    {
+        Some(row) => Err(LearnedError::NonFiniteInput { row }),
+        None => Ok(()),
+    }
+}
+
+fn activations(
+    net: &Regressor,
+    normalizer: &InputNormalizer,
+    raw: &DMatrix<f64>,
+) -> Result<HeadActivations, LearnedError> {
+    check_finite(raw)?;
+    let act = net
+        .forward(&normalizer.apply(raw))
+        .ok_or(LearnedError::NoCorrespondences)?;
+    if act.output.iter().any(|v| !v.is_finite()) {
+        return Err(LearnedError::NonFiniteOutput);
+    }
+    Ok(act)
+}
+
+/// The GP of all six outputs: weight space on explicit φ, or function space on the closed-form
+/// NTK ([`ntk_kernel`]) with the training summaries kept for the test-time kernel row.
+#[derive(Debug, Clone)]
+struct Gp {
+    posteriors: Vec<GpPosterior>,
+    /// Empty in weight space.
+    train_summaries: Vec<TangentSummary>,
+}
+
+fn build_gp(
+    net: &Regressor,
+    gp: &GpConfig,
+    train_global: &[DVector<f64>],
+    training_noise: &[f64; OUTPUT_DIM],
+) -> Result<Gp, LearnedError> {
+    let n = train_global.len();
+    let p = gp.layers.parameter_count(net);
+    let weight_space = match gp.form {
+        PosteriorForm::Auto => n >= p,
+        PosteriorForm::WeightSpace => true,
+        PosteriorForm::FunctionSpace => false,
+    };
+    let acts: Vec<HeadActivations> = train_global
+        .iter()
+        .map(|g| net.head_forward(g.clone()))
+        .collect();
+    if weight_space {
+        let features: Vec<[Vec<f64>; OUTPUT_DIM]> = acts
+            .iter()
+            .map(|a| tangent_features(net, a, gp.layers))
+            .collect();
+        let posteriors = (0..OUTPUT_DIM)
+            .map(|o| {
+                let rows: Vec<Vec<f64>> = features.iter().map(|f| f[o].clone()).collect();
+                GpPosterior::fit(
+                    &rows,
+                    gp.prior_variance,
+                    training_noise[o],
+                    PosteriorForm::WeightSpace,
+                )
+            })
+            .collect::<Result<_, _>>()?;
+        return Ok(Gp {
+            posteriors,
+            train_summaries: Vec::new(),
+        });
+    }
+    let summaries: Vec<TangentSummary> = acts
+        .iter()
+        .map(|a| TangentSummary::new(net, a, gp.layers))
+        .collect();
+    let posteriors = (0..OUTPUT_DIM)
+        .map(|o| {
+            let gram: Vec<Vec<f64>> = summaries
+                .iter()
+                .map(|a| summaries.iter().map(|b| ntk_kernel(a, b, o)).collect())
+                .collect();
+            GpPosterior::fit_gram(&gram, gp.prior_variance, training_noise[o], p)
+        })
+        .collect::<Result<_, _>>()?;
+    Ok(Gp {
+        posteriors,
+        train_summaries: summaries,
+    })
+}
+
+impl Expert {
+    /// Fits the GP on the training views and calibrates the noise, the conformal and the
+    /// isotropic baselines on the validation views. `train` and `validation` hold *normalised*
+    /// inputs and standardised targets.
+    #[allow(clippy::too_many_arguments)]
+    pub fn fit(
+        mode: TaskMode,
+        input: InputParams,
+        normalizer: InputNormalizer,
+        coding: OutputCoding,
+        net: Regressor,
+        gp: GpConfig,
+        train: &Examples,
+        validation: &Examples,
+        training: TrainingRecord,
+    ) -> Result<Self, LearnedError> {
+        if train.inputs.is_empty() || validation.inputs.is_empty() {
+            return Err(LearnedError::Calibration(
+                "the GP needs training and validation views".into(),
+            ));
+        }
+        let mut train_global = Vec::with_capacity(train.inputs.len());
+        let mut sq = [0.0; OUTPUT_DIM];
+        for (x, y) in train.inputs.iter().zip(&train.targets) {
+            let g = net
+                .global_feature(x)
+                .ok_or(LearnedError::NoCorrespondences)?;
+            let out = net.head_forward(g.clone()).output;
+            for o in 0..OUTPUT_DIM {
+                sq[o] += (y[o] - out[o]).powi(2);
+            }
+            train_global.push(g);
+        }
+        let training_noise = sq.map(|s| (s / train.inputs.len() as f64).max(1e-6));
+        let gp_state = build_gp(&net, &gp, &train_global, &training_noise)?;
+        let mut expert = Self {
+            mode,
+            input,
+            normalizer,
+            coding,
+            net,
+            gp,
+            calibration: Calibration {
+                training_noise,
+                aleatoric: [AleatoricNoise {
+                    noise_variance: 1.0,
+                    kernel_scale: 0.0,
+                }; OUTPUT_DIM],
+                homoscedastic: [AleatoricNoise {
+                    noise_variance: 1.0,
+                    kernel_scale: 0.0,
+                }; OUTPUT_DIM],
+                conformal_std: [1.0; OUTPUT_DIM],
+                isotropic: [1.0, 1.0],
+            },
+            beta: None,
+            training,
+            train_global,
+            gp_state,
+        };
+        let mut residuals = vec![Vec::new(); OUTPUT_DIM];
+        let mut epistemic = vec![Vec::new(); OUTPUT_DIM];
+        let mut kernel = vec![Vec::new(); OUTPUT_DIM];
+        let mut errors: Vec<Vector6<f64>> = Vec::new();
+        for (x, y) in validation.inputs.iter().zip(&validation.targets) {
+            let p = expert.predict_normalised(x)?;
+            for o in 0..OUTPUT_DIM {
+                residuals[o].push(y[o] - p.output[o]);
+                epistemic[o].push(p.epistemic[o]);
+                kernel[o].push(p.prior_kernel[o]);
+            }
+            errors.push(pose_error(
+                &p.partition_from_sensor,
+                &expert.coding.decode(y),
+            ));
+        }
+        let bad = |what: &str| {
+            LearnedError::Calibration(format!("{what} could not be fitted (non-finite residuals)"))
+        };
+        for o in 0..OUTPUT_DIM {
+            expert.calibration.aleatoric[o] =
+                AleatoricNoise::fit(&residuals[o], &epistemic[o], &kernel[o])
+                    .ok_or_else(|| bad("aleatoric noise"))?;
+            expert.calibration.homoscedastic[o] =
+                AleatoricNoise::fit_homoscedastic(&residuals[o], &epistemic[o])
+                    .ok_or_else(|| bad("homoscedastic noise"))?;
+            let q = conformal_quantile(&residuals[o], CP_MISCOVERAGE)
+                .ok_or_else(|| bad("the conformal quantile"))?;
+            expert.calibration.conformal_std[o] = conformal_std(q, CP_MISCOVERAGE).max(1e-9);
+        }
+        let iso = fit_isotropic(&errors).ok_or_else(|| bad("the isotropic covariance"))?;
+        expert.calibration.isotropic = [iso.matrix()[(0, 0)], iso.matrix()[(3, 3)]];
+        Ok(expert)
+    }
+
+    /// Reassembles an expert read from a file (rebuilds the GP posterior).
+    pub fn from_header(
+        header: ExpertHeader,
+        net: Regressor,
+        train_global: Vec<DVector<f64>>,
+    ) -> Result<Self, LearnedError> {
+        let gp_state = build_gp(
+            &net,
+            &header.gp,
+            &train_global,
+            &header.calibration.training_noise,
+        )?;
+        Ok(Self {
+            mode: header.mode,
+            input: header.input,
+            normalizer: header.normalizer,
+            coding: header.coding,
+            net,
+            gp: header.gp,
+            calibration: header.calibration,
+            beta: header.beta,
+            training: header.training,
+            train_global,
+            gp_state,
+        })
+    }
+
+    /// The header written to the file.
+    pub fn header(&self) -> ExpertHeader {
+        ExpertHeader {
+            format: MODEL_FORMAT.to_string(),
+            version: MODEL_VERSION,
+            mode: self.mode,
+            mode_count: TaskMode::ALL.len(),
+            input: self.input,
+            normalizer: self.normalizer.clone(),
+            coding: self.coding.clone(),
+            gp: self.gp,
+            calibration: self.calibration.clone(),
+            beta: self.beta,
+            training: self.training.clone(),
+        }
+    }
+
+    /// The GP's training global features (stored in the file).
+    pub fn gp_train_global(&self) -> &[DVector<f64>] {
+        &self.train_global
+    }
+
+    /// The posterior form in use per output.
+    pub fn posterior_form(&self) -> PosteriorForm {
+        self.gp_state
+            .posteriors
+            .first()
+            .map_or(PosteriorForm::Auto, GpPosterior::form)
+    }
+
+    /// Network only: the pose from raw correspondences (the RT estimate without Σ).
+    pub fn regress(
+        &self,
+        raw: &DMatrix<f64>,
+    ) -> Result<(Isometry3<f64>, [f64; OUTPUT_DIM]), LearnedError> {
+        let act = activations(&self.net, &self.normalizer, raw)?;
+        let y: [f64; OUTPUT_DIM] = std::array::from_fn(|o| act.output[o]);
+        Ok((self.coding.decode(&y), y))
+    }
+
+    /// Network and GP on raw (un-normalised) correspondences.
+    pub fn predict(&self, raw: &DMatrix<f64>) -> Result<Prediction, LearnedError> {
+        check_finite(raw)?;
+        self.predict_normalised(&self.normalizer.apply(raw))
+    }
+
+    fn predict_normalised(&self, x: &DMatrix<f64>) -> Result<Prediction, LearnedError> {
+        let act = self.net.forward(x).ok_or(LearnedError::NoCorrespondences)?;
+        if act.output.iter().any(|v| !v.is_finite()) {
+            return Err(LearnedError::NonFiniteOutput);
+        }
+        let mut epistemic = [0.0; OUTPUT_DIM];
+        let mut prior_kernel = [0.0; OUTPUT_DIM];
+        let posteriors = &self.gp_state.posteriors;
+        if self.gp_state.train_summaries.is_empty() {
+            let phi = tangent_features(&self.net, &act, self.gp.layers);
+            for o in 0..OUTPUT_DIM {
+                epistemic[o] = posteriors[o].epistemic_variance(&phi[o])?;
+                prior_kernel[o] = posteriors[o].prior_kernel(&phi[o]);
+            }
+        } else {
+            let s = TangentSummary::new(&self.net, &act, self.gp.layers);
+            for o in 0..OUTPUT_DIM {
+                let k_star: Vec<f64> = self
+                    .gp_state
+                    .train_summaries
+                    .iter()
+                    .map(|t| ntk_kernel(&s, t, o))
+                    .collect();
+                let k_ss = ntk_kernel(&s, &s, o);
+                epistemic[o] = posteriors[o].epistemic_variance_from_kernel(&k_star, k_ss)?;
+                prior_kernel[o] = posteriors[o].prior_variance() * k_ss;
+            }
+        }
+        let output: [f64; OUTPUT_DIM] = std::array::from_fn(|o| act.output[o]);
+        Ok(Prediction {
+            partition_from_sensor: self.coding.decode(&output),
+            output,
+            epistemic,
+            prior_kernel,
+        })
+    }
+
+    /// Σ (DESIGN §2) of a prediction under one of the uncertainty methods.
+    pub fn covariance(&self, p: &Prediction, kind: UncertaintyKind) -> Matrix6<f64> {
+        let variances: [f64; OUTPUT_DIM] = match kind {
+            UncertaintyKind::Gp => std::array::from_fn(|o| {
+                self.calibration.aleatoric[o].total_variance(p.epistemic[o], p.prior_kernel[o])
+            }),
+            UncertaintyKind::GpHomoscedastic => std::array::from_fn(|o| {
+                p.epistemic[o] + self.calibration.homoscedastic[o].noise_variance
+            }),
+            UncertaintyKind::Conformal => self.calibration.conformal_std.map(|s| s * s),
+            UncertaintyKind::Isotropic => {
+                let [t, r] = self.calibration.isotropic;
+                return Matrix6::from_diagonal(&Vector6::new(t, t, t, r, r, r));
+            }
+        };
+        self.coding.covariance(&p.output, &variances)
+    }
+}

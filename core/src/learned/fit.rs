@@ -1,0 +1,135 @@
+//! The whole training procedure of one expert, from a dataset to a calibrated expert: views →
+//! correspondences → normalisation and coding → candle training → GP and calibration.
+
+use nalgebra::{DMatrix, Isometry3};
+use rayon::prelude::*;
+
+use super::expert::{Expert, GpConfig};
+use super::input::{InputNormalizer, InputParams, correspondences};
+use super::model_file::TrainingRecord;
+use super::train::{EpochReport, Examples, TrainParams, train};
+use super::{LearnedError, OutputCoding};
+use crate::cloud::PointCloud;
+use crate::dataset::{ModeDataset, Split};
+use crate::registration::pipeline::PreparedCloud;
+use crate::twin::{OodParams, corrupt_ood};
+
+/// One view turned into the network's raw input, with its truth.
+#[derive(Debug, Clone)]
+pub struct ViewInput {
+    /// The split.
+    pub split: Split,
+    /// Index of the sample in its dataset.
+    pub index: usize,
+    /// Raw correspondence matrix, or why there is none.
+    pub raw: Result<DMatrix<f64>, String>,
+    /// Ground truth `partition_from_sensor`.
+    pub truth: Isometry3<f64>,
+}
+
+/// The sensor cloud of sample `i`, optionally OOD-corrupted (paper §V-A) with a per-view seed.
+pub fn sample_cloud(data: &ModeDataset, i: usize, ood: Option<(&OodParams, u64)>) -> PointCloud {
+    let s = &data.samples[i];
+    let cloud = PointCloud::new(
+        "sensor",
+        s.points_in_sensor.iter().map(|p| p.cast::<f64>()).collect(),
+    );
+    match ood {
+        Some((params, seed)) => corrupt_ood(
+            &cloud,
+            params,
+            seed ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
+        ),
+        None => cloud,
+    }
+}
+
+/// Correspondences for every sample of `splits` (rayon over views).
+pub fn view_inputs(
+    data: &ModeDataset,
+    target: &PreparedCloud,
+    input: &InputParams,
+    splits: &[Split],
+    ood: Option<(&OodParams, u64)>,
+) -> Vec<ViewInput> {
+    (0..data.samples.len())
+        .into_par_iter()
+        .filter(|&i| splits.contains(&data.samples[i].split))
+        .map(|i| ViewInput {
+            split: data.samples[i].split,
+            index: i,
+            raw: correspondences(&sample_cloud(data, i, ood), target, input)
+                .map_err(|e| e.to_string()),
+            truth: data.samples[i].partition_from_sensor,
+        })
+        .collect()
+}
+
+/// Trains and calibrates the expert of `data`'s mode; `target` is that mode's prepared partition
+/// (at `input.voxel_m`). Views without correspondences are left out of training and counted in
+/// the record's view counts as absent.
+pub fn fit_expert(
+    data: &ModeDataset,
+    target: &PreparedCloud,
+    input: InputParams,
+    params: &TrainParams,
+    gp: GpConfig,
+    command: String,
+    on_epoch: &mut dyn FnMut(EpochReport),
+) -> Result<Expert, LearnedError> {
+    let views = view_inputs(
+        data,
+        target,
+        &input,
+        &[Split::Train, Split::Validation],
+        None,
+    );
+    let usable = |s: Split| views.iter().filter(move |v| v.split == s && v.raw.is_ok());
+    let train_raw: Vec<&ViewInput> = usable(Split::Train).collect();
+    let val_raw: Vec<&ViewInput> = usable(Split::Validation).collect();
+    if train_raw.is_empty() || val_raw.is_empty() {
+        return Err(LearnedError::Calibration(format!(
+            "{}: {} training and {} validation views have correspondences; both must be non-zero",
+            data.header.mode,
+            train_raw.len(),
+            val_raw.len()
+        )));
+    }
+    let normalizer = InputNormalizer::fit(train_raw.iter().filter_map(|v| v.raw.as_ref().ok()));
+    let truths: Vec<Isometry3<f64>> = train_raw.iter().map(|v| v.truth).collect();
+    let coding = OutputCoding::fit(&truths).ok_or(LearnedError::NoCorrespondences)?;
+    let examples = |vs: &[&ViewInput]| Examples {
+        inputs: vs
+            .iter()
+            .filter_map(|v| v.raw.as_ref().ok().map(|m| normalizer.apply(m)))
+            .collect(),
+        targets: vs.iter().map(|v| coding.encode(&v.truth)).collect(),
+    };
+    let train_set = examples(&train_raw);
+    let val_set = examples(&val_raw);
+    let mut last = None;
+    let net = train(&train_set, &val_set, params, &mut |r| {
+        last = Some(r);
+        on_epoch(r);
+    })
+    .map_err(|e| LearnedError::Calibration(format!("training: {e}")))?;
+    let record = TrainingRecord {
+        params: *params,
+        command,
+        train_views: train_set.inputs.len(),
+        validation_views: val_set.inputs.len(),
+        final_train_loss: last.map_or(f64::NAN, |r| r.train_loss),
+        final_validation_loss: last.map_or(f64::NAN, |r| r.validation_loss),
+    };
+    Expert::fit(
+        data.header.mode,
+        input,
+        normalizer,
+        coding,
+        net,
+        gp,
+        &train_set,
+        &val_set,
+        record,
+    )
+}
