@@ -345,3 +345,189 @@ fn dataset_writes_a_file_per_mode_that_reads_back() {
     assert!(e.contains("--voxel"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn train_calibrate_and_ablate_a_small_dataset_end_to_end() {
+    let dir = temp_dir("learned");
+    let data = dir.join("data");
+    let models = dir.join("models");
+    let dump = dir.join("dump.jsonl");
+    for mode in ["grasp-valve", "turn-valve", "pick-cage", "place-cage"] {
+        ok(&[
+            "dataset",
+            "--out",
+            s(&data),
+            "--mode",
+            mode,
+            "--count",
+            "40",
+            "--validation-every",
+            "2",
+        ]);
+    }
+    let out = ok(&[
+        "train",
+        "--data",
+        s(&data),
+        "--out",
+        s(&models),
+        "--all",
+        "--epochs",
+        "3",
+        "--correspondences",
+        "48",
+    ]);
+    let summary: serde_json::Value = serde_json::from_str(&out).expect("train prints JSON");
+    assert_eq!(summary["experts"].as_array().map(Vec::len), Some(4));
+    ok(&["calibrate", "--models", s(&models), "--data", s(&data)]);
+    let cal: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(models.join("calibration.json")).expect("calibration.json"),
+    )
+    .expect("json");
+    assert_eq!(cal["modes"].as_array().map(Vec::len), Some(4));
+    let bytes = std::fs::read(models.join("grasp_valve.safetensors")).expect("expert");
+    let expert = spirit_core::learned::model_file::decode(&bytes).expect("expert reads back");
+    assert!(
+        expert.beta.is_some_and(|b| b > 0.0),
+        "β stored in the expert"
+    );
+    let out = ok(&[
+        "eval",
+        "ablation",
+        "--data",
+        s(&data),
+        "--models",
+        s(&models),
+        "--mode",
+        "grasp-valve",
+        "--test-views",
+        "4",
+        "--calibration-views",
+        "4",
+        "--json",
+        "--dump",
+        s(&dump),
+    ]);
+    let table: serde_json::Value = serde_json::from_str(&out).expect("ablation JSON");
+    let methods: Vec<&str> = table["summaries"]
+        .as_array()
+        .expect("summaries")
+        .iter()
+        .filter_map(|m| m["method"].as_str())
+        .collect();
+    assert_eq!(
+        methods,
+        [
+            "RG",
+            "FG",
+            "RP",
+            "FP",
+            "RP+ICP-geo",
+            "RT",
+            "CP",
+            "GP-homo",
+            "GP"
+        ]
+    );
+    let lines: Vec<serde_json::Value> = std::fs::read_to_string(&dump)
+        .expect("dump")
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("one JSON object per line"))
+        .collect();
+    assert_eq!(lines.len(), 9 * 2 * 4, "every method × split × view");
+    let gp = lines
+        .iter()
+        .find(|l| l["method"] == "GP" && l["split"] == "ood")
+        .expect("a GP OOD record");
+    assert_eq!(gp["error"].as_array().map(Vec::len), Some(6));
+    assert_eq!(gp["covariance"].as_array().map(Vec::len), Some(36));
+    // Bad inputs: a missing expert, a corrupt one, a dataset of another mode.
+    let e = fails(&[
+        "eval",
+        "ablation",
+        "--data",
+        s(&data),
+        "--models",
+        s(&dir.join("none")),
+        "--mode",
+        "grasp-valve",
+    ]);
+    assert!(
+        e.contains("grasp_valve expert") && e.contains("none"),
+        "{e}"
+    );
+    std::fs::write(
+        models.join("turn_valve.safetensors"),
+        &bytes[..bytes.len() / 3],
+    )
+    .expect("cut");
+    let e = fails(&[
+        "eval",
+        "ablation",
+        "--data",
+        s(&data),
+        "--models",
+        s(&models),
+        "--mode",
+        "turn-valve",
+    ]);
+    assert!(
+        e.contains("turn_valve.safetensors") && e.contains("safetensors"),
+        "{e}"
+    );
+    std::fs::copy(data.join("grasp_valve.spds"), data.join("pick_cage.spds")).expect("copy");
+    let e = fails(&[
+        "train",
+        "--data",
+        s(&data),
+        "--out",
+        s(&models),
+        "--mode",
+        "pick-cage",
+        "--epochs",
+        "1",
+    ]);
+    assert!(e.contains("holds mode grasp_valve"), "{e}");
+    let e = fails(&[
+        "train",
+        "--data",
+        s(&dir.join("missing")),
+        "--mode",
+        "pick-cage",
+    ]);
+    assert!(e.contains("missing") && e.contains("pick_cage.spds"), "{e}");
+}
+
+#[test]
+fn the_lockstep_demo_runs_on_the_committed_learned_experts() {
+    let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/models");
+    let out = ok(&[
+        "demo",
+        "--lockstep",
+        "--models",
+        s(&models),
+        "--duration",
+        "6",
+        "--json",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&out).expect("demo JSON");
+    let frames = v["perception"]["frames"].as_u64().expect("frames");
+    let failures = v["perception"]["failed"].as_u64().expect("failed");
+    assert!(frames >= 40, "{v}");
+    assert!(
+        failures * 10 <= frames,
+        "the experts estimate nominal frames: {failures}/{frames}"
+    );
+    let e = fails(&[
+        "demo",
+        "--lockstep",
+        "--models",
+        "/nonexistent/models",
+        "--duration",
+        "1",
+    ]);
+    assert!(
+        e.contains("grasp_valve expert") && e.contains("/nonexistent/models"),
+        "{e}"
+    );
+}

@@ -42,6 +42,10 @@ pub struct DemoArgs {
         default_value = "assets/authority/beta.json"
     )]
     beta: PathBuf,
+    /// Learned perception: the experts in this folder (`assets/models`) with their GP Σ and
+    /// their own β (then `--beta` is not used) instead of partitioned RANSAC+ICP.
+    #[arg(long, value_name = "DIR")]
+    models: Option<PathBuf>,
     /// Step every node in one thread on a simulated clock (deterministic, faster than real time)
     /// instead of running them as zenoh nodes on loopback.
     #[arg(long)]
@@ -65,6 +69,24 @@ pub struct DemoArgs {
     json: bool,
     #[command(flatten)]
     twin: TwinSource,
+}
+
+/// The setup and the estimator: the classical pipeline with β from `beta`, or the learned
+/// mixture in `models` with the experts' β.
+pub fn demo_perception(
+    twin: &TwinSource,
+    beta: &std::path::Path,
+    models: Option<&std::path::Path>,
+) -> anyhow::Result<(DemoSetup, Box<dyn spirit_core::runtime::PoseEstimator>)> {
+    let twin = twin.load()?;
+    if let Some(dir) = models {
+        let bvh = twin.bvh()?;
+        let (mixture, beta) = super::models::load_mixture(dir, &twin, &bvh)?;
+        return Ok((DemoSetup::new(twin, beta)?, Box::new(mixture)));
+    }
+    let setup = DemoSetup::new(twin, load_beta(beta)?)?;
+    let estimator = setup.estimator()?;
+    Ok((setup, Box::new(estimator)))
 }
 
 pub fn load_beta(path: &std::path::Path) -> anyhow::Result<[f64; 4]> {
@@ -100,9 +122,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         !(args.lockstep && args.record.is_some()),
         "--record records zenoh traffic; a --lockstep run has none"
     );
-    let beta = load_beta(&args.beta)?;
-    let setup = DemoSetup::new(args.twin.load()?, beta)?;
-    let mut estimator = setup.estimator()?;
+    let (setup, mut estimator) = demo_perception(&args.twin, &args.beta, args.models.as_deref())?;
     let config = |variant, seed| {
         let mut c = ScenarioConfig::new(args.scenario, (args.duration * 1e9) as i64, seed);
         c.variant = variant;
@@ -121,7 +141,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         let mut runs = Vec::new();
         for variant in [Variant::VanillaVf, Variant::Spirit] {
             for seed in args.seed..args.seed + args.runs {
-                let s = run_lockstep(&setup, &config(variant, seed), &mut estimator, start_ns)
+                let s = run_lockstep(&setup, &config(variant, seed), estimator.as_mut(), start_ns)
                     .map_err(anyhow::Error::msg)?;
                 eprintln!(
                     "{variant:?} seed {seed}: done {} in {:.1} s, peak {:.1} N",
@@ -139,7 +159,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     }
     let config = config(Variant::Spirit, args.seed);
     let summary = if args.lockstep {
-        run_lockstep(&setup, &config, &mut estimator, start_ns).map_err(anyhow::Error::msg)?
+        run_lockstep(&setup, &config, estimator.as_mut(), start_ns).map_err(anyhow::Error::msg)?
     } else {
         let options = LiveOptions {
             listen: args.listen.clone(),
@@ -150,7 +170,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
             repeat: args.repeat,
             stop: None,
         };
-        run_zenoh(&setup, &config, Box::new(estimator), &options).map_err(anyhow::Error::msg)?
+        run_zenoh(&setup, &config, estimator, &options).map_err(anyhow::Error::msg)?
     };
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);

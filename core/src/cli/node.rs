@@ -44,6 +44,10 @@ pub struct NodeArgs {
         default_value = "assets/authority/beta.json"
     )]
     beta: PathBuf,
+    /// Learned perception (perceive: the experts in this folder; authority: their β instead of
+    /// `--beta`).
+    #[arg(long, value_name = "DIR")]
+    models: Option<PathBuf>,
     /// Do not ask for SCHED_FIFO priority for 1 kHz loops.
     #[arg(long)]
     no_realtime: bool,
@@ -87,7 +91,10 @@ pub fn run(role: Role, args: &NodeArgs) -> anyhow::Result<()> {
         args.delay_ms
     );
     let beta = if role == Role::Authority {
-        load_beta(&args.beta)?
+        match &args.models {
+            Some(dir) => super::models::load_learned_beta(dir)?,
+            None => load_beta(&args.beta)?,
+        }
     } else {
         [1.0; 4]
     };
@@ -168,12 +175,15 @@ pub fn run(role: Role, args: &NodeArgs) -> anyhow::Result<()> {
         }
         Role::Haptic => haptic_loop(&node, &mut haptic, &ctx)?,
         Role::Perceive => {
-            let mut estimator = setup.estimator()?;
+            let mut estimator: Box<dyn spirit_core::runtime::PoseEstimator> = match &args.models {
+                Some(dir) => Box::new(super::models::load_mixture(dir, &setup.twin, &setup.bvh)?.0),
+                None => Box::new(setup.estimator()?),
+            };
             let workers = rayon::ThreadPoolBuilder::new()
                 .num_threads(1)
                 .thread_name(|i| format!("perception-{i}"))
                 .build()?;
-            perceive_loop(&node, &mut estimator, &workers, &ctx, &mut |_| {})?;
+            perceive_loop(&node, estimator.as_mut(), &workers, &ctx, &mut |_| {})?;
         }
         Role::Authority => {
             let mut ticks: u64 = 0;

@@ -49,11 +49,16 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = InputParams::default().voxel_m)]
     voxel: f64,
     /// Bayesian layers of the NTK GP.
-    #[arg(long, value_enum, default_value_t = BayesianLayers::Last)]
+    #[arg(long, value_enum, default_value_t = GpConfig::default().layers)]
     bayesian_layers: BayesianLayers,
-    /// Prior variance σ₀² of the Bayesian parameters.
-    #[arg(long, default_value_t = GpConfig::default().prior_variance)]
-    prior_variance: f64,
+    /// Prior variance σ₀² of the Bayesian parameters (default: chosen per output on the
+    /// validation views from 1e-3 … 1e2).
+    #[arg(long)]
+    prior_variance: Option<f64>,
+    /// Sparse GP: condition on this many inducing training views (DTC, O(M²) per frame)
+    /// instead of all of them.
+    #[arg(long, value_name = "M")]
+    inducing: Option<usize>,
     #[command(flatten)]
     twin: TwinSource,
 }
@@ -81,11 +86,12 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         args.correspondences > 0,
         "--correspondences must be at least 1"
     );
-    anyhow::ensure!(
-        args.prior_variance.is_finite() && args.prior_variance > 0.0,
-        "--prior-variance must be a positive number, got {}",
-        args.prior_variance
-    );
+    if let Some(v) = args.prior_variance {
+        anyhow::ensure!(
+            v.is_finite() && v > 0.0,
+            "--prior-variance must be a positive number, got {v}"
+        );
+    }
     let twin = args.twin.load()?;
     let bvh = twin.bvh()?;
     let modes = args
@@ -106,6 +112,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         layers: args.bayesian_layers,
         prior_variance: args.prior_variance,
         form: PosteriorForm::Auto,
+        inducing: args.inducing,
     };
     let command = std::env::args().collect::<Vec<_>>().join(" ");
     std::fs::create_dir_all(&args.out)

@@ -20,18 +20,24 @@ use crate::uncertainty::{AleatoricNoise, GpPosterior, PosteriorForm};
 pub struct GpConfig {
     /// Which head layers are Bayesian.
     pub layers: BayesianLayers,
-    /// Prior variance σ₀² of the Bayesian parameters (standardised output units).
-    pub prior_variance: f64,
+    /// Prior variance σ₀² of the Bayesian parameters (standardised output units); `None`: chosen
+    /// per output from [`PRIOR_VARIANCE_GRID`] by calibration NLL.
+    pub prior_variance: Option<f64>,
     /// Posterior form (auto: weight space when N ≥ P).
     pub form: PosteriorForm,
+    /// Function space only: condition on this many inducing views (evenly spaced over the
+    /// training views; DTC) instead of all N — O(M²) per prediction. `None`: the exact GP.
+    #[serde(default)]
+    pub inducing: Option<usize>,
 }
 
 impl Default for GpConfig {
     fn default() -> Self {
         Self {
-            layers: BayesianLayers::Last,
-            prior_variance: 1.0,
+            layers: BayesianLayers::Head,
+            prior_variance: None,
             form: PosteriorForm::Auto,
+            inducing: None,
         }
     }
 }
@@ -41,6 +47,8 @@ impl Default for GpConfig {
 pub struct Calibration {
     /// σ² of each output in the GP posterior: the mean squared training residual.
     pub training_noise: [f64; OUTPUT_DIM],
+    /// σ₀² of each output's GP (given, or chosen on the calibration views).
+    pub prior_variance: [f64; OUTPUT_DIM],
     /// σ_n² and γ per output, fitted on the calibration slice.
     pub aleatoric: [AleatoricNoise; OUTPUT_DIM],
     /// σ_n² per output fitted with γ = 0 (the homoscedastic ablation).
@@ -130,13 +138,93 @@ fn activations(
     Ok(act)
 }
 
+/// The prior variances σ₀² tried per output when [`GpConfig::prior_variance`] is `None`; the one
+/// with the lowest calibration NLL (after its own aleatoric fit) is kept.
+pub const PRIOR_VARIANCE_GRID: [f64; 6] = [1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0];
+
+/// The training inputs of the closed-form kernel, one row per training view: `H` (N × 352),
+/// `A₁` (N × 128), `A₂` (N × 16) and per output `G₁` (N × 128, whole head only) and `G₂`
+/// (N × 16, unless last layer only). Then, for output o,
+///
+/// ```text
+/// K_o = (A₂A₂ᵀ + 1) + (G₂G₂ᵀ) ∘ (A₁A₁ᵀ + 1) + (G₁G₁ᵀ) ∘ (HHᵀ + 1)       (∘: elementwise)
+/// k_o(x*) = (A₂a₂* + 1) + (G₂g₂*) ∘ (A₁a₁* + 1) + (G₁g₁*) ∘ (Hh* + 1)
+/// ```
+///
+/// — [`ntk_kernel`] for all rows at once, as matrix products.
+#[derive(Debug, Clone)]
+struct KernelRows {
+    h: DMatrix<f64>,
+    a1: DMatrix<f64>,
+    a2: DMatrix<f64>,
+    g1: Vec<DMatrix<f64>>,
+    g2: Vec<DMatrix<f64>>,
+}
+
+fn stack(rows: &[&DVector<f64>]) -> DMatrix<f64> {
+    let cols = rows.first().map_or(0, |r| r.len());
+    DMatrix::from_fn(rows.len(), cols, |i, j| rows[i][j])
+}
+
+impl KernelRows {
+    fn new(summaries: &[TangentSummary]) -> Self {
+        let per_output =
+            |pick: &dyn Fn(&TangentSummary) -> &Vec<DVector<f64>>| -> Vec<DMatrix<f64>> {
+                let count = summaries.first().map_or(0, |s| pick(s).len());
+                (0..count)
+                    .map(|o| stack(&summaries.iter().map(|s| &pick(s)[o]).collect::<Vec<_>>()))
+                    .collect()
+            };
+        Self {
+            h: stack(&summaries.iter().map(|s| &s.global).collect::<Vec<_>>()),
+            a1: stack(&summaries.iter().map(|s| &s.a1).collect::<Vec<_>>()),
+            a2: stack(&summaries.iter().map(|s| &s.a2).collect::<Vec<_>>()),
+            g1: per_output(&|s| &s.g1),
+            g2: per_output(&|s| &s.g2),
+        }
+    }
+
+    /// The Gram block between these rows and `other`'s for output o.
+    fn cross(&self, other: &Self, o: usize) -> DMatrix<f64> {
+        let mut k = (&self.a2 * other.a2.transpose()).add_scalar(1.0);
+        if let (Some(g2), Some(g2o)) = (self.g2.get(o), other.g2.get(o)) {
+            k += (g2 * g2o.transpose())
+                .component_mul(&(&self.a1 * other.a1.transpose()).add_scalar(1.0));
+        }
+        if let (Some(g1), Some(g1o)) = (self.g1.get(o), other.g1.get(o)) {
+            k += (g1 * g1o.transpose())
+                .component_mul(&(&self.h * other.h.transpose()).add_scalar(1.0));
+        }
+        k
+    }
+
+    /// Kernel rows of one test input for every output.
+    fn row(&self, s: &TangentSummary) -> Vec<DVector<f64>> {
+        let base = (&self.a2 * &s.a2).add_scalar(1.0);
+        let a1 = (!self.g2.is_empty()).then(|| (&self.a1 * &s.a1).add_scalar(1.0));
+        let h = (!self.g1.is_empty()).then(|| (&self.h * &s.global).add_scalar(1.0));
+        (0..OUTPUT_DIM)
+            .map(|o| {
+                let mut k = base.clone();
+                if let (Some(g2), Some(a1)) = (self.g2.get(o), &a1) {
+                    k += (g2 * &s.g2[o]).component_mul(a1);
+                }
+                if let (Some(g1), Some(h)) = (self.g1.get(o), &h) {
+                    k += (g1 * &s.g1[o]).component_mul(h);
+                }
+                k
+            })
+            .collect()
+    }
+}
+
 /// The GP of all six outputs: weight space on explicit φ, or function space on the closed-form
-/// NTK ([`ntk_kernel`]) with the training summaries kept for the test-time kernel row.
+/// NTK with the training rows kept for the test-time kernel row.
 #[derive(Debug, Clone)]
 struct Gp {
     posteriors: Vec<GpPosterior>,
-    /// Empty in weight space.
-    train_summaries: Vec<TangentSummary>,
+    /// `None` in weight space.
+    kernel: Option<KernelRows>,
 }
 
 fn build_gp(
@@ -144,6 +232,7 @@ fn build_gp(
     gp: &GpConfig,
     train_global: &[DVector<f64>],
     training_noise: &[f64; OUTPUT_DIM],
+    prior_variance: &[f64; OUTPUT_DIM],
 ) -> Result<Gp, LearnedError> {
     let n = train_global.len();
     let p = gp.layers.parameter_count(net);
@@ -166,7 +255,7 @@ fn build_gp(
                 let rows: Vec<Vec<f64>> = features.iter().map(|f| f[o].clone()).collect();
                 GpPosterior::fit(
                     &rows,
-                    gp.prior_variance,
+                    prior_variance[o],
                     training_noise[o],
                     PosteriorForm::WeightSpace,
                 )
@@ -174,32 +263,161 @@ fn build_gp(
             .collect::<Result<_, _>>()?;
         return Ok(Gp {
             posteriors,
-            train_summaries: Vec::new(),
+            kernel: None,
         });
     }
     let summaries: Vec<TangentSummary> = acts
         .iter()
         .map(|a| TangentSummary::new(net, a, gp.layers))
         .collect();
+    let rows = KernelRows::new(&summaries);
+    if let Some(m) = gp.inducing.filter(|&m| m > 0 && m < n) {
+        let picked: Vec<TangentSummary> = (0..m).map(|k| summaries[k * n / m].clone()).collect();
+        let inducing = KernelRows::new(&picked);
+        let posteriors = (0..OUTPUT_DIM)
+            .map(|o| {
+                let mm = inducing.cross(&inducing, o);
+                let mn = inducing.cross(&rows, o);
+                GpPosterior::fit_sparse(
+                    m,
+                    n,
+                    |a, b| mm[(a, b)],
+                    |a, i| mn[(a, i)],
+                    prior_variance[o],
+                    training_noise[o],
+                    p,
+                )
+            })
+            .collect::<Result<_, _>>()?;
+        return Ok(Gp {
+            posteriors,
+            kernel: Some(inducing),
+        });
+    }
     let posteriors = (0..OUTPUT_DIM)
         .map(|o| {
-            let gram: Vec<Vec<f64>> = summaries
-                .iter()
-                .map(|a| summaries.iter().map(|b| ntk_kernel(a, b, o)).collect())
-                .collect();
-            GpPosterior::fit_gram(&gram, gp.prior_variance, training_noise[o], p)
+            let gram = rows.cross(&rows, o);
+            GpPosterior::fit_gram(
+                n,
+                |i, j| gram[(i, j)],
+                prior_variance[o],
+                training_noise[o],
+                p,
+            )
         })
         .collect::<Result<_, _>>()?;
     Ok(Gp {
         posteriors,
-        train_summaries: summaries,
+        kernel: Some(rows),
     })
+}
+
+/// Epistemic variances and prior self-kernels of one input.
+fn gp_variances(
+    gp: &Gp,
+    net: &Regressor,
+    act: &HeadActivations,
+    layers: BayesianLayers,
+) -> Result<([f64; OUTPUT_DIM], [f64; OUTPUT_DIM]), LearnedError> {
+    let mut epistemic = [0.0; OUTPUT_DIM];
+    let mut prior_kernel = [0.0; OUTPUT_DIM];
+    match &gp.kernel {
+        None => {
+            let phi = tangent_features(net, act, layers);
+            for o in 0..OUTPUT_DIM {
+                epistemic[o] = gp.posteriors[o].epistemic_variance(&phi[o])?;
+                prior_kernel[o] = gp.posteriors[o].prior_kernel(&phi[o]);
+            }
+        }
+        Some(rows) => {
+            let s = TangentSummary::new(net, act, layers);
+            for (o, k_star) in rows.row(&s).into_iter().enumerate() {
+                let k_ss = ntk_kernel(&s, &s, o);
+                epistemic[o] =
+                    gp.posteriors[o].epistemic_variance_from_kernel(k_star.as_slice(), k_ss)?;
+                prior_kernel[o] = gp.posteriors[o].prior_variance() * k_ss;
+            }
+        }
+    }
+    Ok((epistemic, prior_kernel))
+}
+
+/// Per output: residuals, epistemic variances and prior self-kernels over a set of views.
+type ResidualTerms = (Vec<f64>, Vec<f64>, Vec<f64>);
+
+fn residual_terms(
+    state: &Gp,
+    net: &Regressor,
+    layers: BayesianLayers,
+    examples: &Examples,
+) -> Result<Vec<ResidualTerms>, LearnedError> {
+    let mut per_output = vec![(Vec::new(), Vec::new(), Vec::new()); OUTPUT_DIM];
+    for (x, y) in examples.inputs.iter().zip(&examples.targets) {
+        let act = net.forward(x).ok_or(LearnedError::NoCorrespondences)?;
+        let (e, k) = gp_variances(state, net, &act, layers)?;
+        for o in 0..OUTPUT_DIM {
+            per_output[o].0.push(y[o] - act.output[o]);
+            per_output[o].1.push(e[o]);
+            per_output[o].2.push(k[o]);
+        }
+    }
+    Ok(per_output)
+}
+
+fn mean_nll(noise: &AleatoricNoise, (r, e, k): &ResidualTerms) -> f64 {
+    if r.is_empty() {
+        return 0.0;
+    }
+    let sum: f64 = (0..r.len())
+        .map(|i| {
+            let v = noise.total_variance(e[i], k[i]).max(1e-300);
+            0.5 * (v.ln() + r[i] * r[i] / v)
+        })
+        .sum();
+    sum / r.len() as f64
+}
+
+/// σ₀² per output: the given one, or the grid value that minimises the mean Gaussian NLL on the
+/// validation views plus the mean NLL on the same views OOD-corrupted (`stress`, with its own
+/// seed; may be empty), the aleatoric noise being fitted on the clean views for each candidate.
+/// σ₀² sets how fast the epistemic variance grows away from the training data, which nominal
+/// views alone cannot tell; the corrupted validation views are the paper's own stress protocol,
+/// drawn apart from the test views.
+fn select_prior_variance(
+    net: &Regressor,
+    gp: &GpConfig,
+    train_global: &[DVector<f64>],
+    training_noise: &[f64; OUTPUT_DIM],
+    validation: &Examples,
+    stress: &Examples,
+) -> Result<[f64; OUTPUT_DIM], LearnedError> {
+    if let Some(v) = gp.prior_variance {
+        return Ok([v; OUTPUT_DIM]);
+    }
+    let mut best = [(f64::INFINITY, PRIOR_VARIANCE_GRID[0]); OUTPUT_DIM];
+    for c in PRIOR_VARIANCE_GRID {
+        let state = build_gp(net, gp, train_global, training_noise, &[c; OUTPUT_DIM])?;
+        let clean = residual_terms(&state, net, gp.layers, validation)?;
+        let corrupted = residual_terms(&state, net, gp.layers, stress)?;
+        for o in 0..OUTPUT_DIM {
+            let (r, e, k) = &clean[o];
+            let Some(noise) = AleatoricNoise::fit(r, e, k) else {
+                continue;
+            };
+            let score = mean_nll(&noise, &clean[o]) + mean_nll(&noise, &corrupted[o]);
+            if score < best[o].0 {
+                best[o] = (score, c);
+            }
+        }
+    }
+    Ok(best.map(|b| b.1))
 }
 
 impl Expert {
     /// Fits the GP on the training views and calibrates the noise, the conformal and the
-    /// isotropic baselines on the validation views. `train` and `validation` hold *normalised*
-    /// inputs and standardised targets.
+    /// isotropic baselines on the validation views; `stress` (the validation views OOD-corrupted,
+    /// may be empty) only helps choose σ₀². All hold *normalised* inputs and standardised
+    /// targets.
     #[allow(clippy::too_many_arguments)]
     pub fn fit(
         mode: TaskMode,
@@ -210,6 +428,7 @@ impl Expert {
         gp: GpConfig,
         train: &Examples,
         validation: &Examples,
+        stress: &Examples,
         training: TrainingRecord,
     ) -> Result<Self, LearnedError> {
         if train.inputs.is_empty() || validation.inputs.is_empty() {
@@ -230,7 +449,15 @@ impl Expert {
             train_global.push(g);
         }
         let training_noise = sq.map(|s| (s / train.inputs.len() as f64).max(1e-6));
-        let gp_state = build_gp(&net, &gp, &train_global, &training_noise)?;
+        let prior_variance = select_prior_variance(
+            &net,
+            &gp,
+            &train_global,
+            &training_noise,
+            validation,
+            stress,
+        )?;
+        let gp_state = build_gp(&net, &gp, &train_global, &training_noise, &prior_variance)?;
         let mut expert = Self {
             mode,
             input,
@@ -240,6 +467,7 @@ impl Expert {
             gp,
             calibration: Calibration {
                 training_noise,
+                prior_variance,
                 aleatoric: [AleatoricNoise {
                     noise_variance: 1.0,
                     kernel_scale: 0.0,
@@ -282,8 +510,14 @@ impl Expert {
             expert.calibration.homoscedastic[o] =
                 AleatoricNoise::fit_homoscedastic(&residuals[o], &epistemic[o])
                     .ok_or_else(|| bad("homoscedastic noise"))?;
-            let q = conformal_quantile(&residuals[o], CP_MISCOVERAGE)
-                .ok_or_else(|| bad("the conformal quantile"))?;
+            let q = conformal_quantile(&residuals[o], CP_MISCOVERAGE).ok_or_else(|| {
+                LearnedError::Calibration(format!(
+                    "the conformal quantile at {:.0} % miscoverage needs at least {} validation views, got {}",
+                    100.0 * CP_MISCOVERAGE,
+                    (1.0 / CP_MISCOVERAGE).ceil() as usize - 1,
+                    residuals[o].len()
+                ))
+            })?;
             expert.calibration.conformal_std[o] = conformal_std(q, CP_MISCOVERAGE).max(1e-9);
         }
         let iso = fit_isotropic(&errors).ok_or_else(|| bad("the isotropic covariance"))?;
@@ -302,6 +536,7 @@ impl Expert {
             &header.gp,
             &train_global,
             &header.calibration.training_noise,
+            &header.calibration.prior_variance,
         )?;
         Ok(Self {
             mode: header.mode,
@@ -369,29 +604,8 @@ impl Expert {
         if act.output.iter().any(|v| !v.is_finite()) {
             return Err(LearnedError::NonFiniteOutput);
         }
-        let mut epistemic = [0.0; OUTPUT_DIM];
-        let mut prior_kernel = [0.0; OUTPUT_DIM];
-        let posteriors = &self.gp_state.posteriors;
-        if self.gp_state.train_summaries.is_empty() {
-            let phi = tangent_features(&self.net, &act, self.gp.layers);
-            for o in 0..OUTPUT_DIM {
-                epistemic[o] = posteriors[o].epistemic_variance(&phi[o])?;
-                prior_kernel[o] = posteriors[o].prior_kernel(&phi[o]);
-            }
-        } else {
-            let s = TangentSummary::new(&self.net, &act, self.gp.layers);
-            for o in 0..OUTPUT_DIM {
-                let k_star: Vec<f64> = self
-                    .gp_state
-                    .train_summaries
-                    .iter()
-                    .map(|t| ntk_kernel(&s, t, o))
-                    .collect();
-                let k_ss = ntk_kernel(&s, &s, o);
-                epistemic[o] = posteriors[o].epistemic_variance_from_kernel(&k_star, k_ss)?;
-                prior_kernel[o] = posteriors[o].prior_variance() * k_ss;
-            }
-        }
+        let (epistemic, prior_kernel) =
+            gp_variances(&self.gp_state, &self.net, &act, self.gp.layers)?;
         let output: [f64; OUTPUT_DIM] = std::array::from_fn(|o| act.output[o]);
         Ok(Prediction {
             partition_from_sensor: self.coding.decode(&output),

@@ -14,6 +14,10 @@ use crate::dataset::{ModeDataset, Split};
 use crate::registration::pipeline::PreparedCloud;
 use crate::twin::{OodParams, corrupt_ood};
 
+/// Seed of the OOD corruption of the validation views that helps choose σ₀² (the evaluation's
+/// corruption uses its own seeds).
+pub const STRESS_SEED: u64 = 0x5EED_CA11_B4A7_E000;
+
 /// One view turned into the network's raw input, with its truth.
 #[derive(Debug, Clone)]
 pub struct ViewInput {
@@ -107,6 +111,15 @@ pub fn fit_expert(
     };
     let train_set = examples(&train_raw);
     let val_set = examples(&val_raw);
+    let stress_views = view_inputs(
+        data,
+        target,
+        &input,
+        &[Split::Validation],
+        Some((&OodParams::default(), STRESS_SEED ^ params.seed)),
+    );
+    let stress_raw: Vec<&ViewInput> = stress_views.iter().filter(|v| v.raw.is_ok()).collect();
+    let stress_set = examples(&stress_raw);
     let mut last = None;
     let net = train(&train_set, &val_set, params, &mut |r| {
         last = Some(r);
@@ -130,6 +143,7 @@ pub fn fit_expert(
         gp,
         &train_set,
         &val_set,
+        &stress_set,
         record,
     )
 }

@@ -11,6 +11,7 @@
 //! - [`expert`]: network + GP + calibrated noise of one mode; [`mixture`]: the gate.
 //! - [`model_file`]: the versioned safetensors file of an expert.
 
+pub mod calibrate;
 pub mod coding;
 pub mod expert;
 pub mod fit;

@@ -33,7 +33,7 @@ pub struct TrainParams {
 impl Default for TrainParams {
     fn default() -> Self {
         Self {
-            epochs: 60,
+            epochs: 100,
             batch_size: 16,
             learning_rate: 2e-3,
             weight_decay: 1e-4,

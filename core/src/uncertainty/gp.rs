@@ -82,6 +82,12 @@ enum Factor {
     Kernel {
         l: Mat<f64>,
     },
+    /// Deterministic training conditional on M inducing inputs: factors of K_mm and of
+    /// K_mm + σ⁻² K_mn K_nm.
+    Sparse {
+        l_m: Mat<f64>,
+        l_b: Mat<f64>,
+    },
 }
 
 /// The posterior of one scalar output.
@@ -173,16 +179,16 @@ impl GpPosterior {
         })
     }
 
-    /// The function-space posterior from the unscaled Gram matrix `gram[i][j] = φ(x_i)ᵀφ(x_j)`
+    /// The function-space posterior from the unscaled Gram matrix `gram(i, j) = φ(x_i)ᵀφ(x_j)`
     /// (N × N, symmetric), for kernels evaluated in closed form without forming Φ. `features` is
     /// P, for the record only.
     pub fn fit_gram(
-        gram: &[Vec<f64>],
+        n: usize,
+        gram: impl Fn(usize, usize) -> f64,
         prior_variance: f64,
         noise_variance: f64,
         features: usize,
     ) -> Result<Self, GpError> {
-        let n = gram.len();
         if n == 0 {
             return Err(GpError::Empty { rows: 0, features });
         }
@@ -194,19 +200,11 @@ impl GpPosterior {
                 return Err(GpError::BadHyperParameter { name, value });
             }
         }
-        for (i, row) in gram.iter().enumerate() {
-            if row.len() != n {
-                return Err(GpError::WrongLength {
-                    expected: n,
-                    got: row.len(),
-                });
-            }
-            if row.iter().any(|v| !v.is_finite()) {
+        let mut k = Mat::from_fn(n, n, |i, j| prior_variance * gram(i, j));
+        for i in 0..n {
+            if (0..n).any(|j| !k[(i, j)].is_finite()) {
                 return Err(GpError::NonFinite { row: i });
             }
-        }
-        let mut k = Mat::from_fn(n, n, |i, j| prior_variance * gram[i][j]);
-        for i in 0..n {
             k[(i, i)] += noise_variance;
         }
         let llt = k
@@ -224,13 +222,93 @@ impl GpPosterior {
         })
     }
 
-    /// For a posterior from [`GpPosterior::fit_gram`]: the epistemic variance from the unscaled
-    /// kernel values `k(x*, x_i)` (N) and `k(x*, x*)`.
+    /// The sparse (DTC, Quiñonero-Candela & Rasmussen 2005, eq. 20) posterior on M inducing
+    /// inputs chosen among the N training inputs, from the unscaled Gram blocks `gram_mm(a, b)`
+    /// (M × M) and `gram_mn(a, i)` (M × N):
+    ///
+    /// ```text
+    /// var*(x) = k** − k*ᵀ K_mm⁻¹ k* + k*ᵀ (K_mm + σ⁻² K_mn K_nm)⁻¹ k*      (k* over the M inputs)
+    /// ```
+    ///
+    /// O(M²) per prediction instead of O(N²), all N training views still informing the posterior;
+    /// equal to the exact GP when the inducing inputs are all the training inputs (tested). A
+    /// jitter of 1e-10 × the mean diagonal keeps K_mm numerically positive definite.
+    pub fn fit_sparse(
+        m: usize,
+        n: usize,
+        gram_mm: impl Fn(usize, usize) -> f64,
+        gram_mn: impl Fn(usize, usize) -> f64,
+        prior_variance: f64,
+        noise_variance: f64,
+        features: usize,
+    ) -> Result<Self, GpError> {
+        if m == 0 || n == 0 {
+            return Err(GpError::Empty { rows: n, features });
+        }
+        for (name, value) in [
+            ("prior variance", prior_variance),
+            ("noise variance", noise_variance),
+        ] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(GpError::BadHyperParameter { name, value });
+            }
+        }
+        let mut k_mm = Mat::from_fn(m, m, |a, b| prior_variance * gram_mm(a, b));
+        let k_mn = Mat::from_fn(m, n, |a, i| prior_variance * gram_mn(a, i));
+        for a in 0..m {
+            if (0..n).any(|i| !k_mn[(a, i)].is_finite())
+                || (0..m).any(|b| !k_mm[(a, b)].is_finite())
+            {
+                return Err(GpError::NonFinite { row: a });
+            }
+        }
+        let jitter = 1e-10 * (0..m).map(|a| k_mm[(a, a)]).sum::<f64>() / m as f64;
+        for a in 0..m {
+            k_mm[(a, a)] += jitter;
+        }
+        let mut b = &k_mn * k_mn.transpose();
+        for a in 0..m {
+            for c in 0..m {
+                b[(a, c)] = k_mm[(a, c)] + b[(a, c)] / noise_variance;
+            }
+        }
+        let bad = || GpError::NotPositiveDefinite {
+            form: PosteriorForm::FunctionSpace,
+        };
+        let l_m = k_mm.llt(Side::Lower).map_err(|_| bad())?.L().to_owned();
+        let l_b = b.llt(Side::Lower).map_err(|_| bad())?.L().to_owned();
+        Ok(Self {
+            prior_variance,
+            noise_variance,
+            features,
+            factor: Factor::Sparse { l_m, l_b },
+        })
+    }
+
+    /// For a posterior from [`GpPosterior::fit_gram`] or [`GpPosterior::fit_sparse`]: the
+    /// epistemic variance from the unscaled kernel values `k(x*, x_i)` (over the N training resp.
+    /// the M inducing inputs) and `k(x*, x*)`.
     pub fn epistemic_variance_from_kernel(
         &self,
         k_star: &[f64],
         k_star_star: f64,
     ) -> Result<f64, GpError> {
+        if let Factor::Sparse { l_m, l_b } = &self.factor {
+            if k_star.len() != l_m.nrows() {
+                return Err(GpError::WrongLength {
+                    expected: l_m.nrows(),
+                    got: k_star.len(),
+                });
+            }
+            let k = Mat::from_fn(k_star.len(), 1, |i, _| self.prior_variance * k_star[i]);
+            let mut u = k.clone();
+            solve_lower_triangular_in_place(l_m.as_ref(), u.as_mut(), Par::Seq);
+            let mut v = k;
+            solve_lower_triangular_in_place(l_b.as_ref(), v.as_mut(), Par::Seq);
+            return Ok((self.prior_variance * k_star_star - column_norm_sq(&u)
+                + column_norm_sq(&v))
+            .max(0.0));
+        }
         let Factor::Kernel { l } = &self.factor else {
             return Err(GpError::WrongLength {
                 expected: self.features,
@@ -252,7 +330,9 @@ impl GpPosterior {
     pub fn form(&self) -> PosteriorForm {
         match self.factor {
             Factor::Weight { .. } => PosteriorForm::WeightSpace,
-            Factor::Function { .. } | Factor::Kernel { .. } => PosteriorForm::FunctionSpace,
+            Factor::Function { .. } | Factor::Kernel { .. } | Factor::Sparse { .. } => {
+                PosteriorForm::FunctionSpace
+            }
         }
     }
 
@@ -299,7 +379,7 @@ impl GpPosterior {
                 solve_lower_triangular_in_place(l.as_ref(), k.as_mut(), Par::Seq);
                 Ok((self.prior_kernel(phi_star) - column_norm_sq(&k)).max(0.0))
             }
-            Factor::Kernel { .. } => {
+            Factor::Kernel { .. } | Factor::Sparse { .. } => {
                 // Without Φ the caller must supply kernel values; φ*ᵀφ* alone cannot give them.
                 Err(GpError::WrongLength {
                     expected: 0,

@@ -39,7 +39,8 @@ fn weight_and_function_space_give_the_same_variance() {
         let tests = features(5, p, 2);
         let w = GpPosterior::fit(&phi, 0.7, 0.05, PosteriorForm::WeightSpace).expect("weight");
         let f = GpPosterior::fit(&phi, 0.7, 0.05, PosteriorForm::FunctionSpace).expect("function");
-        let k = GpPosterior::fit_gram(&gram(&phi), 0.7, 0.05, p).expect("gram");
+        let g = gram(&phi);
+        let k = GpPosterior::fit_gram(n, |i, j| g[i][j], 0.7, 0.05, p).expect("gram");
         for x in &tests {
             let vw = w.epistemic_variance(x).expect("w");
             let vf = f.epistemic_variance(x).expect("f");
@@ -222,4 +223,57 @@ fn isotropic_fit_is_the_nll_minimiser() {
         );
     }
     assert!(fit_isotropic(&[]).is_none());
+}
+
+#[test]
+fn the_sparse_gp_on_all_training_inputs_is_the_exact_gp() {
+    // N < P so K is positive definite; inducing inputs = every training input.
+    let (n, p) = (12, 30);
+    let phi = features(n, p, 21);
+    let g = gram(&phi);
+    let exact = GpPosterior::fit_gram(n, |i, j| g[i][j], 0.5, 0.02, p).expect("exact");
+    let sparse = GpPosterior::fit_sparse(n, n, |a, b| g[a][b], |a, i| g[a][i], 0.5, 0.02, p)
+        .expect("sparse");
+    for x in features(4, p, 22) {
+        let k_star: Vec<f64> = phi
+            .iter()
+            .map(|r| r.iter().zip(&x).map(|(a, b)| a * b).sum())
+            .collect();
+        let kss: f64 = x.iter().map(|v| v * v).sum();
+        let a = exact
+            .epistemic_variance_from_kernel(&k_star, kss)
+            .expect("a");
+        let b = sparse
+            .epistemic_variance_from_kernel(&k_star, kss)
+            .expect("b");
+        assert!((a - b).abs() <= 1e-6 * a, "{a} vs {b}");
+    }
+    // Fewer inducing inputs can only forget information: the variance does not drop below exact.
+    let m = 4;
+    let sub: Vec<usize> = (0..m).map(|k| k * n / m).collect();
+    let small = GpPosterior::fit_sparse(
+        m,
+        n,
+        |a, b| g[sub[a]][sub[b]],
+        |a, i| g[sub[a]][i],
+        0.5,
+        0.02,
+        p,
+    )
+    .expect("small");
+    for x in features(4, p, 23) {
+        let k_all: Vec<f64> = phi
+            .iter()
+            .map(|r| r.iter().zip(&x).map(|(a, b)| a * b).sum())
+            .collect();
+        let k_sub: Vec<f64> = sub.iter().map(|&i| k_all[i]).collect();
+        let kss: f64 = x.iter().map(|v| v * v).sum();
+        let a = exact
+            .epistemic_variance_from_kernel(&k_all, kss)
+            .expect("a");
+        let b = small
+            .epistemic_variance_from_kernel(&k_sub, kss)
+            .expect("b");
+        assert!(b >= a * (1.0 - 1e-9), "{b} < {a}");
+    }
 }

@@ -1,0 +1,174 @@
+//! Learned-perception benchmarks (issue #5 figures): `cargo bench -p spirit-core --bench learned`.
+//!
+//! On raw 5,000-point sensor clouds (ray-cast views around each mode's key view, thinned evenly
+//! to 5,000 points), single-threaded (a one-thread rayon pool; faer's solves are sequential):
+//! the full pipeline (down-sampling, normals, FPFH, correspondences, network, Σ) per frame, the
+//! estimate-only time (same without the GP), and their ratio — for the committed experts
+//! (`assets/models`, whole-head NTK, exact), for the same GP on 64 and 128 inducing views (DTC),
+//! and for the same networks with a last-layer GP.
+
+use std::path::Path;
+use std::time::Instant;
+
+use spirit_core::cloud::{PointCloud, SpatialIndex};
+use spirit_core::eval::registration::{TWIN_DENSITY_PER_M2, quantile};
+use spirit_core::learned::input::{correspondences, prepare_target};
+use spirit_core::learned::{BayesianLayers, Expert, GpConfig, UncertaintyKind, model_file};
+use spirit_core::twin::{DepthCamera, DigitalTwin, TaskMode, ViewSamplingParams, sample_views};
+
+const POINTS: usize = 5000;
+const VIEWS_PER_MODE: usize = 20;
+const REPS: usize = 5;
+
+fn thin(cloud: &PointCloud, n: usize) -> PointCloud {
+    let pts = cloud.points();
+    let picked: Vec<_> = (0..n.min(pts.len()))
+        .map(|k| pts[k * pts.len() / n.min(pts.len())])
+        .collect();
+    PointCloud::new("sensor", picked)
+}
+
+fn main() {
+    let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/models");
+    let twin = DigitalTwin::mockup().expect("twin");
+    let bvh = twin.bvh().expect("bvh");
+    let index = SpatialIndex::build(twin.sample_cloud(TWIN_DENSITY_PER_M2, 1).points());
+    let camera = DepthCamera::default();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .expect("pool");
+    let mut all = [
+        Vec::new(),
+        Vec::new(),
+        Vec::new(),
+        Vec::new(),
+        Vec::new(),
+        Vec::new(),
+    ];
+    for mode in TaskMode::ALL {
+        let path = models.join(format!("{mode}.safetensors"));
+        let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let expert = model_file::decode(&bytes).expect("expert");
+        let variant = |gp: GpConfig| {
+            let mut header = expert.header();
+            header.gp = gp;
+            Expert::from_header(
+                header,
+                expert.net.clone(),
+                expert.gp_train_global().to_vec(),
+            )
+            .expect("variant")
+        };
+        let last = variant(GpConfig {
+            layers: BayesianLayers::Last,
+            ..expert.gp
+        });
+        let sparse64 = variant(GpConfig {
+            inducing: Some(64),
+            ..expert.gp
+        });
+        let sparse128 = variant(GpConfig {
+            inducing: Some(128),
+            ..expert.gp
+        });
+        let target = prepare_target(&twin.partition_cloud(mode, &bvh).expect("q"), &expert.input)
+            .expect("target");
+        let params = ViewSamplingParams {
+            count: VIEWS_PER_MODE,
+            seed: 77,
+            ..ViewSamplingParams::default()
+        };
+        let views = sample_views(twin.partition(mode), &index, &params).expect("views");
+        for (i, world_from_sensor) in views.views.iter().enumerate() {
+            let raw = camera
+                .capture(&bvh, world_from_sensor, i as u64)
+                .expect("capture");
+            if raw.len() < POINTS {
+                continue;
+            }
+            let cloud = thin(&raw, POINTS);
+            pool.install(|| {
+                for _ in 0..REPS {
+                    let t = Instant::now();
+                    let x = correspondences(&cloud, &target, &expert.input).expect("input");
+                    let features = t.elapsed().as_secs_f64() * 1e3;
+                    let t = Instant::now();
+                    let _ = std::hint::black_box(expert.regress(&x).expect("regress"));
+                    let network = t.elapsed().as_secs_f64() * 1e3;
+                    let t = Instant::now();
+                    let p = expert.predict(&x).expect("predict");
+                    let _ = std::hint::black_box(expert.covariance(&p, UncertaintyKind::Gp));
+                    let with_gp = t.elapsed().as_secs_f64() * 1e3;
+                    let t = Instant::now();
+                    let p = last.predict(&x).expect("predict");
+                    let _ = std::hint::black_box(last.covariance(&p, UncertaintyKind::Gp));
+                    let with_last = t.elapsed().as_secs_f64() * 1e3;
+                    let mut sparse = [0.0; 2];
+                    for (slot, e) in sparse.iter_mut().zip([&sparse64, &sparse128]) {
+                        let t = Instant::now();
+                        let p = e.predict(&x).expect("predict");
+                        let _ = std::hint::black_box(e.covariance(&p, UncertaintyKind::Gp));
+                        *slot = t.elapsed().as_secs_f64() * 1e3;
+                    }
+                    for (slot, v) in all
+                        .iter_mut()
+                        .zip([features, network, with_gp, with_last, sparse[0], sparse[1]])
+                    {
+                        slot.push(v);
+                    }
+                }
+            });
+        }
+    }
+    let [features, network, with_gp, with_last, with_64, with_128] = &all;
+    let median = |v: &[f64]| quantile(v, 0.5);
+    let frame_rt = median(features) + median(network);
+    let frame_gp = median(features) + median(with_gp);
+    let frame_last = median(features) + median(with_last);
+    println!(
+        "{} views × {REPS} runs ({POINTS}-point raw clouds, 4 modes), 1 thread, medians:",
+        features.len() / REPS
+    );
+    println!(
+        "  features + correspondences        {:>8.3} ms",
+        median(features)
+    );
+    println!(
+        "  network (estimate only)           {:>8.3} ms",
+        median(network)
+    );
+    println!(
+        "  network + whole-head NTK GP + Σ   {:>8.3} ms",
+        median(with_gp)
+    );
+    println!(
+        "  network + last-layer NTK GP + Σ   {:>8.3} ms",
+        median(with_last)
+    );
+    println!(
+        "  per frame: estimate only {frame_rt:.3} ms ({:.1} frames/s)",
+        1e3 / frame_rt
+    );
+    println!(
+        "  per frame: with whole-head GP Σ {frame_gp:.3} ms ({:.1} frames/s), ratio {:.3}",
+        1e3 / frame_gp,
+        frame_gp / frame_rt
+    );
+    for (name, v) in [
+        ("sparse whole-head GP, M = 64 ", with_64),
+        ("sparse whole-head GP, M = 128", with_128),
+    ] {
+        let frame = median(features) + median(v);
+        println!(
+            "  per frame: with {name} {frame:.3} ms ({:.1} frames/s), ratio {:.3}",
+            1e3 / frame,
+            frame / frame_rt
+        );
+    }
+    println!(
+        "  per frame: with last-layer GP Σ {frame_last:.3} ms ({:.1} frames/s), ratio {:.3}",
+        1e3 / frame_last,
+        frame_last / frame_rt
+    );
+}
