@@ -44,6 +44,10 @@ struct Args {
         default_value = "assets/authority/beta.json"
     )]
     beta: PathBuf,
+    /// Embedded demo with the learned perception: the experts in this folder (`assets/models`,
+    /// GP Σ, their own β) instead of partitioned RANSAC+ICP.
+    #[arg(long, value_name = "DIR")]
+    models: Option<PathBuf>,
     /// Play a recording (MCAP) on a timeline instead of a live link.
     #[arg(long, value_name = "FILE.mcap")]
     replay: Option<PathBuf>,
@@ -189,8 +193,15 @@ fn main() -> anyhow::Result<()> {
     let feed = if let Some(player) = replay {
         Feed::Replay(player)
     } else if args.demo {
-        let demo = EmbeddedDemo::start(args.scenario, args.duration, args.seed, &args.beta, true)
-            .map_err(anyhow::Error::msg)?;
+        let demo = EmbeddedDemo::start(
+            args.scenario,
+            args.duration,
+            args.seed,
+            &args.beta,
+            args.models.as_deref(),
+            true,
+        )
+        .map_err(anyhow::Error::msg)?;
         let mut net = args.net.clone();
         net.connect = vec![demo.endpoint().to_string()];
         net.no_multicast_scouting = true;

@@ -7,8 +7,9 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 
+use spirit_core::learned::model_dir;
 use spirit_core::runtime::{
-    BetaCalibration, DemoSetup, DemoSummary, LiveOptions, Scenario, ScenarioConfig,
+    BetaCalibration, DemoSetup, DemoSummary, LiveOptions, PoseEstimator, Scenario, ScenarioConfig,
     free_loopback_port, run_zenoh,
 };
 use spirit_core::twin::DigitalTwin;
@@ -34,19 +35,30 @@ pub fn load_beta(path: &Path) -> Result<[f64; 4], String> {
 }
 
 impl EmbeddedDemo {
-    /// Starts `scenario` (looping its four tasks) for at most `duration_s`, with β from
-    /// `beta_path`.
+    /// Starts `scenario` (looping its four tasks) for at most `duration_s`, with the classical
+    /// perception and β from `beta_path`, or — with `models` — the learned experts of that
+    /// folder and their own β.
     pub fn start(
         scenario: Scenario,
         duration_s: f64,
         seed: u64,
         beta_path: &Path,
+        models: Option<&Path>,
         realtime: bool,
     ) -> Result<Self, String> {
-        let beta = load_beta(beta_path)?;
         let twin = DigitalTwin::mockup().map_err(|e| format!("twin: {e}"))?;
-        let setup = DemoSetup::new(twin, beta).map_err(|e| format!("demo setup: {e}"))?;
-        let estimator = setup.estimator().map_err(|e| format!("estimator: {e}"))?;
+        let (setup, estimator): (DemoSetup, Box<dyn PoseEstimator>) = if let Some(dir) = models {
+            let bvh = twin.bvh().map_err(|e| format!("twin: {e}"))?;
+            let (mixture, beta) =
+                model_dir::read_mixture(dir, &twin, &bvh).map_err(|e| e.to_string())?;
+            let setup = DemoSetup::new(twin, beta).map_err(|e| format!("demo setup: {e}"))?;
+            (setup, Box::new(mixture))
+        } else {
+            let beta = load_beta(beta_path)?;
+            let setup = DemoSetup::new(twin, beta).map_err(|e| format!("demo setup: {e}"))?;
+            let estimator = setup.estimator().map_err(|e| format!("estimator: {e}"))?;
+            (setup, Box::new(estimator))
+        };
         let port = free_loopback_port().map_err(|e| format!("no free loopback port: {e}"))?;
         let endpoint = format!("tcp/127.0.0.1:{port}");
         let stop = Arc::new(AtomicBool::new(false));
@@ -62,7 +74,7 @@ impl EmbeddedDemo {
         let config = ScenarioConfig::new(scenario, (duration_s * 1e9) as i64, seed);
         let thread = std::thread::Builder::new()
             .name("demo".into())
-            .spawn(move || run_zenoh(&setup, &config, Box::new(estimator), &options))
+            .spawn(move || run_zenoh(&setup, &config, estimator, &options))
             .map_err(|e| format!("demo thread: {e}"))?;
         Ok(Self {
             endpoint,

@@ -72,36 +72,34 @@ pub fn run(args: &AblationArgs) -> anyhow::Result<()> {
         let expert = read_expert(&args.models, mode)?;
         let pipeline = PipelineParams::for_voxel(expert.input.voxel_m);
         bar.set_message(format!("{mode}: preparing targets"));
-        if global
-            .as_ref()
-            .is_none_or(|(v, _)| v.to_bits() != expert.input.voxel_m.to_bits())
-        {
-            let dense = twin.sample_cloud(TWIN_DENSITY_PER_M2, 1);
-            let mut t = StageTimings::default();
-            let g = PreparedCloud::prepare(
-                &dense,
-                CloudRole::Target,
-                &pipeline,
-                &nalgebra::Point3::origin(),
-                true,
-                &mut t,
-            )
-            .context("preparing the whole twin")?;
-            global = Some((expert.input.voxel_m, g));
-        }
-        let partition = prepare_target(&twin.partition_cloud(mode, &bvh)?, &expert.input)?;
-        let Some((_, global_target)) = &global else {
-            unreachable!("set above")
+        // The whole twin is prepared once per voxel size (every committed expert shares one).
+        let global_target = match global.take() {
+            Some((v, g)) if v.to_bits() == expert.input.voxel_m.to_bits() => g,
+            _ => {
+                let dense = twin.sample_cloud(TWIN_DENSITY_PER_M2, 1);
+                let mut t = StageTimings::default();
+                PreparedCloud::prepare(
+                    &dense,
+                    CloudRole::Target,
+                    &pipeline,
+                    &nalgebra::Point3::origin(),
+                    true,
+                    &mut t,
+                )
+                .context("preparing the whole twin")?
+            }
         };
+        let partition = prepare_target(&twin.partition_cloud(mode, &bvh)?, &expert.input)?;
         let setup = ModeSetup {
             data: &data,
             expert: &expert,
             partition: &partition,
-            global: global_target,
+            global: &global_target,
             world_from_partition: twin.partition(mode).world_from_partition,
         };
         bar.set_message(format!("{mode}"));
         records.extend(run_mode(&setup, &pipeline, &params, &mut || bar.inc(1)));
+        global = Some((expert.input.voxel_m, global_target));
     }
     bar.finish_and_clear();
     if let Some(path) = &args.dump {

@@ -1,4 +1,4 @@
-//! `spirit eval registration`.
+//! `spirit eval registration` (and the dispatch to `spirit eval ablation`).
 
 use anyhow::Context as _;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -13,43 +13,53 @@ use super::twin::CameraArgs;
 pub enum EvalCommand {
     /// Every classical method, against the whole twin and against the mode's partition, on
     /// seeded test views: median/p90 time, median errors and success rate.
-    Registration {
-        /// Number of scenes (modes in turn).
-        #[arg(long, default_value_t = 40)]
-        scenes: usize,
-        /// Corrupt the source clouds (paper §V-A OOD protocol).
-        #[arg(long)]
-        ood: bool,
-        /// Voxel size (m).
-        #[arg(long, default_value_t = 0.05)]
-        voxel: f64,
-        /// ICP correspondence distance for the ICP-only methods, which start 10°/0.15 m off (m).
-        #[arg(long, default_value_t = 0.3)]
-        icp_distance: f64,
-        /// RANSAC runner-up hypotheses refined by ICP in ransac+icp.
-        #[arg(long, default_value_t = 4)]
-        ransac_alternatives: usize,
-        /// Disable FGR's cross-check of feature matches.
-        #[arg(long)]
-        fgr_no_crosscheck: bool,
-        /// Seed for views, noise and sampling.
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Print one JSON object (summaries and every record) instead of a table.
-        #[arg(long)]
-        json: bool,
-        #[command(flatten)]
-        camera: CameraArgs,
-        #[command(flatten)]
-        twin: TwinSource,
-    },
+    Registration(RegistrationArgs),
     /// The paper's ablation (Fig. 4): RG, FG, RP, FP, RP+ICP-geo, RT, CP, GP-homo, GP on ID and
     /// OOD test views: rotation/translation MSE, NLL, AUROC of tr Σ, 1σ/2σ coverage, frames/s.
     Ablation(super::ablation::AblationArgs),
 }
 
+#[derive(Debug, clap::Args)]
+pub struct RegistrationArgs {
+    /// Number of scenes (modes in turn).
+    #[arg(long, default_value_t = 40)]
+    scenes: usize,
+    /// Corrupt the source clouds (paper §V-A OOD protocol).
+    #[arg(long)]
+    ood: bool,
+    /// Voxel size (m).
+    #[arg(long, default_value_t = 0.05)]
+    voxel: f64,
+    /// ICP correspondence distance for the ICP-only methods, which start 10°/0.15 m off (m).
+    #[arg(long, default_value_t = 0.3)]
+    icp_distance: f64,
+    /// RANSAC runner-up hypotheses refined by ICP in ransac+icp.
+    #[arg(long, default_value_t = 4)]
+    ransac_alternatives: usize,
+    /// Disable FGR's cross-check of feature matches.
+    #[arg(long)]
+    fgr_no_crosscheck: bool,
+    /// Seed for views, noise and sampling.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Print one JSON object (summaries and every record) instead of a table.
+    #[arg(long)]
+    json: bool,
+    #[command(flatten)]
+    camera: CameraArgs,
+    #[command(flatten)]
+    twin: TwinSource,
+}
+
 pub fn run(cmd: EvalCommand) -> anyhow::Result<()> {
-    let (
+    match cmd {
+        EvalCommand::Ablation(a) => super::ablation::run(&a),
+        EvalCommand::Registration(a) => run_registration(a),
+    }
+}
+
+fn run_registration(args: RegistrationArgs) -> anyhow::Result<()> {
+    let RegistrationArgs {
         scenes,
         ood,
         voxel,
@@ -60,32 +70,7 @@ pub fn run(cmd: EvalCommand) -> anyhow::Result<()> {
         json,
         camera,
         twin,
-    ) = match cmd {
-        EvalCommand::Ablation(a) => return super::ablation::run(&a),
-        EvalCommand::Registration {
-            scenes,
-            ood,
-            voxel,
-            icp_distance,
-            ransac_alternatives,
-            fgr_no_crosscheck,
-            seed,
-            json,
-            camera,
-            twin,
-        } => (
-            scenes,
-            ood,
-            voxel,
-            icp_distance,
-            ransac_alternatives,
-            fgr_no_crosscheck,
-            seed,
-            json,
-            camera,
-            twin,
-        ),
-    };
+    } = args;
     anyhow::ensure!(
         voxel.is_finite() && voxel > 0.0,
         "--voxel must be a positive number of metres, got {voxel}"

@@ -9,7 +9,8 @@
 //! - [`coding`](mod@coding): pose ↔ standardised outputs, output variances → DESIGN §2 Σ.
 //! - [`train`]: candle training (deterministic for a seed).
 //! - [`expert`]: network + GP + calibrated noise of one mode; [`mixture`]: the gate.
-//! - [`model_file`]: the versioned safetensors file of an expert.
+//! - [`model_file`]: the versioned safetensors file of an expert; [`model_dir`]: reading a folder
+//!   of them (the module's one file-touching part).
 
 pub mod calibrate;
 pub mod coding;
@@ -17,6 +18,7 @@ pub mod expert;
 pub mod fit;
 pub mod input;
 pub mod mixture;
+pub mod model_dir;
 pub mod model_file;
 pub mod network;
 pub mod ntk;

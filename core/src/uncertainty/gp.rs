@@ -116,14 +116,7 @@ impl GpPosterior {
                 features: p,
             });
         }
-        for (name, value) in [
-            ("prior variance", prior_variance),
-            ("noise variance", noise_variance),
-        ] {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(GpError::BadHyperParameter { name, value });
-            }
-        }
+        check_hyper_parameters(prior_variance, noise_variance)?;
         for (i, row) in phi.iter().enumerate() {
             if row.len() != p {
                 return Err(GpError::WrongLength {
@@ -192,14 +185,7 @@ impl GpPosterior {
         if n == 0 {
             return Err(GpError::Empty { rows: 0, features });
         }
-        for (name, value) in [
-            ("prior variance", prior_variance),
-            ("noise variance", noise_variance),
-        ] {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(GpError::BadHyperParameter { name, value });
-            }
-        }
+        check_hyper_parameters(prior_variance, noise_variance)?;
         let mut k = Mat::from_fn(n, n, |i, j| prior_variance * gram(i, j));
         for i in 0..n {
             if (0..n).any(|j| !k[(i, j)].is_finite()) {
@@ -245,14 +231,7 @@ impl GpPosterior {
         if m == 0 || n == 0 {
             return Err(GpError::Empty { rows: n, features });
         }
-        for (name, value) in [
-            ("prior variance", prior_variance),
-            ("noise variance", noise_variance),
-        ] {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(GpError::BadHyperParameter { name, value });
-            }
-        }
+        check_hyper_parameters(prior_variance, noise_variance)?;
         let mut k_mm = Mat::from_fn(m, m, |a, b| prior_variance * gram_mm(a, b));
         let k_mn = Mat::from_fn(m, n, |a, i| prior_variance * gram_mn(a, i));
         for a in 0..m {
@@ -388,6 +367,18 @@ impl GpPosterior {
             }
         }
     }
+}
+
+fn check_hyper_parameters(prior_variance: f64, noise_variance: f64) -> Result<(), GpError> {
+    for (name, value) in [
+        ("prior variance", prior_variance),
+        ("noise variance", noise_variance),
+    ] {
+        if !(value.is_finite() && value > 0.0) {
+            return Err(GpError::BadHyperParameter { name, value });
+        }
+    }
+    Ok(())
 }
 
 fn column_norm_sq(v: &Mat<f64>) -> f64 {

@@ -1,0 +1,121 @@
+//! A folder of experts (`<mode>.safetensors`, as `spirit train` writes them): the module's one
+//! file-touching part, so the CLI and the console load the learned perception the same way.
+
+use std::path::{Path, PathBuf};
+
+use super::Expert;
+use super::mixture::{Mixture, MixtureError};
+use super::model_file::{self, ModelFileError};
+use crate::task_mode::TaskMode;
+use crate::twin::{Bvh, DigitalTwin};
+
+/// Why a model folder could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelDirError {
+    /// The file could not be read.
+    #[error("reading the {mode} expert {}: {source}", path.display())]
+    Io {
+        /// Mode.
+        mode: TaskMode,
+        /// File.
+        path: PathBuf,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// The file is not a usable expert.
+    #[error("decoding {}: {source}", path.display())]
+    Decode {
+        /// File.
+        path: PathBuf,
+        /// Cause.
+        source: ModelFileError,
+    },
+    /// The file holds another mode's expert.
+    #[error("{} holds the {found} expert, expected {expected}", path.display())]
+    WrongMode {
+        /// File.
+        path: PathBuf,
+        /// Its mode.
+        found: TaskMode,
+        /// The mode of its name.
+        expected: TaskMode,
+    },
+    /// An expert has no β.
+    #[error("the {mode} expert in {} has no β: run `spirit calibrate --models {} --data DATASET`", dir.display(), dir.display())]
+    NoBeta {
+        /// Mode.
+        mode: TaskMode,
+        /// Folder.
+        dir: PathBuf,
+    },
+    /// The mixture could not be assembled.
+    #[error("assembling the experts of {}: {source}", dir.display())]
+    Mixture {
+        /// Folder.
+        dir: PathBuf,
+        /// Cause.
+        source: MixtureError,
+    },
+}
+
+/// `<dir>/<mode>.safetensors`, decoded and checked to be `mode`'s expert.
+pub fn read_expert(dir: &Path, mode: TaskMode) -> Result<Expert, ModelDirError> {
+    let path = dir.join(format!("{mode}.safetensors"));
+    let bytes = std::fs::read(&path).map_err(|source| ModelDirError::Io {
+        mode,
+        path: path.clone(),
+        source,
+    })?;
+    let expert = model_file::decode(&bytes).map_err(|source| ModelDirError::Decode {
+        path: path.clone(),
+        source,
+    })?;
+    if expert.mode != mode {
+        return Err(ModelDirError::WrongMode {
+            path,
+            found: expert.mode,
+            expected: mode,
+        });
+    }
+    Ok(expert)
+}
+
+/// β per mode from the four experts in `dir` (each must be calibrated).
+pub fn read_betas(dir: &Path) -> Result<[f64; 4], ModelDirError> {
+    let experts = read_all(dir)?;
+    betas(&experts, dir)
+}
+
+fn read_all(dir: &Path) -> Result<Vec<Expert>, ModelDirError> {
+    TaskMode::ALL.iter().map(|&m| read_expert(dir, m)).collect()
+}
+
+fn betas(experts: &[Expert], dir: &Path) -> Result<[f64; 4], ModelDirError> {
+    let mut beta = [0.0; 4];
+    for e in experts {
+        beta[e.mode.index()] = e
+            .beta
+            .filter(|b| b.is_finite() && *b > 0.0)
+            .ok_or_else(|| ModelDirError::NoBeta {
+                mode: e.mode,
+                dir: dir.to_path_buf(),
+            })?;
+    }
+    Ok(beta)
+}
+
+/// The mixture of the four experts in `dir` (the learned perception) and their β, which the
+/// authority must use with it: the classical β belong to another Σ.
+pub fn read_mixture(
+    dir: &Path,
+    twin: &DigitalTwin,
+    bvh: &Bvh,
+) -> Result<(Mixture, [f64; 4]), ModelDirError> {
+    let experts = read_all(dir)?;
+    let beta = betas(&experts, dir)?;
+    let mixture = Mixture::new(experts, twin, bvh).map_err(|source| ModelDirError::Mixture {
+        dir: dir.to_path_buf(),
+        source,
+    })?;
+    Ok((mixture, beta))
+}
