@@ -4,7 +4,6 @@ use std::io::Write as _;
 use std::path::PathBuf;
 
 use anyhow::Context as _;
-use indicatif::{ProgressBar, ProgressStyle};
 use spirit_core::eval::ablation::{AblationParams, AblationRecord, ModeSetup, run_mode, summarize};
 use spirit_core::eval::registration::TWIN_DENSITY_PER_M2;
 use spirit_core::learned::input::prepare_target;
@@ -58,13 +57,7 @@ pub fn run(args: &AblationArgs) -> anyhow::Result<()> {
         ood: OodParams::default(),
         seed: args.seed,
     };
-    let bar = ProgressBar::new((modes.len() * (2 * args.test_views + 4)) as u64);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{spinner} views {pos}/{len} [{elapsed_precise} < {eta_precise}] {msg}",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
+    let bar = super::progress_bar((modes.len() * (2 * args.test_views + 4)) as u64, "views");
     let mut records: Vec<AblationRecord> = Vec::new();
     let mut global: Option<(f64, PreparedCloud)> = None;
     for mode in modes {

@@ -4,7 +4,6 @@
 use std::path::PathBuf;
 
 use anyhow::Context as _;
-use indicatif::{ProgressBar, ProgressStyle};
 use spirit_core::cloud::SpatialIndex;
 use spirit_core::dataset::{DatasetParams, build_mode, format};
 use spirit_core::eval::registration::TWIN_DENSITY_PER_M2;
@@ -56,13 +55,7 @@ pub fn run(args: &DatasetArgs) -> anyhow::Result<()> {
     let modes: Vec<TaskMode> = args
         .mode
         .map_or_else(|| TaskMode::ALL.to_vec(), |m| vec![m]);
-    let bar = ProgressBar::new(modes.len() as u64);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{spinner} modes {pos}/{len} [{elapsed_precise} < {eta_precise}] {msg}",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
+    let bar = super::progress_bar(modes.len() as u64, "modes");
     let mut written = Vec::new();
     for mode in modes {
         bar.set_message(format!("{mode}: rendering {} views", params.views.count));

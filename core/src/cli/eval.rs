@@ -1,7 +1,6 @@
 //! `spirit eval registration` (and the dispatch to `spirit eval ablation`).
 
 use anyhow::Context as _;
-use indicatif::{ProgressBar, ProgressStyle};
 use spirit_core::eval::registration::{EvalSetup, all_runs, evaluate_scene, summarize};
 use spirit_core::registration::pipeline::PipelineParams;
 use spirit_core::twin::OodParams;
@@ -85,13 +84,7 @@ fn run_registration(args: RegistrationArgs) -> anyhow::Result<()> {
     let ood_params = ood.then(OodParams::default);
     let scene_list = setup.scenes(scenes, ood_params.as_ref(), seed)?;
     let runs = all_runs();
-    let bar = ProgressBar::new(scene_list.len() as u64);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{spinner} scenes {pos}/{len} [{elapsed_precise} < {eta_precise}] {msg}",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
+    let bar = super::progress_bar(scene_list.len() as u64, "scenes");
     let mut records = Vec::new();
     for (k, scene) in scene_list.iter().enumerate() {
         bar.set_message(format!("{} view {}", scene.mode, scene.view_index));

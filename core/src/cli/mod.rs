@@ -105,6 +105,18 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
+/// The progress bar every long command shows: `<unit> pos/len [elapsed < ETA] message`.
+pub fn progress_bar(len: u64, unit: &str) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(len);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(&format!(
+            "{{spinner}} {unit} {{pos}}/{{len}} [{{elapsed_precise}} < {{eta_precise}}] {{msg}}"
+        ))
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar
+}
+
 /// A 4×4 pose as 16 numbers, row-major (the JSON form every command prints).
 pub fn row_major(pose: &nalgebra::Isometry3<f64>) -> [f64; 16] {
     let m = pose.to_homogeneous();

@@ -4,7 +4,6 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context as _;
-use indicatif::{ProgressBar, ProgressStyle};
 use spirit_core::dataset::{ModeDataset, format};
 use spirit_core::learned::fit::fit_expert;
 use spirit_core::learned::input::prepare_target;
@@ -117,13 +116,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     let command = std::env::args().collect::<Vec<_>>().join(" ");
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
-    let bar = ProgressBar::new((modes.len() * params.epochs) as u64);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{spinner} epochs {pos}/{len} [{elapsed_precise} < {eta_precise}] {msg}",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
+    let bar = super::progress_bar((modes.len() * params.epochs) as u64, "epochs");
     let mut summary = Vec::new();
     for mode in modes {
         let data = read_dataset(&args.data, mode)?;

@@ -74,11 +74,6 @@ impl Mixture {
             .map_err(|e| LearnedError::Calibration(format!("GP covariance rejected: {e}")))?;
         Ok((p.partition_from_sensor, sigma))
     }
-
-    /// β per mode as stored in the experts.
-    pub fn betas(&self) -> [Option<f64>; 4] {
-        std::array::from_fn(|i| self.experts[i].0.beta)
-    }
 }
 
 /// Why the mixture could not be assembled.
