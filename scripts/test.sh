@@ -9,7 +9,7 @@ if ! command -v cargo >/dev/null 2>&1; then
     exit 1
 fi
 
-echo "== headless rendering (Mesa lavapipe)"
+echo "== headless rendering (Mesa lavapipe) and Chromium"
 bash scripts/setup-headless.sh
 # wgpu warns without a runtime dir; a private one per run keeps the log clean.
 if [ -z "${XDG_RUNTIME_DIR:-}" ]; then

@@ -200,10 +200,12 @@ fn main() -> anyhow::Result<()> {
             &args.beta,
             args.models.as_deref(),
             true,
+            &args.net.listen,
         )
         .map_err(anyhow::Error::msg)?;
         let mut net = args.net.clone();
         net.connect = vec![demo.endpoint().to_string()];
+        net.listen.clear();
         net.no_multicast_scouting = true;
         let link = LiveLink::connect(&net, &robot, args.role, Arc::clone(&model))
             .map_err(anyhow::Error::msg)?;

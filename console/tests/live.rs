@@ -26,7 +26,8 @@ fn wait_until(what: &str, timeout: Duration, mut ok: impl FnMut() -> bool) {
 fn operator_and_supervisor_consoles_on_the_embedded_demo() {
     let beta =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/authority/beta.json");
-    let demo = EmbeddedDemo::start(Scenario::Nominal, 120.0, 3, &beta, None, false).expect("demo");
+    let demo =
+        EmbeddedDemo::start(Scenario::Nominal, 120.0, 3, &beta, None, false, &[]).expect("demo");
     let args = NetArgs::loopback(None, Some(demo.endpoint().to_string()));
     let model = || Arc::new(Mutex::new(ConsoleModel::new("demo", support::twin())));
     let (op_model, sup_model) = (model(), model());

@@ -5,20 +5,20 @@
 //! NaN/empty cloud or a non-positive-definite Σ is counted on its topic, shown as a [`Notice`]
 //! and logged; the rest keeps working.
 
-mod covariance_glyph;
 mod events;
 mod link;
 mod scene;
 mod series;
 mod twin_view;
 
-pub use covariance_glyph::{
-    Ellipsoid, GlyphError, axis_tip_covariance, ring, rotation_ellipses, translation_ellipsoid,
-};
 pub use events::{Event, EventKind, EventLog};
 pub use link::{LinkHealth, TopicHealth};
 pub use scene::{AuthorityView, EstimateView, SceneState, SourceView};
 pub use series::TimeSeries;
+pub use spirit_core::lie::covariance_glyph::{
+    Ellipsoid, GlyphError, axis_tip_covariance, estimate_glyphs, ring, rotation_ellipses,
+    translation_ellipsoid,
+};
 pub use twin_view::TwinView;
 
 use std::collections::{BTreeMap, BTreeSet};

@@ -18,8 +18,8 @@ use spirit_core::msg::{MsgError, v1};
 use spirit_core::sim::{HapticSnapshot, RobotSnapshot, TaskTolerances, twin_goal};
 use spirit_core::task_mode::TaskMode;
 
-use super::covariance_glyph::GlyphError;
 use super::twin_view::TwinView;
+use spirit_core::lie::covariance_glyph::GlyphError;
 
 /// One estimate as the console shows it.
 #[derive(Debug, Clone)]

@@ -37,7 +37,8 @@ pub fn load_beta(path: &Path) -> Result<[f64; 4], String> {
 impl EmbeddedDemo {
     /// Starts `scenario` (looping its four tasks) for at most `duration_s`, with the classical
     /// perception and β from `beta_path`, or — with `models` — the learned experts of that
-    /// folder and their own β.
+    /// folder and their own β. The demo also listens on `extra_listen` (the console's
+    /// `--listen`), so outside clients such as `spirit-xr-bridge` can join it.
     pub fn start(
         scenario: Scenario,
         duration_s: f64,
@@ -45,6 +46,7 @@ impl EmbeddedDemo {
         beta_path: &Path,
         models: Option<&Path>,
         realtime: bool,
+        extra_listen: &[String],
     ) -> Result<Self, String> {
         let twin = DigitalTwin::mockup().map_err(|e| format!("twin: {e}"))?;
         let (setup, estimator): (DemoSetup, Box<dyn PoseEstimator>) = if let Some(dir) = models {
@@ -63,7 +65,9 @@ impl EmbeddedDemo {
         let endpoint = format!("tcp/127.0.0.1:{port}");
         let stop = Arc::new(AtomicBool::new(false));
         let options = LiveOptions {
-            listen: vec![endpoint.clone()],
+            listen: std::iter::once(endpoint.clone())
+                .chain(extra_listen.iter().cloned())
+                .collect(),
             status_every_s: None,
             perception_threads: 1,
             realtime,

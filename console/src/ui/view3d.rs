@@ -8,13 +8,13 @@ use std::sync::Arc;
 
 use eframe::egui;
 use eframe::egui_wgpu;
-use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
+use nalgebra::{Isometry3, Point3, Vector3};
 use spirit_core::cloud::NearestTree;
 use spirit_core::task_mode::TaskMode;
 
 use super::theme;
 use super::{ColorMode, ViewSettings};
-use crate::model::{ConsoleModel, rotation_ellipses, translation_ellipsoid};
+use crate::model::{ConsoleModel, estimate_glyphs};
 use crate::render::{
     CameraPreset, MeshVertex, OrbitCamera, PointVertex, SceneDrawData, View3dCallback, ViewFrame,
 };
@@ -302,11 +302,7 @@ fn overlay_layer(model: &ConsoleModel, settings: &ViewSettings) -> SceneDrawData
         axes(&mut d, &r.world_from_tool, AXIS_M, 255);
         axes(&mut d, &r.world_from_sensor, AXIS_M * 0.6, 160);
         // The floating base: a cross at its hover offset above the tool's column.
-        let base = Point3::new(
-            r.base_offset_m.x + r.world_from_tool.translation.x,
-            r.base_offset_m.y + r.world_from_tool.translation.y,
-            3.0 + r.base_offset_m.z,
-        );
+        let base = r.base_in_world();
         for dir in [Vector3::x(), Vector3::y()] {
             d.line(
                 p32(&(base - dir * 0.3)),
@@ -323,22 +319,21 @@ fn overlay_layer(model: &ConsoleModel, settings: &ViewSettings) -> SceneDrawData
     if let (Some(target), Some(e)) = (scene.fixture_target(), scene.estimate.as_ref()) {
         axes(&mut d, &target, AXIS_M, 255);
         if e.glyph_error.is_none() {
-            let origin = Point3::from(target.translation.vector);
-            let frame: Matrix3<f64> = scene
+            let partition = scene
                 .perceived_world_from_partition()
-                .map_or_else(Matrix3::identity, |w| {
-                    w.rotation.to_rotation_matrix().into_inner()
-                });
-            let k = settings.sigma_k;
-            if let Ok(ell) = translation_ellipsoid(&e.sigma_tt(), &frame, origin, k) {
+                .unwrap_or_else(Isometry3::identity);
+            if let Ok((ell, rings)) = estimate_glyphs(
+                &e.input.covariance,
+                &partition,
+                &target,
+                AXIS_M,
+                settings.sigma_k,
+            ) {
                 for (a, b) in [(0, 1), (1, 2), (0, 2)] {
                     let ring: Vec<[f32; 3]> =
                         ell.principal_ring(a, b, 48).iter().map(p32).collect();
                     d.line_loop(&ring, glyph);
                 }
-            }
-            let target_axes = target.rotation.to_rotation_matrix().into_inner();
-            if let Ok(rings) = rotation_ellipses(&e.sigma_ww(), &target_axes, &origin, AXIS_M, k) {
                 for ell in &rings {
                     // The ellipse lies in the plane normal to axis i: its two largest axes.
                     let mut order = [0, 1, 2];

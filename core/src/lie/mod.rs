@@ -12,6 +12,7 @@
 //! The pose *error* used for covariances is not the se(3) tangent: see [`pose_error`].
 
 mod covariance;
+pub mod covariance_glyph;
 mod matrix;
 mod pose_error;
 mod se3;

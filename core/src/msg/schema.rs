@@ -37,32 +37,41 @@ wire!(
     HapticState
 );
 
-/// `foxglove.PointCloud` (topic `sensor/points`): Foxglove's well-known schema, with the
-/// descriptor set the `foxglove` crate ships.
-impl WireMessage for foxglove::messages::PointCloud {
-    const SCHEMA_NAME: &'static str = "foxglove.PointCloud";
+/// Foxglove's well-known schemas, with the descriptor sets the `foxglove` crate ships.
+macro_rules! foxglove_wire {
+    ($($ty:ident => $name:literal),*) => {
+        $(impl WireMessage for foxglove::messages::$ty {
+            const SCHEMA_NAME: &'static str = $name;
 
-    fn descriptor() -> &'static [u8] {
-        static DESCRIPTOR: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
-        DESCRIPTOR.get_or_init(|| {
-            <Self as foxglove::Encode>::get_schema()
-                .map(|s| s.data.into_owned())
-                .unwrap_or_default()
-        })
-    }
+            fn descriptor() -> &'static [u8] {
+                static DESCRIPTOR: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
+                DESCRIPTOR.get_or_init(|| {
+                    <Self as foxglove::Encode>::get_schema()
+                        .map(|s| s.data.into_owned())
+                        .unwrap_or_default()
+                })
+            }
+        })*
+
+        /// The descriptor set of a schema spirit publishes, by its fully qualified name: what a
+        /// recorder needs to register a channel for bytes it did not decode.
+        pub fn descriptor_for(schema_name: &str) -> Option<&'static [u8]> {
+            if schema_name.starts_with("spirit.v1.") {
+                return Some(SPIRIT_V1_DESCRIPTOR);
+            }
+            $(if schema_name == $name {
+                return Some(foxglove::messages::$ty::descriptor());
+            })*
+            None
+        }
+    };
 }
 
-/// The descriptor set of a schema spirit publishes, by its fully qualified name: what a recorder
-/// needs to register a channel for bytes it did not decode.
-pub fn descriptor_for(schema_name: &str) -> Option<&'static [u8]> {
-    if schema_name.starts_with("spirit.v1.") {
-        Some(SPIRIT_V1_DESCRIPTOR)
-    } else if schema_name == foxglove::messages::PointCloud::SCHEMA_NAME {
-        Some(foxglove::messages::PointCloud::descriptor())
-    } else {
-        None
-    }
-}
+foxglove_wire!(
+    PointCloud => "foxglove.PointCloud",
+    CompressedImage => "foxglove.CompressedImage",
+    SceneUpdate => "foxglove.SceneUpdate"
+);
 
 /// Decodes `bytes` as `M`, naming the message in the error.
 pub fn decode<M: WireMessage>(bytes: &[u8]) -> Result<M, super::MsgError> {

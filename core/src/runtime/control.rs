@@ -157,18 +157,19 @@ impl ControlLoop {
         }
     }
 
-    /// The virtual fixture's target in the world: the twin's goal for `mode`, moved by where
-    /// perception says the partition is relative to the camera,
-    /// `s_a = world_from_sensor · (partition_from_sensor)⁻¹ · partition_from_goal`.
     fn fixture_target(
         &self,
         partition_from_sensor: &Isometry3<f64>,
         robot: &RobotSnapshot,
         mode: TaskMode,
     ) -> Isometry3<f64> {
-        let goal = twin_goal(mode, robot.valve_angle_rad, &self.params.tolerances);
-        let partition_from_goal = self.world_from_partition[mode.index()].inverse() * goal;
-        robot.world_from_sensor * partition_from_sensor.inverse() * partition_from_goal
+        fixture_target(
+            &self.world_from_partition,
+            partition_from_sensor,
+            robot,
+            mode,
+            &self.params.tolerances,
+        )
     }
 
     /// One tick.
@@ -285,4 +286,20 @@ impl ControlLoop {
             braking,
         }
     }
+}
+
+/// The virtual fixture's target in the world: the twin's goal for `mode`, moved by where
+/// perception says the partition is relative to the camera,
+/// `s_a = world_from_sensor · (partition_from_sensor)⁻¹ · partition_from_goal`.
+/// The authority node steers toward it; the console and the XR bridge draw the same pose.
+pub fn fixture_target(
+    world_from_partition: &[Isometry3<f64>; 4],
+    partition_from_sensor: &Isometry3<f64>,
+    robot: &RobotSnapshot,
+    mode: TaskMode,
+    tolerances: &TaskTolerances,
+) -> Isometry3<f64> {
+    let goal = twin_goal(mode, robot.valve_angle_rad, tolerances);
+    let partition_from_goal = world_from_partition[mode.index()].inverse() * goal;
+    robot.world_from_sensor * partition_from_sensor.inverse() * partition_from_goal
 }

@@ -21,7 +21,9 @@ mod scenario;
 mod setup;
 
 pub use calibrate::{BetaCalibration, CalibrationParams, ModeCalibration, calibrate_beta};
-pub use control::{ControlInputs, ControlLoop, ControlOutput, ControlParams, ReceivedEstimate};
+pub use control::{
+    ControlInputs, ControlLoop, ControlOutput, ControlParams, ReceivedEstimate, fixture_target,
+};
 pub use failure::{
     FailureKind, FailureSchedule, FailureWindow, FixtureDisturbance, NoiseParams, add_noise,
 };

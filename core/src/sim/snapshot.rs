@@ -29,6 +29,23 @@ pub struct RobotSnapshot {
     pub task_goal: Option<Isometry3<f64>>,
 }
 
+/// Height of the floating base's hover point above the world origin (m), for display: the
+/// simulator models the base's sway about the hover point, not where the cable holds it.
+pub const BASE_HOVER_HEIGHT_M: f64 = 3.0;
+
+impl RobotSnapshot {
+    /// Where viewers draw the floating base: above the tool's column at the hover height, moved
+    /// by the base's offset (world, m).
+    pub fn base_in_world(&self) -> nalgebra::Point3<f64> {
+        let t = self.world_from_tool.translation.vector;
+        nalgebra::Point3::new(
+            self.base_offset_m.x + t.x,
+            self.base_offset_m.y + t.y,
+            BASE_HOVER_HEIGHT_M + self.base_offset_m.z,
+        )
+    }
+}
+
 /// The haptic device at one instant: where the operator commands the tool (`s_h`, paper eq. 2).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HapticSnapshot {

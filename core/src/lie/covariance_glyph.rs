@@ -130,6 +130,31 @@ pub fn rotation_ellipses(
     Ok([a, b, c])
 }
 
+/// The glyphs of paper Fig. 5 for an estimate's 6×6 Σ (`[δt; δω]`, DESIGN §2): the k-σ
+/// translation ellipsoid of `Σ_tt` (in the perceived partition's axes `world_from_partition`)
+/// centred at the fixture target, and the rotation ellipses of `Σ_ωω` at the tips of the
+/// target's axes (length `axis_m`). The console and the XR bridge draw exactly these.
+pub fn estimate_glyphs(
+    covariance: &nalgebra::Matrix6<f64>,
+    world_from_partition: &nalgebra::Isometry3<f64>,
+    fixture_target: &nalgebra::Isometry3<f64>,
+    axis_m: f64,
+    k: f64,
+) -> Result<(Ellipsoid, [Ellipsoid; 3]), GlyphError> {
+    let sigma_tt: Matrix3<f64> = covariance.fixed_view::<3, 3>(0, 0).into_owned();
+    let sigma_ww: Matrix3<f64> = covariance.fixed_view::<3, 3>(3, 3).into_owned();
+    let origin = Point3::from(fixture_target.translation.vector);
+    let partition_axes = world_from_partition
+        .rotation
+        .to_rotation_matrix()
+        .into_inner();
+    let target_axes = fixture_target.rotation.to_rotation_matrix().into_inner();
+    Ok((
+        translation_ellipsoid(&sigma_tt, &partition_axes, origin, k)?,
+        rotation_ellipses(&sigma_ww, &target_axes, &origin, axis_m, k)?,
+    ))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

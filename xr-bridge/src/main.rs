@@ -1,0 +1,202 @@
+//! `spirit-xr-bridge`: joins a running spirit system over zenoh (read-only, role `xr`) and
+//! serves the scene and telemetry to WebXR / HoloLens 2 clients over HTTPS + WebSocket.
+//!
+//! ```text
+//! spirit demo --listen tcp/127.0.0.1:7447 &
+//! spirit-xr-bridge --connect tcp/127.0.0.1:7447 --listen 0.0.0.0:8443
+//! ```
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use anyhow::{Context, bail};
+use clap::Parser;
+use spirit_core::net::{NetArgs, ZenohMode};
+use spirit_core::twin::DigitalTwin;
+use spirit_xr_bridge::hub::{Hub, open_node};
+use spirit_xr_bridge::scene::BridgeScene;
+use spirit_xr_bridge::server::{ServerState, serve};
+use spirit_xr_bridge::session::{SessionLimits, SessionStats};
+use spirit_xr_bridge::tls;
+use spirit_xr_bridge::token::Token;
+
+/// Streams spirit's scene and telemetry to XR clients (HoloLens 2, WebXR browsers).
+#[derive(Debug, Parser)]
+#[command(version, about)]
+struct Args {
+    /// zenoh endpoint(s) of the system to join, e.g. the `--listen` endpoint of `spirit demo`
+    /// or `spirit-console --demo`, or a router (repeatable).
+    #[arg(
+        long,
+        value_name = "ENDPOINT",
+        required_unless_present = "zenoh_config"
+    )]
+    connect: Vec<String>,
+    /// Address to serve HTTPS and WebSocket on.
+    #[arg(long, value_name = "ADDR", default_value = "127.0.0.1:8443")]
+    listen: SocketAddr,
+    /// Robot name (`spirit/<robot>/…`).
+    #[arg(long, default_value = "demo")]
+    robot: String,
+    /// The access token file; generated (random, 0600) on first run if missing.
+    /// [default: STATE_DIR/token]
+    #[arg(long, value_name = "FILE")]
+    token_file: Option<PathBuf>,
+    /// TLS certificate chain (PEM); without it a self-signed one is generated in STATE_DIR.
+    #[arg(long, value_name = "FILE", requires = "key")]
+    cert: Option<PathBuf>,
+    /// TLS private key (PEM) of --cert.
+    #[arg(long, value_name = "FILE", requires = "cert")]
+    key: Option<PathBuf>,
+    /// Where the generated certificate and token live.
+    /// [default: $XDG_STATE_HOME/spirit-xr-bridge or ~/.local/state/spirit-xr-bridge]
+    #[arg(long, value_name = "DIR")]
+    state_dir: Option<PathBuf>,
+    /// Host names / IP addresses the generated certificate is valid for, besides localhost,
+    /// 127.0.0.1 and the listen address (repeatable).
+    #[arg(long, value_name = "NAME")]
+    cert_host: Vec<String>,
+    /// Most points per cloud any client gets.
+    #[arg(long, default_value_t = 100_000)]
+    max_points: u32,
+    /// Highest cloud rate any client gets (Hz).
+    #[arg(long, default_value_t = 30.0)]
+    max_cloud_rate: f32,
+    /// Highest camera rate any client gets (Hz).
+    #[arg(long, default_value_t = 10.0)]
+    max_camera_rate: f32,
+    /// Most clients at once.
+    #[arg(long, default_value_t = 32)]
+    max_clients: u64,
+    /// σ multiple of the covariance glyphs.
+    #[arg(long, default_value_t = 3.0)]
+    k_sigma: f64,
+    /// zenoh session mode [default: peer].
+    #[arg(long, value_enum)]
+    mode: Option<ZenohMode>,
+    /// A zenoh JSON5 configuration file; the flags override it.
+    #[arg(long, value_name = "FILE")]
+    zenoh_config: Option<PathBuf>,
+    /// User to authenticate to a router with (normally `xr`); needs --password-file.
+    #[arg(long, requires = "password_file")]
+    user: Option<String>,
+    /// File whose first line is the password for --user.
+    #[arg(long, value_name = "FILE", requires = "user")]
+    password_file: Option<PathBuf>,
+}
+
+fn state_dir(args: &Args) -> anyhow::Result<PathBuf> {
+    if let Some(d) = &args.state_dir {
+        return Ok(d.clone());
+    }
+    if let Some(d) = std::env::var_os("XDG_STATE_HOME").filter(|d| !d.is_empty()) {
+        return Ok(PathBuf::from(d).join("spirit-xr-bridge"));
+    }
+    let home = std::env::var_os("HOME").context("no HOME: pass --state-dir")?;
+    Ok(PathBuf::from(home).join(".local/state/spirit-xr-bridge"))
+}
+
+fn main() -> anyhow::Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| "info,zenoh=warn".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let args = Args::parse();
+    let positive = |v: f64| v.is_finite() && v > 0.0;
+    if args.max_points == 0
+        || !positive(f64::from(args.max_cloud_rate))
+        || !positive(f64::from(args.max_camera_rate))
+        || !positive(args.k_sigma)
+    {
+        bail!("--max-points, --max-cloud-rate, --max-camera-rate and --k-sigma must be positive");
+    }
+    let dir = state_dir(&args)?;
+    let tls_config = if let (Some(cert), Some(key)) = (&args.cert, &args.key) {
+        tls::load(cert, key)?
+    } else {
+        let mut hosts = vec!["localhost".to_string(), "127.0.0.1".to_string()];
+        if !args.listen.ip().is_unspecified() {
+            hosts.push(args.listen.ip().to_string());
+        }
+        hosts.extend(args.cert_host.iter().cloned());
+        hosts.dedup();
+        let (config, path, created) = tls::load_or_generate(&dir, &hosts)?;
+        if created {
+            eprintln!(
+                "generated a self-signed certificate for {hosts:?}: {} (trust it on the headset, or pass --cert/--key)",
+                path.display()
+            );
+        }
+        config
+    };
+    let token_path = args.token_file.clone().unwrap_or_else(|| dir.join("token"));
+    let (token, created) = Token::load_or_generate(&token_path).map_err(anyhow::Error::msg)?;
+    if created {
+        eprintln!("generated an access token in {}", token_path.display());
+    }
+
+    let net = NetArgs {
+        mode: args.mode,
+        connect: args.connect.clone(),
+        listen: Vec::new(),
+        no_multicast_scouting: true,
+        zenoh_config: args.zenoh_config.clone(),
+        user: args.user.clone(),
+        password_file: args.password_file.clone(),
+    };
+    let twin = DigitalTwin::mockup().context("building the twin")?;
+    let scene = BridgeScene::new(&twin, args.k_sigma).map_err(anyhow::Error::msg)?;
+    let hub = Hub::start(&args.robot, scene).map_err(anyhow::Error::msg)?;
+    let node = open_node(&net, &args.robot).map_err(anyhow::Error::msg)?;
+    let _subscriber = hub.subscribe(&node).map_err(anyhow::Error::msg)?;
+
+    let state = ServerState {
+        channels: hub.channels(),
+        token: token.clone(),
+        limits: SessionLimits {
+            max_point_budget: args.max_points,
+            max_cloud_rate_hz: args.max_cloud_rate,
+            max_camera_rate_hz: args.max_camera_rate,
+            ..SessionLimits::default()
+        },
+        stats: Arc::new(SessionStats::default()),
+        max_clients: args.max_clients,
+    };
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .thread_name("xr-server")
+        .build()
+        .context("tokio runtime")?;
+    runtime.block_on(async move {
+        let listener = tokio::net::TcpListener::bind(args.listen)
+            .await
+            .with_context(|| format!("listening on {}", args.listen))?;
+        let local = listener.local_addr()?;
+        let host = if local.ip().is_unspecified() {
+            "localhost".to_string()
+        } else {
+            local.ip().to_string()
+        };
+        println!(
+            "serving https://{host}:{}/#token={}",
+            local.port(),
+            token.as_str()
+        );
+        let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+        let server = tokio::spawn(serve(listener, tls_config, state, stop_rx));
+        tokio::signal::ctrl_c()
+            .await
+            .context("waiting for Ctrl-C")?;
+        eprintln!("stopping");
+        let _ = stop_tx.send(true);
+        let _ = server.await;
+        anyhow::Ok(())
+    })?;
+    drop(node);
+    drop(hub);
+    Ok(())
+}

@@ -1,0 +1,482 @@
+//! [`BridgeScene`]: what the bridge knows of the robot, fed by the raw zenoh samples it receives,
+//! and the protocol messages each sample turns into. Pure: no I/O, no clock, no async.
+//!
+//! Frames (DESIGN §2): the cloud arrives in the sensor frame and is placed with the
+//! `world_from_sensor` of the robot state nearest its stamp; the fixture target and the glyphs
+//! are built by the same core functions the authority node and the console use
+//! (`runtime::fixture_target`, `lie::covariance_glyph::estimate_glyphs`).
+
+use std::collections::VecDeque;
+
+use foxglove::messages::{CompressedImage, PointCloud as FoxgloveCloud};
+use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion};
+use spirit_core::authority::EstimateInput;
+use spirit_core::lie::covariance_glyph::{Ellipsoid, estimate_glyphs};
+use spirit_core::msg::convert::{
+    estimate_from_wire, haptic_state_from_wire, robot_state_from_wire, stamp_ns,
+};
+use spirit_core::msg::schema::{WireMessage, decode};
+use spirit_core::msg::{MsgError, v1};
+use spirit_core::runtime::fixture_target;
+use spirit_core::sim::{HapticSnapshot, RobotSnapshot, TaskTolerances};
+use spirit_core::task_mode::TaskMode;
+use spirit_core::twin::DigitalTwin;
+
+use crate::protocol::{
+    CameraFrame, CloudMessage, EllipsoidId, EllipsoidMessage, EventMessage, Mesh, PoseId,
+    QuantisedCloud, ServerMessage, Telemetry,
+};
+
+/// Robot states kept to place clouds and estimates by their stamp (at 1 kHz: 2 s).
+const SENSOR_HISTORY: usize = 2048;
+
+/// Length of the target's axes at whose tips the rotation ellipses sit (m), as in the console.
+pub const GLYPH_AXIS_M: f64 = 0.15;
+
+/// Why a sample was not turned into messages.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum IngestError {
+    /// The encoding names another schema than the topic carries.
+    #[error("{topic}: schema {got:?}, expected {expected}")]
+    Schema {
+        /// Topic suffix.
+        topic: String,
+        /// Received schema (None: not protobuf).
+        got: Option<String>,
+        /// Expected schema.
+        expected: &'static str,
+    },
+    /// The bytes do not decode or hold invalid values.
+    #[error("{topic}: {source}")]
+    Message {
+        /// Topic suffix.
+        topic: String,
+        /// Why.
+        source: MsgError,
+    },
+    /// Valid, but not usable yet or not representable (explained).
+    #[error("{topic}: {why}")]
+    Unusable {
+        /// Topic suffix.
+        topic: String,
+        /// Why.
+        why: String,
+    },
+}
+
+/// The latest estimate as the bridge shows it.
+#[derive(Debug, Clone)]
+struct EstimateState {
+    input: EstimateInput,
+    partition_from_sensor: Isometry3<f64>,
+    method: String,
+    latency_ms: f64,
+}
+
+/// The scene the bridge serves.
+#[derive(Debug)]
+pub struct BridgeScene {
+    world_from_partition: [Isometry3<f64>; 4],
+    tolerances: TaskTolerances,
+    k_sigma: f64,
+    twin_mesh: Mesh,
+    robot: Option<RobotSnapshot>,
+    sensor_history: VecDeque<(i64, Isometry3<f64>)>,
+    hand: Option<HapticSnapshot>,
+    estimate: Option<EstimateState>,
+    authority: Option<v1::AuthorityState>,
+}
+
+impl BridgeScene {
+    /// A scene on `twin`, drawing covariance glyphs at `k_sigma` σ.
+    pub fn new(twin: &DigitalTwin, k_sigma: f64) -> Result<Self, String> {
+        let merged = twin.merged_mesh().map_err(|e| format!("twin mesh: {e}"))?;
+        let twin_mesh = Mesh {
+            id: 0,
+            name: "twin".into(),
+            vertices: merged
+                .vertices()
+                .iter()
+                .map(|p| [p.x as f32, p.y as f32, p.z as f32])
+                .collect(),
+            triangles: merged.triangles().to_vec(),
+        };
+        Ok(Self {
+            world_from_partition: TaskMode::ALL.map(|m| twin.partition(m).world_from_partition),
+            tolerances: TaskTolerances::default(),
+            k_sigma,
+            twin_mesh,
+            robot: None,
+            sensor_history: VecDeque::with_capacity(SENSOR_HISTORY),
+            hand: None,
+            estimate: None,
+            authority: None,
+        })
+    }
+
+    /// The twin's mesh (sent once per connection).
+    pub fn twin_mesh(&self) -> &Mesh {
+        &self.twin_mesh
+    }
+
+    /// Turns one sample on `spirit/<robot>/<suffix>` into the messages it changes, each with the
+    /// stamp of the sample it came from. Topics viewers do not need (commands, feedback) give
+    /// none.
+    pub fn ingest(
+        &mut self,
+        suffix: &str,
+        schema: Option<&str>,
+        payload: &[u8],
+    ) -> Result<Vec<(i64, ServerMessage)>, IngestError> {
+        let topic = suffix.to_string();
+        let check = |expected: &'static str| {
+            if schema == Some(expected) {
+                Ok(())
+            } else {
+                Err(IngestError::Schema {
+                    topic: topic.clone(),
+                    got: schema.map(str::to_string),
+                    expected,
+                })
+            }
+        };
+        let msg_err = |source: MsgError| IngestError::Message {
+            topic: suffix.to_string(),
+            source,
+        };
+        match suffix {
+            "sensor/points" => {
+                check(FoxgloveCloud::SCHEMA_NAME)?;
+                let m: FoxgloveCloud = decode(payload).map_err(msg_err)?;
+                self.cloud(suffix, &m).map(|c| vec![c])
+            }
+            "robot/state" => {
+                check(v1::RobotState::SCHEMA_NAME)?;
+                let m: v1::RobotState = decode(payload).map_err(msg_err)?;
+                let r = robot_state_from_wire(&m).map_err(msg_err)?;
+                if self.sensor_history.len() == SENSOR_HISTORY {
+                    self.sensor_history.pop_front();
+                }
+                self.sensor_history
+                    .push_back((r.stamp_ns, r.world_from_sensor));
+                let stamp = r.stamp_ns;
+                self.robot = Some(r);
+                Ok(vec![(stamp, self.poses())])
+            }
+            "haptic/state" => {
+                check(v1::HapticState::SCHEMA_NAME)?;
+                let m: v1::HapticState = decode(payload).map_err(msg_err)?;
+                let h = haptic_state_from_wire(&m).map_err(msg_err)?;
+                let stamp = h.stamp_ns;
+                self.hand = Some(h);
+                Ok(vec![(stamp, self.poses())])
+            }
+            "perception/estimate" => {
+                check(v1::Estimate::SCHEMA_NAME)?;
+                let m: v1::Estimate = decode(payload).map_err(msg_err)?;
+                let (input, partition_from_sensor) = estimate_from_wire(&m).map_err(msg_err)?;
+                let stamp = input.stamp_ns;
+                self.estimate = Some(EstimateState {
+                    input,
+                    partition_from_sensor,
+                    method: m.method.clone(),
+                    latency_ms: m.latency_ns as f64 * 1e-6,
+                });
+                let mut out = vec![(stamp, self.poses()), (stamp, self.ellipsoids())];
+                out.extend(self.telemetry());
+                Ok(out)
+            }
+            "authority/state" => {
+                check(v1::AuthorityState::SCHEMA_NAME)?;
+                let m: v1::AuthorityState = decode(payload).map_err(msg_err)?;
+                if !m.alpha.is_finite() || !(0.0..=1.0).contains(&m.alpha) {
+                    return Err(IngestError::Unusable {
+                        topic,
+                        why: format!("α = {} is not in [0, 1]", m.alpha),
+                    });
+                }
+                stamp_ns(m.timestamp.as_ref(), "spirit.v1.AuthorityState").map_err(msg_err)?;
+                self.authority = Some(m);
+                Ok(self.telemetry().into_iter().collect())
+            }
+            "authority/events" => {
+                check(v1::AuthorityEvent::SCHEMA_NAME)?;
+                let m: v1::AuthorityEvent = decode(payload).map_err(msg_err)?;
+                let stamp =
+                    stamp_ns(m.timestamp.as_ref(), "spirit.v1.AuthorityEvent").map_err(msg_err)?;
+                Ok(vec![(
+                    stamp,
+                    ServerMessage::Event(EventMessage {
+                        old_alpha: finite_or(m.old_alpha, 1.0),
+                        new_alpha: finite_or(m.new_alpha, 1.0),
+                        source: source_byte(m.source),
+                        refusal: m.refusal,
+                        reason: m.reason,
+                        reason_detail: m.reason_detail,
+                    }),
+                )])
+            }
+            s if s.starts_with("camera/") => {
+                check(CompressedImage::SCHEMA_NAME)?;
+                let m: CompressedImage = decode(payload).map_err(msg_err)?;
+                Self::camera(suffix, &m).map(|c| vec![c])
+            }
+            _ => Ok(Vec::new()),
+        }
+    }
+
+    fn world_from_sensor_at(&self, stamp_ns: i64) -> Option<Isometry3<f64>> {
+        // Stamps arrive in order: search from the newest.
+        self.sensor_history
+            .iter()
+            .rev()
+            .min_by_key(|(t, _)| (t - stamp_ns).unsigned_abs())
+            .map(|(_, w)| *w)
+    }
+
+    /// `(world_from_partition, s_a)` of the latest estimate, if it and a robot state exist.
+    fn perceived(&self) -> Option<(Isometry3<f64>, Isometry3<f64>)> {
+        let e = self.estimate.as_ref()?;
+        let robot = self.robot.as_ref()?;
+        let world_from_sensor = self.world_from_sensor_at(e.input.stamp_ns)?;
+        let placed = RobotSnapshot {
+            world_from_sensor,
+            ..robot.clone()
+        };
+        let target = fixture_target(
+            &self.world_from_partition,
+            &e.partition_from_sensor,
+            &placed,
+            e.input.mode,
+            &self.tolerances,
+        );
+        Some((
+            world_from_sensor * e.partition_from_sensor.inverse(),
+            target,
+        ))
+    }
+
+    fn poses(&self) -> ServerMessage {
+        let mut poses = Vec::new();
+        if let Some(r) = &self.robot {
+            poses.push((PoseId::Tool, r.world_from_tool));
+            poses.push((PoseId::Sensor, r.world_from_sensor));
+            poses.push((
+                PoseId::Base,
+                Isometry3::from_parts(
+                    Translation3::from(r.base_in_world().coords),
+                    UnitQuaternion::identity(),
+                ),
+            ));
+        }
+        if let Some(h) = &self.hand {
+            poses.push((PoseId::Hand, h.world_from_hand));
+        }
+        if let Some((partition, target)) = self.perceived() {
+            poses.push((PoseId::PerceivedPartition, partition));
+            poses.push((PoseId::FixtureTarget, target));
+        }
+        ServerMessage::Poses(poses)
+    }
+
+    fn ellipsoids(&self) -> ServerMessage {
+        let k_sigma = self.k_sigma as f32;
+        let (Some(e), Some((partition, target))) = (self.estimate.as_ref(), self.perceived())
+        else {
+            return ServerMessage::Ellipsoids {
+                k_sigma,
+                items: Vec::new(),
+            };
+        };
+        if e.input.perception_error.is_some() {
+            return ServerMessage::Ellipsoids {
+                k_sigma,
+                items: Vec::new(),
+            };
+        }
+        let items = match estimate_glyphs(
+            &e.input.covariance,
+            &partition,
+            &target,
+            GLYPH_AXIS_M,
+            self.k_sigma,
+        ) {
+            Ok((translation, [rx, ry, rz])) => vec![
+                glyph(EllipsoidId::Translation, &translation),
+                glyph(EllipsoidId::RotationX, &rx),
+                glyph(EllipsoidId::RotationY, &ry),
+                glyph(EllipsoidId::RotationZ, &rz),
+            ],
+            Err(_) => Vec::new(),
+        };
+        ServerMessage::Ellipsoids { k_sigma, items }
+    }
+
+    /// The telemetry message, stamped with its authority state's stamp (so a viewer can match
+    /// it to the published state), once an authority state arrived.
+    fn telemetry(&self) -> Option<(i64, ServerMessage)> {
+        let a = self.authority.clone()?;
+        let stamp = stamp_ns(a.timestamp.as_ref(), "spirit.v1.AuthorityState").ok()?;
+        let e = self.estimate.as_ref();
+        let t = ServerMessage::Telemetry(Telemetry {
+            alpha: a.alpha as f32,
+            metric: a.metric as f32,
+            beta: a.beta as f32,
+            estimate_trace: e.map_or(-1.0, |e| e.input.covariance.trace() as f32),
+            estimate_latency_ms: e.map_or(-1.0, |e| e.latency_ms as f32),
+            source: source_byte(a.source),
+            mode: u8::try_from(a.mode).unwrap_or(0).min(4),
+            estimate_valid: e.is_some_and(|e| {
+                e.input.perception_error.is_none()
+                    && e.input.covariance.iter().all(|v| v.is_finite())
+            }),
+            reason: a.reason,
+            reason_detail: a.reason_detail,
+            refused: a.refused,
+            method: e.map(|e| e.method.clone()).unwrap_or_default(),
+        });
+        Some((stamp, t))
+    }
+
+    fn cloud(&self, topic: &str, m: &FoxgloveCloud) -> Result<(i64, ServerMessage), IngestError> {
+        let unusable = |why: String| IngestError::Unusable {
+            topic: topic.to_string(),
+            why,
+        };
+        let (points, rgb) = cloud_points(m).map_err(unusable)?;
+        let stamp = foxglove_stamp_ns(m.timestamp.as_ref());
+        let world_from_cloud = match (&m.pose, m.frame_id.as_str()) {
+            (_, "world") => Isometry3::identity(),
+            _ => self.world_from_sensor_at(stamp).ok_or_else(|| {
+                unusable("no robot state yet to place the sensor cloud in the world".into())
+            })?,
+        };
+        let cloud = QuantisedCloud::quantise(&points, rgb.as_deref());
+        Ok((
+            stamp,
+            ServerMessage::Cloud(CloudMessage {
+                id: 0,
+                world_from_cloud,
+                total_points: cloud.len() as u32,
+                cloud,
+            }),
+        ))
+    }
+
+    fn camera(topic: &str, m: &CompressedImage) -> Result<(i64, ServerMessage), IngestError> {
+        let unusable = |why: String| IngestError::Unusable {
+            topic: topic.to_string(),
+            why,
+        };
+        let format = m.format.to_ascii_lowercase();
+        if format != "jpeg" && format != "jpg" {
+            return Err(unusable(format!(
+                "format {:?}: the XR protocol carries JPEG frames",
+                m.format
+            )));
+        }
+        let size = image::ImageReader::with_format(
+            std::io::Cursor::new(&m.data[..]),
+            image::ImageFormat::Jpeg,
+        )
+        .into_dimensions()
+        .map_err(|e| unusable(format!("not a JPEG image: {e}")))?;
+        let stamp = foxglove_stamp_ns(m.timestamp.as_ref());
+        Ok((
+            stamp,
+            ServerMessage::Camera(CameraFrame {
+                name: topic.trim_start_matches("camera/").to_string(),
+                width: u16::try_from(size.0).unwrap_or(u16::MAX),
+                height: u16::try_from(size.1).unwrap_or(u16::MAX),
+                jpeg: m.data.to_vec(),
+            }),
+        ))
+    }
+}
+
+/// A Foxglove timestamp in ns (0 when absent: such a sample is placed with the newest pose).
+fn foxglove_stamp_ns(t: Option<&foxglove::messages::Timestamp>) -> i64 {
+    t.map_or(0, |t| {
+        i64::from(t.sec()) * 1_000_000_000 + i64::from(t.nsec())
+    })
+}
+
+fn finite_or(v: f64, fallback: f32) -> f32 {
+    if v.is_finite() { v as f32 } else { fallback }
+}
+
+fn source_byte(source: i32) -> u8 {
+    u8::try_from(source).ok().filter(|s| *s <= 3).unwrap_or(0)
+}
+
+fn glyph(id: EllipsoidId, e: &Ellipsoid) -> EllipsoidMessage {
+    // Eigenvectors may form a left-handed frame; flip one axis so they are a rotation.
+    let mut axes = e.axes;
+    if axes.determinant() < 0.0 {
+        axes.column_mut(2).neg_mut();
+    }
+    EllipsoidMessage {
+        id,
+        center_in_world: e.center_in_world,
+        rotation: UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(axes)),
+        radii_m: e.radii_m,
+    }
+}
+
+/// Points and optional 8-bit colour of a `foxglove.PointCloud`: x, y, z as float32 or float64,
+/// colour from uint8 `red`, `green`, `blue` fields when all three exist.
+/// Points of a cloud and, if it has them, their 8-bit colours.
+type PointsAndColours = (Vec<Point3<f32>>, Option<Vec<[u8; 3]>>);
+
+/// Reads one coordinate of a point from its bytes.
+type CoordReader = Box<dyn Fn(&[u8]) -> f32>;
+
+fn cloud_points(m: &FoxgloveCloud) -> Result<PointsAndColours, String> {
+    use foxglove::messages::packed_element_field::NumericType;
+    let stride = m.point_stride as usize;
+    if stride == 0 || !m.data.len().is_multiple_of(stride) {
+        return Err(format!(
+            "{} bytes of data with stride {stride}: not a whole number of points",
+            m.data.len()
+        ));
+    }
+    let field = |name: &str| m.fields.iter().find(|f| f.name == name);
+    let n = m.data.len() / stride;
+    let coord = |name: &'static str| -> Result<CoordReader, String> {
+        let f = field(name).ok_or_else(|| format!("no `{name}` field"))?;
+        let off = f.offset as usize;
+        match NumericType::try_from(f.r#type) {
+            Ok(NumericType::Float32) if off + 4 <= stride => Ok(Box::new(move |p: &[u8]| {
+                f32::from_le_bytes([p[off], p[off + 1], p[off + 2], p[off + 3]])
+            })),
+            Ok(NumericType::Float64) if off + 8 <= stride => Ok(Box::new(move |p: &[u8]| {
+                let mut b = [0; 8];
+                b.copy_from_slice(&p[off..off + 8]);
+                f64::from_le_bytes(b) as f32
+            })),
+            _ => Err(format!(
+                "field `{name}` is not float32/float64 inside the {stride}-byte stride"
+            )),
+        }
+    };
+    let (x, y, z) = (coord("x")?, coord("y")?, coord("z")?);
+    let colour_offsets = ["red", "green", "blue"].map(|c| {
+        field(c)
+            .filter(|f| f.r#type == NumericType::Uint8 as i32 && (f.offset as usize) < stride)
+            .map(|f| f.offset as usize)
+    });
+    let mut points = Vec::with_capacity(n);
+    for p in m.data.chunks_exact(stride) {
+        points.push(Point3::new(x(p), y(p), z(p)));
+    }
+    let rgb = match colour_offsets {
+        [Some(r), Some(g), Some(b)] => Some(
+            m.data
+                .chunks_exact(stride)
+                .map(|p| [p[r], p[g], p[b]])
+                .collect(),
+        ),
+        _ => None,
+    };
+    Ok((points, rgb))
+}

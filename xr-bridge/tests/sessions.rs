@@ -1,0 +1,272 @@
+//! Client sessions against the real server (TLS, token, WebSocket) fed with synthetic samples:
+//! the snapshot and its decimation, authentication, malformed frames, a stalled and a slow
+//! client.
+
+mod support;
+
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use futures_util::SinkExt;
+use nalgebra::Point3;
+use spirit_core::net::wall_clock_ns;
+use spirit_xr_bridge::client::{self, ClientError};
+use spirit_xr_bridge::protocol::{ClientMessage, PoseId, ServerMessage};
+use spirit_xr_bridge::session::SessionLimits;
+use spirit_xr_bridge::synthetic;
+use support::{TestBridge, until};
+use tokio_tungstenite::tungstenite::Message;
+
+const SECOND: Duration = Duration::from_secs(1);
+
+fn hello(point_budget: u32, rate: f32) -> ClientMessage {
+    ClientMessage::Hello {
+        point_budget,
+        max_cloud_rate_hz: rate,
+        camera_rate_hz: 0.0,
+        name: "test".into(),
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_client_gets_the_snapshot_decimated_to_its_budget() {
+    let bridge = TestBridge::start("snapshot", SessionLimits::default()).await;
+    let t0 = wall_clock_ns();
+    bridge.hub.push(synthetic::robot_sample("demo", t0));
+    bridge
+        .hub
+        .push(synthetic::authority_sample("demo", t0, 0.5, 0.01, 0.05));
+    bridge
+        .hub
+        .push(synthetic::cloud_sample("demo", 20_000, t0, 7));
+    tokio::time::sleep(Duration::from_millis(200)).await;
+
+    let mut c = bridge.client().await;
+    client::send(&mut c, &hello(5_000, 30.0))
+        .await
+        .expect("hello");
+    let (_, first, _) = client::recv(&mut c).await.expect("hello");
+    let ServerMessage::Hello(h) = first else {
+        panic!("first message is {first:?}")
+    };
+    assert_eq!((h.robot.as_str(), h.point_budget), ("demo", 5_000));
+    let (_, second, _) = client::recv(&mut c).await.expect("mesh");
+    assert!(
+        matches!(&second, ServerMessage::Mesh(m) if m.name == "twin" && !m.triangles.is_empty())
+    );
+
+    let (mut cloud, mut telemetry, mut poses) = (None, None, None);
+    tokio::time::timeout(10 * SECOND, async {
+        while cloud.is_none() || telemetry.is_none() || poses.is_none() {
+            let (_, m, _) = client::recv(&mut c).await.expect("message");
+            match m {
+                ServerMessage::Cloud(x) => cloud = Some(x),
+                ServerMessage::Telemetry(x) => telemetry = Some(x),
+                ServerMessage::Poses(x) => poses = Some(x),
+                _ => {}
+            }
+        }
+    })
+    .await
+    .expect("cloud, telemetry and poses");
+    let (cloud, telemetry, poses) = (
+        cloud.unwrap_or_else(|| unreachable!()),
+        telemetry.unwrap_or_else(|| unreachable!()),
+        poses.unwrap_or_else(|| unreachable!()),
+    );
+    assert_eq!(
+        (telemetry.alpha, telemetry.beta, telemetry.mode),
+        (0.5, 0.05, 1)
+    );
+    assert_eq!(telemetry.reason, "uncertainty_low");
+    let robot = synthetic::robot_snapshot(t0);
+    let tool = poses
+        .iter()
+        .find(|(id, _)| *id == PoseId::Tool)
+        .expect("tool pose")
+        .1;
+    assert!((tool.translation.vector - robot.world_from_tool.translation.vector).norm() < 1e-6);
+
+    // Decimated to the budget, placed with the robot's camera pose, within quantisation.
+    assert_eq!((cloud.total_points, cloud.cloud.len()), (20_000, 5_000));
+    assert!(cloud.cloud.colours.is_some());
+    let source = synthetic::cloud(20_000, t0, 7);
+    let stride = source.point_stride as usize;
+    let step = cloud.cloud.extent.iter().fold(0.0f32, |a, e| a.max(*e)) / 65_535.0;
+    for k in (0..5_000).step_by(97) {
+        let src_index = k * 20_000 / 5_000;
+        let p = &source.data[src_index * stride..];
+        let f = |o: usize| f64::from(f32::from_le_bytes([p[o], p[o + 1], p[o + 2], p[o + 3]]));
+        let expected = robot.world_from_sensor * Point3::new(f(0), f(4), f(8));
+        let got = cloud.world_from_cloud * cloud.cloud.point(k).cast::<f64>();
+        assert!(
+            (got - expected).norm() < f64::from(step) * 2.0 + 1e-5,
+            "point {k}"
+        );
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_wrong_or_missing_token_is_refused() {
+    let bridge = TestBridge::start("token", SessionLimits::default()).await;
+    for token in ["", "0123456789abcdef0123456789abcdef"] {
+        let e = client::connect(bridge.addr, "localhost", &bridge.cert_pem, token)
+            .await
+            .expect_err("refused");
+        assert!(
+            matches!(&e, ClientError::Handshake(s) if s.contains("401")),
+            "{e}"
+        );
+    }
+    // A client that does not trust the certificate fails the TLS handshake; the bridge
+    // keeps serving.
+    let other = rcgen::generate_simple_self_signed(vec!["localhost".into()]).expect("cert");
+    let e = client::connect(
+        bridge.addr,
+        "localhost",
+        other.cert.pem().as_bytes(),
+        &bridge.token,
+    )
+    .await
+    .expect_err("untrusted");
+    assert!(e.to_string().contains("TLS"), "{e}");
+    let _ok = bridge.client().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn malformed_client_frames_close_the_connection_with_a_reason() {
+    let bridge = TestBridge::start("malformed", SessionLimits::default()).await;
+    let closed = |e: ClientError| match e {
+        ClientError::Closed { code, reason } => (code, reason),
+        other => panic!("expected a close, got {other}"),
+    };
+    let read_to_close = async |c: &mut client::ClientSocket| loop {
+        match client::recv(c).await {
+            Ok(_) => {}
+            Err(e) => return closed(e),
+        }
+    };
+    let mut c = bridge.client().await;
+    client::send(&mut c, &hello(0, 30.0)).await.expect("send");
+    let (code, reason) = read_to_close(&mut c).await;
+    assert_eq!(code, 1007);
+    assert!(reason.contains("point_budget"), "{reason}");
+
+    let mut c = bridge.client().await;
+    c.send(Message::Text("hello".into())).await.expect("send");
+    assert_eq!(read_to_close(&mut c).await.0, 1003);
+
+    let mut c = bridge.client().await;
+    c.send(Message::Binary(vec![1u8; 4096].into()))
+        .await
+        .expect("send");
+    let (code, reason) = read_to_close(&mut c).await;
+    assert_eq!(code, 1009, "{reason}");
+
+    assert_eq!(bridge.stats.refused_frames.load(Ordering::Relaxed), 3);
+    // Still serving.
+    let mut c = bridge.client().await;
+    client::send(&mut c, &hello(1000, 10.0))
+        .await
+        .expect("send");
+    until(&mut c, 5 * SECOND, "hello", |_, m| {
+        matches!(m, ServerMessage::Hello(_)).then_some(())
+    })
+    .await;
+}
+
+/// 50k-point clouds at 30 Hz: a client that never reads is closed once a send blocks for the
+/// timeout, a slow reader is degraded, and a normal client keeps its rate throughout.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn stalled_and_slow_clients_never_slow_the_others() {
+    let limits = SessionLimits {
+        send_timeout: SECOND,
+        ..SessionLimits::default()
+    };
+    let bridge = TestBridge::start("stall", limits).await;
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    // The feeder runs on its own thread at 30 Hz, as a sensor would.
+    let hub_push = {
+        let clouds: Vec<_> = (0..4)
+            .map(|s| synthetic::cloud_sample("demo", 50_000, 0, s))
+            .collect();
+        let stop = std::sync::Arc::clone(&stop);
+        let channels = bridge.hub.sender();
+        std::thread::Builder::new()
+            .name("feeder".into())
+            .spawn(move || {
+                let mut i = 0;
+                while !stop.load(Ordering::Relaxed) {
+                    let now = wall_clock_ns();
+                    channels.push(synthetic::robot_sample("demo", now));
+                    let mut c = clouds[i % clouds.len()].clone();
+                    c.received_ns = now;
+                    channels.push(c);
+                    i += 1;
+                    std::thread::sleep(Duration::from_millis(33));
+                }
+            })
+            .expect("feeder thread")
+    };
+
+    let mut stalled = bridge.client().await;
+    client::send(&mut stalled, &hello(50_000, 30.0))
+        .await
+        .expect("hello");
+    let mut slow = bridge.client().await;
+    client::send(&mut slow, &hello(50_000, 30.0))
+        .await
+        .expect("hello");
+    let slow_reader = tokio::spawn(async move {
+        let start = Instant::now();
+        while start.elapsed() < 20 * SECOND {
+            match client::recv(&mut slow).await {
+                Ok((_, ServerMessage::Degraded(d), _)) => return Some(d),
+                Ok(_) => tokio::time::sleep(Duration::from_millis(150)).await,
+                Err(_) => return None,
+            }
+        }
+        None
+    });
+    let mut good = bridge.client().await;
+    client::send(&mut good, &hello(50_000, 30.0))
+        .await
+        .expect("hello");
+    let mut arrivals = Vec::new();
+    let start = Instant::now();
+    while start.elapsed() < 8 * SECOND {
+        let (_, m, _) = tokio::time::timeout(5 * SECOND, client::recv(&mut good))
+            .await
+            .expect("the good client keeps receiving")
+            .expect("message");
+        if let ServerMessage::Cloud(c) = m {
+            assert_eq!(c.cloud.len(), 50_000);
+            arrivals.push(start.elapsed());
+        }
+    }
+    let last_4s = arrivals.iter().filter(|t| **t > 4 * SECOND).count();
+    assert!(
+        last_4s >= 60,
+        "good client got {last_4s} clouds in 4 s (30 Hz feed)"
+    );
+
+    let degraded = slow_reader
+        .await
+        .expect("slow reader")
+        .expect("the slow client is degraded");
+    assert!(
+        degraded.point_budget < 50_000 || degraded.cloud_rate_hz < 30.0,
+        "{degraded:?}"
+    );
+    let deadline = Instant::now() + 20 * SECOND;
+    while bridge.stats.stalled.load(Ordering::Relaxed) == 0 {
+        assert!(
+            Instant::now() < deadline,
+            "the stalled client was never closed"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    stop.store(true, Ordering::Relaxed);
+    hub_push.join().expect("feeder");
+    drop(stalled);
+}

@@ -1,0 +1,99 @@
+//! A bridge on loopback for the tests: generated certificate, random token, the real server.
+
+#![allow(dead_code)]
+
+pub mod cdp;
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+
+use spirit_core::twin::DigitalTwin;
+use spirit_xr_bridge::client::{self, ClientSocket};
+use spirit_xr_bridge::hub::Hub;
+use spirit_xr_bridge::protocol::{Header, ServerMessage};
+use spirit_xr_bridge::scene::BridgeScene;
+use spirit_xr_bridge::server::{ServerState, serve};
+use spirit_xr_bridge::session::{SessionLimits, SessionStats};
+use spirit_xr_bridge::tls;
+use spirit_xr_bridge::token::Token;
+use tokio::sync::watch;
+
+pub struct TestBridge {
+    pub addr: SocketAddr,
+    pub cert_pem: Vec<u8>,
+    pub cert_path: PathBuf,
+    pub token: String,
+    pub hub: Hub,
+    pub stats: Arc<SessionStats>,
+    pub dir: PathBuf,
+    _stop: watch::Sender<bool>,
+}
+
+impl TestBridge {
+    pub async fn start(name: &str, limits: SessionLimits) -> Self {
+        let _ = tracing_subscriber::fmt()
+            .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
+            .with_test_writer()
+            .try_init();
+        let dir = std::env::temp_dir().join(format!("spirit-xr-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let (tls_config, cert_path, created) =
+            tls::load_or_generate(&dir, &["localhost".into(), "127.0.0.1".into()]).expect("tls");
+        assert!(created);
+        let cert_pem = std::fs::read(&cert_path).expect("cert");
+        let token = Token::generate();
+        let twin = DigitalTwin::mockup().expect("twin");
+        let hub = Hub::start("demo", BridgeScene::new(&twin, 3.0).expect("scene")).expect("hub");
+        let stats = Arc::new(SessionStats::default());
+        let state = ServerState {
+            channels: hub.channels(),
+            token: token.clone(),
+            limits,
+            stats: Arc::clone(&stats),
+            max_clients: 64,
+        };
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+            .await
+            .expect("bind");
+        let addr = listener.local_addr().expect("addr");
+        let (stop, stop_rx) = watch::channel(false);
+        tokio::spawn(serve(listener, tls_config, state, stop_rx));
+        Self {
+            addr,
+            cert_pem,
+            cert_path,
+            token: token.as_str().to_string(),
+            hub,
+            stats,
+            dir,
+            _stop: stop,
+        }
+    }
+
+    pub async fn client(&self) -> ClientSocket {
+        client::connect(self.addr, "localhost", &self.cert_pem, &self.token)
+            .await
+            .expect("client connects")
+    }
+}
+
+/// Reads messages until `pick` returns something, within `timeout`.
+pub async fn until<T>(
+    socket: &mut ClientSocket,
+    timeout: Duration,
+    what: &str,
+    mut pick: impl FnMut(&Header, &ServerMessage) -> Option<T>,
+) -> T {
+    tokio::time::timeout(timeout, async {
+        loop {
+            let (h, m, _) = client::recv(socket).await.expect("message");
+            if let Some(t) = pick(&h, &m) {
+                return t;
+            }
+        }
+    })
+    .await
+    .unwrap_or_else(|_| panic!("timed out waiting for {what}"))
+}

@@ -1,0 +1,190 @@
+// The reference XR client: connects to the bridge that served this page (same origin), draws
+// the scene inline with orbit controls or in `immersive-ar` where the browser offers it, shows
+// telemetry and the camera, and plays a cue on every authority change. Read-only: it sends only
+// its settings, its head pose and acknowledgements.
+
+import { decodeServer, encodeHello, encodeView, encodeAck } from "./protocol.js";
+import { Renderer, Orbit, mat4 } from "./render.js";
+
+const $ = (id) => document.getElementById(id);
+const params = new URLSearchParams(location.hash.slice(1) || location.search.slice(1));
+const token = params.get("token") ?? "";
+const settings = {
+  pointBudget: Number(params.get("budget") ?? 50000),
+  maxCloudRateHz: Number(params.get("rate") ?? 30),
+  cameraRateHz: Number(params.get("camera") ?? 5),
+  name: params.get("name") ?? navigator.userAgent.slice(0, 60),
+};
+
+// What the page knows; exposed for tests and debugging as `window.spirit`.
+const state = {
+  connected: false, hello: null, telemetry: null, poses: {}, ellipsoids: null,
+  cloudPoints: 0, cloudTotal: 0, clouds: 0, messages: 0, events: [], notices: [], degraded: null,
+  lastError: null, close: null,
+};
+window.spirit = state;
+
+const canvas = $("view");
+// Without WebGL2 the page still shows telemetry, the camera and the cues.
+let renderer = null;
+try { renderer = new Renderer(canvas); } catch (err) { state.lastError = `3D view unavailable: ${err}`; }
+const orbit = new Orbit(canvas);
+let dirtyLines = true;
+
+// --- audio cue: two tones, falling toward teleoperation, rising toward shared control ------
+let audio = null;
+$("sound").addEventListener("click", () => {
+  audio = audio ?? new AudioContext();
+  audio.resume();
+  $("sound").textContent = "Sound is on";
+});
+function cue(toTeleop) {
+  if (!audio) return;
+  const tones = toTeleop ? [880, 523] : [523, 880];
+  tones.forEach((f, i) => {
+    const o = audio.createOscillator(), g = audio.createGain();
+    o.frequency.value = f; o.connect(g); g.connect(audio.destination);
+    const t0 = audio.currentTime + i * 0.14;
+    g.gain.setValueAtTime(0.0001, t0); g.gain.exponentialRampToValueAtTime(0.25, t0 + 0.02);
+    g.gain.exponentialRampToValueAtTime(0.0001, t0 + 0.13);
+    o.start(t0); o.stop(t0 + 0.14);
+  });
+}
+
+// --- telemetry panel ------------------------------------------------------------------------
+const fmt = (v, digits = 4) => (v < 0 ? "–" : Number(v).toPrecision(digits));
+function showTelemetry(t) {
+  $("alpha").textContent = t.alpha.toFixed(2);
+  const teleop = t.alpha > 0.75;
+  $("authority").className = teleop ? "teleop" : "assist";
+  $("authority-label").textContent = teleop ? "teleoperation" : "shared control";
+  $("metric").textContent = fmt(t.metric);
+  $("beta").textContent = fmt(t.beta);
+  $("source").textContent = t.source;
+  $("reason").textContent = t.reasonDetail || t.reason;
+  $("reason").dataset.kind = t.reason;
+  $("mode").textContent = t.mode;
+  $("method").textContent = t.method || "–";
+  $("estimate").textContent = t.estimateValid
+    ? `valid, tr Σ ${fmt(t.estimateTrace)}, ${fmt(t.estimateLatencyMs, 3)} ms` : "invalid / none";
+  $("refused").hidden = !t.refused;
+  $("refused").textContent = t.refused ? `pedal refused: ${t.refused}` : "";
+}
+function logLine(text) {
+  const li = document.createElement("li"); li.textContent = text;
+  $("events").prepend(li);
+  while ($("events").children.length > 30) $("events").lastChild.remove();
+}
+
+// --- connection -------------------------------------------------------------------------------
+let socket = null;
+let cameraUrl = null;
+function connect() {
+  const url = `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/ws?token=${encodeURIComponent(token)}`;
+  socket = new WebSocket(url);
+  socket.binaryType = "arraybuffer";
+  socket.onopen = () => { state.connected = true; $("link").textContent = "connected"; socket.send(encodeHello(settings)); };
+  socket.onclose = (e) => {
+    state.connected = false; state.close = { code: e.code, reason: e.reason };
+    $("link").textContent = `closed (${e.code}${e.reason ? ": " + e.reason : ""}); retrying`;
+    setTimeout(connect, 2000);
+  };
+  socket.onmessage = (e) => {
+    let m;
+    try { m = decodeServer(e.data); } catch (err) { state.lastError = String(err); $("link").textContent = `bad message: ${err}`; return; }
+    state.messages++;
+    switch (m.kind) {
+      case "hello": state.hello = m; $("robot").textContent = m.robot; break;
+      case "mesh": renderer?.setMesh(m.vertices, m.triangles); break;
+      case "cloud":
+        renderer?.setCloud(m); state.cloudPoints = m.count; state.cloudTotal = m.totalPoints; state.clouds++;
+        $("points").textContent = `${m.count} of ${m.totalPoints}`;
+        if (state.clouds % 30 === 0) socket.send(encodeAck(m.seq));
+        break;
+      case "poses": state.poses = m.poses; dirtyLines = true; break;
+      case "ellipsoids": state.ellipsoids = m; dirtyLines = true; break;
+      case "telemetry": state.telemetry = m; showTelemetry(m); dirtyLines = true; break;
+      case "event":
+        state.events.push(m);
+        logLine(`${new Date().toLocaleTimeString()} α ${m.oldAlpha.toFixed(2)} → ${m.newAlpha.toFixed(2)} (${m.source}: ${m.reasonDetail || m.reason})`);
+        if (!m.refusal && m.newAlpha !== m.oldAlpha) cue(m.newAlpha > m.oldAlpha);
+        break;
+      case "camera": {
+        if (cameraUrl) URL.revokeObjectURL(cameraUrl);
+        cameraUrl = URL.createObjectURL(new Blob([m.jpeg], { type: "image/jpeg" }));
+        $("camera").src = cameraUrl; $("camera-panel").hidden = false;
+        $("camera-name").textContent = `${m.name} ${m.width}×${m.height}`;
+        break;
+      }
+      case "degraded": state.degraded = m; logLine(`degraded: ${m.reason} (${m.pointBudget} points, ${m.cloudRateHz} Hz)`); break;
+      case "notice": state.notices.push(m); logLine(`${m.level}: ${m.text}`); break;
+    }
+  };
+}
+connect();
+
+// --- inline rendering -------------------------------------------------------------------------
+function resize() {
+  const dpr = window.devicePixelRatio || 1;
+  const w = Math.floor(canvas.clientWidth * dpr), h = Math.floor(canvas.clientHeight * dpr);
+  if (canvas.width !== w || canvas.height !== h) { canvas.width = w; canvas.height = h; }
+}
+function inlineFrame() {
+  if (xrSession || !renderer) return;
+  resize();
+  if (dirtyLines) { renderer.setLines(state.poses, state.ellipsoids, state.telemetry); dirtyLines = false; }
+  renderer.gl.bindFramebuffer(renderer.gl.FRAMEBUFFER, null);
+  renderer.gl.viewport(0, 0, canvas.width, canvas.height);
+  renderer.draw(orbit.viewProj(canvas.width / Math.max(canvas.height, 1)));
+  requestAnimationFrame(inlineFrame);
+}
+requestAnimationFrame(inlineFrame);
+
+// --- immersive AR (HoloLens 2, Quest) ---------------------------------------------------------
+// The robot's world is z-up; WebXR's is y-up. The scene is placed 2 m in front of where the
+// session starts, at 1:1 scale.
+const xrFromWorld = mat4.mul(
+  [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, -1.0, -2.0, 1],
+  [1, 0, 0, 0, 0, 0, -1, 0, 0, 1, 0, 0, 0, 0, 0, 1],
+);
+let xrSession = null, xrSpace = null, lastViewSent = 0;
+async function setupXr() {
+  if (!renderer || !navigator.xr || !(await navigator.xr.isSessionSupported("immersive-ar").catch(() => false))) return;
+  $("enter-ar").hidden = false;
+  $("enter-ar").addEventListener("click", async () => {
+    const session = await navigator.xr.requestSession("immersive-ar", { optionalFeatures: ["local-floor"] });
+    xrSession = session;
+    await renderer.gl.makeXRCompatible();
+    session.updateRenderState({ baseLayer: new XRWebGLLayer(session, renderer.gl) });
+    xrSpace = await session.requestReferenceSpace("local-floor").catch(() => session.requestReferenceSpace("local"));
+    session.addEventListener("end", () => { xrSession = null; requestAnimationFrame(inlineFrame); });
+    session.requestAnimationFrame(xrFrame);
+  });
+}
+function xrFrame(time, frame) {
+  const session = frame.session;
+  session.requestAnimationFrame(xrFrame);
+  const pose = frame.getViewerPose(xrSpace);
+  if (!pose) return;
+  if (dirtyLines) { renderer.setLines(state.poses, state.ellipsoids, state.telemetry); dirtyLines = false; }
+  const layer = session.renderState.baseLayer, gl = renderer.gl;
+  gl.bindFramebuffer(gl.FRAMEBUFFER, layer.framebuffer);
+  gl.clearColor(0, 0, 0, 0); gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT);
+  for (const view of pose.views) {
+    const vp = layer.getViewport(view);
+    gl.viewport(vp.x, vp.y, vp.width, vp.height);
+    const viewProj = mat4.mul(mat4.mul(Array.from(view.projectionMatrix), Array.from(view.transform.inverse.matrix)), xrFromWorld);
+    renderer.draw(viewProj, { clear: false, meshAlpha: 0.35 });
+  }
+  // Head pose in the robot's world at 10 Hz (for the supervisor's view; never a command).
+  if (socket?.readyState === WebSocket.OPEN && time - lastViewSent > 100) {
+    lastViewSent = time;
+    const p = pose.transform.position, q = pose.transform.orientation;
+    // xr → world: undo the placement (translate back, then y-up → z-up).
+    const x = p.x, y = p.y + 1.0, z = p.z + 2.0;
+    const s = Math.SQRT1_2; // rotation +90° about x: (x, y, z, w) ⊗
+    const qw = [s * (q.x + q.w), s * (q.y - q.z), s * (q.z + q.y), s * (q.w - q.x)];
+    socket.send(encodeView([x, -z, y], qw));
+  }
+}
+setupXr();
