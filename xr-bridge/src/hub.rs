@@ -16,6 +16,7 @@ use spirit_core::msg::DecodeStats;
 use spirit_core::net::{NetArgs, Node, RawSample, RawSubscriber, wall_clock_ns};
 use tokio::sync::{broadcast, watch};
 
+use crate::foxglove_endpoint::FoxgloveEndpoint;
 use crate::protocol::{Notice, NoticeLevel, QuantisedCloud, ServerMessage, encode_cloud};
 use crate::scene::BridgeScene;
 
@@ -140,8 +141,13 @@ pub fn frame(stamp_ns: i64, message: &ServerMessage) -> Frame {
 }
 
 impl Hub {
-    /// Starts the hub thread on `scene` for `robot`.
-    pub fn start(robot: &str, scene: BridgeScene) -> Result<Self, String> {
+    /// Starts the hub thread on `scene` for `robot`, forwarding to a Foxglove endpoint too
+    /// if one is given.
+    pub fn start(
+        robot: &str,
+        scene: BridgeScene,
+        foxglove: Option<FoxgloveEndpoint>,
+    ) -> Result<Self, String> {
         let twin = frame(0, &ServerMessage::Mesh(scene.twin_mesh().clone()));
         let (cloud_tx, cloud) = watch::channel(None);
         let (poses_tx, poses) = watch::channel(None);
@@ -175,7 +181,14 @@ impl Hub {
         let stop_flag = Arc::clone(&stop);
         let thread = std::thread::Builder::new()
             .name("xr-hub".into())
-            .spawn(move || run(&prefix, scene, &rx, &senders, &stats, &stop_flag))
+            .spawn(move || {
+                let mut hub = HubThread {
+                    prefix,
+                    scene,
+                    foxglove,
+                };
+                hub.run(&rx, &senders, &stats, &stop_flag);
+            })
             .map_err(|e| format!("hub thread: {e}"))?;
         Ok(Self {
             queue,
@@ -252,58 +265,73 @@ fn push(queue: &SyncSender<RawSample>, stats: &HubStats, sample: RawSample) {
     }
 }
 
-fn run(
-    prefix: &str,
-    mut scene: BridgeScene,
-    rx: &Receiver<RawSample>,
-    out: &Senders,
-    stats: &HubStats,
-    stop: &AtomicBool,
-) {
-    let mut silent = true;
-    while !stop.load(Ordering::Relaxed) {
-        let sample = match rx.recv_timeout(Duration::from_millis(200)) {
-            Ok(s) => s,
-            Err(RecvTimeoutError::Timeout) => {
-                let last = stats.last_sample_ns.load(Ordering::Relaxed) as i64;
-                if !silent && wall_clock_ns() - last > SILENCE_NS {
-                    silent = true;
-                    notice(
-                        out,
-                        NoticeLevel::Warning,
-                        "no data from the robot for 2 s (zenoh peer gone?)",
-                    );
-                    tracing::warn!("no samples for 2 s");
+struct HubThread {
+    prefix: String,
+    scene: BridgeScene,
+    foxglove: Option<FoxgloveEndpoint>,
+}
+
+impl HubThread {
+    fn run(
+        &mut self,
+        rx: &Receiver<RawSample>,
+        out: &Senders,
+        stats: &HubStats,
+        stop: &AtomicBool,
+    ) {
+        let mut silent = true;
+        while !stop.load(Ordering::Relaxed) {
+            let sample = match rx.recv_timeout(Duration::from_millis(200)) {
+                Ok(s) => s,
+                Err(RecvTimeoutError::Timeout) => {
+                    let last = stats.last_sample_ns.load(Ordering::Relaxed) as i64;
+                    if !silent && wall_clock_ns() - last > SILENCE_NS {
+                        silent = true;
+                        notice(
+                            out,
+                            NoticeLevel::Warning,
+                            "no data from the robot for 2 s (zenoh peer gone?)",
+                        );
+                        tracing::warn!("no samples for 2 s");
+                    }
+                    continue;
                 }
+                Err(RecvTimeoutError::Disconnected) => return,
+            };
+            stats
+                .last_sample_ns
+                .store(sample.received_ns.max(0) as u64, Ordering::Relaxed);
+            if silent {
+                silent = false;
+                notice(out, NoticeLevel::Info, "receiving data from the robot");
+            }
+            let Some(suffix) = sample.key.strip_prefix(self.prefix.as_str()) else {
                 continue;
-            }
-            Err(RecvTimeoutError::Disconnected) => return,
-        };
-        stats
-            .last_sample_ns
-            .store(sample.received_ns.max(0) as u64, Ordering::Relaxed);
-        if silent {
-            silent = false;
-            notice(out, NoticeLevel::Info, "receiving data from the robot");
-        }
-        let Some(suffix) = sample.key.strip_prefix(prefix) else {
-            continue;
-        };
-        let outcome = scene.ingest(suffix, sample.schema.as_deref(), &sample.payload);
-        let mut decode = stats.decode.lock().unwrap_or_else(PoisonError::into_inner);
-        let topic_stats = decode.entry(suffix.to_string()).or_default();
-        match outcome {
-            Ok(messages) => {
-                topic_stats.accept();
-                drop(decode);
-                for (stamp, m) in messages {
-                    publish(out, stamp, m);
+            };
+            let outcome = self
+                .scene
+                .ingest(suffix, sample.schema.as_deref(), &sample.payload);
+            let mut decode = stats.decode.lock().unwrap_or_else(PoisonError::into_inner);
+            let topic_stats = decode.entry(suffix.to_string()).or_default();
+            match outcome {
+                Ok(messages) => {
+                    topic_stats.accept();
+                    drop(decode);
+                    if let Some(f) = self.foxglove.as_mut() {
+                        f.forward(suffix, sample.schema.as_deref(), &sample.payload);
+                        for (stamp, m) in &messages {
+                            f.scene(*stamp, m);
+                        }
+                    }
+                    for (stamp, m) in messages {
+                        publish(out, stamp, m);
+                    }
                 }
-            }
-            Err(e) => {
-                let cause = e.to_string();
-                if topic_stats.reject(&cause, sample.received_ns, LOG_INTERVAL_NS) {
-                    tracing::warn!(%cause, "rejected sample");
+                Err(e) => {
+                    let cause = e.to_string();
+                    if topic_stats.reject(&cause, sample.received_ns, LOG_INTERVAL_NS) {
+                        tracing::warn!(%cause, "rejected sample");
+                    }
                 }
             }
         }

@@ -8,6 +8,7 @@
 //! (files on first run).
 
 pub mod client;
+pub mod foxglove_endpoint;
 pub mod hub;
 pub mod protocol;
 pub mod scene;

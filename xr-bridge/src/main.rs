@@ -14,6 +14,7 @@ use anyhow::{Context, bail};
 use clap::Parser;
 use spirit_core::net::{NetArgs, ZenohMode};
 use spirit_core::twin::DigitalTwin;
+use spirit_xr_bridge::foxglove_endpoint::FoxgloveEndpoint;
 use spirit_xr_bridge::hub::{Hub, open_node};
 use spirit_xr_bridge::scene::BridgeScene;
 use spirit_xr_bridge::server::{ServerState, serve};
@@ -72,6 +73,10 @@ struct Args {
     /// σ multiple of the covariance glyphs.
     #[arg(long, default_value_t = 3.0)]
     k_sigma: f64,
+    /// Also serve the topics to the Foxglove app (foxglove.sdk.v1 WebSocket, no TLS, no token)
+    /// on this address [default when given without a value: 127.0.0.1:8765].
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    foxglove: Option<SocketAddr>,
     /// zenoh session mode [default: peer].
     #[arg(long, value_enum)]
     mode: Option<ZenohMode>,
@@ -150,7 +155,22 @@ fn main() -> anyhow::Result<()> {
     };
     let twin = DigitalTwin::mockup().context("building the twin")?;
     let scene = BridgeScene::new(&twin, args.k_sigma).map_err(anyhow::Error::msg)?;
-    let hub = Hub::start(&args.robot, scene).map_err(anyhow::Error::msg)?;
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .thread_name("xr-server")
+        .build()
+        .context("tokio runtime")?;
+    let foxglove = match args.foxglove {
+        Some(addr) => {
+            let f = runtime
+                .block_on(FoxgloveEndpoint::start(addr, &args.robot))
+                .map_err(anyhow::Error::msg)?;
+            println!("foxglove ws://{}:{}", addr.ip(), f.port());
+            Some(f)
+        }
+        None => None,
+    };
+    let hub = Hub::start(&args.robot, scene, foxglove).map_err(anyhow::Error::msg)?;
     let node = open_node(&net, &args.robot).map_err(anyhow::Error::msg)?;
     let _subscriber = hub.subscribe(&node).map_err(anyhow::Error::msg)?;
 
@@ -166,11 +186,6 @@ fn main() -> anyhow::Result<()> {
         stats: Arc::new(SessionStats::default()),
         max_clients: args.max_clients,
     };
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .enable_all()
-        .thread_name("xr-server")
-        .build()
-        .context("tokio runtime")?;
     runtime.block_on(async move {
         let listener = tokio::net::TcpListener::bind(args.listen)
             .await

@@ -45,7 +45,8 @@ impl TestBridge {
         let cert_pem = std::fs::read(&cert_path).expect("cert");
         let token = Token::generate();
         let twin = DigitalTwin::mockup().expect("twin");
-        let hub = Hub::start("demo", BridgeScene::new(&twin, 3.0).expect("scene")).expect("hub");
+        let hub =
+            Hub::start("demo", BridgeScene::new(&twin, 3.0).expect("scene"), None).expect("hub");
         let stats = Arc::new(SessionStats::default());
         let state = ServerState {
             channels: hub.channels(),
