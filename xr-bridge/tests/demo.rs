@@ -193,7 +193,7 @@ async fn the_bridge_serves_the_running_demo_to_a_client_and_the_webxr_page() {
     let deadline = Instant::now() + Duration::from_mins(1);
     loop {
         let ready = page
-            .eval("!!(window.spirit && window.spirit.clouds > 2 && window.spirit.telemetry && window.spirit.telemetry.beta >= 0)")
+            .eval("!!(window.spirit && window.spirit.clouds > 2 && window.spirit.cameraFrames > 0 && window.spirit.telemetry && window.spirit.telemetry.beta >= 0)")
             .await;
         if ready == serde_json::Value::Bool(true) {
             break;
@@ -210,7 +210,7 @@ async fn the_bridge_serves_the_running_demo_to_a_client_and_the_webxr_page() {
             "(() => { const t = window.spirit.telemetry, $ = (i) => document.getElementById(i).textContent;
               return { stamp: String(t.stampNs), alpha: $('alpha'), beta: $('beta'), mode: $('mode'),
                        source: $('source'), reason: $('reason'), points: window.spirit.cloudPoints,
-                       error: window.spirit.lastError }; })()",
+                       camera: window.spirit.camera, error: window.spirit.lastError }; })()",
         )
         .await;
     let stamp: i64 = shown["stamp"]
@@ -246,6 +246,16 @@ async fn the_bridge_serves_the_running_demo_to_a_client_and_the_webxr_page() {
     assert_eq!(shown["reason"], reason.as_str(), "{shown}");
     assert!(shown["points"].as_u64().unwrap_or(0) > 100, "{shown}");
     assert!(shown["error"].is_null(), "{shown}");
+    // The depth camera's JPEG frames reach the camera panel at the sensor's resolution.
+    assert_eq!(shown["camera"]["name"], "depth", "{shown}");
+    assert_eq!(
+        (
+            shown["camera"]["width"].as_u64(),
+            shown["camera"]["height"].as_u64()
+        ),
+        (Some(160), Some(120)),
+        "{shown}"
+    );
 
     let png = page.screenshot().await;
     let out = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("xr-page.png");

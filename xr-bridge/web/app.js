@@ -19,7 +19,7 @@ const settings = {
 // What the page knows; exposed for tests and debugging as `window.spirit`.
 const state = {
   connected: false, hello: null, telemetry: null, poses: {}, ellipsoids: null,
-  cloudPoints: 0, cloudTotal: 0, clouds: 0, messages: 0, events: [], notices: [], degraded: null,
+  cloudPoints: 0, cloudTotal: 0, clouds: 0, cameraFrames: 0, camera: null, messages: 0, events: [], notices: [], degraded: null,
   lastError: null, close: null,
 };
 window.spirit = state;
@@ -114,6 +114,7 @@ function connect() {
         cameraUrl = URL.createObjectURL(new Blob([m.jpeg], { type: "image/jpeg" }));
         $("camera").src = cameraUrl; $("camera-panel").hidden = false;
         $("camera-name").textContent = `${m.name} ${m.width}×${m.height}`;
+        state.cameraFrames++; state.camera = { name: m.name, width: m.width, height: m.height };
         break;
       }
       case "degraded": state.degraded = m; logLine(`degraded: ${m.reason} (${m.pointBudget} points, ${m.cloudRateHz} Hz)`); break;

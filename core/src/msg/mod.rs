@@ -11,6 +11,7 @@
 pub mod cloud;
 pub mod convert;
 mod decode_stats;
+pub mod image;
 pub mod schema;
 #[path = "generated.rs"]
 pub mod v1;

@@ -25,6 +25,9 @@ pub enum Topic {
     CmdPedal,
     /// `scene` (markers and ellipsoids for viewers).
     Scene,
+    /// `camera/depth` (foxglove.CompressedImage, JPEG): the depth camera as an image, for
+    /// viewers (the headset's camera panel).
+    CameraDepth,
 }
 
 impl Topic {
@@ -42,6 +45,7 @@ impl Topic {
             Self::CmdWrench => "cmd/wrench",
             Self::CmdPedal => "cmd/pedal",
             Self::Scene => "scene",
+            Self::CameraDepth => "camera/depth",
         }
     }
 

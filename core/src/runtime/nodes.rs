@@ -23,9 +23,11 @@ use crate::msg::convert::{
     haptic_state_to_wire, pedal_from_wire, robot_state_from_wire, robot_state_to_wire,
     wrench_from_wire, wrench_to_wire,
 };
+use crate::msg::image::gray_to_jpeg;
 use crate::msg::schema::WireMessage;
 use crate::msg::v1;
 use crate::net::{NetError, Node, Topic, TypedPublisher, wall_clock_ns};
+use crate::twin::depth_image;
 
 /// The last frames' capture stamps with the true camera pose (`world_from_sensor`), for scoring.
 pub type FrameTruth = Mutex<VecDeque<(i64, Isometry3<f64>)>>;
@@ -154,6 +156,14 @@ impl Histogram {
         self.bins[i] += 1;
     }
 
+    /// Adds every value of `other`.
+    pub fn merge(&mut self, other: &Self) {
+        for (a, b) in self.bins.iter_mut().zip(&other.bins) {
+            *a += b;
+        }
+        self.max = self.max.max(other.max);
+    }
+
     /// p50, p99 (to the µs bin) and the exact maximum.
     pub fn quantiles(&self) -> Quantiles {
         let n: u64 = self.bins.iter().sum();
@@ -222,8 +232,13 @@ pub fn sim_loop(
     Ok(())
 }
 
-/// Depth frames every `period_ns` from `camera` on `workers`: `sensor/points` out. Each frame's
-/// stamp and true camera pose go to `truth` (the last 64), for scoring.
+/// Every this many captured frames, the sensor also publishes its depth image as a JPEG
+/// (`camera/depth`): for viewers, not for perception.
+pub const CAMERA_PREVIEW_EVERY: u64 = 3;
+
+/// Depth frames every `period_ns` from `camera` on `workers`: `sensor/points` out, and every
+/// [`CAMERA_PREVIEW_EVERY`]th frame its depth image on `camera/depth`. Each frame's stamp and
+/// true camera pose go to `truth` (the last 64), for scoring.
 pub fn sensor_loop(
     node: &Node,
     sensor: &mut SensorSim,
@@ -236,8 +251,12 @@ pub fn sensor_loop(
     let cloud_pub = ctx
         .counters
         .publisher::<foxglove::messages::PointCloud>(node, Topic::SensorPoints)?;
+    let camera_pub = ctx
+        .counters
+        .publisher::<foxglove::messages::CompressedImage>(node, Topic::CameraDepth)?;
     let t0 = Instant::now();
     let mut k: u64 = 0;
+    let mut captured: u64 = 0;
     while ctx.running() {
         sleep_until(t0 + Duration::from_nanos(k * period_ns.max(1) as u64));
         k += 1;
@@ -253,6 +272,17 @@ pub fn sensor_loop(
                     }
                 }
                 cloud_pub.put(&cloud_to_foxglove(&cloud));
+                captured += 1;
+                if captured.is_multiple_of(CAMERA_PREVIEW_EVERY) {
+                    let c = sensor.camera();
+                    let (w, h) = (c.intrinsics.width, c.intrinsics.height);
+                    let gray =
+                        depth_image(cloud.points(), &c.intrinsics, c.min_depth_m, c.max_depth_m);
+                    match gray_to_jpeg(now, cloud.frame_id(), &gray, w, h, 80) {
+                        Ok(image) => camera_pub.put(&image),
+                        Err(e) => tracing::warn!(error = %e, "depth preview"),
+                    }
+                }
             }
             Ok(None) => {}
             Err(e) => tracing::warn!(error = %e, "sensor capture failed"),

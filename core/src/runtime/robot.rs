@@ -177,6 +177,11 @@ pub struct SensorSim {
 }
 
 impl SensorSim {
+    /// The camera model (intrinsics, depth range).
+    pub fn camera(&self) -> &DepthCamera {
+        &self.camera
+    }
+
     /// A sensor over `bvh` for a scenario that started at `start_ns`.
     pub fn new(
         camera: DepthCamera,

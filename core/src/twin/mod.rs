@@ -13,6 +13,7 @@
 mod bvh;
 mod corruption;
 mod depth_camera;
+mod depth_image;
 mod error;
 mod mesh;
 pub mod mesh_io;
@@ -24,6 +25,7 @@ pub use crate::task_mode::TaskMode;
 pub use bvh::{Bvh, RayHit};
 pub use corruption::{OodParams, corrupt_ood, displace_fraction};
 pub use depth_camera::{DepthCamera, DepthNoise, PinholeIntrinsics};
+pub use depth_image::depth_image;
 pub use error::TwinError;
 pub use mesh::TriangleMesh;
 pub use mockup::{DigitalTwin, Partition, TwinPart};
