@@ -352,6 +352,7 @@ fn train_calibrate_and_ablate_a_small_dataset_end_to_end() {
     let data = dir.join("data");
     let models = dir.join("models");
     let dump = dir.join("dump.jsonl");
+    let plot = dir.join("ablation.png");
     for mode in ["grasp-valve", "turn-valve", "pick-cage", "place-cage"] {
         ok(&[
             "dataset",
@@ -407,8 +408,16 @@ fn train_calibrate_and_ablate_a_small_dataset_end_to_end() {
         "--json",
         "--dump",
         s(&dump),
+        "--plot",
+        s(&plot),
     ]);
     let table: serde_json::Value = serde_json::from_str(&out).expect("ablation JSON");
+    // The figure: a PNG of the stated size with both split colours drawn (ID blue, OOD orange).
+    let png = image::open(&plot).expect("the plot is a PNG").to_rgb8();
+    assert_eq!(png.dimensions(), (1500, 460));
+    let count = |c: [u8; 3]| png.pixels().filter(|p| p.0 == c).count();
+    assert!(count([52, 120, 200]) > 500, "ID bars drawn");
+    assert!(count([225, 120, 40]) > 500, "OOD bars drawn");
     let methods: Vec<&str> = table["summaries"]
         .as_array()
         .expect("summaries")

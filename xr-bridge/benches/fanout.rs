@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 use futures_util::StreamExt;
 use prost::Message as _;
 use spirit_core::net::{NetArgs, Node, wall_clock_ns};
-use spirit_core::runtime::{Histogram, free_loopback_port};
+use spirit_core::runtime::{Histogram, free_loopback_port, realtime_priority};
 use spirit_core::twin::DigitalTwin;
 use spirit_xr_bridge::client;
 use spirit_xr_bridge::hub::{Hub, open_node};
@@ -77,10 +77,15 @@ fn rss_mb() -> f64 {
         .map_or(f64::NAN, |kb| kb / 1024.0)
 }
 
-fn ticker(stop: Arc<AtomicBool>) -> std::thread::JoinHandle<Histogram> {
+/// A 1 kHz loop like the simulator's, at normal priority or (`fifo`) with SCHED_FIFO as the
+/// demo's loops ask for where permitted.
+fn ticker(stop: Arc<AtomicBool>, fifo: bool) -> std::thread::JoinHandle<Histogram> {
     std::thread::Builder::new()
         .name("loop-1khz".into())
         .spawn(move || {
+            if fifo {
+                realtime_priority("bench");
+            }
             let mut h = Histogram::default();
             let t0 = Instant::now();
             let mut k = 0u64;
@@ -111,12 +116,16 @@ fn main() {
     let clients = arg("--clients").unwrap_or(16);
     let points = arg("--points").unwrap_or(50_000);
 
-    // 1 kHz loop alone first.
+    // 1 kHz loops alone first.
     let stop = Arc::new(AtomicBool::new(false));
-    let t = ticker(Arc::clone(&stop));
+    let (t, t_fifo) = (
+        ticker(Arc::clone(&stop), false),
+        ticker(Arc::clone(&stop), true),
+    );
     std::thread::sleep(Duration::from_secs(3));
     stop.store(true, Ordering::Relaxed);
     let idle = t.join().expect("ticker").quantiles();
+    let idle_fifo = t_fifo.join().expect("ticker").quantiles();
 
     // The robot side: a zenoh session publishing clouds and robot states.
     let endpoint = format!("tcp/127.0.0.1:{}", free_loopback_port().expect("port"));
@@ -230,7 +239,10 @@ fn main() {
     // Eight distinct clouds encoded once; each publish re-stamps one.
     let mut clouds: Vec<_> = (0..8).map(|s| synthetic::cloud(points, 0, s)).collect();
     let stop = Arc::new(AtomicBool::new(false));
-    let tick = ticker(Arc::clone(&stop));
+    let (tick, tick_fifo) = (
+        ticker(Arc::clone(&stop), false),
+        ticker(Arc::clone(&stop), true),
+    );
     std::thread::sleep(Duration::from_secs(1));
     measuring.store(true, Ordering::Relaxed);
     let cpu0 = thread_cpu_s(&["xr-hub", "xr-server"]);
@@ -264,6 +276,7 @@ fn main() {
     measuring.store(false, Ordering::Relaxed);
     stop.store(true, Ordering::Relaxed);
     let loaded = tick.join().expect("ticker").quantiles();
+    let loaded_fifo = tick_fifo.join().expect("ticker").quantiles();
     rss.push(rss_mb());
 
     let lat = latencies.lock().expect("lat");
@@ -304,8 +317,12 @@ fn main() {
         cpu / seconds * 100.0 / clients as f64
     );
     println!(
-        "  1 kHz loop lateness: alone p99 {:.0} µs (max {:.0}); under the load p99 {:.0} µs (max {:.0})",
+        "  1 kHz loop lateness, normal priority: alone p99 {:.0} µs (max {:.0}); under the load p99 {:.0} µs (max {:.0})",
         idle.p99, idle.max, loaded.p99, loaded.max
+    );
+    println!(
+        "  1 kHz loop lateness, SCHED_FIFO (as the demo's loops): alone p99 {:.0} µs (max {:.0}); under the load p99 {:.0} µs (max {:.0})",
+        idle_fifo.p99, idle_fifo.max, loaded_fifo.p99, loaded_fifo.max
     );
     println!("  RSS every 10 s (MB): {rss:.0?}");
     stalled.abort();

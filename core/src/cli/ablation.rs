@@ -41,6 +41,9 @@ pub struct AblationArgs {
     /// Write every record, one JSON object per line (method, split, mode, error, covariance).
     #[arg(long, value_name = "FILE")]
     dump: Option<PathBuf>,
+    /// Render paper Fig. 4 (MSE, NLL, AUROC per method, ID and OOD) to this PNG.
+    #[arg(long, value_name = "FILE.png")]
+    plot: Option<PathBuf>,
     #[command(flatten)]
     twin: TwinSource,
 }
@@ -106,6 +109,9 @@ pub fn run(args: &AblationArgs) -> anyhow::Result<()> {
         f.flush()?;
     }
     let summaries = summarize(&records);
+    if let Some(path) = &args.plot {
+        super::ablation_plot::write_plot(path, &summaries)?;
+    }
     if args.json {
         println!(
             "{}",

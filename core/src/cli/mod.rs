@@ -1,6 +1,7 @@
 //! Argument definitions and dispatch.
 
 mod ablation;
+mod ablation_plot;
 mod calibrate;
 mod dataset;
 mod demo;

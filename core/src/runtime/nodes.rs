@@ -115,7 +115,7 @@ fn sleep_until(deadline: Instant) -> f64 {
 
 /// Asks for real-time (SCHED_FIFO) scheduling of the calling 1 kHz loop thread. Needs
 /// CAP_SYS_NICE or root; without it the loop runs at normal priority and this is logged once.
-fn realtime_priority(loop_name: &str) {
+pub fn realtime_priority(loop_name: &str) {
     use thread_priority::{
         RealtimeThreadSchedulePolicy, ThreadPriority, ThreadSchedulePolicy,
         set_thread_priority_and_policy, thread_native_id,
