@@ -10,7 +10,7 @@ use nalgebra::Point3;
 use spirit_core::cloud::PointCloud;
 use spirit_core::msg::cloud::cloud_to_foxglove;
 use spirit_core::net::{NetArgs, Node, Topic};
-use spirit_core::runtime::{Histogram, free_loopback_port};
+use spirit_core::runtime::{free_loopback_port, lateness_probe};
 
 fn main() {
     let seconds: f64 = std::env::args()
@@ -62,29 +62,7 @@ fn main() {
         })
         .collect();
     let stop = Arc::new(AtomicBool::new(false));
-    let s = Arc::clone(&stop);
-    let ticker = std::thread::Builder::new()
-        .name("loop-1khz".into())
-        .spawn(move || {
-            let mut h = Histogram::default();
-            let t0 = Instant::now();
-            let mut k = 0u64;
-            while !s.load(Ordering::Relaxed) {
-                k += 1;
-                let deadline = t0 + Duration::from_millis(k);
-                if let Some(d) = deadline.checked_duration_since(Instant::now()) {
-                    std::thread::sleep(d);
-                }
-                h.add(
-                    Instant::now()
-                        .saturating_duration_since(deadline)
-                        .as_secs_f64()
-                        * 1e6,
-                );
-            }
-            h.quantiles()
-        })
-        .expect("ticker");
+    let ticker = lateness_probe(Arc::clone(&stop), false).expect("probe");
     let n = (seconds * 30.0) as u64;
     let t0 = Instant::now();
     for k in 0..n {
@@ -96,7 +74,7 @@ fn main() {
     }
     std::thread::sleep(Duration::from_millis(500));
     stop.store(true, Ordering::Relaxed);
-    let lateness = ticker.join().expect("ticker");
+    let lateness = ticker.join().expect("ticker").quantiles();
     let got = received.load(Ordering::Relaxed);
     println!(
         "delivery: {n} clouds of 100k points at 30 Hz over {seconds} s: received {got}, lost {} ({:.1} MB/s); 1 kHz loop lateness p50 {:.0} µs p99 {:.0} µs max {:.0} µs (normal priority)",

@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 use futures_util::StreamExt;
 use prost::Message as _;
 use spirit_core::net::{NetArgs, Node, wall_clock_ns};
-use spirit_core::runtime::{Histogram, free_loopback_port, realtime_priority};
+use spirit_core::runtime::{Histogram, free_loopback_port, lateness_probe};
 use spirit_core::twin::DigitalTwin;
 use spirit_xr_bridge::client;
 use spirit_xr_bridge::hub::{Hub, open_node};
@@ -77,34 +77,24 @@ fn rss_mb() -> f64 {
         .map_or(f64::NAN, |kb| kb / 1024.0)
 }
 
-/// A 1 kHz loop like the simulator's, at normal priority or (`fifo`) with SCHED_FIFO as the
-/// demo's loops ask for where permitted.
-fn ticker(stop: Arc<AtomicBool>, fifo: bool) -> std::thread::JoinHandle<Histogram> {
-    std::thread::Builder::new()
-        .name("loop-1khz".into())
-        .spawn(move || {
-            if fifo {
-                realtime_priority("bench");
-            }
-            let mut h = Histogram::default();
-            let t0 = Instant::now();
-            let mut k = 0u64;
-            while !stop.load(Ordering::Relaxed) {
-                k += 1;
-                let deadline = t0 + Duration::from_millis(k);
-                if let Some(d) = deadline.checked_duration_since(Instant::now()) {
-                    std::thread::sleep(d);
-                }
-                h.add(
-                    Instant::now()
-                        .saturating_duration_since(deadline)
-                        .as_secs_f64()
-                        * 1e6,
-                );
-            }
-            h
-        })
-        .expect("ticker")
+/// A client that asked for 100k points at 30 Hz.
+async fn connect(
+    addr: std::net::SocketAddr,
+    cert: &[u8],
+    token: &str,
+    name: String,
+) -> client::ClientSocket {
+    let mut c = client::connect(addr, "localhost", cert, token)
+        .await
+        .expect("client");
+    let hello = ClientMessage::Hello {
+        point_budget: 100_000,
+        max_cloud_rate_hz: 30.0,
+        camera_rate_hz: 0.0,
+        name,
+    };
+    client::send(&mut c, &hello).await.expect("hello");
+    c
 }
 
 fn main() {
@@ -119,8 +109,8 @@ fn main() {
     // 1 kHz loops alone first.
     let stop = Arc::new(AtomicBool::new(false));
     let (t, t_fifo) = (
-        ticker(Arc::clone(&stop), false),
-        ticker(Arc::clone(&stop), true),
+        lateness_probe(Arc::clone(&stop), false).expect("probe"),
+        lateness_probe(Arc::clone(&stop), true).expect("probe"),
     );
     std::thread::sleep(Duration::from_secs(3));
     stop.store(true, Ordering::Relaxed);
@@ -189,16 +179,7 @@ fn main() {
             Arc::clone(&measuring),
         );
         client_rt.spawn(async move {
-            let mut c = client::connect(addr, "localhost", &cert, &token)
-                .await
-                .expect("client");
-            let hello = ClientMessage::Hello {
-                point_budget: 100_000,
-                max_cloud_rate_hz: 30.0,
-                camera_rate_hz: 0.0,
-                name: format!("bench-{i}"),
-            };
-            client::send(&mut c, &hello).await.expect("hello");
+            let mut c = connect(addr, &cert, &token, format!("bench-{i}")).await;
             while let Some(Ok(m)) = c.next().await {
                 let Message::Binary(b) = m else { continue };
                 let now = wall_clock_ns();
@@ -221,16 +202,7 @@ fn main() {
     let stalled = {
         let (cert, token) = (cert_pem.clone(), token.as_str().to_string());
         client_rt.spawn(async move {
-            let mut c = client::connect(addr, "localhost", &cert, &token)
-                .await
-                .expect("client");
-            let hello = ClientMessage::Hello {
-                point_budget: 100_000,
-                max_cloud_rate_hz: 30.0,
-                camera_rate_hz: 0.0,
-                name: "stalled".into(),
-            };
-            client::send(&mut c, &hello).await.expect("hello");
+            let c = connect(addr, &cert, &token, "stalled".into()).await;
             tokio::time::sleep(Duration::from_hours(1)).await;
             drop(c);
         })
@@ -240,8 +212,8 @@ fn main() {
     let mut clouds: Vec<_> = (0..8).map(|s| synthetic::cloud(points, 0, s)).collect();
     let stop = Arc::new(AtomicBool::new(false));
     let (tick, tick_fifo) = (
-        ticker(Arc::clone(&stop), false),
-        ticker(Arc::clone(&stop), true),
+        lateness_probe(Arc::clone(&stop), false).expect("probe"),
+        lateness_probe(Arc::clone(&stop), true).expect("probe"),
     );
     std::thread::sleep(Duration::from_secs(1));
     measuring.store(true, Ordering::Relaxed);

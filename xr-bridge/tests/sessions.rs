@@ -270,3 +270,36 @@ async fn stalled_and_slow_clients_never_slow_the_others() {
     hub_push.join().expect("feeder");
     drop(stalled);
 }
+
+/// The robot side going silent (a zenoh peer that disappears) is announced to clients; the
+/// bridge keeps serving and says so again when data returns.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn silence_from_the_robot_is_announced() {
+    let bridge = TestBridge::start("silence", SessionLimits::default()).await;
+    let mut c = bridge.client().await;
+    client::send(&mut c, &hello(1000, 10.0))
+        .await
+        .expect("hello");
+    bridge
+        .hub
+        .push(synthetic::robot_sample("demo", wall_clock_ns()));
+    let text = until(&mut c, 10 * SECOND, "a silence warning", |_, m| match m {
+        ServerMessage::Notice(n) if n.level == spirit_xr_bridge::protocol::NoticeLevel::Warning => {
+            Some(n.text.clone())
+        }
+        _ => None,
+    })
+    .await;
+    assert!(text.contains("no data from the robot"), "{text}");
+    bridge
+        .hub
+        .push(synthetic::robot_sample("demo", wall_clock_ns()));
+    let text = until(&mut c, 10 * SECOND, "data again", |_, m| match m {
+        ServerMessage::Notice(n) if n.level == spirit_xr_bridge::protocol::NoticeLevel::Info => {
+            Some(n.text.clone())
+        }
+        _ => None,
+    })
+    .await;
+    assert!(text.contains("receiving data"), "{text}");
+}

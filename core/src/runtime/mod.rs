@@ -32,8 +32,8 @@ pub use live::{DEMO_ROBOT, LiveOptions, free_loopback_port, run_zenoh};
 pub use lockstep::{TICK_NS, run_lockstep};
 pub use nodes::{
     AuthorityFigures, AuthorityHooks, Counted, Counters, FrameTruth, Histogram, LoopContext,
-    authority_loop, haptic_loop, perceive_loop, realtime_priority, sensor_loop, sim_loop,
-    status_line,
+    authority_loop, haptic_loop, lateness_probe, perceive_loop, realtime_priority, sensor_loop,
+    sim_loop, status_line,
 };
 pub use perceive::{
     ClassicalEstimator, PerceptionOutput, PerceptionSetupError, PoseEstimator, PoseWithCovariance,

@@ -113,6 +113,30 @@ fn sleep_until(deadline: Instant) -> f64 {
         * 1e6
 }
 
+/// A 1 kHz loop that only measures its own wake-up lateness (µs) until `stop`, at normal
+/// priority or (`fifo`) with SCHED_FIFO as the demo's loops ask for: the benchmarks' probe of
+/// whether other work disturbs a control loop.
+pub fn lateness_probe(
+    stop: Arc<AtomicBool>,
+    fifo: bool,
+) -> std::io::Result<thread::JoinHandle<Histogram>> {
+    thread::Builder::new()
+        .name("loop-1khz".into())
+        .spawn(move || {
+            if fifo {
+                realtime_priority("lateness probe");
+            }
+            let mut h = Histogram::default();
+            let t0 = Instant::now();
+            let mut k = 0u64;
+            while !stop.load(Ordering::Relaxed) {
+                k += 1;
+                h.add(sleep_until(t0 + Duration::from_millis(k)));
+            }
+            h
+        })
+}
+
 /// Asks for real-time (SCHED_FIFO) scheduling of the calling 1 kHz loop thread. Needs
 /// CAP_SYS_NICE or root; without it the loop runs at normal priority and this is logged once.
 pub fn realtime_priority(loop_name: &str) {
