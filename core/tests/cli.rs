@@ -433,6 +433,7 @@ fn train_calibrate_and_ablate_a_small_dataset_end_to_end() {
             "FP",
             "RP+ICP-geo",
             "RT",
+            "EL",
             "CP",
             "GP-homo",
             "GP"
@@ -443,7 +444,7 @@ fn train_calibrate_and_ablate_a_small_dataset_end_to_end() {
         .lines()
         .map(|l| serde_json::from_str(l).expect("one JSON object per line"))
         .collect();
-    assert_eq!(lines.len(), 9 * 2 * 4, "every method × split × view");
+    assert_eq!(lines.len(), 10 * 2 * 4, "every method × split × view");
     let gp = lines
         .iter()
         .find(|l| l["method"] == "GP" && l["split"] == "ood")

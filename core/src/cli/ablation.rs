@@ -60,7 +60,7 @@ pub fn run(args: &AblationArgs) -> anyhow::Result<()> {
         ood: OodParams::default(),
         seed: args.seed,
     };
-    let bar = super::progress_bar((modes.len() * (2 * args.test_views + 4)) as u64, "views");
+    let bar = super::progress_bar((modes.len() * (2 * args.test_views + 5)) as u64, "views");
     let mut records: Vec<AblationRecord> = Vec::new();
     let mut global: Option<(f64, PreparedCloud)> = None;
     for mode in modes {

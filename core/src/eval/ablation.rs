@@ -8,12 +8,13 @@
 
 use std::time::Instant;
 
-use nalgebra::{Isometry3, Matrix6, Point3, Vector6};
+use nalgebra::{DVector, Isometry3, Matrix6, Point3, Vector6};
 
 use crate::cloud::PointCloud;
 use crate::dataset::{ModeDataset, Split};
-use crate::learned::fit::sample_cloud;
+use crate::learned::fit::{sample_cloud, view_inputs};
 use crate::learned::input::correspondences;
+use crate::learned::network::OUTPUT_DIM;
 use crate::learned::{Expert, UncertaintyKind};
 use crate::lie::{Covariance6, pose_error};
 use crate::registration::CloudRole;
@@ -22,6 +23,7 @@ use crate::registration::pipeline::{
 };
 use crate::task_mode::TaskMode;
 use crate::twin::OodParams;
+use crate::uncertainty::evidential::{EvidentialHead, EvidentialParams};
 use crate::uncertainty::isotropic::fit_isotropic;
 use crate::uncertainty::metrics::{auroc, coverage};
 
@@ -42,6 +44,9 @@ pub enum AblationMethod {
     RpIcpGeometric,
     /// The regressor with a fixed isotropic Σ.
     RT,
+    /// Deep evidential regression: a Normal-Inverse-Gamma head with the evidential loss on the
+    /// regressor's frozen backbone (its last hidden layer), fitted on the training views.
+    EL,
     /// The regressor with split-conformal per-output variances.
     CP,
     /// The regressor with the NTK GP, epistemic + σ_n² only (c(x,x) ablated).
@@ -53,13 +58,14 @@ pub enum AblationMethod {
 
 impl AblationMethod {
     /// Table order.
-    pub const ALL: [Self; 9] = [
+    pub const ALL: [Self; 10] = [
         Self::RG,
         Self::FG,
         Self::RP,
         Self::FP,
         Self::RpIcpGeometric,
         Self::RT,
+        Self::EL,
         Self::CP,
         Self::GpHomoscedastic,
         Self::GP,
@@ -74,6 +80,7 @@ impl AblationMethod {
             Self::FP => "FP",
             Self::RpIcpGeometric => "RP+ICP-geo",
             Self::RT => "RT",
+            Self::EL => "EL",
             Self::CP => "CP",
             Self::GpHomoscedastic => "GP-homo",
             Self::GP => "GP",
@@ -223,6 +230,23 @@ pub fn run_mode(
         on_view();
         isotropic.insert(m, fit_isotropic(&errors));
     }
+    // The evidential baseline's head, on the expert's frozen backbone and its training views.
+    let training: Vec<(DVector<f64>, Vec<f64>)> = view_inputs(
+        setup.data,
+        setup.partition,
+        &expert.input,
+        &[Split::Train],
+        None,
+    )
+    .into_iter()
+    .filter_map(|v| {
+        let feature = expert.hidden_feature(v.raw.as_ref().ok()?).ok()?;
+        Some((feature, expert.coding.encode(&v.truth).to_vec()))
+    })
+    .collect();
+    let (features, targets): (Vec<_>, Vec<_>) = training.into_iter().unzip();
+    let evidential = EvidentialHead::fit(&features, &targets, &EvidentialParams::default());
+    on_view();
     let mut records = Vec::new();
     let test = indices(setup.data, Split::Test, params.test_views);
     for (split, ood) in [("id", None), ("ood", Some((&params.ood, params.seed)))] {
@@ -279,6 +303,20 @@ pub fn run_mode(
             let t = Instant::now();
             let predicted = raw.as_ref().ok().and_then(|r| expert.predict(r).ok());
             let gp_ms = corr_ms + ms(t);
+            let t = Instant::now();
+            let el = raw.as_ref().ok().and_then(|r| {
+                let nig = evidential
+                    .as_ref()?
+                    .predict(&expert.hidden_feature(r).ok()?)?;
+                let gamma: [f64; OUTPUT_DIM] = std::array::from_fn(|o| nig[o].gamma);
+                let variances: [f64; OUTPUT_DIM] =
+                    std::array::from_fn(|o| nig[o].predictive_variance());
+                Some((
+                    expert.coding.decode(&gamma),
+                    expert.coding.covariance(&gamma, &variances),
+                ))
+            });
+            push(AblationMethod::EL, el, corr_ms + ms(t));
             for m in [
                 AblationMethod::RT,
                 AblationMethod::CP,

@@ -593,6 +593,12 @@ impl Expert {
         Ok((self.coding.decode(&y), y))
     }
 
+    /// The network's last hidden layer (ReLU of H2, 16 values) for raw correspondences: the
+    /// frozen backbone feature the evidential baseline's head reads.
+    pub fn hidden_feature(&self, raw: &DMatrix<f64>) -> Result<DVector<f64>, LearnedError> {
+        Ok(activations(&self.net, &self.normalizer, raw)?.a2)
+    }
+
     /// Network and GP on raw (un-normalised) correspondences.
     pub fn predict(&self, raw: &DMatrix<f64>) -> Result<Prediction, LearnedError> {
         check_finite(raw)?;

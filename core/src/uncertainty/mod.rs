@@ -11,6 +11,7 @@
 
 pub mod aleatoric;
 pub mod conformal;
+pub mod evidential;
 pub mod gp;
 pub mod isotropic;
 pub mod metrics;
