@@ -226,7 +226,10 @@ impl BridgeScene {
     }
 
     fn world_from_sensor_at(&self, stamp_ns: i64) -> Option<Isometry3<f64>> {
-        // Stamps arrive in order: search from the newest.
+        if stamp_ns == 0 {
+            // An unstamped sample: the newest pose is the best guess.
+            return self.sensor_history.back().map(|(_, w)| *w);
+        }
         self.sensor_history
             .iter()
             .rev()
