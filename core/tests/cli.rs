@@ -432,11 +432,15 @@ fn train_calibrate_and_ablate_a_small_dataset_end_to_end() {
             "RP",
             "FP",
             "RP+ICP-geo",
+            "GR",
             "RT",
+            "RT+ICP",
             "EL",
             "CP",
             "GP-homo",
-            "GP"
+            "GP",
+            "GP+ICP",
+            "GP+ICP-cal"
         ]
     );
     let lines: Vec<serde_json::Value> = std::fs::read_to_string(&dump)
@@ -444,7 +448,7 @@ fn train_calibrate_and_ablate_a_small_dataset_end_to_end() {
         .lines()
         .map(|l| serde_json::from_str(l).expect("one JSON object per line"))
         .collect();
-    assert_eq!(lines.len(), 10 * 2 * 4, "every method × split × view");
+    assert_eq!(lines.len(), 14 * 2 * 4, "every method × split × view");
     let gp = lines
         .iter()
         .find(|l| l["method"] == "GP" && l["split"] == "ood")
@@ -528,6 +532,23 @@ fn the_lockstep_demo_runs_on_the_committed_learned_experts() {
         failures * 10 <= frames,
         "the experts estimate nominal frames: {failures}/{frames}"
     );
+    // The optional ICP refinement of the regressed pose runs in the same loop.
+    let out = ok(&[
+        "demo",
+        "--lockstep",
+        "--models",
+        s(&models),
+        "--icp-refine",
+        "--duration",
+        "4",
+        "--json",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&out).expect("demo JSON");
+    let frames = v["perception"]["frames"].as_u64().expect("frames");
+    let failures = v["perception"]["failed"].as_u64().expect("failed");
+    assert!(frames >= 25 && failures * 10 <= frames, "{v}");
+    let e = fails(&["demo", "--lockstep", "--icp-refine", "--duration", "1"]);
+    assert!(e.contains("--models"), "{e}");
     let e = fails(&[
         "demo",
         "--lockstep",

@@ -59,8 +59,11 @@ pub fn run(args: &AblationArgs) -> anyhow::Result<()> {
         calibration_views: args.calibration_views,
         ood: OodParams::default(),
         seed: args.seed,
+        inlier: spirit_core::learned::inlier::InlierParams::default(),
     };
-    let bar = super::progress_bar((modes.len() * (2 * args.test_views + 5)) as u64, "views");
+    // Per mode: the test views twice, four classical calibrations, the inlier head, the GR and
+    // RT+ICP calibration, the evidential head.
+    let bar = super::progress_bar((modes.len() * (2 * args.test_views + 7)) as u64, "views");
     let mut records: Vec<AblationRecord> = Vec::new();
     let mut global: Option<(f64, PreparedCloud)> = None;
     for mode in modes {

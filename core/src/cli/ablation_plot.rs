@@ -167,11 +167,11 @@ pub fn write_plot(path: &Path, summaries: &[AblationSummary]) -> anyhow::Result<
         )?;
         bars(
             &panels[2],
-            "test NLL (clipped to [−20, 60])",
+            "test NLL (clipped to [−40, 60])",
             &names,
             &pick(&|s| (s.id_nll, s.ood_nll)),
             false,
-            (-20.0, 60.0),
+            (-40.0, 60.0),
         )?;
         bars(
             &panels[3],

@@ -46,6 +46,10 @@ pub struct DemoArgs {
     /// their own β (then `--beta` is not used) instead of partitioned RANSAC+ICP.
     #[arg(long, value_name = "DIR")]
     models: Option<PathBuf>,
+    /// With `--models`: refine the regressed pose by point-to-plane ICP against the partition
+    /// (paper §IV-A, "optionally"); Σ becomes Σ_GP + Σ_ICP.
+    #[arg(long, requires = "models")]
+    icp_refine: bool,
     /// Step every node in one thread on a simulated clock (deterministic, faster than real time)
     /// instead of running them as zenoh nodes on loopback.
     #[arg(long)]
@@ -77,11 +81,13 @@ pub fn demo_perception(
     twin: &TwinSource,
     beta: &std::path::Path,
     models: Option<&std::path::Path>,
+    icp_refine: bool,
 ) -> anyhow::Result<(DemoSetup, Box<dyn spirit_core::runtime::PoseEstimator>)> {
     let twin = twin.load()?;
     if let Some(dir) = models {
         let bvh = twin.bvh()?;
         let (mixture, beta) = super::models::load_mixture(dir, &twin, &bvh)?;
+        let mixture = mixture.with_icp_refinement(icp_refine);
         return Ok((DemoSetup::new(twin, beta)?, Box::new(mixture)));
     }
     let setup = DemoSetup::new(twin, load_beta(beta)?)?;
@@ -122,7 +128,12 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         !(args.lockstep && args.record.is_some()),
         "--record records zenoh traffic; a --lockstep run has none"
     );
-    let (setup, mut estimator) = demo_perception(&args.twin, &args.beta, args.models.as_deref())?;
+    let (setup, mut estimator) = demo_perception(
+        &args.twin,
+        &args.beta,
+        args.models.as_deref(),
+        args.icp_refine,
+    )?;
     let config = |variant, seed| {
         let mut c = ScenarioConfig::new(args.scenario, (args.duration * 1e9) as i64, seed);
         c.variant = variant;

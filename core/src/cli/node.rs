@@ -48,6 +48,9 @@ pub struct NodeArgs {
     /// `--beta`).
     #[arg(long, value_name = "DIR")]
     models: Option<PathBuf>,
+    /// perceive with `--models`: refine the regressed pose by point-to-plane ICP (Σ_GP + Σ_ICP).
+    #[arg(long, requires = "models")]
+    icp_refine: bool,
     /// Do not ask for SCHED_FIFO priority for 1 kHz loops.
     #[arg(long)]
     no_realtime: bool,
@@ -176,7 +179,11 @@ pub fn run(role: Role, args: &NodeArgs) -> anyhow::Result<()> {
         Role::Haptic => haptic_loop(&node, &mut haptic, &ctx)?,
         Role::Perceive => {
             let mut estimator: Box<dyn spirit_core::runtime::PoseEstimator> = match &args.models {
-                Some(dir) => Box::new(super::models::load_mixture(dir, &setup.twin, &setup.bvh)?.0),
+                Some(dir) => Box::new(
+                    super::models::load_mixture(dir, &setup.twin, &setup.bvh)?
+                        .0
+                        .with_icp_refinement(args.icp_refine),
+                ),
                 None => Box::new(setup.estimator()?),
             };
             let workers = rayon::ThreadPoolBuilder::new()

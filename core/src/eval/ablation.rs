@@ -8,12 +8,14 @@
 
 use std::time::Instant;
 
-use nalgebra::{DVector, Isometry3, Matrix6, Point3, Vector6};
+use nalgebra::{DMatrix, DVector, Isometry3, Matrix6, Point3, Vector6};
 
 use crate::cloud::PointCloud;
 use crate::dataset::{ModeDataset, Split};
-use crate::learned::fit::{sample_cloud, view_inputs};
-use crate::learned::input::correspondences;
+use crate::learned::fit::{STRESS_SEED, sample_cloud, view_inputs};
+use crate::learned::inlier::{InlierHead, InlierParams, InlierView, inlier_labels};
+use crate::learned::input::{correspondences_prepared, prepare_source};
+use crate::learned::mixture::refine_with_icp;
 use crate::learned::network::OUTPUT_DIM;
 use crate::learned::{Expert, UncertaintyKind};
 use crate::lie::{Covariance6, pose_error};
@@ -42,8 +44,15 @@ pub enum AblationMethod {
     /// paper: the learning-free uncertainty baseline).
     #[serde(rename = "RP+ICP-geo")]
     RpIcpGeometric,
+    /// Learned inlier weights on the regressor's frozen encoder + weighted Procrustes (deep
+    /// global registration style, [`crate::learned::inlier`]), fitted on the training views,
+    /// with a fixed isotropic Σ.
+    GR,
     /// The regressor with a fixed isotropic Σ.
     RT,
+    /// The regressor refined by point-to-plane ICP (paper §IV-A, "optionally"), fixed isotropic Σ.
+    #[serde(rename = "RT+ICP")]
+    RtIcp,
     /// Deep evidential regression: a Normal-Inverse-Gamma head with the evidential loss on the
     /// regressor's frozen backbone (its last hidden layer), fitted on the training views.
     EL,
@@ -54,21 +63,34 @@ pub enum AblationMethod {
     GpHomoscedastic,
     /// The regressor with the NTK GP, epistemic + σ_n² + c(x,x): the paper's method.
     GP,
+    /// Beyond the paper: the regressor refined by ICP with Σ = Σ_GP + Σ_ICP, what the
+    /// mixture reports with its ICP refinement on ([`crate::learned::mixture::refine_with_icp`]).
+    #[serde(rename = "GP+ICP")]
+    GpIcp,
+    /// Beyond the paper: as GP+ICP with Σ = a Σ_GP + b Σ_ICP, (a, b) chosen per mode by NLL on
+    /// the calibration views clean and corrupted ([`fit_combination`]). Ablation only: the
+    /// online path does not store (a, b).
+    #[serde(rename = "GP+ICP-cal")]
+    GpIcpCalibrated,
 }
 
 impl AblationMethod {
     /// Table order.
-    pub const ALL: [Self; 10] = [
+    pub const ALL: [Self; 14] = [
         Self::RG,
         Self::FG,
         Self::RP,
         Self::FP,
         Self::RpIcpGeometric,
+        Self::GR,
         Self::RT,
+        Self::RtIcp,
         Self::EL,
         Self::CP,
         Self::GpHomoscedastic,
         Self::GP,
+        Self::GpIcp,
+        Self::GpIcpCalibrated,
     ];
 
     /// The label in tables and dumps.
@@ -79,11 +101,15 @@ impl AblationMethod {
             Self::RP => "RP",
             Self::FP => "FP",
             Self::RpIcpGeometric => "RP+ICP-geo",
+            Self::GR => "GR",
             Self::RT => "RT",
+            Self::RtIcp => "RT+ICP",
             Self::EL => "EL",
             Self::CP => "CP",
             Self::GpHomoscedastic => "GP-homo",
             Self::GP => "GP",
+            Self::GpIcp => "GP+ICP",
+            Self::GpIcpCalibrated => "GP+ICP-cal",
         }
     }
 
@@ -143,6 +169,8 @@ pub struct AblationParams {
     pub ood: OodParams,
     /// Seed of the corruption.
     pub seed: u64,
+    /// The GR baseline's inlier head.
+    pub inlier: InlierParams,
 }
 
 fn ms(t: Instant) -> f64 {
@@ -179,6 +207,53 @@ fn classical_estimate(
         setup.world_from_partition.inverse() * out.result.target_from_source
     };
     Some((pose, out.result.covariance))
+}
+
+/// The inlier head's inputs for raw correspondences: per row the normalised input and the last
+/// encoder layer (7 + 80), and the view's pooled global feature (352).
+fn gr_features(expert: &Expert, raw: &DMatrix<f64>) -> Option<(DMatrix<f64>, DVector<f64>)> {
+    let f = expert.encoder_features(raw).ok()?;
+    let (x, local) = (&f.normalised, &f.local);
+    let (k, a, b) = (x.nrows(), x.ncols(), local.ncols());
+    let rows = DMatrix::from_fn(
+        k,
+        a + b,
+        |r, c| {
+            if c < a { x[(r, c)] } else { local[(r, c - a)] }
+        },
+    );
+    Some((rows, f.global))
+}
+
+/// The scales tried for Σ_GP in [`fit_combination`] (0: ICP's Σ alone).
+pub const COMBINATION_GP_SCALES: [f64; 7] = [0.0, 1e-3, 1e-2, 3e-2, 0.1, 0.3, 1.0];
+/// The scales tried for Σ_ICP (σ̂²H⁻¹ is overconfident: it sees only the final basin).
+pub const COMBINATION_ICP_SCALES: [f64; 9] = [1.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1e3, 3e3, 1e4];
+
+/// `[a, b]` minimising the mean Gaussian NLL of `a Σ_GP + b Σ_ICP` over `samples` (error of the
+/// refined pose, Σ_GP, Σ_ICP) on the grid [`COMBINATION_GP_SCALES`] × [`COMBINATION_ICP_SCALES`];
+/// `None` without samples or when no pair gives every sample a valid covariance.
+pub fn fit_combination(samples: &[(Vector6<f64>, Matrix6<f64>, Matrix6<f64>)]) -> Option<[f64; 2]> {
+    if samples.is_empty() {
+        return None;
+    }
+    let mut best: Option<(f64, [f64; 2])> = None;
+    for a in COMBINATION_GP_SCALES {
+        for b in COMBINATION_ICP_SCALES {
+            let mut total = 0.0;
+            for (error, gp, geometric) in samples {
+                match Covariance6::new(gp * a + geometric * b) {
+                    Ok(sigma) => total += sigma.negative_log_likelihood(error),
+                    Err(_) => total = f64::INFINITY,
+                }
+            }
+            let nll = total / samples.len() as f64;
+            if nll.is_finite() && best.is_none_or(|(n, _)| nll < n) {
+                best = Some((nll, [a, b]));
+            }
+        }
+    }
+    best.map(|(_, ab)| ab)
 }
 
 fn indices(data: &ModeDataset, split: Split, n: usize) -> Vec<usize> {
@@ -230,20 +305,93 @@ pub fn run_mode(
         on_view();
         isotropic.insert(m, fit_isotropic(&errors));
     }
-    // The evidential baseline's head, on the expert's frozen backbone and its training views.
-    let training: Vec<(DVector<f64>, Vec<f64>)> = view_inputs(
+    let training_views = view_inputs(
         setup.data,
         setup.partition,
         &expert.input,
         &[Split::Train],
         None,
-    )
-    .into_iter()
-    .filter_map(|v| {
-        let feature = expert.hidden_feature(v.raw.as_ref().ok()?).ok()?;
-        Some((feature, expert.coding.encode(&v.truth).to_vec()))
-    })
-    .collect();
+    );
+    // The GR baseline's inlier head, on the expert's frozen encoder and the training views.
+    let inlier_views: Vec<InlierView> = training_views
+        .iter()
+        .filter_map(|v| {
+            let raw = v.raw.as_ref().ok()?;
+            let (local, global) = gr_features(expert, raw)?;
+            Some(InlierView {
+                labels: inlier_labels(raw, &v.truth, params.inlier.inlier_threshold_m),
+                local,
+                global,
+            })
+        })
+        .collect();
+    let inliers = InlierHead::fit(&inlier_views, &params.inlier);
+    on_view();
+    let gr = |raw: &DMatrix<f64>| -> Option<Isometry3<f64>> {
+        let (local, global) = gr_features(expert, raw)?;
+        inliers.as_ref()?.estimate(raw, &local, &global).ok()
+    };
+    // The refined pose, Σ_GP of the regressed one and Σ_ICP.
+    let rt_icp = |source: &PreparedCloud, raw: &DMatrix<f64>| {
+        let p = expert.predict(raw).ok()?;
+        let gp = expert.covariance(&p, UncertaintyKind::Gp);
+        let (pose, geometric) = refine_with_icp(
+            source,
+            setup.partition,
+            &expert.input,
+            &p.partition_from_sensor,
+        )
+        .ok()?;
+        Some((pose, gp, geometric))
+    };
+    // Their isotropic Σ, from the calibration views like the classical methods'.
+    let mut gr_errors = Vec::new();
+    let mut rt_icp_errors = Vec::new();
+    for &i in &cal {
+        let truth = setup.data.samples[i].partition_from_sensor;
+        let Ok(source) = prepare_source(&sample_cloud(setup.data, i, None), &expert.input) else {
+            continue;
+        };
+        let Ok(raw) = correspondences_prepared(&source, setup.partition, &expert.input) else {
+            continue;
+        };
+        if let Some(pose) = gr(&raw) {
+            gr_errors.push(pose_error(&pose, &truth));
+        }
+        if let Some((pose, _, _)) = rt_icp(&source, &raw) {
+            rt_icp_errors.push(pose_error(&pose, &truth));
+        }
+    }
+    // The weights of GP+ICP-cal, by NLL on the calibration views clean and corrupted with the
+    // training's stress seed (as the GP's σ₀² is chosen; the evaluation corrupts with its own).
+    let mut combination_samples = Vec::new();
+    for ood in [None, Some((&params.ood, STRESS_SEED))] {
+        for &i in &cal {
+            let truth = setup.data.samples[i].partition_from_sensor;
+            let Ok(source) = prepare_source(&sample_cloud(setup.data, i, ood), &expert.input)
+            else {
+                continue;
+            };
+            let Ok(raw) = correspondences_prepared(&source, setup.partition, &expert.input) else {
+                continue;
+            };
+            if let Some((pose, gp, geometric)) = rt_icp(&source, &raw) {
+                combination_samples.push((pose_error(&pose, &truth), gp, geometric));
+            }
+        }
+    }
+    let combination = fit_combination(&combination_samples);
+    isotropic.insert(AblationMethod::GR, fit_isotropic(&gr_errors));
+    isotropic.insert(AblationMethod::RtIcp, fit_isotropic(&rt_icp_errors));
+    on_view();
+    // The evidential baseline's head, on the expert's frozen backbone and its training views.
+    let training: Vec<(DVector<f64>, Vec<f64>)> = training_views
+        .into_iter()
+        .filter_map(|v| {
+            let feature = expert.hidden_feature(v.raw.as_ref().ok()?).ok()?;
+            Some((feature, expert.coding.encode(&v.truth).to_vec()))
+        })
+        .collect();
     let (features, targets): (Vec<_>, Vec<_>) = training.into_iter().unzip();
     let evidential = EvidentialHead::fit(&features, &targets, &EvidentialParams::default());
     on_view();
@@ -295,8 +443,41 @@ pub fn run_mode(
             // The learned methods share one correspondence step; each is timed as it would run
             // online (correspondences + network [+ GP]).
             let t = Instant::now();
-            let raw = correspondences(&cloud, setup.partition, &expert.input);
+            let source = prepare_source(&cloud, &expert.input);
+            let raw = source.as_ref().map_err(|_| ()).and_then(|s| {
+                correspondences_prepared(s, setup.partition, &expert.input).map_err(|_| ())
+            });
             let corr_ms = ms(t);
+            let t = Instant::now();
+            let est = raw.as_ref().ok().and_then(&gr).and_then(|pose| {
+                let sigma = isotropic.get(&AblationMethod::GR).copied().flatten()?;
+                Some((pose, *sigma.matrix()))
+            });
+            push(AblationMethod::GR, est, corr_ms + ms(t));
+            let t = Instant::now();
+            let refined = match (&source, &raw) {
+                (Ok(s), Ok(r)) => rt_icp(s, r),
+                _ => None,
+            };
+            let refined_ms = corr_ms + ms(t);
+            let est = refined.as_ref().and_then(|(pose, _, _)| {
+                let sigma = isotropic.get(&AblationMethod::RtIcp).copied().flatten()?;
+                Some((*pose, *sigma.matrix()))
+            });
+            push(AblationMethod::RtIcp, est, refined_ms);
+            push(
+                AblationMethod::GpIcp,
+                refined.map(|(pose, gp, geometric)| (pose, gp + geometric)),
+                refined_ms,
+            );
+            push(
+                AblationMethod::GpIcpCalibrated,
+                refined.and_then(|(pose, gp, geometric)| {
+                    let [a, b] = combination?;
+                    Some((pose, gp * a + geometric * b))
+                }),
+                refined_ms,
+            );
             let t = Instant::now();
             let regressed = raw.as_ref().ok().and_then(|r| expert.regress(r).ok());
             let rt_ms = corr_ms + ms(t);
@@ -447,4 +628,37 @@ pub fn summarize(records: &[AblationRecord]) -> Vec<AblationSummary> {
             }
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::{Matrix6, Vector6};
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+    use rand_distr::{Distribution, StandardNormal};
+
+    use super::fit_combination;
+
+    #[test]
+    fn the_combination_fit_recovers_the_scales_errors_were_drawn_with() {
+        // Errors drawn from N(0, a Σ_GP + b Σ_ICP) with (a, b) on the grid: the NLL fit finds
+        // them, although Σ_GP and Σ_ICP vary from sample to sample and differ in shape.
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let (a, b) = (0.03, 300.0);
+        let samples: Vec<_> = (0..4000)
+            .map(|k| {
+                let s = 1.0 + (k % 7) as f64;
+                let gp = Matrix6::from_diagonal(&Vector6::new(1.0, 2.0, 1.0, 0.5, 0.5, 1.0)) * s;
+                let icp = Matrix6::from_diagonal(&Vector6::from_fn(|i, _| {
+                    1e-4 * (1.0 + ((i + k) % 3) as f64)
+                })) / s;
+                let sigma = gp * a + icp * b;
+                let l = sigma.cholesky().expect("PD").l();
+                let z = Vector6::from_fn(|_, _| StandardNormal.sample(&mut rng));
+                (l * z, gp, icp)
+            })
+            .collect();
+        assert_eq!(fit_combination(&samples), Some([a, b]));
+        assert_eq!(fit_combination(&[]), None);
+    }
 }

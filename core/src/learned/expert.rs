@@ -86,6 +86,17 @@ pub struct Prediction {
     pub prior_kernel: [f64; OUTPUT_DIM],
 }
 
+/// What the frozen encoder makes of one view's correspondences ([`Expert::encoder_features`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct EncoderFeatures {
+    /// The normalised input rows (K × 7).
+    pub normalised: DMatrix<f64>,
+    /// The last encoder layer per row (K × 80).
+    pub local: DMatrix<f64>,
+    /// The pooled global feature (352).
+    pub global: DVector<f64>,
+}
+
 /// An expert: network, coding, GP and calibration of one mode.
 #[derive(Debug, Clone)]
 pub struct Expert {
@@ -597,6 +608,21 @@ impl Expert {
     /// frozen backbone feature the evidential baseline's head reads.
     pub fn hidden_feature(&self, raw: &DMatrix<f64>) -> Result<DVector<f64>, LearnedError> {
         Ok(activations(&self.net, &self.normalizer, raw)?.a2)
+    }
+
+    /// The frozen encoder's view of raw correspondences, for the GR baseline's inlier head.
+    pub fn encoder_features(&self, raw: &DMatrix<f64>) -> Result<EncoderFeatures, LearnedError> {
+        check_finite(raw)?;
+        let normalised = self.normalizer.apply(raw);
+        let (local, global) = self
+            .net
+            .encode(&normalised)
+            .ok_or(LearnedError::NoCorrespondences)?;
+        Ok(EncoderFeatures {
+            normalised,
+            local,
+            global,
+        })
     }
 
     /// Network and GP on raw (un-normalised) correspondences.

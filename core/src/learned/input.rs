@@ -61,15 +61,32 @@ pub fn correspondences(
     target: &PreparedCloud,
     params: &InputParams,
 ) -> Result<DMatrix<f64>, LearnedError> {
+    correspondences_prepared(&prepare_source(sensor_cloud, params)?, target, params)
+}
+
+/// A sensor cloud down-sampled, with normals facing the sensor origin and FPFH: what
+/// [`correspondences_prepared`] matches and what the optional ICP refinement aligns.
+pub fn prepare_source(
+    sensor_cloud: &PointCloud,
+    params: &InputParams,
+) -> Result<PreparedCloud, LearnedError> {
     let mut timings = StageTimings::default();
-    let source = PreparedCloud::prepare(
+    Ok(PreparedCloud::prepare(
         sensor_cloud,
         CloudRole::Source,
         &params.pipeline(),
         &Point3::origin(),
         true,
         &mut timings,
-    )?;
+    )?)
+}
+
+/// [`correspondences`] of an already prepared source.
+pub fn correspondences_prepared(
+    source: &PreparedCloud,
+    target: &PreparedCloud,
+    params: &InputParams,
+) -> Result<DMatrix<f64>, LearnedError> {
     let (Some(fs), Some(ft)) = (&source.features, &target.features) else {
         return Err(LearnedError::NoCorrespondences);
     };

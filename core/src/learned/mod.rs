@@ -4,6 +4,7 @@
 //! experts with hard gating by the task state).
 //!
 //! - [`input`]: cloud → correspondence matrix, and its normalisation.
+//! - [`inlier`]: the GR baseline's learned inlier weights and weighted Procrustes.
 //! - [`network`]: the network as `f64` matrices (online forward pass).
 //! - [`ntk`]: closed-form Jacobians of the head (tangent features of the GP).
 //! - [`coding`](mod@coding): pose ↔ standardised outputs, output variances → DESIGN §2 Σ.
@@ -16,6 +17,7 @@ pub mod calibrate;
 pub mod coding;
 pub mod expert;
 pub mod fit;
+pub mod inlier;
 pub mod input;
 pub mod mixture;
 pub mod model_dir;
@@ -25,7 +27,7 @@ pub mod ntk;
 pub mod train;
 
 pub use coding::OutputCoding;
-pub use expert::{Calibration, Expert, GpConfig, Prediction, UncertaintyKind};
+pub use expert::{Calibration, EncoderFeatures, Expert, GpConfig, Prediction, UncertaintyKind};
 pub use input::{InputNormalizer, InputParams};
 pub use mixture::Mixture;
 pub use ntk::BayesianLayers;

@@ -150,6 +150,14 @@ impl Regressor {
     /// normalised by [`super::InputNormalizer`]): max and mean of every encoder layer's ReLU output
     /// over the rows, concatenated `[max₁, mean₁, max₂, mean₂, max₃, mean₃]`. `None` for no rows.
     pub fn global_feature(&self, correspondences: &DMatrix<f64>) -> Option<DVector<f64>> {
+        self.encode(correspondences).map(|(_, global)| global)
+    }
+
+    /// The encoder's per-correspondence output (ReLU of E3, one row of 80 per correspondence) and
+    /// the pooled global feature ([`Self::global_feature`]): what the GR baseline's inlier head
+    /// reads (PointNet-segmentation style, local feature beside the global one). `None` for no
+    /// rows or rows of the wrong width.
+    pub fn encode(&self, correspondences: &DMatrix<f64>) -> Option<(DMatrix<f64>, DVector<f64>)> {
         let n = correspondences.nrows();
         if n == 0 || correspondences.ncols() != INPUT_DIM {
             return None;
@@ -173,7 +181,7 @@ impl Regressor {
             x = z;
         }
         // The concatenation order above is per layer [max…, mean…]; see the diagram.
-        Some(DVector::from_vec(pooled))
+        Some((x, DVector::from_vec(pooled)))
     }
 
     /// The head applied to a global feature.

@@ -343,6 +343,61 @@ mod expert_on_the_twin {
     }
 
     #[test]
+    fn icp_refinement_tightens_the_regressed_pose_and_adds_a_psd_term() {
+        let f = fixture();
+        let (mut regressed, mut refined) = (0.0, 0.0);
+        for i in (0..f.data.samples.len()).filter(|&i| f.data.samples[i].split == Split::Test) {
+            let truth = f.data.samples[i].partition_from_sensor;
+            let source = super::super::input::prepare_source(
+                &sample_cloud(&f.data, i, None),
+                &f.expert.input,
+            )
+            .expect("source");
+            let raw =
+                super::super::input::correspondences_prepared(&source, &f.target, &f.expert.input)
+                    .expect("input");
+            let p = f.expert.predict(&raw).expect("predict");
+            let (pose, geometric) = super::super::mixture::refine_with_icp(
+                &source,
+                &f.target,
+                &f.expert.input,
+                &p.partition_from_sensor,
+            )
+            .expect("ICP from the regressed pose");
+            regressed += crate::lie::pose_error(&p.partition_from_sensor, &truth).norm_squared();
+            refined += crate::lie::pose_error(&pose, &truth).norm_squared();
+            // Σ_GP + Σ_ICP ⪰ Σ_GP: the added term is a covariance (symmetric, PSD).
+            let eig = nalgebra::SymmetricEigen::new(geometric).eigenvalues;
+            assert!(eig.min() >= -1e-12 * eig.max().abs(), "{eig}");
+            assert!((geometric - geometric.transpose()).norm() <= 1e-12 * geometric.norm());
+        }
+        assert!(
+            refined < 0.5 * regressed,
+            "ICP from the regressed pose: Σ‖δ‖² {refined} vs {regressed} before"
+        );
+    }
+
+    #[test]
+    fn the_encoder_features_are_the_pooled_global_feature_s_rows() {
+        let f = fixture();
+        let raw = test_input(f);
+        let features = f.expert.encoder_features(&raw).expect("features");
+        let (x, local, global) = (&features.normalised, &features.local, &features.global);
+        assert_eq!(
+            (x.nrows(), local.nrows(), local.ncols()),
+            (raw.nrows(), raw.nrows(), 80)
+        );
+        // The last layer's max and mean over the rows are the global feature's last 160 values.
+        let offset = global.len() - 160;
+        for c in 0..80 {
+            let column = local.column(c);
+            assert_eq!(column.max().to_bits(), global[offset + c].to_bits());
+            let mean = column.sum() / column.len() as f64;
+            assert!((mean - global[offset + 80 + c]).abs() <= 1e-12 * (1.0 + mean.abs()));
+        }
+    }
+
+    #[test]
     fn bad_clouds_are_errors_not_estimates() {
         let f = fixture();
         let empty = PointCloud::new("sensor", vec![]);

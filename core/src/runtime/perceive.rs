@@ -175,7 +175,11 @@ impl PerceptionOutput {
 
 impl PoseEstimator for crate::learned::Mixture {
     fn method(&self) -> &'static str {
-        "rt+gp"
+        if self.icp_refinement() {
+            "rt+icp+gp"
+        } else {
+            "rt+gp"
+        }
     }
 
     fn estimate(
