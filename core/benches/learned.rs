@@ -5,14 +5,16 @@
 //! the full pipeline (down-sampling, normals, FPFH, correspondences, network, Σ) per frame, the
 //! estimate-only time (same without the GP), and their ratio — for the committed experts
 //! (`assets/models`, whole-head NTK, exact), for the same GP on 64 and 128 inducing views (DTC),
-//! and for the same networks with a last-layer GP.
+//! and for the same networks with a last-layer GP; and the optional ICP refinement of the
+//! regressed pose (point-to-plane, from the regressed pose, against the partition).
 
 use std::path::Path;
 use std::time::Instant;
 
 use spirit_core::cloud::{PointCloud, SpatialIndex};
 use spirit_core::eval::registration::{TWIN_DENSITY_PER_M2, quantile};
-use spirit_core::learned::input::{correspondences, prepare_target};
+use spirit_core::learned::input::{correspondences_prepared, prepare_source, prepare_target};
+use spirit_core::learned::refinement::refine_with_icp;
 use spirit_core::learned::{BayesianLayers, Expert, GpConfig, UncertaintyKind, model_file};
 use spirit_core::twin::{DepthCamera, DigitalTwin, TaskMode, ViewSamplingParams, sample_views};
 
@@ -39,6 +41,7 @@ fn main() {
         .build()
         .expect("pool");
     let mut all = [
+        Vec::new(),
         Vec::new(),
         Vec::new(),
         Vec::new(),
@@ -91,7 +94,9 @@ fn main() {
             pool.install(|| {
                 for _ in 0..REPS {
                     let t = Instant::now();
-                    let x = correspondences(&cloud, &target, &expert.input).expect("input");
+                    let source = prepare_source(&cloud, &expert.input).expect("source");
+                    let x =
+                        correspondences_prepared(&source, &target, &expert.input).expect("input");
                     let features = t.elapsed().as_secs_f64() * 1e3;
                     let t = Instant::now();
                     let _ = std::hint::black_box(expert.regress(&x).expect("regress"));
@@ -100,6 +105,12 @@ fn main() {
                     let p = expert.predict(&x).expect("predict");
                     let _ = std::hint::black_box(expert.covariance(&p, UncertaintyKind::Gp));
                     let with_gp = t.elapsed().as_secs_f64() * 1e3;
+                    let t = Instant::now();
+                    let _ = std::hint::black_box(
+                        refine_with_icp(&source, &target, &expert.input, &p.partition_from_sensor)
+                            .expect("ICP"),
+                    );
+                    let icp = t.elapsed().as_secs_f64() * 1e3;
                     let t = Instant::now();
                     let p = last.predict(&x).expect("predict");
                     let _ = std::hint::black_box(last.covariance(&p, UncertaintyKind::Gp));
@@ -111,17 +122,24 @@ fn main() {
                         let _ = std::hint::black_box(e.covariance(&p, UncertaintyKind::Gp));
                         *slot = t.elapsed().as_secs_f64() * 1e3;
                     }
-                    for (slot, v) in all
-                        .iter_mut()
-                        .zip([features, network, with_gp, with_last, sparse[0], sparse[1]])
-                    {
+                    for (slot, v) in all.iter_mut().zip([
+                        features, network, with_gp, with_last, sparse[0], sparse[1], icp,
+                    ]) {
                         slot.push(v);
                     }
                 }
             });
         }
     }
-    let [features, network, with_gp, with_last, with_64, with_128] = &all;
+    let [
+        features,
+        network,
+        with_gp,
+        with_last,
+        with_64,
+        with_128,
+        icp,
+    ] = &all;
     let median = |v: &[f64]| quantile(v, 0.5);
     let frame_rt = median(features) + median(network);
     let frame_gp = median(features) + median(with_gp);
@@ -147,6 +165,10 @@ fn main() {
         median(with_last)
     );
     println!(
+        "  ICP refinement                    {:>8.3} ms",
+        median(icp)
+    );
+    println!(
         "  per frame: estimate only {frame_rt:.3} ms ({:.1} frames/s)",
         1e3 / frame_rt
     );
@@ -170,5 +192,10 @@ fn main() {
         "  per frame: with last-layer GP Σ {frame_last:.3} ms ({:.1} frames/s), ratio {:.3}",
         1e3 / frame_last,
         frame_last / frame_rt
+    );
+    let frame_icp = frame_gp + median(icp);
+    println!(
+        "  per frame: with whole-head GP Σ and ICP refinement {frame_icp:.3} ms ({:.1} frames/s)",
+        1e3 / frame_icp
     );
 }

@@ -392,6 +392,15 @@ fn train_calibrate_and_ablate_a_small_dataset_end_to_end() {
         expert.beta.is_some_and(|b| b > 0.0),
         "β stored in the expert"
     );
+    let icp = expert.icp.expect("the ICP-refined estimate calibrated too");
+    assert!(
+        icp.beta > 0.0 && icp.gp_scale > 0.0 && icp.icp_scale > 0.0,
+        "{icp:?}"
+    );
+    assert_eq!(
+        cal["icp_refined"]["modes"].as_array().map(Vec::len),
+        Some(4)
+    );
     let out = ok(&[
         "eval",
         "ablation",
@@ -439,8 +448,7 @@ fn train_calibrate_and_ablate_a_small_dataset_end_to_end() {
             "CP",
             "GP-homo",
             "GP",
-            "GP+ICP",
-            "GP+ICP-cal"
+            "GP+ICP"
         ]
     );
     let lines: Vec<serde_json::Value> = std::fs::read_to_string(&dump)
@@ -448,7 +456,16 @@ fn train_calibrate_and_ablate_a_small_dataset_end_to_end() {
         .lines()
         .map(|l| serde_json::from_str(l).expect("one JSON object per line"))
         .collect();
-    assert_eq!(lines.len(), 14 * 2 * 4, "every method × split × view");
+    assert_eq!(lines.len(), 13 * 2 * 4, "every method × split × view");
+    // GP+ICP reads the combination `calibrate` stored (a 3-epoch network's pose may be too far
+    // off for ICP on some views).
+    assert!(
+        lines
+            .iter()
+            .filter(|l| l["method"] == "GP+ICP")
+            .any(|l| l["covariance"].as_array().map(Vec::len) == Some(36)),
+        "GP+ICP estimates with the calibrated Σ"
+    );
     let gp = lines
         .iter()
         .find(|l| l["method"] == "GP" && l["split"] == "ood")

@@ -52,7 +52,7 @@ impl EmbeddedDemo {
         let (setup, estimator): (DemoSetup, Box<dyn PoseEstimator>) = if let Some(dir) = models {
             let bvh = twin.bvh().map_err(|e| format!("twin: {e}"))?;
             let (mixture, beta) =
-                model_dir::read_mixture(dir, &twin, &bvh).map_err(|e| e.to_string())?;
+                model_dir::read_mixture(dir, &twin, &bvh, false).map_err(|e| e.to_string())?;
             let setup = DemoSetup::new(twin, beta).map_err(|e| format!("demo setup: {e}"))?;
             (setup, Box::new(mixture))
         } else {

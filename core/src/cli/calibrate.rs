@@ -98,7 +98,7 @@ fn run_learned(
     models: &std::path::Path,
     data: &std::path::Path,
 ) -> anyhow::Result<()> {
-    use spirit_core::learned::calibrate::{BetaParams, calibrate_expert};
+    use spirit_core::learned::calibrate::{BetaParams, calibrate_expert, calibrate_icp};
     use spirit_core::learned::input::prepare_target;
     use spirit_core::learned::model_file;
     use spirit_core::twin::TaskMode;
@@ -122,6 +122,7 @@ fn run_learned(
         ..BetaParams::default()
     };
     let mut out = Vec::new();
+    let mut out_icp = Vec::new();
     for mode in TaskMode::ALL {
         let mut expert = super::models::read_expert(models, mode)?;
         let dataset = super::train::read_dataset(data, mode)?;
@@ -136,15 +137,33 @@ fn run_learned(
             100.0 * b.false_teleop_rate,
             100.0 * b.ood_detection_rate
         );
+        let (icp, refined) = calibrate_icp(&expert, &dataset, &target, &params)
+            .with_context(|| format!("calibrating {mode}'s ICP-refined estimate"))?;
+        eprintln!(
+            "{:<12} with ICP refinement: Σ = {:.0e} Σ_GP + {:.0e} Σ_ICP, β = {:.3e}  (false-teleop {:.1} %, OOD detected {:.1} %)",
+            "",
+            icp.gp_scale,
+            icp.icp_scale,
+            icp.beta,
+            100.0 * refined.false_teleop_rate,
+            100.0 * refined.ood_detection_rate
+        );
         expert.beta = Some(b.beta);
+        expert.icp = Some(icp);
         let path = models.join(format!("{mode}.safetensors"));
         std::fs::write(&path, model_file::encode(&expert)?)
             .with_context(|| format!("writing {}", path.display()))?;
         out.push(b);
+        out_icp.push(serde_json::json!({ "combination": icp, "beta": refined }));
     }
     let path = models.join("calibration.json");
-    let json =
-        serde_json::json!({ "version": 1, "method": "rt+gp", "params": params, "modes": out });
+    let json = serde_json::json!({
+        "version": 2,
+        "method": "rt+gp",
+        "params": params,
+        "modes": out,
+        "icp_refined": { "method": "rt+icp+gp", "modes": out_icp },
+    });
     std::fs::write(&path, serde_json::to_string_pretty(&json)? + "\n")
         .with_context(|| format!("writing {}", path.display()))?;
     println!("{}", path.display());

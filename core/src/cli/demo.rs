@@ -47,7 +47,8 @@ pub struct DemoArgs {
     #[arg(long, value_name = "DIR")]
     models: Option<PathBuf>,
     /// With `--models`: refine the regressed pose by point-to-plane ICP against the partition
-    /// (paper §IV-A, "optionally"); Σ becomes Σ_GP + Σ_ICP.
+    /// (paper §IV-A, "optionally"); Σ becomes a Σ_GP + b Σ_ICP with its own β, both calibrated
+    /// by `spirit calibrate --models`.
     #[arg(long, requires = "models")]
     icp_refine: bool,
     /// Step every node in one thread on a simulated clock (deterministic, faster than real time)
@@ -86,8 +87,7 @@ pub fn demo_perception(
     let twin = twin.load()?;
     if let Some(dir) = models {
         let bvh = twin.bvh()?;
-        let (mixture, beta) = super::models::load_mixture(dir, &twin, &bvh)?;
-        let mixture = mixture.with_icp_refinement(icp_refine);
+        let (mixture, beta) = super::models::load_mixture(dir, &twin, &bvh, icp_refine)?;
         return Ok((DemoSetup::new(twin, beta)?, Box::new(mixture)));
     }
     let setup = DemoSetup::new(twin, load_beta(beta)?)?;

@@ -48,7 +48,8 @@ pub struct NodeArgs {
     /// `--beta`).
     #[arg(long, value_name = "DIR")]
     models: Option<PathBuf>,
-    /// perceive with `--models`: refine the regressed pose by point-to-plane ICP (Σ_GP + Σ_ICP).
+    /// With `--models`: perceive refines the regressed pose by point-to-plane ICP (Σ = a Σ_GP +
+    /// b Σ_ICP), and authority uses the refined estimate's β; give it to both.
     #[arg(long, requires = "models")]
     icp_refine: bool,
     /// Do not ask for SCHED_FIFO priority for 1 kHz loops.
@@ -95,7 +96,7 @@ pub fn run(role: Role, args: &NodeArgs) -> anyhow::Result<()> {
     );
     let beta = if role == Role::Authority {
         match &args.models {
-            Some(dir) => super::models::load_learned_beta(dir)?,
+            Some(dir) => super::models::load_learned_beta(dir, args.icp_refine)?,
             None => load_beta(&args.beta)?,
         }
     } else {
@@ -180,9 +181,7 @@ pub fn run(role: Role, args: &NodeArgs) -> anyhow::Result<()> {
         Role::Perceive => {
             let mut estimator: Box<dyn spirit_core::runtime::PoseEstimator> = match &args.models {
                 Some(dir) => Box::new(
-                    super::models::load_mixture(dir, &setup.twin, &setup.bvh)?
-                        .0
-                        .with_icp_refinement(args.icp_refine),
+                    super::models::load_mixture(dir, &setup.twin, &setup.bvh, args.icp_refine)?.0,
                 ),
                 None => Box::new(setup.estimator()?),
             };

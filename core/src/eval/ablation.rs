@@ -12,11 +12,11 @@ use nalgebra::{DMatrix, DVector, Isometry3, Matrix6, Point3, Vector6};
 
 use crate::cloud::PointCloud;
 use crate::dataset::{ModeDataset, Split};
-use crate::learned::fit::{STRESS_SEED, sample_cloud, view_inputs};
+use crate::learned::fit::{sample_cloud, view_inputs};
 use crate::learned::inlier::{InlierHead, InlierParams, InlierView, inlier_labels};
 use crate::learned::input::{correspondences_prepared, prepare_source};
-use crate::learned::mixture::refine_with_icp;
 use crate::learned::network::OUTPUT_DIM;
+use crate::learned::refinement::refine_with_icp;
 use crate::learned::{Expert, UncertaintyKind};
 use crate::lie::{Covariance6, pose_error};
 use crate::registration::CloudRole;
@@ -63,20 +63,16 @@ pub enum AblationMethod {
     GpHomoscedastic,
     /// The regressor with the NTK GP, epistemic + σ_n² + c(x,x): the paper's method.
     GP,
-    /// Beyond the paper: the regressor refined by ICP with Σ = Σ_GP + Σ_ICP, what the
-    /// mixture reports with its ICP refinement on ([`crate::learned::mixture::refine_with_icp`]).
+    /// Beyond the paper: the regressor refined by ICP with Σ = a Σ_GP + b Σ_ICP, the expert's
+    /// calibrated combination ([`crate::learned::refinement`]): what the mixture reports with
+    /// its ICP refinement on. Fails on every view when the expert has no such calibration.
     #[serde(rename = "GP+ICP")]
     GpIcp,
-    /// Beyond the paper: as GP+ICP with Σ = a Σ_GP + b Σ_ICP, (a, b) chosen per mode by NLL on
-    /// the calibration views clean and corrupted ([`fit_combination`]). Ablation only: the
-    /// online path does not store (a, b).
-    #[serde(rename = "GP+ICP-cal")]
-    GpIcpCalibrated,
 }
 
 impl AblationMethod {
     /// Table order.
-    pub const ALL: [Self; 14] = [
+    pub const ALL: [Self; 13] = [
         Self::RG,
         Self::FG,
         Self::RP,
@@ -90,7 +86,6 @@ impl AblationMethod {
         Self::GpHomoscedastic,
         Self::GP,
         Self::GpIcp,
-        Self::GpIcpCalibrated,
     ];
 
     /// The label in tables and dumps.
@@ -109,7 +104,6 @@ impl AblationMethod {
             Self::GpHomoscedastic => "GP-homo",
             Self::GP => "GP",
             Self::GpIcp => "GP+ICP",
-            Self::GpIcpCalibrated => "GP+ICP-cal",
         }
     }
 
@@ -225,37 +219,6 @@ fn gr_features(expert: &Expert, raw: &DMatrix<f64>) -> Option<(DMatrix<f64>, DVe
     Some((rows, f.global))
 }
 
-/// The scales tried for Σ_GP in [`fit_combination`] (0: ICP's Σ alone).
-pub const COMBINATION_GP_SCALES: [f64; 7] = [0.0, 1e-3, 1e-2, 3e-2, 0.1, 0.3, 1.0];
-/// The scales tried for Σ_ICP (σ̂²H⁻¹ is overconfident: it sees only the final basin).
-pub const COMBINATION_ICP_SCALES: [f64; 9] = [1.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1e3, 3e3, 1e4];
-
-/// `[a, b]` minimising the mean Gaussian NLL of `a Σ_GP + b Σ_ICP` over `samples` (error of the
-/// refined pose, Σ_GP, Σ_ICP) on the grid [`COMBINATION_GP_SCALES`] × [`COMBINATION_ICP_SCALES`];
-/// `None` without samples or when no pair gives every sample a valid covariance.
-pub fn fit_combination(samples: &[(Vector6<f64>, Matrix6<f64>, Matrix6<f64>)]) -> Option<[f64; 2]> {
-    if samples.is_empty() {
-        return None;
-    }
-    let mut best: Option<(f64, [f64; 2])> = None;
-    for a in COMBINATION_GP_SCALES {
-        for b in COMBINATION_ICP_SCALES {
-            let mut total = 0.0;
-            for (error, gp, geometric) in samples {
-                match Covariance6::new(gp * a + geometric * b) {
-                    Ok(sigma) => total += sigma.negative_log_likelihood(error),
-                    Err(_) => total = f64::INFINITY,
-                }
-            }
-            let nll = total / samples.len() as f64;
-            if nll.is_finite() && best.is_none_or(|(n, _)| nll < n) {
-                best = Some((nll, [a, b]));
-            }
-        }
-    }
-    best.map(|(_, ab)| ab)
-}
-
 fn indices(data: &ModeDataset, split: Split, n: usize) -> Vec<usize> {
     let all: Vec<usize> = (0..data.samples.len())
         .filter(|&i| data.samples[i].split == split)
@@ -362,25 +325,6 @@ pub fn run_mode(
             rt_icp_errors.push(pose_error(&pose, &truth));
         }
     }
-    // The weights of GP+ICP-cal, by NLL on the calibration views clean and corrupted with the
-    // training's stress seed (as the GP's σ₀² is chosen; the evaluation corrupts with its own).
-    let mut combination_samples = Vec::new();
-    for ood in [None, Some((&params.ood, STRESS_SEED))] {
-        for &i in &cal {
-            let truth = setup.data.samples[i].partition_from_sensor;
-            let Ok(source) = prepare_source(&sample_cloud(setup.data, i, ood), &expert.input)
-            else {
-                continue;
-            };
-            let Ok(raw) = correspondences_prepared(&source, setup.partition, &expert.input) else {
-                continue;
-            };
-            if let Some((pose, gp, geometric)) = rt_icp(&source, &raw) {
-                combination_samples.push((pose_error(&pose, &truth), gp, geometric));
-            }
-        }
-    }
-    let combination = fit_combination(&combination_samples);
     isotropic.insert(AblationMethod::GR, fit_isotropic(&gr_errors));
     isotropic.insert(AblationMethod::RtIcp, fit_isotropic(&rt_icp_errors));
     on_view();
@@ -467,14 +411,8 @@ pub fn run_mode(
             push(AblationMethod::RtIcp, est, refined_ms);
             push(
                 AblationMethod::GpIcp,
-                refined.map(|(pose, gp, geometric)| (pose, gp + geometric)),
-                refined_ms,
-            );
-            push(
-                AblationMethod::GpIcpCalibrated,
                 refined.and_then(|(pose, gp, geometric)| {
-                    let [a, b] = combination?;
-                    Some((pose, gp * a + geometric * b))
+                    Some((pose, expert.icp?.covariance(&gp, &geometric)))
                 }),
                 refined_ms,
             );
@@ -628,37 +566,4 @@ pub fn summarize(records: &[AblationRecord]) -> Vec<AblationSummary> {
             }
         })
         .collect()
-}
-
-#[cfg(test)]
-mod tests {
-    use nalgebra::{Matrix6, Vector6};
-    use rand::SeedableRng;
-    use rand_chacha::ChaCha8Rng;
-    use rand_distr::{Distribution, StandardNormal};
-
-    use super::fit_combination;
-
-    #[test]
-    fn the_combination_fit_recovers_the_scales_errors_were_drawn_with() {
-        // Errors drawn from N(0, a Σ_GP + b Σ_ICP) with (a, b) on the grid: the NLL fit finds
-        // them, although Σ_GP and Σ_ICP vary from sample to sample and differ in shape.
-        let mut rng = ChaCha8Rng::seed_from_u64(4);
-        let (a, b) = (0.03, 300.0);
-        let samples: Vec<_> = (0..4000)
-            .map(|k| {
-                let s = 1.0 + (k % 7) as f64;
-                let gp = Matrix6::from_diagonal(&Vector6::new(1.0, 2.0, 1.0, 0.5, 0.5, 1.0)) * s;
-                let icp = Matrix6::from_diagonal(&Vector6::from_fn(|i, _| {
-                    1e-4 * (1.0 + ((i + k) % 3) as f64)
-                })) / s;
-                let sigma = gp * a + icp * b;
-                let l = sigma.cholesky().expect("PD").l();
-                let z = Vector6::from_fn(|_, _| StandardNormal.sample(&mut rng));
-                (l * z, gp, icp)
-            })
-            .collect();
-        assert_eq!(fit_combination(&samples), Some([a, b]));
-        assert_eq!(fit_combination(&[]), None);
-    }
 }

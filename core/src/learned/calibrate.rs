@@ -1,11 +1,17 @@
 //! β per mode for the learned estimate (DESIGN §3.3, paper eq. 4): the upper bound — or a stated
 //! quantile — of tr Σ on the nominal validation views, with the false-teleoperation rate it
-//! implies on the ID test views and the detection rate on the same views OOD-corrupted.
+//! implies on the ID test views and the detection rate on the same views OOD-corrupted; and the
+//! same for the ICP-refined estimate, whose Σ weights are fitted first ([`calibrate_icp`]).
+
+use rayon::prelude::*;
 
 use super::LearnedError;
 use super::expert::{Expert, UncertaintyKind};
-use super::fit::view_inputs;
+use super::fit::{STRESS_SEED, sample_cloud, view_inputs};
+use super::input::{correspondences_prepared, prepare_source};
+use super::refinement::{IcpCombination, RefinedSample, fit_combination, refine_with_icp};
 use crate::dataset::{ModeDataset, Split};
+use crate::lie::pose_error;
 use crate::registration::pipeline::PreparedCloud;
 use crate::task_mode::TaskMode;
 use crate::twin::OodParams;
@@ -79,6 +85,102 @@ pub fn calibrate_expert(
     target: &PreparedCloud,
     params: &BetaParams,
 ) -> Result<LearnedBeta, LearnedError> {
+    check_params(params)?;
+    let val = traces(expert, data, target, Split::Validation, None);
+    let id = traces(expert, data, target, Split::Test, None);
+    let ood = traces(
+        expert,
+        data,
+        target,
+        Split::Test,
+        Some((&params.ood, params.seed)),
+    );
+    beta_from_traces(data.header.mode, val, &id, &ood, params)
+}
+
+/// The refined estimate of every view of `split`: error, Σ_GP of the regressed pose, Σ_ICP; `None`
+/// where a stage failed (no estimate).
+fn refined_samples(
+    expert: &Expert,
+    data: &ModeDataset,
+    target: &PreparedCloud,
+    split: Split,
+    ood: Option<(&OodParams, u64)>,
+) -> Vec<Option<RefinedSample>> {
+    (0..data.samples.len())
+        .into_par_iter()
+        .filter(|&i| data.samples[i].split == split)
+        .map(|i| {
+            let source = prepare_source(&sample_cloud(data, i, ood), &expert.input).ok()?;
+            let raw = correspondences_prepared(&source, target, &expert.input).ok()?;
+            let p = expert.predict(&raw).ok()?;
+            let gp = expert.covariance(&p, UncertaintyKind::Gp);
+            let (pose, icp) =
+                refine_with_icp(&source, target, &expert.input, &p.partition_from_sensor).ok()?;
+            Some((
+                pose_error(&pose, &data.samples[i].partition_from_sensor),
+                gp,
+                icp,
+            ))
+        })
+        .collect()
+}
+
+/// Calibrates the ICP-refined estimate of `expert` ([`super::refinement`]): (a, b) by NLL on the
+/// validation views clean and corrupted with the training's stress seed, then β as
+/// [`calibrate_expert`] does, on the refined Σ.
+pub fn calibrate_icp(
+    expert: &Expert,
+    data: &ModeDataset,
+    target: &PreparedCloud,
+    params: &BetaParams,
+) -> Result<(IcpCombination, LearnedBeta), LearnedError> {
+    check_params(params)?;
+    let mode = data.header.mode;
+    let clean = refined_samples(expert, data, target, Split::Validation, None);
+    let stress = refined_samples(
+        expert,
+        data,
+        target,
+        Split::Validation,
+        Some((&params.ood, STRESS_SEED)),
+    );
+    let fit: Vec<RefinedSample> = clean.iter().chain(&stress).flatten().copied().collect();
+    let [gp_scale, icp_scale] = fit_combination(&fit).ok_or_else(|| {
+        LearnedError::Calibration(format!(
+            "{mode}: no validation view gave a refined estimate to fit its Σ on"
+        ))
+    })?;
+    let mut combination = IcpCombination {
+        gp_scale,
+        icp_scale,
+        beta: f64::NAN,
+    };
+    let trace = |samples: Vec<Option<RefinedSample>>| -> Vec<f64> {
+        samples
+            .into_iter()
+            .map(|s| {
+                s.map_or(f64::INFINITY, |(_, gp, icp)| {
+                    combination.covariance(&gp, &icp).trace()
+                })
+            })
+            .collect()
+    };
+    let val = trace(clean);
+    let id = trace(refined_samples(expert, data, target, Split::Test, None));
+    let ood = trace(refined_samples(
+        expert,
+        data,
+        target,
+        Split::Test,
+        Some((&params.ood, params.seed)),
+    ));
+    let beta = beta_from_traces(mode, val, &id, &ood, params)?;
+    combination.beta = beta.beta;
+    Ok((combination, beta))
+}
+
+fn check_params(params: &BetaParams) -> Result<(), LearnedError> {
     let valid = params.quantile > 0.0
         && params.quantile <= 1.0
         && params.margin.is_finite()
@@ -89,14 +191,22 @@ pub fn calibrate_expert(
             params.quantile, params.margin
         )));
     }
-    let mut val: Vec<f64> = traces(expert, data, target, Split::Validation, None)
-        .into_iter()
-        .filter(|t| t.is_finite())
-        .collect();
+    Ok(())
+}
+
+/// β = margin × the quantile of the finite validation traces, and its rates on the test traces
+/// (infinite: no estimate).
+fn beta_from_traces(
+    mode: TaskMode,
+    validation: Vec<f64>,
+    id: &[f64],
+    ood: &[f64],
+    params: &BetaParams,
+) -> Result<LearnedBeta, LearnedError> {
+    let mut val: Vec<f64> = validation.into_iter().filter(|t| t.is_finite()).collect();
     if val.is_empty() {
         return Err(LearnedError::Calibration(format!(
-            "{}: no validation view gave an estimate",
-            data.header.mode
+            "{mode}: no validation view gave an estimate"
         )));
     }
     val.sort_by(f64::total_cmp);
@@ -109,20 +219,12 @@ pub fn calibrate_expert(
             t.iter().filter(|&&x| x > beta).count() as f64 / t.len() as f64
         }
     };
-    let id = traces(expert, data, target, Split::Test, None);
-    let ood = traces(
-        expert,
-        data,
-        target,
-        Split::Test,
-        Some((&params.ood, params.seed)),
-    );
     Ok(LearnedBeta {
-        mode: data.header.mode,
+        mode,
         beta,
         validation_views: val.len(),
         test_views: id.len(),
-        false_teleop_rate: rate(&id),
-        ood_detection_rate: rate(&ood),
+        false_teleop_rate: rate(id),
+        ood_detection_rate: rate(ood),
     })
 }

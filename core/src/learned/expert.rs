@@ -7,6 +7,7 @@ use super::input::{InputNormalizer, InputParams};
 use super::model_file::{ExpertHeader, MODEL_FORMAT, MODEL_VERSION, TrainingRecord};
 use super::network::{HeadActivations, OUTPUT_DIM, Regressor};
 use super::ntk::{BayesianLayers, TangentSummary, ntk_kernel, tangent_features};
+use super::refinement::IcpCombination;
 use super::train::Examples;
 use super::{LearnedError, OutputCoding};
 use crate::lie::pose_error;
@@ -116,6 +117,8 @@ pub struct Expert {
     pub calibration: Calibration,
     /// β, when calibrated.
     pub beta: Option<f64>,
+    /// Σ and β of the ICP-refined estimate, when calibrated.
+    pub icp: Option<IcpCombination>,
     /// Provenance.
     pub training: TrainingRecord,
     train_global: Vec<DVector<f64>>,
@@ -491,6 +494,7 @@ impl Expert {
                 isotropic: [1.0, 1.0],
             },
             beta: None,
+            icp: None,
             training,
             train_global,
             gp_state,
@@ -558,6 +562,7 @@ impl Expert {
             gp: header.gp,
             calibration: header.calibration,
             beta: header.beta,
+            icp: header.icp,
             training: header.training,
             train_global,
             gp_state,
@@ -577,6 +582,7 @@ impl Expert {
             gp: self.gp,
             calibration: self.calibration.clone(),
             beta: self.beta,
+            icp: self.icp,
             training: self.training.clone(),
         }
     }

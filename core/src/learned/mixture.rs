@@ -2,17 +2,18 @@
 //! `p(y | x) = p_m(y | x) if s = m`. The gate is the task state machine's mode, not a learned
 //! classifier, so gating costs one index.
 
-use nalgebra::{Isometry3, Matrix6};
+use nalgebra::Isometry3;
 
 use crate::cloud::PointCloud;
 use crate::lie::Covariance6;
-use crate::registration::pipeline::{Method, PreparedCloud, register_prepared};
+use crate::registration::pipeline::PreparedCloud;
 use crate::task_mode::TaskMode;
 use crate::twin::{Bvh, DigitalTwin};
 
 use super::LearnedError;
 use super::expert::{Expert, Prediction, UncertaintyKind};
 use super::input::{correspondences, correspondences_prepared, prepare_source, prepare_target};
+use super::refinement::refine_with_icp;
 
 /// One expert per mode with its prepared partition.
 pub struct Mixture {
@@ -51,11 +52,28 @@ impl Mixture {
     }
 
     /// Turns the optional ICP refinement of the regressed pose on or off (paper §IV-A:
-    /// "optionally refined with ICP"; off by default). See [`Self::estimate`].
-    #[must_use]
-    pub fn with_icp_refinement(mut self, on: bool) -> Self {
+    /// "optionally refined with ICP"; off by default). See [`Self::estimate`]. Turning it on
+    /// needs every expert's [`super::refinement::IcpCombination`] (`spirit calibrate --models`): the refined
+    /// estimate's Σ and β are calibrated apart from the GP's.
+    pub fn with_icp_refinement(mut self, on: bool) -> Result<Self, MixtureError> {
+        if on && let Some((e, _)) = self.experts.iter().find(|(e, _)| e.icp.is_none()) {
+            return Err(MixtureError::NoIcpCalibration(e.mode));
+        }
         self.icp_refinement = on;
-        self
+        Ok(self)
+    }
+
+    /// β per mode (indexed by [`TaskMode::index`]) for the Σ this mixture reports: the GP's, or
+    /// the refined estimate's with ICP refinement on. `None` for a mode whose expert has none.
+    pub fn betas(&self) -> [Option<f64>; 4] {
+        std::array::from_fn(|i| {
+            let e = &self.experts[i].0;
+            if self.icp_refinement {
+                e.icp.map(|c| c.beta)
+            } else {
+                e.beta
+            }
+        })
     }
 
     /// Whether [`Self::estimate`] refines by ICP.
@@ -80,13 +98,10 @@ impl Mixture {
     /// covariance is an error — the caller flags the estimate invalid — never a finite-looking Σ.
     ///
     /// With [ICP refinement](Self::with_icp_refinement) the regressed pose seeds point-to-plane
-    /// ICP against the partition ([`refine_with_icp`]) and Σ = Σ_GP + Σ_ICP: the GP's Σ of the
-    /// regressed pose plus ICP's geometric σ̂²H⁻¹. The sum is never below the GP's Σ, so the
-    /// experts' β (calibrated on Σ_GP) can only switch guidance off sooner, never later; the GP
-    /// term keeps growing on inputs unlike the training views, where ICP's own Σ is
-    /// overconfident (it only sees the residuals of the basin it converged in). A refinement
-    /// that fails (too few points within 2ν of the partition: the regressed pose is far off)
-    /// fails the estimate rather than falling back silently.
+    /// ICP against the partition ([`refine_with_icp`]) and Σ = a Σ_GP + b Σ_ICP with the
+    /// expert's calibrated [`super::refinement::IcpCombination`] (see [`super::refinement`]); its β comes with it
+    /// ([`Self::betas`]). A refinement that fails (too few points within 2ν of the partition: the
+    /// regressed pose is far off) fails the estimate rather than falling back silently.
     pub fn estimate(
         &self,
         mode: TaskMode,
@@ -97,42 +112,24 @@ impl Mixture {
         let raw = correspondences_prepared(&source, target, &expert.input)?;
         let p = expert.predict(&raw)?;
         let sigma = expert.covariance(&p, self.kind);
-        let (pose, sigma) = if self.icp_refinement {
-            let (pose, geometric) =
-                refine_with_icp(&source, target, &expert.input, &p.partition_from_sensor)?;
-            // Σ_GP + Σ_ICP: see the method's doc.
-            (pose, sigma + geometric)
-        } else {
-            (p.partition_from_sensor, sigma)
+        let (pose, sigma) = match (self.icp_refinement, expert.icp) {
+            (true, Some(combination)) => {
+                let (pose, geometric) =
+                    refine_with_icp(&source, target, &expert.input, &p.partition_from_sensor)?;
+                (pose, combination.covariance(&sigma, &geometric))
+            }
+            (true, None) => {
+                return Err(LearnedError::Calibration(format!(
+                    "the {mode} expert has no ICP-refinement calibration (run `spirit calibrate --models`)"
+                )));
+            }
+            (false, _) => (p.partition_from_sensor, sigma),
         };
-        let sigma = Covariance6::new(sigma)
-            .map_err(|e| LearnedError::Calibration(format!("GP covariance rejected: {e}")))?;
+        let sigma = Covariance6::new(sigma).map_err(|e| {
+            LearnedError::Calibration(format!("the estimate's covariance was rejected: {e}"))
+        })?;
         Ok((pose, sigma))
     }
-}
-
-/// The optional refinement: point-to-plane ICP from the regressed `partition_from_sensor`
-/// (correspondence distance 2ν, [`crate::registration::pipeline::PipelineParams::for_voxel`]).
-/// Returns the refined pose and ICP's geometric covariance σ̂²H⁻¹ (DESIGN §2; zero when ICP
-/// reports none).
-pub fn refine_with_icp(
-    source: &PreparedCloud,
-    target: &PreparedCloud,
-    input: &super::InputParams,
-    partition_from_sensor: &Isometry3<f64>,
-) -> Result<(Isometry3<f64>, Matrix6<f64>), LearnedError> {
-    let out = register_prepared(
-        source,
-        target,
-        partition_from_sensor,
-        Method::IcpPlane,
-        &input.pipeline(),
-    )?;
-    let geometric = out
-        .result
-        .covariance
-        .map_or_else(Matrix6::zeros, |c| *c.matrix());
-    Ok((out.result.target_from_source, geometric))
 }
 
 /// Why the mixture could not be assembled.
@@ -144,6 +141,11 @@ pub enum MixtureError {
     /// No expert for a mode.
     #[error("no expert for mode {0}")]
     Missing(TaskMode),
+    /// ICP refinement asked for, but an expert has no calibration for it.
+    #[error(
+        "the {0} expert has no ICP-refinement calibration: run `spirit calibrate --models DIR --data DIR`"
+    )]
+    NoIcpCalibration(TaskMode),
     /// The mode's partition could not be prepared.
     #[error("preparing the {0} partition: {1}")]
     Target(TaskMode, String),

@@ -10,6 +10,7 @@
 //! - [`coding`](mod@coding): pose ↔ standardised outputs, output variances → DESIGN §2 Σ.
 //! - [`train`]: candle training (deterministic for a seed).
 //! - [`expert`]: network + GP + calibrated noise of one mode; [`mixture`]: the gate.
+//! - [`refinement`]: the optional ICP refinement of the regressed pose and its calibrated Σ.
 //! - [`model_file`]: the versioned safetensors file of an expert; [`model_dir`]: reading a folder
 //!   of them (the module's one file-touching part).
 
@@ -24,6 +25,7 @@ pub mod model_dir;
 pub mod model_file;
 pub mod network;
 pub mod ntk;
+pub mod refinement;
 pub mod train;
 
 pub use coding::OutputCoding;

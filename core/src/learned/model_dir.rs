@@ -40,11 +40,13 @@ pub enum ModelDirError {
         /// The mode of its name.
         expected: TaskMode,
     },
-    /// An expert has no β.
-    #[error("the {mode} expert in {} has no β: run `spirit calibrate --models {} --data DATASET`", dir.display(), dir.display())]
+    /// An expert has no β (for the Σ asked for).
+    #[error("the {mode} expert in {} has {what}: run `spirit calibrate --models {} --data DATASET`", dir.display(), dir.display())]
     NoBeta {
         /// Mode.
         mode: TaskMode,
+        /// Which β is missing.
+        what: &'static str,
         /// Folder.
         dir: PathBuf,
     },
@@ -80,42 +82,56 @@ pub fn read_expert(dir: &Path, mode: TaskMode) -> Result<Expert, ModelDirError> 
     Ok(expert)
 }
 
-/// β per mode from the four experts in `dir` (each must be calibrated).
-pub fn read_betas(dir: &Path) -> Result<[f64; 4], ModelDirError> {
+/// β per mode from the four experts in `dir` (each must be calibrated): the GP's, or with
+/// `icp_refine` the ICP-refined estimate's.
+pub fn read_betas(dir: &Path, icp_refine: bool) -> Result<[f64; 4], ModelDirError> {
     let experts = read_all(dir)?;
-    betas(&experts, dir)
+    betas(&experts, dir, icp_refine)
 }
 
 fn read_all(dir: &Path) -> Result<Vec<Expert>, ModelDirError> {
     TaskMode::ALL.iter().map(|&m| read_expert(dir, m)).collect()
 }
 
-fn betas(experts: &[Expert], dir: &Path) -> Result<[f64; 4], ModelDirError> {
+fn betas(experts: &[Expert], dir: &Path, icp_refine: bool) -> Result<[f64; 4], ModelDirError> {
     let mut beta = [0.0; 4];
     for e in experts {
-        beta[e.mode.index()] = e
-            .beta
-            .filter(|b| b.is_finite() && *b > 0.0)
-            .ok_or_else(|| ModelDirError::NoBeta {
-                mode: e.mode,
-                dir: dir.to_path_buf(),
-            })?;
+        let b = if icp_refine {
+            e.icp.map(|c| c.beta)
+        } else {
+            e.beta
+        };
+        beta[e.mode.index()] =
+            b.filter(|b| b.is_finite() && *b > 0.0)
+                .ok_or_else(|| ModelDirError::NoBeta {
+                    mode: e.mode,
+                    dir: dir.to_path_buf(),
+                    what: if icp_refine {
+                        "no β for its ICP-refined estimate"
+                    } else {
+                        "no β"
+                    },
+                })?;
     }
     Ok(beta)
 }
 
-/// The mixture of the four experts in `dir` (the learned perception) and their β, which the
-/// authority must use with it: the classical β belong to another Σ.
+/// The mixture of the four experts in `dir` (the learned perception), with the optional ICP
+/// refinement, and the β the authority must use with it: the classical β, and the GP's β for the
+/// refined estimate, belong to another Σ.
 pub fn read_mixture(
     dir: &Path,
     twin: &DigitalTwin,
     bvh: &Bvh,
+    icp_refine: bool,
 ) -> Result<(Mixture, [f64; 4]), ModelDirError> {
     let experts = read_all(dir)?;
-    let beta = betas(&experts, dir)?;
-    let mixture = Mixture::new(experts, twin, bvh).map_err(|source| ModelDirError::Mixture {
-        dir: dir.to_path_buf(),
-        source,
-    })?;
+    let beta = betas(&experts, dir, icp_refine)?;
+    let mixture = Mixture::new(experts, twin, bvh)
+        .and_then(|m| m.with_icp_refinement(icp_refine))
+        .map_err(|source| ModelDirError::Mixture {
+            dir: dir.to_path_buf(),
+            source,
+        })?;
     Ok((mixture, beta))
 }

@@ -69,6 +69,10 @@ pub struct ExpertHeader {
     pub calibration: Calibration,
     /// β for tr Σ (m² + rad²), when calibrated.
     pub beta: Option<f64>,
+    /// Σ weights and β of the ICP-refined estimate, when calibrated (absent in files written
+    /// before the refinement existed: they read as uncalibrated).
+    #[serde(default)]
+    pub icp: Option<super::refinement::IcpCombination>,
     /// Provenance.
     pub training: TrainingRecord,
 }

@@ -357,7 +357,7 @@ mod expert_on_the_twin {
                 super::super::input::correspondences_prepared(&source, &f.target, &f.expert.input)
                     .expect("input");
             let p = f.expert.predict(&raw).expect("predict");
-            let (pose, geometric) = super::super::mixture::refine_with_icp(
+            let (pose, geometric) = super::super::refinement::refine_with_icp(
                 &source,
                 &f.target,
                 &f.expert.input,
@@ -418,6 +418,57 @@ mod expert_on_the_twin {
         assert!(f.expert.predict(&nalgebra::DMatrix::zeros(0, 7)).is_err());
     }
 
+    #[test]
+    fn icp_refinement_needs_every_expert_calibrated_for_it() {
+        use super::super::Mixture;
+        use super::super::mixture::MixtureError;
+        use super::super::refinement::IcpCombination;
+        let f = fixture();
+        let twin = DigitalTwin::mockup().expect("twin");
+        let bvh = twin.bvh().expect("bvh");
+        let experts = |icp: Option<IcpCombination>| {
+            TaskMode::ALL
+                .iter()
+                .map(|&mode| {
+                    let mut e = f.expert.clone();
+                    e.mode = mode;
+                    e.beta = Some(0.05);
+                    e.icp = icp;
+                    e
+                })
+                .collect::<Vec<_>>()
+        };
+        let plain = Mixture::new(experts(None), &twin, &bvh).expect("mixture");
+        assert_eq!(plain.betas(), [Some(0.05); 4]);
+        assert!(matches!(
+            plain.with_icp_refinement(true),
+            Err(MixtureError::NoIcpCalibration(TaskMode::GraspValve))
+        ));
+        let combination = IcpCombination {
+            gp_scale: 0.01,
+            icp_scale: 100.0,
+            beta: 0.002,
+        };
+        let refined = Mixture::new(experts(Some(combination)), &twin, &bvh)
+            .expect("mixture")
+            .with_icp_refinement(true)
+            .expect("calibrated for it");
+        assert_eq!(
+            refined.betas(),
+            [Some(0.002); 4],
+            "the refined estimate's β"
+        );
+        let i = (0..f.data.samples.len())
+            .find(|&i| f.data.samples[i].split == Split::Test)
+            .expect("a test view");
+        let (pose, sigma) = refined
+            .estimate(TaskMode::GraspValve, &sample_cloud(&f.data, i, None))
+            .expect("refined estimate");
+        let truth = f.data.samples[i].partition_from_sensor;
+        assert!(crate::lie::pose_error(&pose, &truth).norm() < 0.1);
+        assert!(sigma.trace() > 0.0);
+    }
+
     fn rewrite(bytes: &[u8], edit: impl Fn(&mut serde_json::Value)) -> Vec<u8> {
         let st = SafeTensors::deserialize(bytes).expect("st");
         let (_, meta) = SafeTensors::read_metadata(bytes).expect("meta");
@@ -457,6 +508,21 @@ mod expert_on_the_twin {
         let cut = model_file::decode(&bytes[..bytes.len() / 2]).expect_err("cut");
         assert!(matches!(cut, ModelFileError::Safetensors(_)), "{cut}");
         assert!(model_file::decode(b"not a model").is_err());
+        // Files written before the ICP refinement existed read as uncalibrated for it; a
+        // calibrated one round-trips.
+        let mut calibrated = f.expert.clone();
+        calibrated.icp = Some(super::super::refinement::IcpCombination {
+            gp_scale: 0.1,
+            icp_scale: 30.0,
+            beta: 0.004,
+        });
+        let back =
+            model_file::decode(&model_file::encode(&calibrated).expect("encode")).expect("decode");
+        assert_eq!(back.icp, calibrated.icp);
+        let old = rewrite(&model_file::encode(&calibrated).expect("encode"), |j| {
+            j.as_object_mut().expect("object").remove("icp");
+        });
+        assert_eq!(model_file::decode(&old).expect("an older file").icp, None);
         let v2 = rewrite(&bytes, |j| j["version"] = 2.into());
         let e = model_file::decode(&v2).expect_err("version");
         assert!(e.to_string().contains("version 2"), "{e}");
