@@ -18,6 +18,7 @@ use nalgebra::{Isometry3, Matrix6, Vector6};
 
 use super::{InputParams, LearnedError};
 use crate::lie::Covariance6;
+use crate::registration::RegistrationError;
 use crate::registration::pipeline::{Method, PreparedCloud, register_prepared};
 
 /// The scales tried for Σ_GP in [`fit_combination`].
@@ -46,9 +47,10 @@ impl IcpCombination {
 
 /// Point-to-plane ICP from the regressed `partition_from_sensor` against the prepared partition
 /// (correspondence distance 2ν, [`crate::registration::pipeline::PipelineParams::for_voxel`]).
-/// Returns the refined pose and ICP's geometric covariance σ̂²H⁻¹ (DESIGN §2; zero when ICP
-/// reports none). Fails when too few points lie within 2ν of the partition (the regressed pose is
-/// far off).
+/// Returns the refined pose and ICP's geometric covariance σ̂²H⁻¹ (DESIGN §2). Fails when too few
+/// points lie within 2ν of the partition (the regressed pose is far off) and when ICP reports no
+/// covariance (fewer than seven matched points, or no constraint at all): a zero Σ_ICP would
+/// leave only the down-weighted a Σ_GP and report a confident pose the geometry never checked.
 pub fn refine_with_icp(
     source: &PreparedCloud,
     target: &PreparedCloud,
@@ -62,11 +64,15 @@ pub fn refine_with_icp(
         Method::IcpPlane,
         &input.pipeline(),
     )?;
-    let geometric = out
-        .result
-        .covariance
-        .map_or_else(Matrix6::zeros, |c| *c.matrix());
-    Ok((out.result.target_from_source, geometric))
+    let geometric = out.result.covariance.ok_or_else(|| {
+        LearnedError::Registration(RegistrationError::Degenerate {
+            stage: "ICP refinement",
+            detail:
+                "the final alignment constrains no covariance (fewer than seven matched points)"
+                    .into(),
+        })
+    })?;
+    Ok((out.result.target_from_source, *geometric.matrix()))
 }
 
 /// One calibration view of the refined estimate: its error (DESIGN §2, estimate → truth), Σ_GP of
