@@ -13,7 +13,7 @@ use spirit_console::app::{ConsoleApp, Feed};
 use spirit_console::headless::{AdapterPreference, HeadlessRenderer};
 use spirit_console::model::{ConsoleModel, TwinView};
 use spirit_console::pedal::{KeyPedal, PedalController, PedalInput};
-use spirit_console::source::{EmbeddedDemo, LiveLink, ReplayPlayer, Role};
+use spirit_console::source::{EmbeddedDemo, LearnedPerception, LiveLink, ReplayPlayer, Role};
 use spirit_core::authority::{PedalConfig, PedalMode};
 use spirit_core::net::NetArgs;
 use spirit_core::runtime::{DEMO_ROBOT, Scenario};
@@ -48,6 +48,10 @@ struct Args {
     /// GP Σ, their own β) instead of partitioned RANSAC+ICP.
     #[arg(long, value_name = "DIR")]
     models: Option<PathBuf>,
+    /// With `--models`: refine the regressed pose by point-to-plane ICP (the experts' calibrated
+    /// Σ = a Σ_GP + b Σ_ICP and its β).
+    #[arg(long, requires = "models")]
+    icp_refine: bool,
     /// Play a recording (MCAP) on a timeline instead of a live link.
     #[arg(long, value_name = "FILE.mcap")]
     replay: Option<PathBuf>,
@@ -198,7 +202,10 @@ fn main() -> anyhow::Result<()> {
             args.duration,
             args.seed,
             &args.beta,
-            args.models.as_deref(),
+            args.models.as_deref().map(|dir| LearnedPerception {
+                dir,
+                icp_refine: args.icp_refine,
+            }),
             true,
             &args.net.listen,
         )

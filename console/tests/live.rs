@@ -9,7 +9,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use spirit_console::model::ConsoleModel;
-use spirit_console::source::{EmbeddedDemo, LiveLink, ReplayPlayer, Role, lock};
+use spirit_console::source::{EmbeddedDemo, LearnedPerception, LiveLink, ReplayPlayer, Role, lock};
 use spirit_core::authority::PedalRequest;
 use spirit_core::net::NetArgs;
 use spirit_core::runtime::Scenario;
@@ -89,4 +89,69 @@ fn operator_and_supervisor_consoles_on_the_embedded_demo() {
     drop(operator);
     let summary = demo.stop().expect("demo summary");
     let _ = summary;
+}
+
+#[test]
+fn the_embedded_demo_runs_the_learned_perception_refined_by_icp() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let learned = LearnedPerception {
+        dir: &root.join("assets/models"),
+        icp_refine: true,
+    };
+    let demo = EmbeddedDemo::start(
+        Scenario::Nominal,
+        60.0,
+        3,
+        &root.join("assets/authority/beta.json"),
+        Some(learned),
+        false,
+        &[],
+    )
+    .expect("demo with the committed experts");
+    let args = NetArgs::loopback(None, Some(demo.endpoint().to_string()));
+    let model = Arc::new(Mutex::new(ConsoleModel::new("demo", support::twin())));
+    let link =
+        LiveLink::connect(&args, "demo", Role::Supervisor, Arc::clone(&model)).expect("link");
+    wait_until("a refined learned estimate", Duration::from_mins(1), || {
+        lock(&model)
+            .scene
+            .estimate
+            .as_ref()
+            .is_some_and(|e| e.method == "rt+icp+gp")
+    });
+    drop(link);
+    let _ = demo.stop();
+    // Experts that are not calibrated for the refinement are refused with the mode named.
+    let dir = std::env::temp_dir().join(format!("spirit-console-icp-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    for mode in spirit_core::twin::TaskMode::ALL {
+        let name = format!("{mode}.safetensors");
+        let mut expert =
+            spirit_core::learned::model_dir::read_expert(&root.join("assets/models"), mode)
+                .expect("committed expert");
+        expert.icp = None;
+        std::fs::write(
+            dir.join(&name),
+            spirit_core::learned::model_file::encode(&expert).expect("encode"),
+        )
+        .expect("write");
+    }
+    let refused = EmbeddedDemo::start(
+        Scenario::Nominal,
+        5.0,
+        3,
+        &root.join("assets/authority/beta.json"),
+        Some(LearnedPerception {
+            dir: &dir,
+            icp_refine: true,
+        }),
+        false,
+        &[],
+    );
+    let e = refused.err().expect("refused");
+    assert!(
+        e.contains("ICP-refined") || e.contains("ICP-refinement"),
+        "{e}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -34,6 +34,16 @@ pub fn load_beta(path: &Path) -> Result<[f64; 4], String> {
     cal.betas().map_err(|e| format!("{}: {e}", path.display()))
 }
 
+/// The embedded demo's learned perception: the experts in `dir`, optionally refining by ICP (then
+/// with the refined estimate's calibrated Σ and β).
+#[derive(Debug, Clone, Copy)]
+pub struct LearnedPerception<'a> {
+    /// Folder of `<mode>.safetensors` experts.
+    pub dir: &'a Path,
+    /// The optional ICP refinement of the regressed pose.
+    pub icp_refine: bool,
+}
+
 impl EmbeddedDemo {
     /// Starts `scenario` (looping its four tasks) for at most `duration_s`, with the classical
     /// perception and β from `beta_path`, or — with `models` — the learned experts of that
@@ -44,15 +54,17 @@ impl EmbeddedDemo {
         duration_s: f64,
         seed: u64,
         beta_path: &Path,
-        models: Option<&Path>,
+        models: Option<LearnedPerception<'_>>,
         realtime: bool,
         extra_listen: &[String],
     ) -> Result<Self, String> {
         let twin = DigitalTwin::mockup().map_err(|e| format!("twin: {e}"))?;
-        let (setup, estimator): (DemoSetup, Box<dyn PoseEstimator>) = if let Some(dir) = models {
+        let (setup, estimator): (DemoSetup, Box<dyn PoseEstimator>) = if let Some(learned) = models
+        {
             let bvh = twin.bvh().map_err(|e| format!("twin: {e}"))?;
             let (mixture, beta) =
-                model_dir::read_mixture(dir, &twin, &bvh, false).map_err(|e| e.to_string())?;
+                model_dir::read_mixture(learned.dir, &twin, &bvh, learned.icp_refine)
+                    .map_err(|e| e.to_string())?;
             let setup = DemoSetup::new(twin, beta).map_err(|e| format!("demo setup: {e}"))?;
             (setup, Box::new(mixture))
         } else {

@@ -5,6 +5,6 @@ mod demo;
 mod live;
 mod replay;
 
-pub use demo::EmbeddedDemo;
+pub use demo::{EmbeddedDemo, LearnedPerception};
 pub use live::{LiveLink, Role, lock, log_recording};
 pub use replay::{ReplayError, ReplayPlayer};
