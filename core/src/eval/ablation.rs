@@ -387,22 +387,22 @@ pub fn run_mode(
             // The learned methods share one correspondence step; each is timed as it would run
             // online (correspondences + network [+ GP]).
             let t = Instant::now();
-            let source = prepare_source(&cloud, &expert.input);
-            let raw = source.as_ref().map_err(|_| ()).and_then(|s| {
-                correspondences_prepared(s, setup.partition, &expert.input).map_err(|_| ())
-            });
+            let source = prepare_source(&cloud, &expert.input).ok();
+            let raw = source
+                .as_ref()
+                .and_then(|s| correspondences_prepared(s, setup.partition, &expert.input).ok());
             let corr_ms = ms(t);
             let t = Instant::now();
-            let est = raw.as_ref().ok().and_then(&gr).and_then(|pose| {
+            let est = raw.as_ref().and_then(&gr).and_then(|pose| {
                 let sigma = isotropic.get(&AblationMethod::GR).copied().flatten()?;
                 Some((pose, *sigma.matrix()))
             });
             push(AblationMethod::GR, est, corr_ms + ms(t));
             let t = Instant::now();
-            let refined = match (&source, &raw) {
-                (Ok(s), Ok(r)) => rt_icp(s, r),
-                _ => None,
-            };
+            let refined = source
+                .as_ref()
+                .zip(raw.as_ref())
+                .and_then(|(s, r)| rt_icp(s, r));
             let refined_ms = corr_ms + ms(t);
             let est = refined.as_ref().and_then(|(pose, _, _)| {
                 let sigma = isotropic.get(&AblationMethod::RtIcp).copied().flatten()?;
@@ -417,13 +417,13 @@ pub fn run_mode(
                 refined_ms,
             );
             let t = Instant::now();
-            let regressed = raw.as_ref().ok().and_then(|r| expert.regress(r).ok());
+            let regressed = raw.as_ref().and_then(|r| expert.regress(r).ok());
             let rt_ms = corr_ms + ms(t);
             let t = Instant::now();
-            let predicted = raw.as_ref().ok().and_then(|r| expert.predict(r).ok());
+            let predicted = raw.as_ref().and_then(|r| expert.predict(r).ok());
             let gp_ms = corr_ms + ms(t);
             let t = Instant::now();
-            let el = raw.as_ref().ok().and_then(|r| {
+            let el = raw.as_ref().and_then(|r| {
                 let nig = evidential
                     .as_ref()?
                     .predict(&expert.hidden_feature(r).ok()?)?;

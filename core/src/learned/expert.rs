@@ -616,6 +616,16 @@ impl Expert {
         Ok(activations(&self.net, &self.normalizer, raw)?.a2)
     }
 
+    /// β of the Σ this expert reports: the GP's, or with `icp_refine` the refined estimate's;
+    /// `None` when not calibrated for it.
+    pub fn beta_for(&self, icp_refine: bool) -> Option<f64> {
+        if icp_refine {
+            self.icp.map(|c| c.beta)
+        } else {
+            self.beta
+        }
+    }
+
     /// The frozen encoder's view of raw correspondences, for the GR baseline's inlier head.
     pub fn encoder_features(&self, raw: &DMatrix<f64>) -> Result<EncoderFeatures, LearnedError> {
         check_finite(raw)?;

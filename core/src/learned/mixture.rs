@@ -53,8 +53,8 @@ impl Mixture {
 
     /// Turns the optional ICP refinement of the regressed pose on or off (paper §IV-A:
     /// "optionally refined with ICP"; off by default). See [`Self::estimate`]. Turning it on
-    /// needs every expert's [`super::refinement::IcpCombination`] (`spirit calibrate --models`): the refined
-    /// estimate's Σ and β are calibrated apart from the GP's.
+    /// needs every expert's [`super::refinement::IcpCombination`] (`spirit calibrate --models`):
+    /// the refined estimate's Σ and β are calibrated apart from the GP's.
     pub fn with_icp_refinement(mut self, on: bool) -> Result<Self, MixtureError> {
         if on && let Some((e, _)) = self.experts.iter().find(|(e, _)| e.icp.is_none()) {
             return Err(MixtureError::NoIcpCalibration(e.mode));
@@ -66,14 +66,7 @@ impl Mixture {
     /// β per mode (indexed by [`TaskMode::index`]) for the Σ this mixture reports: the GP's, or
     /// the refined estimate's with ICP refinement on. `None` for a mode whose expert has none.
     pub fn betas(&self) -> [Option<f64>; 4] {
-        std::array::from_fn(|i| {
-            let e = &self.experts[i].0;
-            if self.icp_refinement {
-                e.icp.map(|c| c.beta)
-            } else {
-                e.beta
-            }
-        })
+        std::array::from_fn(|i| self.experts[i].0.beta_for(self.icp_refinement))
     }
 
     /// Whether [`Self::estimate`] refines by ICP.
@@ -99,8 +92,8 @@ impl Mixture {
     ///
     /// With [ICP refinement](Self::with_icp_refinement) the regressed pose seeds point-to-plane
     /// ICP against the partition ([`refine_with_icp`]) and Σ = a Σ_GP + b Σ_ICP with the
-    /// expert's calibrated [`super::refinement::IcpCombination`] (see [`super::refinement`]); its β comes with it
-    /// ([`Self::betas`]). A refinement that fails (too few points within 2ν of the partition: the
+    /// expert's calibrated [`super::refinement::IcpCombination`] (see [`super::refinement`]);
+    /// its β comes with it ([`Self::betas`]). A refinement that fails (too few points within 2ν of the partition: the
     /// regressed pose is far off) fails the estimate rather than falling back silently.
     pub fn estimate(
         &self,

@@ -96,22 +96,18 @@ fn read_all(dir: &Path) -> Result<Vec<Expert>, ModelDirError> {
 fn betas(experts: &[Expert], dir: &Path, icp_refine: bool) -> Result<[f64; 4], ModelDirError> {
     let mut beta = [0.0; 4];
     for e in experts {
-        let b = if icp_refine {
-            e.icp.map(|c| c.beta)
-        } else {
-            e.beta
-        };
-        beta[e.mode.index()] =
-            b.filter(|b| b.is_finite() && *b > 0.0)
-                .ok_or_else(|| ModelDirError::NoBeta {
-                    mode: e.mode,
-                    dir: dir.to_path_buf(),
-                    what: if icp_refine {
-                        "no β for its ICP-refined estimate"
-                    } else {
-                        "no β"
-                    },
-                })?;
+        beta[e.mode.index()] = e
+            .beta_for(icp_refine)
+            .filter(|b| b.is_finite() && *b > 0.0)
+            .ok_or_else(|| ModelDirError::NoBeta {
+                mode: e.mode,
+                dir: dir.to_path_buf(),
+                what: if icp_refine {
+                    "no β for its ICP-refined estimate"
+                } else {
+                    "no β"
+                },
+            })?;
     }
     Ok(beta)
 }
