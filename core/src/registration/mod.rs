@@ -2,7 +2,7 @@
 //! shares, each returning `target_from_source` with a geometric covariance.
 //!
 //! - [`weighted_procrustes`]: closed-form weighted rigid alignment (Kabsch/Umeyama).
-//! - [`icp`]: point-to-point and point-to-plane ICP, Gauss–Newton on SE(3) in the pose-error
+//! - [`icp`](mod@icp): point-to-point and point-to-plane ICP, Gauss–Newton on SE(3) in the pose-error
 //!   coordinates of DESIGN §2.
 //! - [`geometric_covariance`]: Σ = σ̂² H⁻¹ from the ICP Hessian (Fisher information).
 //! - [`ransac`]: RANSAC over FPFH correspondences (Open3D's checkers), the paper's RG/RP.

@@ -261,7 +261,7 @@ pub fn sim_loop(
 pub const CAMERA_PREVIEW_EVERY: u64 = 3;
 
 /// Depth frames every `period_ns` from `camera` on `workers`: `sensor/points` out, and every
-/// [`CAMERA_PREVIEW_EVERY`]th frame its depth image on `camera/depth`. Each frame's stamp and
+/// `CAMERA_PREVIEW_EVERY`th frame its depth image on `camera/depth`. Each frame's stamp and
 /// true camera pose go to `truth` (the last 64), for scoring.
 pub fn sensor_loop(
     node: &Node,
