@@ -63,12 +63,6 @@ impl Mixture {
         Ok(self)
     }
 
-    /// β per mode (indexed by [`TaskMode::index`]) for the Σ this mixture reports: the GP's, or
-    /// the refined estimate's with ICP refinement on. `None` for a mode whose expert has none.
-    pub fn betas(&self) -> [Option<f64>; 4] {
-        std::array::from_fn(|i| self.experts[i].0.beta_for(self.icp_refinement))
-    }
-
     /// Whether [`Self::estimate`] refines by ICP.
     pub fn icp_refinement(&self) -> bool {
         self.icp_refinement
@@ -93,7 +87,7 @@ impl Mixture {
     /// With [ICP refinement](Self::with_icp_refinement) the regressed pose seeds point-to-plane
     /// ICP against the partition ([`refine_with_icp`]) and Σ = a Σ_GP + b Σ_ICP with the
     /// expert's calibrated [`super::refinement::IcpCombination`] (see [`super::refinement`]);
-    /// its β comes with it ([`Self::betas`]). A refinement that fails (too few points within 2ν of the partition: the
+    /// its β comes with it ([`Expert::beta_for`]). A refinement that fails (too few points within 2ν of the partition: the
     /// regressed pose is far off) fails the estimate rather than falling back silently.
     pub fn estimate(
         &self,

@@ -439,7 +439,9 @@ mod expert_on_the_twin {
                 .collect::<Vec<_>>()
         };
         let plain = Mixture::new(experts(None), &twin, &bvh).expect("mixture");
-        assert_eq!(plain.betas(), [Some(0.05); 4]);
+        let betas =
+            |m: &Mixture| TaskMode::ALL.map(|mode| m.expert(mode).0.beta_for(m.icp_refinement()));
+        assert_eq!(betas(&plain), [Some(0.05); 4]);
         assert!(matches!(
             plain.with_icp_refinement(true),
             Err(MixtureError::NoIcpCalibration(TaskMode::GraspValve))
@@ -454,7 +456,7 @@ mod expert_on_the_twin {
             .with_icp_refinement(true)
             .expect("calibrated for it");
         assert_eq!(
-            refined.betas(),
+            betas(&refined),
             [Some(0.002); 4],
             "the refined estimate's β"
         );
