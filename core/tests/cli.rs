@@ -527,6 +527,21 @@ fn train_calibrate_and_ablate_a_small_dataset_end_to_end() {
         "pick-cage",
     ]);
     assert!(e.contains("missing") && e.contains("pick_cage.spds"), "{e}");
+    for weights in ["0,1", "1,nan", "inf,1", "1", "1,2,3"] {
+        let e = fails(&[
+            "train",
+            "--data",
+            s(&data),
+            "--mode",
+            "grasp-valve",
+            "--layer-weights",
+            weights,
+        ]);
+        assert!(
+            e.contains("--layer-weights takes two positive numbers"),
+            "{weights}: {e}"
+        );
+    }
 }
 
 #[test]

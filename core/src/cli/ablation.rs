@@ -26,8 +26,9 @@ pub struct AblationArgs {
     /// One mode only (default: all four).
     #[arg(long, value_enum)]
     mode: Option<TaskMode>,
-    /// Test views per mode (each also run OOD-corrupted).
-    #[arg(long, default_value_t = 60)]
+    /// Test views per mode, evenly spaced over the test split (each also run OOD-corrupted);
+    /// the default is the whole test split of a default dataset.
+    #[arg(long, default_value_t = 240)]
     test_views: usize,
     /// Calibration views per mode for the deterministic methods' fixed Σ.
     #[arg(long, default_value_t = 40)]

@@ -9,7 +9,7 @@ use spirit_core::learned::fit::fit_expert;
 use spirit_core::learned::input::prepare_target;
 use spirit_core::learned::model_file;
 use spirit_core::learned::train::TrainParams;
-use spirit_core::learned::{BayesianLayers, GpConfig, InputParams};
+use spirit_core::learned::{BayesianLayers, GpConfig, InputParams, LayerWeights};
 use spirit_core::twin::TaskMode;
 use spirit_core::uncertainty::PosteriorForm;
 
@@ -58,6 +58,10 @@ pub struct TrainArgs {
     /// instead of all of them.
     #[arg(long, value_name = "M")]
     inducing: Option<usize>,
+    /// Prior variances of H1's and H2's parameters relative to H3's, `λ1,λ2` (default: chosen
+    /// per mode from 1e-2 … 1e2 by failure-detection AUROC on the validation views).
+    #[arg(long, value_name = "L1,L2", value_delimiter = ',')]
+    layer_weights: Option<Vec<f64>>,
     #[command(flatten)]
     twin: TwinSource,
 }
@@ -91,6 +95,18 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
             "--prior-variance must be a positive number, got {v}"
         );
     }
+    let layer_weights = match args.layer_weights.as_deref() {
+        None => None,
+        Some(&[h1, h2]) if LayerWeights { h1, h2 }.is_valid() => Some(LayerWeights { h1, h2 }),
+        Some(other) => anyhow::bail!(
+            "--layer-weights takes two positive numbers λ1,λ2, got {}",
+            other
+                .iter()
+                .map(f64::to_string)
+                .collect::<Vec<_>>()
+                .join(",")
+        ),
+    };
     let twin = args.twin.load()?;
     let bvh = twin.bvh()?;
     let modes = args
@@ -112,6 +128,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         prior_variance: args.prior_variance,
         form: PosteriorForm::Auto,
         inducing: args.inducing,
+        layer_weights,
     };
     let command = std::env::args().collect::<Vec<_>>().join(" ");
     std::fs::create_dir_all(&args.out)

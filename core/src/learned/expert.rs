@@ -2,11 +2,12 @@
 //! with its NTK GP, its calibrated aleatoric noise and the baselines' calibration.
 
 use nalgebra::{DMatrix, DVector, Isometry3, Matrix6, Vector6};
+use rayon::prelude::*;
 
 use super::input::{InputNormalizer, InputParams};
 use super::model_file::{ExpertHeader, MODEL_FORMAT, MODEL_VERSION, TrainingRecord};
 use super::network::{HeadActivations, OUTPUT_DIM, Regressor};
-use super::ntk::{BayesianLayers, TangentSummary, ntk_kernel, tangent_features};
+use super::ntk::{BayesianLayers, LayerWeights, TangentSummary, ntk_kernel, tangent_features};
 use super::refinement::IcpCombination;
 use super::train::Examples;
 use super::{LearnedError, OutputCoding};
@@ -14,6 +15,7 @@ use crate::lie::pose_error;
 use crate::task_mode::TaskMode;
 use crate::uncertainty::conformal::{CP_MISCOVERAGE, conformal_quantile, conformal_std};
 use crate::uncertainty::isotropic::fit_isotropic;
+use crate::uncertainty::metrics::auroc;
 use crate::uncertainty::{AleatoricNoise, GpPosterior, PosteriorForm};
 
 /// The GP's configuration.
@@ -30,6 +32,11 @@ pub struct GpConfig {
     /// training views; DTC) instead of all N — O(M²) per prediction. `None`: the exact GP.
     #[serde(default)]
     pub inducing: Option<usize>,
+    /// Prior variances of H1's and H2's parameters relative to H3's; `None`: chosen from
+    /// [`LAYER_WEIGHT_GRID`] by failure detection on the validation views (the value in use is
+    /// [`Calibration::layer_weights`]).
+    #[serde(default)]
+    pub layer_weights: Option<LayerWeights>,
 }
 
 impl Default for GpConfig {
@@ -39,6 +46,7 @@ impl Default for GpConfig {
             prior_variance: None,
             form: PosteriorForm::Auto,
             inducing: None,
+            layer_weights: None,
         }
     }
 }
@@ -50,6 +58,10 @@ pub struct Calibration {
     pub training_noise: [f64; OUTPUT_DIM],
     /// σ₀² of each output's GP (given, or chosen on the calibration views).
     pub prior_variance: [f64; OUTPUT_DIM],
+    /// The layers' relative prior variances in use (given, or chosen on the calibration views;
+    /// unit in files written before they were stored, which is the kernel those files used).
+    #[serde(default)]
+    pub layer_weights: LayerWeights,
     /// σ_n² and γ per output, fitted on the calibration slice.
     pub aleatoric: [AleatoricNoise; OUTPUT_DIM],
     /// σ_n² per output fitted with γ = 0 (the homoscedastic ablation).
@@ -156,6 +168,13 @@ fn activations(
 /// with the lowest calibration NLL (after its own aleatoric fit) is kept.
 pub const PRIOR_VARIANCE_GRID: [f64; 6] = [1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0];
 
+/// The relative prior variances λ₁, λ₂ tried for each Bayesian layer below H3 when
+/// [`GpConfig::layer_weights`] is `None`: every combination (25 for the whole head). σ₀² is
+/// chosen for each; the one whose tr Σ best separates the validation views from the same views
+/// OOD-corrupted (AUROC) is kept — the figure the authority's β relies on. Unit weights are
+/// tried first and kept on ties (no corrupted views: no evidence to move away from them).
+pub const LAYER_WEIGHT_GRID: [f64; 5] = [1e-2, 1e-1, 1.0, 10.0, 100.0];
+
 /// The training inputs of the closed-form kernel, one row per training view: `H` (N × 352),
 /// `A₁` (N × 128), `A₂` (N × 16) and per output `G₁` (N × 128, whole head only) and `G₂`
 /// (N × 16, unless last layer only). Then, for output o,
@@ -239,11 +258,13 @@ struct Gp {
     posteriors: Vec<GpPosterior>,
     /// `None` in weight space.
     kernel: Option<KernelRows>,
+    weights: LayerWeights,
 }
 
 fn build_gp(
     net: &Regressor,
     gp: &GpConfig,
+    weights: LayerWeights,
     train_global: &[DVector<f64>],
     training_noise: &[f64; OUTPUT_DIM],
     prior_variance: &[f64; OUTPUT_DIM],
@@ -262,7 +283,7 @@ fn build_gp(
     if weight_space {
         let features: Vec<[Vec<f64>; OUTPUT_DIM]> = acts
             .iter()
-            .map(|a| tangent_features(net, a, gp.layers))
+            .map(|a| tangent_features(net, a, gp.layers, weights))
             .collect();
         let posteriors = (0..OUTPUT_DIM)
             .map(|o| {
@@ -278,11 +299,12 @@ fn build_gp(
         return Ok(Gp {
             posteriors,
             kernel: None,
+            weights,
         });
     }
     let summaries: Vec<TangentSummary> = acts
         .iter()
-        .map(|a| TangentSummary::new(net, a, gp.layers))
+        .map(|a| TangentSummary::new(net, a, gp.layers, weights))
         .collect();
     let rows = KernelRows::new(&summaries);
     if let Some(m) = gp.inducing.filter(|&m| m > 0 && m < n) {
@@ -306,6 +328,7 @@ fn build_gp(
         return Ok(Gp {
             posteriors,
             kernel: Some(inducing),
+            weights,
         });
     }
     let posteriors = (0..OUTPUT_DIM)
@@ -323,6 +346,7 @@ fn build_gp(
     Ok(Gp {
         posteriors,
         kernel: Some(rows),
+        weights,
     })
 }
 
@@ -337,14 +361,14 @@ fn gp_variances(
     let mut prior_kernel = [0.0; OUTPUT_DIM];
     match &gp.kernel {
         None => {
-            let phi = tangent_features(net, act, layers);
+            let phi = tangent_features(net, act, layers, gp.weights);
             for o in 0..OUTPUT_DIM {
                 epistemic[o] = gp.posteriors[o].epistemic_variance(&phi[o])?;
                 prior_kernel[o] = gp.posteriors[o].prior_kernel(&phi[o]);
             }
         }
         Some(rows) => {
-            let s = TangentSummary::new(net, act, layers);
+            let s = TangentSummary::new(net, act, layers, gp.weights);
             for (o, k_star) in rows.row(&s).into_iter().enumerate() {
                 let k_ss = ntk_kernel(&s, &s, o);
                 epistemic[o] =
@@ -359,18 +383,37 @@ fn gp_variances(
 /// Per output: residuals, epistemic variances and prior self-kernels over a set of views.
 type ResidualTerms = (Vec<f64>, Vec<f64>, Vec<f64>);
 
+/// A calibration view through the network once (the hyper-parameter searches reuse it).
+struct Forwarded {
+    act: HeadActivations,
+    target: [f64; OUTPUT_DIM],
+}
+
+fn forward_all(net: &Regressor, examples: &Examples) -> Result<Vec<Forwarded>, LearnedError> {
+    examples
+        .inputs
+        .iter()
+        .zip(&examples.targets)
+        .map(|(x, y)| {
+            Ok(Forwarded {
+                act: net.forward(x).ok_or(LearnedError::NoCorrespondences)?,
+                target: *y,
+            })
+        })
+        .collect()
+}
+
 fn residual_terms(
     state: &Gp,
     net: &Regressor,
     layers: BayesianLayers,
-    examples: &Examples,
+    views: &[Forwarded],
 ) -> Result<Vec<ResidualTerms>, LearnedError> {
     let mut per_output = vec![(Vec::new(), Vec::new(), Vec::new()); OUTPUT_DIM];
-    for (x, y) in examples.inputs.iter().zip(&examples.targets) {
-        let act = net.forward(x).ok_or(LearnedError::NoCorrespondences)?;
-        let (e, k) = gp_variances(state, net, &act, layers)?;
+    for v in views {
+        let (e, k) = gp_variances(state, net, &v.act, layers)?;
         for o in 0..OUTPUT_DIM {
-            per_output[o].0.push(y[o] - act.output[o]);
+            per_output[o].0.push(v.target[o] - v.act.output[o]);
             per_output[o].1.push(e[o]);
             per_output[o].2.push(k[o]);
         }
@@ -400,17 +443,25 @@ fn mean_nll(noise: &AleatoricNoise, (r, e, k): &ResidualTerms) -> f64 {
 fn select_prior_variance(
     net: &Regressor,
     gp: &GpConfig,
+    weights: LayerWeights,
     train_global: &[DVector<f64>],
     training_noise: &[f64; OUTPUT_DIM],
-    validation: &Examples,
-    stress: &Examples,
+    validation: &[Forwarded],
+    stress: &[Forwarded],
 ) -> Result<[f64; OUTPUT_DIM], LearnedError> {
     if let Some(v) = gp.prior_variance {
         return Ok([v; OUTPUT_DIM]);
     }
     let mut best = [(f64::INFINITY, PRIOR_VARIANCE_GRID[0]); OUTPUT_DIM];
     for c in PRIOR_VARIANCE_GRID {
-        let state = build_gp(net, gp, train_global, training_noise, &[c; OUTPUT_DIM])?;
+        let state = build_gp(
+            net,
+            gp,
+            weights,
+            train_global,
+            training_noise,
+            &[c; OUTPUT_DIM],
+        )?;
         let clean = residual_terms(&state, net, gp.layers, validation)?;
         let corrupted = residual_terms(&state, net, gp.layers, stress)?;
         for o in 0..OUTPUT_DIM {
@@ -425,6 +476,125 @@ fn select_prior_variance(
         }
     }
     Ok(best.map(|b| b.1))
+}
+
+fn checked_layer_weights(w: LayerWeights) -> Result<LayerWeights, LearnedError> {
+    if w.is_valid() {
+        Ok(w)
+    } else {
+        Err(LearnedError::Calibration(format!(
+            "GP layer weights must be positive finite numbers, got λ₁ = {}, λ₂ = {}",
+            w.h1, w.h2
+        )))
+    }
+}
+
+/// The candidates of the layer-weight search for `layers`, unit weights first.
+pub(super) fn layer_weight_candidates(layers: BayesianLayers) -> Vec<LayerWeights> {
+    let grid = |bayesian: bool| -> Vec<f64> {
+        if bayesian {
+            LAYER_WEIGHT_GRID.to_vec()
+        } else {
+            vec![1.0]
+        }
+    };
+    let mut all = vec![LayerWeights::UNIT];
+    for h1 in grid(layers == BayesianLayers::Head) {
+        for h2 in grid(layers != BayesianLayers::Last) {
+            let w = LayerWeights { h1, h2 };
+            if w != LayerWeights::UNIT {
+                all.push(w);
+            }
+        }
+    }
+    all
+}
+
+/// The data the layer-weight search scores a candidate on.
+struct WeightSearch<'a> {
+    net: &'a Regressor,
+    gp: &'a GpConfig,
+    coding: &'a OutputCoding,
+    train_global: &'a [DVector<f64>],
+    training_noise: &'a [f64; OUTPUT_DIM],
+    validation: &'a [Forwarded],
+    stress: &'a [Forwarded],
+}
+
+impl WeightSearch<'_> {
+    /// tr Σ (DESIGN §2, the authority's score) of every view under `state` and `noise`.
+    fn traces(
+        &self,
+        state: &Gp,
+        noise: &[AleatoricNoise; OUTPUT_DIM],
+        views: &[Forwarded],
+    ) -> Result<Vec<f64>, LearnedError> {
+        views
+            .iter()
+            .map(|v| {
+                let (e, k) = gp_variances(state, self.net, &v.act, self.gp.layers)?;
+                let variances = std::array::from_fn(|o| noise[o].total_variance(e[o], k[o]));
+                let output: [f64; OUTPUT_DIM] = std::array::from_fn(|o| v.act.output[o]);
+                Ok(self.coding.covariance(&output, &variances).trace())
+            })
+            .collect()
+    }
+
+    /// The failure-detection AUROC of tr Σ, corrupted vs clean validation views, with σ₀² and
+    /// the aleatoric noise fitted for `weights` as [`Expert::fit`] does.
+    fn auroc(&self, weights: LayerWeights) -> Result<Option<f64>, LearnedError> {
+        let prior_variance = select_prior_variance(
+            self.net,
+            self.gp,
+            weights,
+            self.train_global,
+            self.training_noise,
+            self.validation,
+            self.stress,
+        )?;
+        let state = build_gp(
+            self.net,
+            self.gp,
+            weights,
+            self.train_global,
+            self.training_noise,
+            &prior_variance,
+        )?;
+        let clean = residual_terms(&state, self.net, self.gp.layers, self.validation)?;
+        let mut noise = [AleatoricNoise {
+            noise_variance: 1.0,
+            kernel_scale: 0.0,
+        }; OUTPUT_DIM];
+        for (n, (r, e, k)) in noise.iter_mut().zip(&clean) {
+            let Some(fitted) = AleatoricNoise::fit(r, e, k) else {
+                return Ok(None);
+            };
+            *n = fitted;
+        }
+        let id = self.traces(&state, &noise, self.validation)?;
+        let ood = self.traces(&state, &noise, self.stress)?;
+        Ok(auroc(&ood, &id))
+    }
+
+    /// The candidate with the highest AUROC (the first, unit weights, on ties or without
+    /// corrupted views).
+    fn best(&self) -> Result<LayerWeights, LearnedError> {
+        if self.stress.is_empty() {
+            return Ok(LayerWeights::UNIT);
+        }
+        let candidates = layer_weight_candidates(self.gp.layers);
+        let scores: Vec<Option<f64>> = candidates
+            .par_iter()
+            .map(|&w| self.auroc(w))
+            .collect::<Result<_, _>>()?;
+        let mut best = (LayerWeights::UNIT, f64::NEG_INFINITY);
+        for (w, score) in candidates.into_iter().zip(scores) {
+            if let Some(a) = score.filter(|a| *a > best.1) {
+                best = (w, a);
+            }
+        }
+        Ok(best.0)
+    }
 }
 
 impl Expert {
@@ -463,15 +633,38 @@ impl Expert {
             train_global.push(g);
         }
         let training_noise = sq.map(|s| (s / train.inputs.len() as f64).max(1e-6));
+        let validation_views = forward_all(&net, validation)?;
+        let stress_views = forward_all(&net, stress)?;
+        let layer_weights = match gp.layer_weights {
+            Some(w) => checked_layer_weights(w)?,
+            None => WeightSearch {
+                net: &net,
+                gp: &gp,
+                coding: &coding,
+                train_global: &train_global,
+                training_noise: &training_noise,
+                validation: &validation_views,
+                stress: &stress_views,
+            }
+            .best()?,
+        };
         let prior_variance = select_prior_variance(
             &net,
             &gp,
+            layer_weights,
             &train_global,
             &training_noise,
-            validation,
-            stress,
+            &validation_views,
+            &stress_views,
         )?;
-        let gp_state = build_gp(&net, &gp, &train_global, &training_noise, &prior_variance)?;
+        let gp_state = build_gp(
+            &net,
+            &gp,
+            layer_weights,
+            &train_global,
+            &training_noise,
+            &prior_variance,
+        )?;
         let mut expert = Self {
             mode,
             input,
@@ -482,6 +675,7 @@ impl Expert {
             calibration: Calibration {
                 training_noise,
                 prior_variance,
+                layer_weights,
                 aleatoric: [AleatoricNoise {
                     noise_variance: 1.0,
                     kernel_scale: 0.0,
@@ -546,9 +740,11 @@ impl Expert {
         net: Regressor,
         train_global: Vec<DVector<f64>>,
     ) -> Result<Self, LearnedError> {
+        checked_layer_weights(header.calibration.layer_weights)?;
         let gp_state = build_gp(
             &net,
             &header.gp,
+            header.calibration.layer_weights,
             &train_global,
             &header.calibration.training_noise,
             &header.calibration.prior_variance,

@@ -32,7 +32,7 @@ pub use coding::OutputCoding;
 pub use expert::{Calibration, EncoderFeatures, Expert, GpConfig, Prediction, UncertaintyKind};
 pub use input::{InputNormalizer, InputParams};
 pub use mixture::Mixture;
-pub use ntk::BayesianLayers;
+pub use ntk::{BayesianLayers, LayerWeights};
 
 use crate::registration::RegistrationError;
 use crate::uncertainty::GpError;

@@ -13,6 +13,12 @@
 //! Parameters are ordered layer by layer from the earliest Bayesian layer, each as its weights
 //! row-major then its bias — the order [`perturb_parameter`] uses, which the finite-difference
 //! tests rely on.
+//!
+//! The prior over the Bayesian parameters is `N(0, σ₀² diag(λ_l))` with one relative variance λ_l
+//! per layer ([`LayerWeights`]; λ₃ = 1, the overall scale being σ₀²) — the per-layer weight
+//! variances of the NTK parametrisation (Jacot et al. 2018; Lee et al. 2019). The kernel becomes
+//! `k = Σ_l λ_l J_l J_lᵀ`; [`tangent_features`] returns `diag(√λ) Jᵀ`, [`TangentSummary`] holds the
+//! gates scaled by √λ, so every form of the posterior sees the same kernel.
 
 use nalgebra::DVector;
 
@@ -60,13 +66,42 @@ impl BayesianLayers {
     }
 }
 
-/// φ_o(x) for every output o: `OUTPUT_DIM` vectors of length P.
+/// The prior variance of H1's and H2's parameters relative to H3's (λ₁, λ₂; λ₃ = 1): the prior
+/// is `N(0, σ₀² diag(λ_l))` (module docs). Unit weights are the plain NTK `J Jᵀ`; a layer that is
+/// not Bayesian ignores its weight.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct LayerWeights {
+    /// λ₁, for H1 (352 → 128).
+    pub h1: f64,
+    /// λ₂, for H2 (128 → 16).
+    pub h2: f64,
+}
+
+impl LayerWeights {
+    /// λ₁ = λ₂ = 1: the plain NTK (every model file before the weights were stored).
+    pub const UNIT: Self = Self { h1: 1.0, h2: 1.0 };
+
+    /// Whether both are positive and finite.
+    pub fn is_valid(&self) -> bool {
+        [self.h1, self.h2].iter().all(|w| w.is_finite() && *w > 0.0)
+    }
+}
+
+impl Default for LayerWeights {
+    fn default() -> Self {
+        Self::UNIT
+    }
+}
+
+/// φ_o(x) = √λ ⊙ J_o(x)ᵀ for every output o: `OUTPUT_DIM` vectors of length P.
 pub fn tangent_features(
     net: &Regressor,
     act: &HeadActivations,
     layers: BayesianLayers,
+    weights: LayerWeights,
 ) -> [Vec<f64>; OUTPUT_DIM] {
     let [h1, h2, h3] = &net.head;
+    let (s1, s2) = (weights.h1.sqrt(), weights.h2.sqrt());
     std::array::from_fn(|o| {
         let mut phi = Vec::with_capacity(layers.parameter_count(net));
         // g₂ = ∂y_o/∂z₂ and g₁ = ∂y_o/∂z₁, needed only for the deeper layers.
@@ -75,10 +110,9 @@ pub fn tangent_features(
         });
         if layers == BayesianLayers::Head {
             let back = h2.w.transpose() * &g2;
-            let g1 = DVector::from_fn(
-                h1.outputs(),
-                |i, _| if act.z1[i] > 0.0 { back[i] } else { 0.0 },
-            );
+            let g1 = DVector::from_fn(h1.outputs(), |i, _| {
+                if act.z1[i] > 0.0 { s1 * back[i] } else { 0.0 }
+            });
             for i in 0..h1.outputs() {
                 phi.extend(act.global.iter().map(|h| g1[i] * h));
             }
@@ -86,9 +120,9 @@ pub fn tangent_features(
         }
         if layers != BayesianLayers::Last {
             for j in 0..h2.outputs() {
-                phi.extend(act.a1.iter().map(|a| g2[j] * a));
+                phi.extend(act.a1.iter().map(|a| s2 * g2[j] * a));
             }
-            phi.extend(g2.iter());
+            phi.extend(g2.iter().map(|g| s2 * g));
         }
         for o2 in 0..h3.outputs() {
             if o2 == o {
@@ -127,8 +161,8 @@ pub fn perturb_parameter(
 }
 
 /// What the closed-form NTK needs of one input: the activations and the back-propagated gates
-/// `g₂ = ∂y_o/∂z₂`, `g₁ = ∂y_o/∂z₁` per output — `O(352 + 6 · 144)` numbers instead of the
-/// P-long φ (47 350 for the whole head).
+/// `g₂ = ∂y_o/∂z₂`, `g₁ = ∂y_o/∂z₁` per output, scaled by √λ₂ and √λ₁ — `O(352 + 6 · 144)` numbers
+/// instead of the P-long φ (47 350 for the whole head).
 #[derive(Debug, Clone, PartialEq)]
 pub struct TangentSummary {
     /// h (352).
@@ -137,16 +171,22 @@ pub struct TangentSummary {
     pub a1: DVector<f64>,
     /// a₂ (16).
     pub a2: DVector<f64>,
-    /// g₁ per output (128 each; empty unless the whole head is Bayesian).
+    /// √λ₁ g₁ per output (128 each; empty unless the whole head is Bayesian).
     pub g1: Vec<DVector<f64>>,
-    /// g₂ per output (16 each; empty for the last layer only).
+    /// √λ₂ g₂ per output (16 each; empty for the last layer only).
     pub g2: Vec<DVector<f64>>,
 }
 
 impl TangentSummary {
-    /// Summarises `act` for the kernel over `layers`.
-    pub fn new(net: &Regressor, act: &HeadActivations, layers: BayesianLayers) -> Self {
+    /// Summarises `act` for the kernel over `layers` with the layers' relative prior variances.
+    pub fn new(
+        net: &Regressor,
+        act: &HeadActivations,
+        layers: BayesianLayers,
+        weights: LayerWeights,
+    ) -> Self {
         let [_, h2, h3] = &net.head;
+        let (s1, s2) = (weights.h1.sqrt(), weights.h2.sqrt());
         let mut g1 = Vec::new();
         let mut g2 = Vec::new();
         if layers != BayesianLayers::Last {
@@ -157,10 +197,10 @@ impl TangentSummary {
                 if layers == BayesianLayers::Head {
                     let back = h2.w.transpose() * &g;
                     g1.push(DVector::from_fn(back.len(), |i, _| {
-                        if act.z1[i] > 0.0 { back[i] } else { 0.0 }
+                        if act.z1[i] > 0.0 { s1 * back[i] } else { 0.0 }
                     }));
                 }
-                g2.push(g);
+                g2.push(g * s2);
             }
         }
         Self {
@@ -173,11 +213,13 @@ impl TangentSummary {
     }
 }
 
-/// The NTK of output `o` without the prior scale, `J_o(x) J_o(x')ᵀ`, in closed form:
+/// The NTK of output `o` without the prior scale, `J_o(x) diag(λ) J_o(x')ᵀ`, in closed form:
 ///
 /// ```text
-/// k_o = (a₂·a₂' + 1)  [+ (g₂·g₂')(a₁·a₁' + 1)  if H2 is Bayesian]  [+ (g₁·g₁')(h·h' + 1)  if H1 is]
+/// k_o = (a₂·a₂' + 1)  [+ λ₂ (g₂·g₂')(a₁·a₁' + 1)  if H2 is Bayesian]  [+ λ₁ (g₁·g₁')(h·h' + 1)  if H1 is]
 /// ```
+///
+/// (the λ are inside the summaries' gates).
 ///
 /// equal to the dot product of [`tangent_features`] (tested), at the cost of a few dot products.
 pub fn ntk_kernel(a: &TangentSummary, b: &TangentSummary, o: usize) -> f64 {

@@ -5,7 +5,9 @@ use rand_distr::{Distribution, StandardNormal};
 
 use super::coding::OutputCoding;
 use super::network::{Dense, INPUT_DIM, OUTPUT_DIM, Regressor, layer_shapes};
-use super::ntk::{BayesianLayers, TangentSummary, ntk_kernel, perturb_parameter, tangent_features};
+use super::ntk::{
+    BayesianLayers, LayerWeights, TangentSummary, ntk_kernel, perturb_parameter, tangent_features,
+};
 use super::train::{Examples, TrainParams, candle_forward, train};
 use crate::lie::pose_error;
 
@@ -39,7 +41,7 @@ fn tangent_features_match_finite_differences() {
         BayesianLayers::LastTwo,
         BayesianLayers::Head,
     ] {
-        let phi = tangent_features(&net, &act, layers);
+        let phi = tangent_features(&net, &act, layers, LayerWeights::UNIT);
         let p = layers.parameter_count(&net);
         assert!(phi.iter().all(|f| f.len() == p));
         // Every parameter of the smaller sets, a stride of the whole head's 47k.
@@ -77,28 +79,78 @@ fn closed_form_ntk_equals_the_tangent_feature_dot_product() {
     let net = random_net(3);
     let a = net.forward(&random_input(15, 4)).expect("a");
     let b = net.forward(&random_input(30, 5)).expect("b");
-    for layers in [
-        BayesianLayers::Last,
-        BayesianLayers::LastTwo,
-        BayesianLayers::Head,
-    ] {
-        let (pa, pb) = (
-            tangent_features(&net, &a, layers),
-            tangent_features(&net, &b, layers),
-        );
-        let (sa, sb) = (
-            TangentSummary::new(&net, &a, layers),
-            TangentSummary::new(&net, &b, layers),
-        );
-        for o in 0..OUTPUT_DIM {
-            let dot: f64 = pa[o].iter().zip(&pb[o]).map(|(x, y)| x * y).sum();
-            let k = ntk_kernel(&sa, &sb, o);
-            assert!(
-                (dot - k).abs() < 1e-10 * dot.abs().max(1.0),
-                "{layers:?} o={o}: {dot} vs {k}"
+    for weights in [LayerWeights::UNIT, LayerWeights { h1: 7.0, h2: 0.03 }] {
+        for layers in [
+            BayesianLayers::Last,
+            BayesianLayers::LastTwo,
+            BayesianLayers::Head,
+        ] {
+            let (pa, pb) = (
+                tangent_features(&net, &a, layers, weights),
+                tangent_features(&net, &b, layers, weights),
             );
+            let (sa, sb) = (
+                TangentSummary::new(&net, &a, layers, weights),
+                TangentSummary::new(&net, &b, layers, weights),
+            );
+            for o in 0..OUTPUT_DIM {
+                let dot: f64 = pa[o].iter().zip(&pb[o]).map(|(x, y)| x * y).sum();
+                let k = ntk_kernel(&sa, &sb, o);
+                assert!(
+                    (dot - k).abs() < 1e-10 * dot.abs().max(1.0),
+                    "{layers:?} {weights:?} o={o}: {dot} vs {k}"
+                );
+            }
         }
     }
+}
+
+/// The layer weights are the prior variances of the layers' parameters: φ = diag(√λ) Jᵀ, each
+/// layer's block of the unit-weight Jacobian scaled by the square root of its own λ.
+#[test]
+fn layer_weights_scale_each_layer_s_block_of_the_jacobian() {
+    let net = random_net(8);
+    let act = net.forward(&random_input(12, 9)).expect("forward");
+    let weights = LayerWeights { h1: 4.0, h2: 0.09 };
+    let unit = tangent_features(&net, &act, BayesianLayers::Head, LayerWeights::UNIT);
+    let scaled = tangent_features(&net, &act, BayesianLayers::Head, weights);
+    let h1 = net.head[0].parameter_count();
+    let h2 = net.head[1].parameter_count();
+    for o in 0..OUTPUT_DIM {
+        for (k, (u, s)) in unit[o].iter().zip(&scaled[o]).enumerate() {
+            let factor = if k < h1 {
+                2.0
+            } else if k < h1 + h2 {
+                0.3
+            } else {
+                1.0
+            };
+            assert!((s - factor * u).abs() <= 1e-15 * u.abs(), "o={o} k={k}");
+        }
+    }
+    assert!(LayerWeights::UNIT.is_valid());
+    for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+        assert!(!LayerWeights { h1: bad, h2: 1.0 }.is_valid(), "{bad}");
+        assert!(!LayerWeights { h1: 1.0, h2: bad }.is_valid(), "{bad}");
+    }
+}
+
+#[test]
+fn the_layer_weight_search_tries_unit_weights_first_and_only_the_bayesian_layers() {
+    use super::expert::{LAYER_WEIGHT_GRID, layer_weight_candidates};
+    let head = layer_weight_candidates(BayesianLayers::Head);
+    assert_eq!(head[0], LayerWeights::UNIT);
+    assert_eq!(head.len(), LAYER_WEIGHT_GRID.len().pow(2));
+    for (i, a) in head.iter().enumerate() {
+        assert!(head[i + 1..].iter().all(|b| b != a), "{a:?} twice");
+    }
+    let two = layer_weight_candidates(BayesianLayers::LastTwo);
+    assert_eq!(two.len(), LAYER_WEIGHT_GRID.len());
+    assert!(two.iter().all(|w| w.h1.to_bits() == 1.0f64.to_bits()));
+    assert_eq!(
+        layer_weight_candidates(BayesianLayers::Last),
+        vec![LayerWeights::UNIT]
+    );
 }
 
 #[test]
@@ -230,7 +282,7 @@ mod expert_on_the_twin {
     use super::super::input::{InputParams, correspondences, prepare_target};
     use super::super::model_file::{self, ModelFileError};
     use super::super::train::TrainParams;
-    use super::super::{BayesianLayers, LearnedError};
+    use super::super::{BayesianLayers, LayerWeights, LearnedError};
     use crate::cloud::{PointCloud, SpatialIndex};
     use crate::dataset::{DatasetParams, ModeDataset, Split, build_mode};
     use crate::eval::registration::TWIN_DENSITY_PER_M2;
@@ -323,22 +375,35 @@ mod expert_on_the_twin {
     fn weight_and_function_space_experts_agree() {
         let f = fixture();
         let header = f.expert.header();
-        let mut variances = Vec::new();
-        for form in [PosteriorForm::WeightSpace, PosteriorForm::FunctionSpace] {
-            let mut h = header.clone();
-            h.gp = GpConfig {
-                layers: BayesianLayers::Last,
-                form,
-                ..h.gp
-            };
-            let e =
-                Expert::from_header(h, f.expert.net.clone(), f.expert.gp_train_global().to_vec())
-                    .expect("expert");
-            assert_eq!(e.posterior_form(), form);
-            variances.push(e.predict(&test_input(f)).expect("predict").epistemic);
-        }
-        for (o, (&a, &b)) in variances[0].iter().zip(&variances[1]).enumerate() {
-            assert!((a - b).abs() <= 1e-8 * a.abs(), "output {o}: {a} vs {b}");
+        // The last two layers with unequal prior variances: P = 2166 > N, both forms forced.
+        for (layers, weights) in [
+            (BayesianLayers::Last, LayerWeights::UNIT),
+            (BayesianLayers::LastTwo, LayerWeights { h1: 1.0, h2: 0.2 }),
+        ] {
+            let mut variances = Vec::new();
+            for form in [PosteriorForm::WeightSpace, PosteriorForm::FunctionSpace] {
+                let mut h = header.clone();
+                h.gp = GpConfig {
+                    layers,
+                    form,
+                    ..h.gp
+                };
+                h.calibration.layer_weights = weights;
+                let e = Expert::from_header(
+                    h,
+                    f.expert.net.clone(),
+                    f.expert.gp_train_global().to_vec(),
+                )
+                .expect("expert");
+                assert_eq!(e.posterior_form(), form);
+                variances.push(e.predict(&test_input(f)).expect("predict").epistemic);
+            }
+            for (o, (&a, &b)) in variances[0].iter().zip(&variances[1]).enumerate() {
+                assert!(
+                    (a - b).abs() <= 1e-8 * a.abs(),
+                    "{layers:?} output {o}: {a} vs {b}"
+                );
+            }
         }
     }
 
@@ -525,6 +590,32 @@ mod expert_on_the_twin {
             j.as_object_mut().expect("object").remove("icp");
         });
         assert_eq!(model_file::decode(&old).expect("an older file").icp, None);
+        // The chosen layer weights are one of the search's candidates and round-trip; a file
+        // written before they were stored reads as unit weights, the kernel it was fitted with.
+        let chosen = f.expert.calibration.layer_weights;
+        assert!(
+            super::super::expert::layer_weight_candidates(BayesianLayers::Head).contains(&chosen),
+            "{chosen:?}"
+        );
+        assert_eq!(back.calibration.layer_weights, chosen);
+        let unweighted = rewrite(&bytes, |j| {
+            j["calibration"]
+                .as_object_mut()
+                .expect("calibration")
+                .remove("layer_weights");
+        });
+        assert_eq!(
+            model_file::decode(&unweighted)
+                .expect("an older file")
+                .calibration
+                .layer_weights,
+            LayerWeights::UNIT
+        );
+        let negative = rewrite(&bytes, |j| {
+            j["calibration"]["layer_weights"]["h1"] = (-1.0).into();
+        });
+        let e = model_file::decode(&negative).expect_err("negative layer weight");
+        assert!(e.to_string().contains("layer weights"), "{e}");
         let v2 = rewrite(&bytes, |j| j["version"] = 2.into());
         let e = model_file::decode(&v2).expect_err("version");
         assert!(e.to_string().contains("version 2"), "{e}");
