@@ -577,23 +577,35 @@ impl WeightSearch<'_> {
     }
 
     /// The candidate with the highest AUROC (the first, unit weights, on ties or without
-    /// corrupted views).
+    /// corrupted views). A candidate whose posterior cannot be formed (a numerically singular
+    /// kernel: small λ leave the sparse GP's K_mm nearly of H3's rank 17) is left out; unit
+    /// weights' own failure is the error when no candidate can be scored.
     fn best(&self) -> Result<LayerWeights, LearnedError> {
         if self.stress.is_empty() {
             return Ok(LayerWeights::UNIT);
         }
         let candidates = layer_weight_candidates(self.gp.layers);
-        let scores: Vec<Option<f64>> = candidates
-            .par_iter()
-            .map(|&w| self.auroc(w))
-            .collect::<Result<_, _>>()?;
-        let mut best = (LayerWeights::UNIT, f64::NEG_INFINITY);
+        let scores: Vec<Result<Option<f64>, LearnedError>> =
+            candidates.par_iter().map(|&w| self.auroc(w)).collect();
+        let mut best: Option<(LayerWeights, f64)> = None;
+        let mut unit_error = None;
         for (w, score) in candidates.into_iter().zip(scores) {
-            if let Some(a) = score.filter(|a| *a > best.1) {
-                best = (w, a);
+            match score {
+                Ok(Some(a)) if best.is_none_or(|(_, b)| a > b) => best = Some((w, a)),
+                Ok(_) => {}
+                Err(e) => {
+                    tracing::debug!(?w, error = %e, "GP layer-weight candidate left out");
+                    if w == LayerWeights::UNIT {
+                        unit_error = Some(e);
+                    }
+                }
             }
         }
-        Ok(best.0)
+        match (best, unit_error) {
+            (Some((w, _)), _) => Ok(w),
+            (None, Some(e)) => Err(e),
+            (None, None) => Ok(LayerWeights::UNIT),
+        }
     }
 }
 
