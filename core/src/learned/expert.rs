@@ -510,6 +510,13 @@ pub(super) fn layer_weight_candidates(layers: BayesianLayers) -> Vec<LayerWeight
     all
 }
 
+/// A layer-weight candidate's validation AUROC and the σ₀² chosen with it.
+#[derive(Debug, Clone, Copy)]
+struct Scored {
+    auroc: f64,
+    prior_variance: [f64; OUTPUT_DIM],
+}
+
 /// The data the layer-weight search scores a candidate on.
 struct WeightSearch<'a> {
     net: &'a Regressor,
@@ -541,8 +548,8 @@ impl WeightSearch<'_> {
     }
 
     /// The failure-detection AUROC of tr Σ, corrupted vs clean validation views, with σ₀² and
-    /// the aleatoric noise fitted for `weights` as [`Expert::fit`] does.
-    fn auroc(&self, weights: LayerWeights) -> Result<Option<f64>, LearnedError> {
+    /// the aleatoric noise fitted for `weights` as [`Expert::fit`] does; with the σ₀² chosen.
+    fn score(&self, weights: LayerWeights) -> Result<Option<Scored>, LearnedError> {
         let prior_variance = select_prior_variance(
             self.net,
             self.gp,
@@ -573,25 +580,32 @@ impl WeightSearch<'_> {
         }
         let id = self.traces(&state, &noise, self.validation)?;
         let ood = self.traces(&state, &noise, self.stress)?;
-        Ok(auroc(&ood, &id))
+        Ok(auroc(&ood, &id).map(|auroc| Scored {
+            auroc,
+            prior_variance,
+        }))
     }
 
     /// The candidate with the highest AUROC (the first, unit weights, on ties or without
     /// corrupted views). A candidate whose posterior cannot be formed (a numerically singular
     /// kernel: small λ leave the sparse GP's K_mm nearly of H3's rank 17) is left out; unit
-    /// weights' own failure is the error when no candidate can be scored.
-    fn best(&self) -> Result<LayerWeights, LearnedError> {
+    /// weights' own failure is the error when no candidate can be scored. The σ₀² chosen for the
+    /// winner comes with it (`None` when nothing was scored: the caller chooses σ₀² for unit
+    /// weights itself).
+    fn best(&self) -> Result<(LayerWeights, Option<[f64; OUTPUT_DIM]>), LearnedError> {
         if self.stress.is_empty() {
-            return Ok(LayerWeights::UNIT);
+            return Ok((LayerWeights::UNIT, None));
         }
         let candidates = layer_weight_candidates(self.gp.layers);
-        let scores: Vec<Result<Option<f64>, LearnedError>> =
-            candidates.par_iter().map(|&w| self.auroc(w)).collect();
-        let mut best: Option<(LayerWeights, f64)> = None;
+        let scores: Vec<Result<Option<Scored>, LearnedError>> =
+            candidates.par_iter().map(|&w| self.score(w)).collect();
+        let mut best: Option<(LayerWeights, Scored)> = None;
         let mut unit_error = None;
         for (w, score) in candidates.into_iter().zip(scores) {
             match score {
-                Ok(Some(a)) if best.is_none_or(|(_, b)| a > b) => best = Some((w, a)),
+                Ok(Some(scored)) if best.is_none_or(|(_, b)| scored.auroc > b.auroc) => {
+                    best = Some((w, scored));
+                }
                 Ok(_) => {}
                 Err(e) => {
                     tracing::debug!(?w, error = %e, "GP layer-weight candidate left out");
@@ -602,9 +616,9 @@ impl WeightSearch<'_> {
             }
         }
         match (best, unit_error) {
-            (Some((w, _)), _) => Ok(w),
+            (Some((w, scored)), _) => Ok((w, Some(scored.prior_variance))),
             (None, Some(e)) => Err(e),
-            (None, None) => Ok(LayerWeights::UNIT),
+            (None, None) => Ok((LayerWeights::UNIT, None)),
         }
     }
 }
@@ -647,8 +661,8 @@ impl Expert {
         let training_noise = sq.map(|s| (s / train.inputs.len() as f64).max(1e-6));
         let validation_views = forward_all(&net, validation)?;
         let stress_views = forward_all(&net, stress)?;
-        let layer_weights = match gp.layer_weights {
-            Some(w) => checked_layer_weights(w)?,
+        let (layer_weights, searched_prior) = match gp.layer_weights {
+            Some(w) => (checked_layer_weights(w)?, None),
             None => WeightSearch {
                 net: &net,
                 gp: &gp,
@@ -660,15 +674,18 @@ impl Expert {
             }
             .best()?,
         };
-        let prior_variance = select_prior_variance(
-            &net,
-            &gp,
-            layer_weights,
-            &train_global,
-            &training_noise,
-            &validation_views,
-            &stress_views,
-        )?;
+        let prior_variance = match searched_prior {
+            Some(p) => p,
+            None => select_prior_variance(
+                &net,
+                &gp,
+                layer_weights,
+                &train_global,
+                &training_noise,
+                &validation_views,
+                &stress_views,
+            )?,
+        };
         let gp_state = build_gp(
             &net,
             &gp,
