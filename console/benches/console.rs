@@ -72,7 +72,12 @@ fn cloud(n: usize) -> SceneDrawData {
 fn view(n: usize, preference: AdapterPreference) -> Result<(), String> {
     let state = render_state(preference)?;
     let info = state.adapter.get_info();
-    let mut renderer = Renderer3d::new(&state.device, state.target_format);
+    let path = if std::env::args().any(|a| a == "--instanced") {
+        spirit_console::render::PointPath::InstanceBuffer
+    } else {
+        spirit_console::render::PointPath::for_device(&state.adapter, &state.device)
+    };
+    let mut renderer = Renderer3d::new(&state.device, state.target_format, path);
     let data = cloud(n);
     let size_px = [1280, 720];
     let empty = SceneDrawData::default();
@@ -222,7 +227,11 @@ fn estimate_latency(preference: AdapterPreference) -> Result<(), String> {
     }
     let model = Arc::new(Mutex::new(model));
     let mut app = fixed_app(&model);
-    let mut renderer = HeadlessRenderer::new([1280, 720], preference)?;
+    let mut renderer = HeadlessRenderer::new(
+        [1280, 720],
+        preference,
+        spirit_console::render::BackendChoice::Auto,
+    )?;
     let mut previous = renderer.render(&mut app, 0.0)?;
     let mut ms = Vec::new();
     let mut visible = 0;
@@ -267,7 +276,11 @@ fn memory(preference: AdapterPreference) -> Result<(), String> {
     .messages(&twin)?;
     let model = Arc::new(Mutex::new(ConsoleModel::new("demo", twin)));
     let mut app = fixed_app(&model);
-    let mut renderer = HeadlessRenderer::new([1280, 720], preference)?;
+    let mut renderer = HeadlessRenderer::new(
+        [1280, 720],
+        preference,
+        spirit_console::render::BackendChoice::Auto,
+    )?;
     let mut frames = 0;
     let mut on_screen = 0;
     for chunk in samples.chunks(100) {
@@ -303,7 +316,11 @@ fn soak(frames: u32, preference: AdapterPreference) -> Result<(), String> {
         spirit_console::source::lock(&model).ingest(s);
     }
     let mut app = fixed_app(&model);
-    let mut renderer = HeadlessRenderer::new([1280, 720], preference)?;
+    let mut renderer = HeadlessRenderer::new(
+        [1280, 720],
+        preference,
+        spirit_console::render::BackendChoice::Auto,
+    )?;
     for f in 0..frames {
         renderer.render(&mut app, f64::from(f) * 0.2)?;
         if f % 100 == 0 {

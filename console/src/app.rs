@@ -11,7 +11,9 @@ use spirit_core::authority::{PedalConfig, PedalMode};
 use spirit_core::net::wall_clock_ns;
 
 use crate::model::{ConsoleModel, EventKind, Plots};
+use crate::pacing::FramePacer;
 use crate::pedal::{PedalController, PedalStatus};
+use crate::render::{GpuErrors, PointPath};
 use crate::source::{EmbeddedDemo, LiveLink, ReplayPlayer, Role, lock, log_recording};
 use crate::ui::view3d::View3d;
 use crate::ui::{
@@ -82,6 +84,19 @@ pub enum Clock {
     Fixed(i64),
 }
 
+/// The device the console draws with, as the title bar shows it.
+#[derive(Debug, Clone)]
+pub struct GpuInfo {
+    /// Adapter name, backend and type, e.g. "llvmpipe (LLVM 15.0.6, 256 bits) · Vulkan · Cpu".
+    pub adapter: String,
+    /// A software rasteriser (the frame pacer's budget matters most there).
+    pub cpu_adapter: bool,
+    /// How the 3D view feeds points.
+    pub point_path: PointPath,
+    /// wgpu errors reported instead of aborting.
+    pub errors: GpuErrors,
+}
+
 /// The application.
 pub struct ConsoleApp {
     /// The shared model (the ingest thread writes it).
@@ -105,6 +120,11 @@ pub struct ConsoleApp {
     cue_player: Option<Box<dyn crate::cue::CuePlayer>>,
     /// Cues sounded (or, without a player, consumed) so far.
     pub cues_played: u64,
+    pacer: Option<FramePacer>,
+    started: Instant,
+    gpu: Option<GpuInfo>,
+    quit_at: Option<Instant>,
+    report: Option<PathBuf>,
 }
 
 impl ConsoleApp {
@@ -146,7 +166,72 @@ impl ConsoleApp {
             commands: Vec::new(),
             cue_player: None,
             cues_played: 0,
+            pacer: None,
+            started: Instant::now(),
+            gpu: None,
+            quit_at: None,
+            report: None,
         }
+    }
+
+    /// Closes the window `after` from now (tests, benchmarks).
+    pub fn quit_after(&mut self, after: std::time::Duration) {
+        self.quit_at = Some(Instant::now() + after);
+    }
+
+    /// Writes [`Self::report`] to `path` when the window closes.
+    pub fn report_to(&mut self, path: PathBuf) {
+        self.report = Some(path);
+    }
+
+    /// What a run measured: the console's frames and CPU, the device, and — stopping it — the
+    /// embedded system's summary (`spirit demo --json`'s object).
+    pub fn report(&mut self) -> serde_json::Value {
+        let demo = match &mut self.feed {
+            Feed::Live { demo, .. } => demo.take().map(EmbeddedDemo::stop),
+            _ => None,
+        };
+        let (cpu_cores, fps) = self.pacer.as_ref().and_then(FramePacer::overall).unzip();
+        let status = self.pacer.as_ref().map(FramePacer::status);
+        let model = lock(&self.model);
+        serde_json::json!({
+            "console": {
+                "seconds": self.started.elapsed().as_secs_f64(),
+                "frames": status.map(|s| s.frames),
+                "mean_fps": fps,
+                "cpu_cores": cpu_cores,
+                "cpu_budget_cores": status.and_then(|s| s.budget_cores),
+                "point_budget": status.and_then(|s| s.point_budget),
+                "adapter": self.gpu.as_ref().map(|g| g.adapter.clone()),
+                "point_path": self.gpu.as_ref().map(|g| g.point_path.label()),
+                "wgpu_errors": self.gpu.as_ref().map(|g| g.errors.snapshot().0),
+                "guidance_switches": model.switches.total,
+                "flicker_switches": model.switches.flicker,
+                "stale_estimate_failsafes": model.switches.stale_failsafes,
+            },
+            "demo": match demo {
+                Some(Ok(summary)) => summary,
+                Some(Err(e)) => serde_json::json!({ "error": e }),
+                None => serde_json::Value::Null,
+            },
+        })
+    }
+
+    /// Paces live frames with `pacer` (a window); without one, live frames come every 33 ms.
+    #[must_use]
+    pub fn with_pacer(mut self, pacer: FramePacer) -> Self {
+        self.pacer = Some(pacer);
+        self
+    }
+
+    /// The device in use, shown in the title bar with any wgpu error it reported.
+    pub fn set_gpu_info(&mut self, gpu: GpuInfo) {
+        self.gpu = Some(gpu);
+    }
+
+    /// The frame pacer, if any.
+    pub fn pacer(&self) -> Option<&FramePacer> {
+        self.pacer.as_ref()
     }
 
     /// Uses `clock` for "now".
@@ -214,7 +299,7 @@ impl ConsoleApp {
                     let alive = link.alive();
                     lock(&self.model).set_alive(alive, wall_clock_ns());
                 }
-                if let Some(d) = demo
+                if let Some(d) = demo.as_mut()
                     && !d.is_running()
                 {
                     lock(&self.model).log(
@@ -228,8 +313,22 @@ impl ConsoleApp {
                         lock(&self.model).log(wall_clock_ns(), EventKind::Link, e);
                     }
                 }
-                // The live view keeps moving; estimates also wake it from the ingest thread.
-                ctx.request_repaint_after(std::time::Duration::from_millis(33));
+                // The live view keeps moving at the pacer's rate; the ingest thread wakes it at
+                // once only for an authority change.
+                let wait = match &mut self.pacer {
+                    Some(p) => {
+                        p.set_points_total(self.view.cloud_points_available);
+                        let wait = p.frame(
+                            self.started.elapsed().as_secs_f64(),
+                            crate::os::process_cpu_secs(),
+                        );
+                        self.view.set_point_budget(p.point_budget());
+                        wait
+                    }
+                    None => std::time::Duration::from_millis(33),
+                };
+                link.set_frame_interval(wait);
+                ctx.request_repaint_after(wait);
             }
             Feed::Fixed => {}
         }
@@ -248,6 +347,9 @@ impl ConsoleApp {
         }
         for c in std::mem::take(&mut self.commands) {
             self.apply(c);
+        }
+        if self.quit_at.is_some_and(|t| now >= t) {
+            ctx.send_viewport_cmd(egui::ViewportCommand::Close);
         }
         let cues: Vec<f64> = lock(&self.model).pending_cues.drain(..).collect();
         // A replay is silent: nothing it shows is happening now.
@@ -318,6 +420,43 @@ impl ConsoleApp {
         }
     }
 
+    /// The title bar's second line: adapter, point path, frame rate against the CPU budget, and
+    /// the newest wgpu error (the console keeps running after one).
+    fn device_line(&self, ui: &mut egui::Ui) {
+        let Some(gpu) = &self.gpu else {
+            return;
+        };
+        ui.horizontal_wrapped(|ui| {
+            let mut text = format!("{} · points: {}", gpu.adapter, gpu.point_path.label());
+            if let Some(p) = &self.pacer {
+                let s = p.status();
+                let fps = s.measured_fps.unwrap_or(s.target_fps);
+                text.push_str(&format!(" · {fps:.0} frames/s"));
+                match (s.budget_cores, s.cpu_cores) {
+                    (Some(b), Some(c)) => text.push_str(&format!(
+                        " (adaptive: console CPU {c:.2} of {b:.2} core{})",
+                        if gpu.cpu_adapter {
+                            ", software rasteriser"
+                        } else {
+                            ""
+                        }
+                    )),
+                    (Some(b), None) => text.push_str(&format!(" (adaptive, {b:.2} core budget)")),
+                    (None, _) => text.push_str(&format!(" (capped at {:.0})", s.target_fps)),
+                }
+            }
+            ui.label(egui::RichText::new(text).small().color(theme::MUTED));
+            let (count, latest) = gpu.errors.snapshot();
+            if let Some(e) = latest {
+                ui.label(
+                    egui::RichText::new(format!("{count} wgpu error(s), newest: {e}"))
+                        .small()
+                        .color(theme::ALARM),
+                );
+            }
+        });
+    }
+
     /// Queues a command as if a panel had sent it.
     pub fn push_command(&mut self, command: Command) {
         self.commands.push(command);
@@ -371,6 +510,7 @@ impl ConsoleApp {
                     recording_panel::show(ui, link.recording_path(), &mut commands);
                 }
             });
+            self.device_line(ui);
             if let Feed::Replay(player) = &self.feed {
                 timeline::show(ui, player, &mut commands);
             }
@@ -439,5 +579,16 @@ impl eframe::App for ConsoleApp {
 
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         self.show(ui);
+    }
+
+    fn on_exit(&mut self) {
+        let Some(path) = self.report.take() else {
+            return;
+        };
+        let report = self.report();
+        let text = serde_json::to_string_pretty(&report).unwrap_or_default();
+        if let Err(e) = std::fs::write(&path, text) {
+            tracing::error!("writing the report {}: {e}", path.display());
+        }
     }
 }

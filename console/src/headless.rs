@@ -9,7 +9,7 @@ use eframe::egui_wgpu::{self, RenderState, ScreenDescriptor, wgpu};
 use image::RgbaImage;
 
 use crate::app::ConsoleApp;
-use crate::render::{self, texture_to_image};
+use crate::render::{self, BackendChoice, texture_to_image};
 
 /// Which adapters to prefer: CPU ones first (deterministic frames, as on CI), unless asked for
 /// the GPU (benchmarks on a real card).
@@ -21,15 +21,28 @@ pub enum AdapterPreference {
     Gpu,
 }
 
-/// A render state created without a display, with the [`render::Renderer3d`] installed.
-pub fn render_state(preference: AdapterPreference) -> Result<RenderState, String> {
+/// How eframe (a window) and the headless renderer create their device: the backends of
+/// `backend` (with `Auto`, `WGPU_BACKEND` still applies), adapters sorted by `preference` and by
+/// backend (Vulkan, Metal, DX12 before GL), only those that can present to the window's surface,
+/// and the device's limits as egui asks for them (WebGL2-class on GL).
+pub fn wgpu_setup(
+    preference: AdapterPreference,
+    backend: BackendChoice,
+) -> egui_wgpu::WgpuSetupCreateNew {
     let mut setup = egui_wgpu::WgpuSetupCreateNew::without_display_handle();
+    setup.instance_descriptor.backends = match backend {
+        BackendChoice::Auto => wgpu::Backends::from_env().unwrap_or_else(|| backend.backends()),
+        other => other.backends(),
+    };
     setup
         .instance_descriptor
         .backends
         .remove(wgpu::Backends::BROWSER_WEBGPU);
-    setup.native_adapter_selector = Some(Arc::new(move |adapters, _surface| {
-        let mut adapters: Vec<&wgpu::Adapter> = adapters.iter().collect();
+    setup.native_adapter_selector = Some(Arc::new(move |adapters, surface| {
+        let mut adapters: Vec<&wgpu::Adapter> = adapters
+            .iter()
+            .filter(|a| surface.is_none_or(|s| a.is_surface_supported(s)))
+            .collect();
         adapters.sort_by_key(|a| {
             let info = a.get_info();
             let backend = match info.backend {
@@ -47,12 +60,29 @@ pub fn render_state(preference: AdapterPreference) -> Result<RenderState, String
             };
             (kind, backend)
         });
-        adapters
-            .first()
-            .map(|a| (*a).clone())
-            .ok_or_else(|| "no wgpu adapter (install mesa-vulkan-drivers for lavapipe)".to_owned())
+        adapters.first().map(|a| (*a).clone()).ok_or_else(|| {
+            format!(
+                "no wgpu adapter for --backend {} (install mesa-vulkan-drivers for lavapipe, or \
+                 libegl1 libgl1-mesa-dri for GL)",
+                backend.label()
+            )
+        })
     }));
-    let setup = egui_wgpu::WgpuSetup::CreateNew(setup);
+    setup
+}
+
+/// A render state created without a display, with the [`render::Renderer3d`] installed (the
+/// point path its device allows) and wgpu errors logged instead of aborting.
+pub fn render_state(preference: AdapterPreference) -> Result<RenderState, String> {
+    render_state_on(preference, BackendChoice::Auto)
+}
+
+/// [`render_state`] on the chosen backend.
+pub fn render_state_on(
+    preference: AdapterPreference,
+    backend: BackendChoice,
+) -> Result<RenderState, String> {
+    let setup = egui_wgpu::WgpuSetup::CreateNew(wgpu_setup(preference, backend));
     let instance = pollster::block_on(setup.new_instance());
     let state = pollster::block_on(RenderState::create(
         &egui_wgpu::WgpuConfiguration {
@@ -67,7 +97,13 @@ pub fn render_state(preference: AdapterPreference) -> Result<RenderState, String
             ..egui_wgpu::RendererOptions::default()
         },
     ))
-    .map_err(|e| format!("creating the wgpu device: {e}"))?;
+    .map_err(|e| {
+        format!(
+            "creating the wgpu device (--backend {}): {e}",
+            backend.label()
+        )
+    })?;
+    render::install_error_handler(&state.device, &state.adapter.get_info());
     render::install(&state);
     Ok(state)
 }
@@ -81,15 +117,19 @@ pub struct HeadlessRenderer {
 }
 
 impl HeadlessRenderer {
-    /// Frames of `size_px` physical pixels on a new device.
-    pub fn new(size_px: [u32; 2], preference: AdapterPreference) -> Result<Self, String> {
+    /// Frames of `size_px` physical pixels on a new device of `backend`.
+    pub fn new(
+        size_px: [u32; 2],
+        preference: AdapterPreference,
+        backend: BackendChoice,
+    ) -> Result<Self, String> {
         if size_px[0] == 0 || size_px[1] == 0 || size_px[0] > 8192 || size_px[1] > 8192 {
             return Err(format!(
                 "frame size {}x{} must be 1–8192 pixels each way",
                 size_px[0], size_px[1]
             ));
         }
-        let state = render_state(preference)?;
+        let state = render_state_on(preference, backend)?;
         let ctx = egui::Context::default();
         ctx.set_theme(egui::Theme::Dark);
         Ok(Self {

@@ -9,12 +9,16 @@
 //! - [`ui`]: panels and the 3D view's scene building; UI code sends [`app::Command`]s.
 //! - [`app`]: the console application (state, commands, eframe glue).
 //! - [`headless`]: offscreen frames to PNG without a window.
+//! - [`pacing`]: the frame pacer that keeps the console within its CPU budget.
+//! - [`os`]: the console's CPU clock and scheduling priority.
 //! - [`synthetic`]: deterministic sessions for tests, benchmarks and screenshots.
 
 pub mod app;
 pub mod cue;
 pub mod headless;
 pub mod model;
+pub mod os;
+pub mod pacing;
 pub mod pedal;
 pub mod render;
 pub mod source;

@@ -9,14 +9,18 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context as _, bail};
 use clap::Parser;
-use spirit_console::app::{ConsoleApp, Feed};
-use spirit_console::headless::{AdapterPreference, HeadlessRenderer};
+use spirit_console::app::{ConsoleApp, Feed, GpuInfo};
+use spirit_console::headless::{AdapterPreference, HeadlessRenderer, wgpu_setup};
 use spirit_console::model::{ConsoleModel, TwinView};
+use spirit_console::pacing::{FpsLimit, FramePacer};
 use spirit_console::pedal::{KeyPedal, PedalController, PedalInput};
-use spirit_console::source::{EmbeddedDemo, LearnedPerception, LiveLink, ReplayPlayer, Role};
+use spirit_console::render::BackendChoice;
+use spirit_console::source::{
+    CHILD_FLAG, DemoOptions, EmbeddedDemo, LiveLink, ReplayPlayer, Role, child_main,
+};
 use spirit_core::authority::{PedalConfig, PedalMode};
 use spirit_core::net::NetArgs;
-use spirit_core::runtime::{DEMO_ROBOT, Scenario};
+use spirit_core::runtime::{AuthorityRuleArgs, DEMO_ROBOT, Scenario};
 
 /// spirit console: shows the robot, perception, its uncertainty and the authority state.
 // Command-line switches are independent booleans by nature.
@@ -111,6 +115,33 @@ struct Args {
     /// Headless: use a GPU adapter if there is one (default: the software rasteriser, as CI).
     #[arg(long, requires = "headless")]
     gpu: bool,
+    /// The wgpu backend, in a window and headless (auto: Vulkan/Metal/DX12 before GL; the
+    /// WGPU_BACKEND variable still applies).
+    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+    backend: BackendChoice,
+    /// Window: at most this many frames per second; 0 or absent: adaptive (as many as keep the
+    /// console within --cpu-budget, between 4 and 60).
+    #[arg(long, value_name = "FPS")]
+    max_fps: Option<f64>,
+    /// Window, adaptive frame rate: the console's CPU budget (cores, all its threads).
+    #[arg(long, default_value_t = 0.75, value_name = "CORES")]
+    cpu_budget: f64,
+    /// The console's scheduling priority (nice, 0–19) for its GUI, render and link threads, so
+    /// that a robot stack on the same machine (the embedded demo's own process) wins the CPU.
+    #[arg(long, default_value_t = 10, value_name = "NICE")]
+    gui_nice: i32,
+    /// Window: close after this many seconds (tests, benchmarks).
+    #[arg(long, value_name = "SECONDS")]
+    quit_after: Option<f64>,
+    /// Window: write a JSON report here when the window closes (the console's frame rate and
+    /// CPU, the adapter, and the embedded demo's summary).
+    #[arg(long, value_name = "FILE.json")]
+    report: Option<PathBuf>,
+    #[command(flatten)]
+    rule: AuthorityRuleArgs,
+    /// Internal: run the embedded system (the console starts itself with this).
+    #[arg(long = "embedded-system-child", hide = true, value_name = "JSON")]
+    embedded_system_child: Option<String>,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -159,7 +190,27 @@ fn main() -> anyhow::Result<()> {
         )
         .with_writer(std::io::stderr)
         .init();
+    // The console's own child: the embedded system, no window (before parsing anything else).
+    let argv: Vec<String> = std::env::args().collect();
+    if argv.get(1).map(String::as_str) == Some(CHILD_FLAG) {
+        let request = argv.get(2).map_or("", String::as_str);
+        return child_main(request).map_err(anyhow::Error::msg);
+    }
     let args = Args::parse();
+    if args.embedded_system_child.is_some() {
+        bail!("{CHILD_FLAG} must come first (the console passes it to itself)");
+    }
+    let rule = args.rule.rule().map_err(anyhow::Error::msg)?;
+    let limit = FpsLimit::from_flags(args.max_fps, args.cpu_budget).map_err(anyhow::Error::msg)?;
+    anyhow::ensure!(
+        args.quit_after.is_none_or(|s| s.is_finite() && s > 0.0),
+        "--quit-after must be a positive number of seconds"
+    );
+    anyhow::ensure!(
+        (0..=19).contains(&args.gui_nice),
+        "--gui-nice must lie in 0–19, got {}",
+        args.gui_nice
+    );
     anyhow::ensure!(
         args.duration.is_finite() && args.duration > 0.0,
         "--duration must be a positive number of seconds, got {}",
@@ -197,19 +248,18 @@ fn main() -> anyhow::Result<()> {
     let feed = if let Some(player) = replay {
         Feed::Replay(player)
     } else if args.demo {
-        let demo = EmbeddedDemo::start(
-            args.scenario,
-            args.duration,
-            args.seed,
-            &args.beta,
-            args.models.as_deref().map(|dir| LearnedPerception {
-                dir,
-                icp_refine: args.icp_refine,
-            }),
-            true,
-            &args.net.listen,
-        )
-        .map_err(anyhow::Error::msg)?;
+        let options = DemoOptions {
+            models: args.models.clone(),
+            icp_refine: args.icp_refine,
+            realtime: true,
+            extra_listen: args.net.listen.clone(),
+            rule,
+            ..DemoOptions::new(args.scenario, args.duration, args.seed, &args.beta)
+        };
+        // Its own process: the robot stack keeps its priority when the console lowers its own.
+        let program = std::env::current_exe().context("finding the console's executable")?;
+        let demo = EmbeddedDemo::spawn(&options, &program).map_err(anyhow::Error::msg)?;
+        lower_priority(args.gui_nice);
         let mut net = args.net.clone();
         net.connect = vec![demo.endpoint().to_string()];
         net.listen.clear();
@@ -226,6 +276,7 @@ fn main() -> anyhow::Result<()> {
                 "say where the data comes from: --demo, --connect ENDPOINT or --replay FILE.mcap"
             );
         }
+        lower_priority(args.gui_nice);
         let link = LiveLink::connect(&args.net, &robot, args.role, Arc::clone(&model))
             .map_err(anyhow::Error::msg)?;
         Feed::Live { link, demo: None }
@@ -240,11 +291,25 @@ fn main() -> anyhow::Result<()> {
     if args.headless {
         return headless(app, &args, size);
     }
+    app = app.with_pacer(FramePacer::new(limit));
+    if let Some(s) = args.quit_after {
+        app.quit_after(Duration::from_secs_f64(s));
+    }
+    if let Some(path) = &args.report {
+        app.report_to(path.clone());
+    }
     let options = eframe::NativeOptions {
         viewport: eframe::egui::ViewportBuilder::default()
             .with_inner_size([1600.0, 900.0])
             .with_title("spirit console"),
         renderer: eframe::Renderer::Wgpu,
+        wgpu_options: eframe::egui_wgpu::WgpuConfiguration {
+            wgpu_setup: eframe::egui_wgpu::WgpuSetup::CreateNew(wgpu_setup(
+                AdapterPreference::Gpu,
+                args.backend,
+            )),
+            ..Default::default()
+        },
         ..eframe::NativeOptions::default()
     };
     eframe::run_native(
@@ -254,7 +319,25 @@ fn main() -> anyhow::Result<()> {
             let Some(state) = cc.wgpu_render_state.as_ref() else {
                 return Err("eframe did not create a wgpu render state".into());
             };
-            spirit_console::render::install(state);
+            let info = state.adapter.get_info();
+            let errors = spirit_console::render::install_error_handler(&state.device, &info);
+            let point_path = spirit_console::render::install(state);
+            tracing::info!(
+                adapter = %info.name,
+                backend = ?info.backend,
+                device_type = ?info.device_type,
+                points = point_path.label(),
+                "3D view"
+            );
+            app.set_gpu_info(GpuInfo {
+                adapter: format!(
+                    "{} · {:?} · {:?}",
+                    info.name, info.backend, info.device_type
+                ),
+                cpu_adapter: info.device_type == eframe::egui_wgpu::wgpu::DeviceType::Cpu,
+                point_path,
+                errors,
+            });
             if let Feed::Live { link, .. } = &app.feed {
                 link.wake_on(&cc.egui_ctx);
             }
@@ -272,13 +355,28 @@ fn main() -> anyhow::Result<()> {
     .map_err(|e| anyhow::anyhow!("console window: {e}"))
 }
 
+/// Lowers this thread's priority (and so every thread started after it: eframe, wgpu and Mesa's
+/// rasteriser workers, the zenoh link) below a robot stack on the same machine. Called after
+/// the embedded system's process is started (a child inherits its parent's nice value and
+/// could not raise it back).
+fn lower_priority(nice: i32) {
+    if nice == 0 {
+        return;
+    }
+    match spirit_console::os::lower_thread_priority(nice) {
+        Ok(n) => tracing::info!(nice = n, "console threads run below the robot stack"),
+        Err(e) => tracing::warn!("{e}"),
+    }
+}
+
 fn headless(mut app: ConsoleApp, args: &Args, size: [u32; 2]) -> anyhow::Result<()> {
     let preference = if args.gpu {
         AdapterPreference::Gpu
     } else {
         AdapterPreference::Cpu
     };
-    let mut renderer = HeadlessRenderer::new(size, preference).map_err(anyhow::Error::msg)?;
+    let mut renderer =
+        HeadlessRenderer::new(size, preference, args.backend).map_err(anyhow::Error::msg)?;
     // Arrivals wake this context as they would a window's (the same path, measurable here).
     if let Feed::Live { link, .. } = &app.feed {
         link.wake_on(renderer.context());

@@ -104,3 +104,36 @@ fn bad_flags_and_files_are_named() {
     assert!(!o.status.success());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn bad_backend_pacing_and_authority_rule_flags_are_refused_with_their_names() {
+    let refused = |args: &[&str], needle: &str| {
+        let o = bin().args(args).output().expect("run");
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{args:?} was accepted");
+        assert!(e.contains(needle), "{args:?}: {e}");
+    };
+    // An unknown backend lists the choices.
+    refused(&["--demo", "--backend", "opengl"], "vulkan, gl");
+    refused(&["--demo", "--dwell-ms", "NaN"], "--dwell-ms");
+    refused(&["--demo", "--dwell-ms=-5"], "--dwell-ms");
+    refused(&["--demo", "--ramp-ms", "61000"], "--ramp-ms");
+    refused(&["--demo", "--dwell-estimates", "0"], "--dwell-estimates");
+    refused(&["--demo", "--max-fps", "-3"], "--max-fps");
+    refused(&["--demo", "--cpu-budget", "0"], "--cpu-budget");
+    refused(&["--demo", "--gui-nice", "25"], "--gui-nice");
+    refused(&["--demo", "--quit-after", "0"], "--quit-after");
+}
+
+#[test]
+fn the_embedded_system_child_refuses_a_request_that_is_not_the_consoles() {
+    let o = bin()
+        .args([spirit_console::source::CHILD_FLAG, "{not json"])
+        .output()
+        .expect("run");
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && e.contains("not a request from the console"),
+        "{e}"
+    );
+}

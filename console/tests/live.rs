@@ -9,7 +9,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use spirit_console::model::ConsoleModel;
-use spirit_console::source::{EmbeddedDemo, LearnedPerception, LiveLink, ReplayPlayer, Role, lock};
+use spirit_console::source::{DemoOptions, EmbeddedDemo, LiveLink, ReplayPlayer, Role, lock};
 use spirit_core::authority::PedalRequest;
 use spirit_core::net::NetArgs;
 use spirit_core::runtime::Scenario;
@@ -27,7 +27,7 @@ fn operator_and_supervisor_consoles_on_the_embedded_demo() {
     let beta =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/authority/beta.json");
     let demo =
-        EmbeddedDemo::start(Scenario::Nominal, 120.0, 3, &beta, None, false, &[]).expect("demo");
+        EmbeddedDemo::start(&DemoOptions::new(Scenario::Nominal, 120.0, 3, &beta)).expect("demo");
     let args = NetArgs::loopback(None, Some(demo.endpoint().to_string()));
     let model = || Arc::new(Mutex::new(ConsoleModel::new("demo", support::twin())));
     let (op_model, sup_model) = (model(), model());
@@ -88,26 +88,25 @@ fn operator_and_supervisor_consoles_on_the_embedded_demo() {
     drop(supervisor);
     drop(operator);
     let summary = demo.stop().expect("demo summary");
-    let _ = summary;
+    assert_eq!(summary["scenario"], "nominal");
+    assert!(summary["flicker_switches"].is_u64(), "{summary}");
 }
 
 #[test]
 fn the_embedded_demo_runs_the_learned_perception_refined_by_icp() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let learned = LearnedPerception {
-        dir: &root.join("assets/models"),
+    let learned = |dir: &std::path::Path| DemoOptions {
+        models: Some(dir.to_path_buf()),
         icp_refine: true,
+        ..DemoOptions::new(
+            Scenario::Nominal,
+            60.0,
+            3,
+            &root.join("assets/authority/beta.json"),
+        )
     };
-    let demo = EmbeddedDemo::start(
-        Scenario::Nominal,
-        60.0,
-        3,
-        &root.join("assets/authority/beta.json"),
-        Some(learned),
-        false,
-        &[],
-    )
-    .expect("demo with the committed experts");
+    let demo = EmbeddedDemo::start(&learned(&root.join("assets/models")))
+        .expect("demo with the committed experts");
     let args = NetArgs::loopback(None, Some(demo.endpoint().to_string()));
     let model = Arc::new(Mutex::new(ConsoleModel::new("demo", support::twin())));
     let link =
@@ -136,18 +135,7 @@ fn the_embedded_demo_runs_the_learned_perception_refined_by_icp() {
         )
         .expect("write");
     }
-    let refused = EmbeddedDemo::start(
-        Scenario::Nominal,
-        5.0,
-        3,
-        &root.join("assets/authority/beta.json"),
-        Some(LearnedPerception {
-            dir: &dir,
-            icp_refine: true,
-        }),
-        false,
-        &[],
-    );
+    let refused = EmbeddedDemo::start(&learned(&dir));
     let e = refused.err().expect("refused");
     assert!(
         e.contains("ICP-refined") || e.contains("ICP-refinement"),

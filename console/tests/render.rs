@@ -3,10 +3,10 @@
 
 use eframe::egui_wgpu::wgpu;
 use nalgebra::{Point3, Vector4};
-use spirit_console::headless::{AdapterPreference, render_state};
+use spirit_console::headless::{AdapterPreference, render_state_on};
 use spirit_console::render::{
-    CameraPreset, LineVertex, OrbitCamera, PointVertex, Renderer3d, SceneDrawData, ViewFrame,
-    texture_to_image,
+    BackendChoice, CameraPreset, LineVertex, OrbitCamera, PointPath, PointVertex, Renderer3d,
+    SceneDrawData, ViewFrame, texture_to_image,
 };
 
 const RED: [u8; 4] = [255, 0, 0, 255];
@@ -18,8 +18,21 @@ fn draw(
     camera: &OrbitCamera,
     size: [u32; 2],
 ) -> image::RgbaImage {
-    let state = render_state(AdapterPreference::Cpu).expect("adapter");
-    let mut r = Renderer3d::new(&state.device, state.target_format);
+    draw_with(layers, camera, size, BackendChoice::Auto, None)
+}
+
+/// Draws on `backend` with the point path the device allows, or `path`.
+fn draw_with(
+    layers: &[(u64, &SceneDrawData)],
+    camera: &OrbitCamera,
+    size: [u32; 2],
+    backend: BackendChoice,
+    path: Option<PointPath>,
+) -> image::RgbaImage {
+    let state = render_state_on(AdapterPreference::Cpu, backend).expect("adapter");
+    let path = path.unwrap_or_else(|| PointPath::for_device(&state.adapter, &state.device));
+    let mut r = Renderer3d::new(&state.device, state.target_format, path);
+    assert_eq!(r.point_path(), path);
     let frame = ViewFrame {
         clip_from_world: camera.clip_from_world(f64::from(size[0]) / f64::from(size[1])),
         size_px: size,
@@ -111,4 +124,70 @@ fn a_line_passes_through_its_projected_pixel_one_pixel_wide() {
         (50..2000).contains(&green),
         "a 1-px line, not a fill: {green}"
     );
+}
+
+fn three_points() -> (OrbitCamera, SceneDrawData) {
+    let camera = OrbitCamera::preset(CameraPreset::Side, Point3::new(0.0, 0.0, 1.0), None);
+    let mut data = SceneDrawData::default();
+    for (i, c) in [RED, GREEN, [0, 0, 255, 255]].into_iter().enumerate() {
+        data.points
+            .push(point(Point3::new(-0.3 + 0.3 * i as f64, 0.0, 1.0), c));
+    }
+    (camera, data)
+}
+
+#[test]
+fn the_instance_buffer_path_draws_the_same_picture_as_the_storage_path() {
+    let size = [160, 100];
+    let (camera, data) = three_points();
+    let storage = draw_with(
+        &[(1, &data)],
+        &camera,
+        size,
+        BackendChoice::Vulkan,
+        Some(PointPath::StorageBuffer),
+    );
+    let instanced = draw_with(
+        &[(1, &data)],
+        &camera,
+        size,
+        BackendChoice::Vulkan,
+        Some(PointPath::InstanceBuffer),
+    );
+    let differing = storage
+        .pixels()
+        .zip(instanced.pixels())
+        .filter(|(a, b)| a != b)
+        .count();
+    assert_eq!(
+        differing, 0,
+        "pixels that differ between the two point paths"
+    );
+    let lit = storage.pixels().filter(|p| p.0 != BACKGROUND).count();
+    assert!(lit > 30, "three 4-px discs drawn: {lit} pixels");
+}
+
+#[test]
+fn the_gl_backend_chooses_the_instance_path_and_draws_the_points() {
+    // llvmpipe through wgpu's GL backend: no vertex-stage storage buffers (the panic of issue
+    // #14). The device's own limits choose the path; the points land where they project.
+    let state = render_state_on(AdapterPreference::Cpu, BackendChoice::Gl).expect("a GL adapter");
+    assert_eq!(state.adapter.get_info().backend, wgpu::Backend::Gl);
+    assert_eq!(
+        PointPath::for_device(&state.adapter, &state.device),
+        PointPath::InstanceBuffer
+    );
+    drop(state);
+    let size = [160, 100];
+    let (camera, data) = three_points();
+    let img = draw_with(&[(1, &data)], &camera, size, BackendChoice::Gl, None);
+    for p in &data.points {
+        let q = Point3::new(
+            f64::from(p.position_in_world[0]),
+            f64::from(p.position_in_world[1]),
+            f64::from(p.position_in_world[2]),
+        );
+        let (x, y) = pixel_of(&camera, q, size);
+        assert_eq!(img.get_pixel(x, y).0, p.color, "point at its pixel on GL");
+    }
 }

@@ -3,7 +3,7 @@
 #[test]
 fn shaders_validate() {
     let shaders = spirit_console::render::shaders::ALL;
-    assert_eq!(shaders.len(), 4);
+    assert_eq!(shaders.len(), 5);
     for (name, source) in shaders {
         let module = naga::front::wgsl::parse_str(source)
             .unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(source)));

@@ -5,8 +5,8 @@ use std::time::Instant;
 
 use nalgebra::{Matrix6, Vector6};
 use spirit_core::authority::{
-    Authority, AuthorityConfig, AuthorityInput, EstimateInput, PedalRequest, UncertaintyMetric,
-    WrenchLimits, blend_wrench,
+    Authority, AuthorityConfig, AuthorityInput, AuthorityRule, EstimateInput, PedalRequest,
+    UncertaintyMetric, WrenchLimits, blend_wrench,
 };
 use spirit_core::eval::registration::quantile;
 use spirit_core::task_mode::TaskMode;
@@ -18,6 +18,7 @@ fn main() {
         staleness_ns: 200_000_000,
         future_tolerance_ns: 10_000_000,
         hysteresis: None,
+        rule: AuthorityRule::default(),
     })
     .expect("valid config");
     let limits = WrenchLimits {

@@ -9,6 +9,7 @@ mod events;
 mod link;
 mod scene;
 mod series;
+mod switches;
 mod twin_view;
 
 pub use events::{Event, EventKind, EventLog};
@@ -19,6 +20,7 @@ pub use spirit_core::lie::covariance_glyph::{
     Ellipsoid, GlyphError, axis_tip_covariance, estimate_glyphs, ring, rotation_ellipses,
     translation_ellipsoid,
 };
+pub use switches::GuidanceSwitches;
 pub use twin_view::TwinView;
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -101,6 +103,8 @@ pub struct ConsoleModel {
     pub latest_ns: Option<i64>,
     /// Authority changes not yet cued (the new α of each, oldest first; at most 16 kept).
     pub pending_cues: std::collections::VecDeque<f64>,
+    /// Guidance switches and flicker, from the authority events.
+    pub switches: GuidanceSwitches,
 }
 
 impl ConsoleModel {
@@ -117,6 +121,7 @@ impl ConsoleModel {
             t0_ns: None,
             latest_ns: None,
             pending_cues: std::collections::VecDeque::new(),
+            switches: GuidanceSwitches::default(),
         }
     }
 
@@ -325,6 +330,7 @@ impl ConsoleModel {
                         format!("refused ({source}): {} — {}", m.reason, m.reason_detail),
                     );
                 } else {
+                    self.switches.event(stamp, m.new_alpha, &m.reason);
                     self.events.push(
                         stamp,
                         EventKind::Authority,

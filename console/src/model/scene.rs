@@ -11,9 +11,9 @@ use std::collections::VecDeque;
 use std::sync::Arc;
 
 use nalgebra::{Isometry3, Matrix3};
-use spirit_core::authority::{EstimateInput, PedalRequest};
+use spirit_core::authority::{EstimateInput, GuidancePhase, PedalRequest};
 use spirit_core::cloud::PointCloud;
-use spirit_core::msg::convert::{stamp_ns, task_mode_from_wire};
+use spirit_core::msg::convert::{guidance_phase_from_wire, stamp_ns, task_mode_from_wire};
 use spirit_core::msg::{MsgError, v1};
 use spirit_core::sim::{HapticSnapshot, RobotSnapshot, TaskTolerances, twin_goal};
 use spirit_core::task_mode::TaskMode;
@@ -134,6 +134,8 @@ pub struct AuthorityView {
     pub mode: Option<TaskMode>,
     /// Non-empty: a force-assist request is being refused, and why.
     pub refused: String,
+    /// Where guidance is on its way back (`None` from a publisher older than the field).
+    pub phase: Option<GuidancePhase>,
 }
 
 impl AuthorityView {
@@ -158,6 +160,7 @@ impl AuthorityView {
             beta: m.beta,
             mode: task_mode_from_wire(m.mode, MSG).ok(),
             refused: m.refused.clone(),
+            phase: guidance_phase_from_wire(m.guidance),
         })
     }
 
@@ -169,12 +172,20 @@ impl AuthorityView {
 
 /// Robot states kept to place each cloud with the camera pose of its own instant.
 const ROBOT_HISTORY: usize = 2000;
+/// Clouds kept so that an estimate, which arrives after its cloud (often after a newer one),
+/// registers the cloud it was computed from.
+const CLOUD_HISTORY: usize = 8;
 
 /// The latest of everything the 3D view and panels show.
 pub struct SceneState {
     twin: Arc<TwinView>,
     /// Latest sensor cloud (sensor frame).
     pub cloud: Option<Arc<PointCloud>>,
+    recent_clouds: VecDeque<Arc<PointCloud>>,
+    /// The cloud the latest estimate was computed from (matched by stamp), `None` when that
+    /// cloud never arrived or has been dropped from the history: then nothing is drawn
+    /// registered rather than a newer cloud with an older estimate.
+    pub registered_cloud: Option<Arc<PointCloud>>,
     /// `world_from_sensor` at the cloud's stamp (nearest robot state).
     pub cloud_world_from_sensor: Option<Isometry3<f64>>,
     /// Latest robot state.
@@ -200,6 +211,8 @@ impl SceneState {
         Self {
             twin,
             cloud: None,
+            recent_clouds: VecDeque::new(),
+            registered_cloud: None,
             cloud_world_from_sensor: None,
             robot: None,
             robot_history: VecDeque::new(),
@@ -220,7 +233,19 @@ impl SceneState {
     /// A new cloud.
     pub fn set_cloud(&mut self, cloud: PointCloud) {
         self.cloud_world_from_sensor = self.world_from_sensor_at(cloud.stamp_ns());
-        self.cloud = Some(Arc::new(cloud));
+        let cloud = Arc::new(cloud);
+        if self.recent_clouds.len() == CLOUD_HISTORY {
+            self.recent_clouds.pop_front();
+        }
+        self.recent_clouds.push_back(Arc::clone(&cloud));
+        // An estimate that arrived before its cloud (reordered links) finds it now.
+        if self.registered_cloud.is_none()
+            && let Some(e) = &self.estimate
+            && e.input.stamp_ns == cloud.stamp_ns()
+        {
+            self.registered_cloud = Some(Arc::clone(&cloud));
+        }
+        self.cloud = Some(cloud);
         self.cloud_generation += 1;
     }
 
@@ -240,8 +265,14 @@ impl SceneState {
         self.robot = Some(r);
     }
 
-    /// A new estimate.
+    /// A new estimate; the registered cloud becomes the cloud of the same stamp.
     pub fn set_estimate(&mut self, e: EstimateView) {
+        self.registered_cloud = self
+            .recent_clouds
+            .iter()
+            .rev()
+            .find(|c| c.stamp_ns() == e.input.stamp_ns)
+            .cloned();
         self.estimate = Some(e);
         self.cloud_generation += 1;
     }
@@ -296,13 +327,17 @@ impl SceneState {
         Some((self.cloud.as_deref()?, self.cloud_world_from_sensor?))
     }
 
-    /// The cloud and the transform that registers it onto the twin:
+    /// The estimate's own cloud and the transform that registers it onto the twin:
     /// `world_from_partition · partition_from_sensor · p`, with the estimate's mode's true
     /// partition pose — where the cloud lands if the estimate is right (on the twin) or wrong
-    /// (off it).
+    /// (off it). `None` until the cloud the estimate was computed from is known.
     pub fn aligned_placement(&self) -> Option<(&PointCloud, Isometry3<f64>)> {
-        let c = self.cloud.as_deref()?;
-        let e = self.estimate.as_ref()?;
+        let c = self.registered_cloud.as_deref()?;
+        // A failed registration has no pose to draw the cloud with.
+        let e = self
+            .estimate
+            .as_ref()
+            .filter(|e| e.input.perception_error.is_none())?;
         Some((
             c,
             self.twin.world_from_partition[e.input.mode.index()] * e.partition_from_sensor,

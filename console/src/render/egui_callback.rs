@@ -6,6 +6,7 @@ use std::sync::Arc;
 use eframe::egui;
 use eframe::egui_wgpu::{self, CallbackResources, CallbackTrait, ScreenDescriptor, wgpu};
 
+use super::adapter::PointPath;
 use super::draw_data::{SceneDrawData, ViewFrame};
 use super::gpu::Renderer3d;
 
@@ -59,9 +60,17 @@ impl CallbackTrait for View3dCallback {
     }
 }
 
-/// Puts a [`Renderer3d`] into a render state's callback resources (once per device).
-pub fn install(render_state: &egui_wgpu::RenderState) {
-    let renderer = Renderer3d::new(&render_state.device, render_state.target_format);
+/// Puts a [`Renderer3d`] into a render state's callback resources (once per device), with the
+/// point path the device allows, and returns that path.
+pub fn install(render_state: &egui_wgpu::RenderState) -> PointPath {
+    let path = PointPath::for_device(&render_state.adapter, &render_state.device);
+    install_with(render_state, path);
+    path
+}
+
+/// [`install`] with a chosen point path (tests draw both paths on one adapter).
+pub fn install_with(render_state: &egui_wgpu::RenderState, path: PointPath) {
+    let renderer = Renderer3d::new(&render_state.device, render_state.target_format, path);
     render_state
         .renderer
         .write()

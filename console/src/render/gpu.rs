@@ -5,6 +5,7 @@ use std::collections::HashMap;
 
 use eframe::egui_wgpu::wgpu;
 
+use super::adapter::PointPath;
 use super::draw_data::{
     FrameUniform, LineVertex, MeshVertex, PointVertex, SceneDrawData, ViewFrame,
 };
@@ -25,7 +26,10 @@ pub struct Renderer3d {
     mesh: wgpu::RenderPipeline,
     composite: wgpu::RenderPipeline,
     frame_layout: wgpu::BindGroupLayout,
-    points_layout: wgpu::BindGroupLayout,
+    /// The storage path's bind group layout; `None` on the instance path (creating it is what
+    /// fails on adapters without vertex-stage storage buffers).
+    points_layout: Option<wgpu::BindGroupLayout>,
+    point_path: PointPath,
     composite_layout: wgpu::BindGroupLayout,
     sampler: wgpu::Sampler,
     views: HashMap<u64, ViewGpu>,
@@ -103,9 +107,13 @@ struct LayerGpu {
 }
 
 impl LayerGpu {
-    fn new() -> Self {
+    fn new(point_path: PointPath) -> Self {
+        let points_usage = match point_path {
+            PointPath::StorageBuffer => wgpu::BufferUsages::STORAGE,
+            PointPath::InstanceBuffer => wgpu::BufferUsages::VERTEX,
+        };
         Self {
-            points: GrowBuffer::new("view3d points", wgpu::BufferUsages::STORAGE),
+            points: GrowBuffer::new("view3d points", points_usage),
             points_group: None,
             lines: GrowBuffer::new("view3d lines", wgpu::BufferUsages::VERTEX),
             triangles: GrowBuffer::new("view3d triangles", wgpu::BufferUsages::VERTEX),
@@ -132,8 +140,13 @@ fn unorm8(color: [u8; 4]) -> wgpu::Color {
 }
 
 impl Renderer3d {
-    /// Creates the pipelines; `composite_format` is the format of egui's render target.
-    pub fn new(device: &wgpu::Device, composite_format: wgpu::TextureFormat) -> Self {
+    /// Creates the pipelines; `composite_format` is the format of egui's render target and
+    /// `point_path` what the device allows ([`PointPath::for_device`]).
+    pub fn new(
+        device: &wgpu::Device,
+        composite_format: wgpu::TextureFormat,
+        point_path: PointPath,
+    ) -> Self {
         let frame_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("view3d frame"),
             entries: &[wgpu::BindGroupLayoutEntry {
@@ -147,18 +160,20 @@ impl Renderer3d {
                 count: None,
             }],
         });
-        let points_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("view3d points"),
-            entries: &[wgpu::BindGroupLayoutEntry {
-                binding: 0,
-                visibility: wgpu::ShaderStages::VERTEX,
-                ty: wgpu::BindingType::Buffer {
-                    ty: wgpu::BufferBindingType::Storage { read_only: true },
-                    has_dynamic_offset: false,
-                    min_binding_size: None,
-                },
-                count: None,
-            }],
+        let points_layout = (point_path == PointPath::StorageBuffer).then(|| {
+            device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("view3d points"),
+                entries: &[wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::VERTEX,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Storage { read_only: true },
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                    count: None,
+                }],
+            })
         });
         let composite_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("view3d composite"),
@@ -189,7 +204,9 @@ impl Renderer3d {
             })
         };
         let scene_layout = layout(&[Some(&frame_layout)]);
-        let points_pipeline_layout = layout(&[Some(&frame_layout), Some(&points_layout)]);
+        let points_pipeline_layout = points_layout
+            .as_ref()
+            .map(|points| layout(&[Some(&frame_layout), Some(points)]));
         let depth = wgpu::DepthStencilState {
             format: DEPTH_FORMAT,
             depth_write_enabled: Some(true),
@@ -224,10 +241,9 @@ impl Renderer3d {
             let targets = color_target(OFFSCREEN_FORMAT);
             let buffers = [buffer];
             let (pipeline_layout, buffers): (_, &[Option<wgpu::VertexBufferLayout<'_>>]) =
-                if buffers[0].is_some() {
-                    (&scene_layout, &buffers)
-                } else {
-                    (&points_pipeline_layout, &[])
+                match (&buffers[0], &points_pipeline_layout) {
+                    (None, Some(points)) => (points, &[]),
+                    _ => (&scene_layout, &buffers),
                 };
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some(label),
@@ -254,13 +270,25 @@ impl Renderer3d {
                 cache: None,
             })
         };
-        // Points are read from a storage buffer (see points.wgsl), so no vertex buffer.
-        let points = scene_pipeline(
-            "view3d points",
-            shaders::POINTS,
-            None,
-            wgpu::PrimitiveTopology::TriangleList,
-        );
+        let points = match point_path {
+            // Points are read from a storage buffer (see points.wgsl), so no vertex buffer.
+            PointPath::StorageBuffer => scene_pipeline(
+                "view3d points",
+                shaders::POINTS,
+                None,
+                wgpu::PrimitiveTopology::TriangleList,
+            ),
+            PointPath::InstanceBuffer => scene_pipeline(
+                "view3d points (instanced)",
+                shaders::POINTS_INSTANCED,
+                Some(wgpu::VertexBufferLayout {
+                    array_stride: size_of::<PointVertex>() as u64,
+                    step_mode: wgpu::VertexStepMode::Instance,
+                    attributes: &position_color,
+                }),
+                wgpu::PrimitiveTopology::TriangleList,
+            ),
+        };
         let lines = scene_pipeline(
             "view3d lines",
             shaders::LINES,
@@ -322,10 +350,16 @@ impl Renderer3d {
             composite,
             frame_layout,
             points_layout,
+            point_path,
             composite_layout,
             sampler,
             views: HashMap::new(),
         }
+    }
+
+    /// How points reach the GPU on this device.
+    pub fn point_path(&self) -> PointPath {
+        self.point_path
     }
 
     /// Uploads each layer whose generation is new for this view, then draws the layers in order
@@ -367,7 +401,7 @@ impl Renderer3d {
         });
         view.layers.truncate(layers.len());
         while view.layers.len() < layers.len() {
-            view.layers.push(LayerGpu::new());
+            view.layers.push(LayerGpu::new(self.point_path));
         }
         for (gpu, (generation, data)) in view.layers.iter_mut().zip(layers) {
             if gpu.generation == Some(*generation) {
@@ -398,10 +432,11 @@ impl Renderer3d {
                 .as_ref()
                 .is_none_or(|(a, _)| *a != allocation)
                 && let Some(buffer) = &gpu.points.buffer
+                && let Some(points_layout) = &self.points_layout
             {
                 let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
                     label: Some("view3d points"),
-                    layout: &self.points_layout,
+                    layout: points_layout,
                     entries: &[wgpu::BindGroupEntry {
                         binding: 0,
                         resource: buffer.as_entire_binding(),
@@ -462,12 +497,23 @@ impl Renderer3d {
                 pass.set_vertex_buffer(0, slice);
                 pass.draw(0..layer.lines.len, 0..1);
             }
-            if layer.points.len > 0
-                && let Some((_, group)) = &layer.points_group
-            {
-                pass.set_pipeline(&self.points);
-                pass.set_bind_group(1, group, &[]);
-                pass.draw(0..3 * layer.points.len, 0..1);
+            match self.point_path {
+                PointPath::StorageBuffer => {
+                    if layer.points.len > 0
+                        && let Some((_, group)) = &layer.points_group
+                    {
+                        pass.set_pipeline(&self.points);
+                        pass.set_bind_group(1, group, &[]);
+                        pass.draw(0..3 * layer.points.len, 0..1);
+                    }
+                }
+                PointPath::InstanceBuffer => {
+                    if let Some(slice) = layer.points.slice() {
+                        pass.set_pipeline(&self.points);
+                        pass.set_vertex_buffer(0, slice);
+                        pass.draw(0..3, 0..layer.points.len);
+                    }
+                }
             }
         }
     }

@@ -1,12 +1,23 @@
-//! [`EmbeddedDemo`]: the runtime's whole simulated system (`spirit demo`'s zenoh run) inside the
-//! console process, on loopback; the console joins it through its listen endpoint like any
-//! outside client.
+//! [`EmbeddedDemo`]: the runtime's whole simulated system (`spirit demo`'s zenoh run) beside the
+//! console, on loopback; the console joins it through its listen endpoint like any outside
+//! client.
+//!
+//! Two runners, one system: [`EmbeddedDemo::spawn`] runs it as a child process (what
+//! `spirit-console --demo` does), so the robot stack keeps its own scheduling priority while the
+//! console lowers its own and the console's CPU time is its own; [`EmbeddedDemo::start`] runs it
+//! as a thread of this process (tests). The child reads its options as JSON from its command
+//! line, stops when its standard input closes (the console quit or died: no orphaned robot),
+//! and prints its summary as one JSON line on standard output.
 
-use std::path::Path;
+use std::io::{BufRead as _, Read as _, Write as _};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdin, Command, Stdio};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
 
+use spirit_core::authority::AuthorityRule;
 use spirit_core::learned::model_dir;
 use spirit_core::runtime::{
     BetaCalibration, DemoSetup, DemoSummary, LiveOptions, PoseEstimator, Scenario, ScenarioConfig,
@@ -14,11 +25,48 @@ use spirit_core::runtime::{
 };
 use spirit_core::twin::DigitalTwin;
 
-/// A running embedded demo.
-pub struct EmbeddedDemo {
-    endpoint: String,
-    stop: Arc<AtomicBool>,
-    thread: Option<JoinHandle<Result<DemoSummary, String>>>,
+/// The flag that makes `spirit-console` run the embedded system instead of a window (hidden:
+/// only the console passes it to itself).
+pub const CHILD_FLAG: &str = "--embedded-system-child";
+
+/// What the embedded system runs.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct DemoOptions {
+    /// The scenario (its four tasks repeat until the duration).
+    pub scenario: Scenario,
+    /// Longest run (s).
+    pub duration_s: f64,
+    /// Seed.
+    pub seed: u64,
+    /// β calibration of the classical perception (`assets/authority/beta.json`).
+    pub beta_path: PathBuf,
+    /// The learned experts' folder instead of the classical perception (their own β).
+    pub models: Option<PathBuf>,
+    /// With `models`: the ICP refinement (its calibrated Σ and β).
+    pub icp_refine: bool,
+    /// SCHED_FIFO for the 1 kHz loops where permitted.
+    pub realtime: bool,
+    /// Endpoints the demo listens on besides the console's own (the console's `--listen`).
+    pub extra_listen: Vec<String>,
+    /// How guidance returns (dwell and ramp, or the paper's rule).
+    pub rule: AuthorityRule,
+}
+
+impl DemoOptions {
+    /// Nominal defaults for `scenario` with the classical perception and β from `beta_path`.
+    pub fn new(scenario: Scenario, duration_s: f64, seed: u64, beta_path: &Path) -> Self {
+        Self {
+            scenario,
+            duration_s,
+            seed,
+            beta_path: beta_path.to_path_buf(),
+            models: None,
+            icp_refine: false,
+            realtime: false,
+            extra_listen: Vec::new(),
+            rule: AuthorityRule::default(),
+        }
+    }
 }
 
 /// Reads β per mode from a calibration file (`assets/authority/beta.json`).
@@ -34,68 +82,145 @@ pub fn load_beta(path: &Path) -> Result<[f64; 4], String> {
     cal.betas().map_err(|e| format!("{}: {e}", path.display()))
 }
 
-/// The embedded demo's learned perception: the experts in `dir`, optionally refining by ICP (then
-/// with the refined estimate's calibrated Σ and β).
-#[derive(Debug, Clone, Copy)]
-pub struct LearnedPerception<'a> {
-    /// Folder of `<mode>.safetensors` experts.
-    pub dir: &'a Path,
-    /// The optional ICP refinement of the regressed pose.
-    pub icp_refine: bool,
-}
-
-impl EmbeddedDemo {
-    /// Starts `scenario` (looping its four tasks) for at most `duration_s`, with the classical
-    /// perception and β from `beta_path`, or — with `models` — the learned experts of that
-    /// folder and their own β. The demo also listens on `extra_listen` (the console's
-    /// `--listen`), so outside clients such as `spirit-xr-bridge` can join it.
-    pub fn start(
-        scenario: Scenario,
-        duration_s: f64,
-        seed: u64,
-        beta_path: &Path,
-        models: Option<LearnedPerception<'_>>,
-        realtime: bool,
-        extra_listen: &[String],
-    ) -> Result<Self, String> {
-        let twin = DigitalTwin::mockup().map_err(|e| format!("twin: {e}"))?;
-        let (setup, estimator): (DemoSetup, Box<dyn PoseEstimator>) = if let Some(learned) = models
-        {
+/// Everything a run needs, checked before anything starts (a bad file is an error at once, in
+/// the console's own terminal, not a dead child later).
+fn prepare(options: &DemoOptions) -> Result<(DemoSetup, Box<dyn PoseEstimator>), String> {
+    let twin = DigitalTwin::mockup().map_err(|e| format!("twin: {e}"))?;
+    let (mut setup, estimator): (DemoSetup, Box<dyn PoseEstimator>) =
+        if let Some(dir) = &options.models {
             let bvh = twin.bvh().map_err(|e| format!("twin: {e}"))?;
-            let (mixture, beta) =
-                model_dir::read_mixture(learned.dir, &twin, &bvh, learned.icp_refine)
-                    .map_err(|e| e.to_string())?;
+            let (mixture, beta) = model_dir::read_mixture(dir, &twin, &bvh, options.icp_refine)
+                .map_err(|e| e.to_string())?;
             let setup = DemoSetup::new(twin, beta).map_err(|e| format!("demo setup: {e}"))?;
             (setup, Box::new(mixture))
         } else {
-            let beta = load_beta(beta_path)?;
+            let beta = load_beta(&options.beta_path)?;
             let setup = DemoSetup::new(twin, beta).map_err(|e| format!("demo setup: {e}"))?;
             let estimator = setup.estimator().map_err(|e| format!("estimator: {e}"))?;
             (setup, Box::new(estimator))
         };
-        let port = free_loopback_port().map_err(|e| format!("no free loopback port: {e}"))?;
-        let endpoint = format!("tcp/127.0.0.1:{port}");
+    setup.control.authority.rule = options.rule;
+    setup
+        .control
+        .authority
+        .validate()
+        .map_err(|e| format!("authority rule: {e}"))?;
+    Ok((setup, estimator))
+}
+
+/// The files and settings the system will need, checked without building it (the child builds
+/// the twin and the estimator itself; doing it twice would double the start-up).
+fn check(options: &DemoOptions) -> Result<(), String> {
+    if let Some(dir) = &options.models {
+        for mode in spirit_core::task_mode::TaskMode::ALL {
+            let expert = model_dir::read_expert(dir, mode).map_err(|e| e.to_string())?;
+            if options.icp_refine && expert.icp.is_none() {
+                return Err(format!(
+                    "{}: the {mode} expert has no ICP-refinement calibration (run `spirit calibrate --models`)",
+                    dir.display()
+                ));
+            }
+        }
+    } else {
+        load_beta(&options.beta_path)?;
+    }
+    if let AuthorityRule::Smooth(s) = &options.rule {
+        s.validate().map_err(|e| format!("authority rule: {e}"))?;
+    }
+    Ok(())
+}
+
+/// Runs the system on this thread until `stop` or the duration (the child process's body, and
+/// the thread runner's).
+fn run(
+    options: &DemoOptions,
+    endpoint: &str,
+    stop: Arc<AtomicBool>,
+    prepared: (DemoSetup, Box<dyn PoseEstimator>),
+) -> Result<DemoSummary, String> {
+    let (setup, estimator) = prepared;
+    let live = LiveOptions {
+        listen: std::iter::once(endpoint.to_string())
+            .chain(options.extra_listen.iter().cloned())
+            .collect(),
+        status_every_s: None,
+        perception_threads: 1,
+        realtime: options.realtime,
+        record: None,
+        repeat: true,
+        stop: Some(stop),
+    };
+    let config = ScenarioConfig::new(
+        options.scenario,
+        (options.duration_s * 1e9) as i64,
+        options.seed,
+    );
+    run_zenoh(&setup, &config, estimator, &live)
+}
+
+enum Runner {
+    Thread {
+        stop: Arc<AtomicBool>,
+        thread: Option<JoinHandle<Result<DemoSummary, String>>>,
+    },
+    Process {
+        child: Child,
+        stdin: Option<ChildStdin>,
+    },
+}
+
+/// A running embedded system.
+pub struct EmbeddedDemo {
+    endpoint: String,
+    runner: Runner,
+}
+
+/// How long a child may take to stop after its input closed before it is killed.
+const CHILD_STOP_TIMEOUT: Duration = Duration::from_secs(10);
+
+impl EmbeddedDemo {
+    /// Starts the system as a thread of this process.
+    pub fn start(options: &DemoOptions) -> Result<Self, String> {
+        let prepared = prepare(options)?;
+        let endpoint = loopback_endpoint()?;
         let stop = Arc::new(AtomicBool::new(false));
-        let options = LiveOptions {
-            listen: std::iter::once(endpoint.clone())
-                .chain(extra_listen.iter().cloned())
-                .collect(),
-            status_every_s: None,
-            perception_threads: 1,
-            realtime,
-            record: None,
-            repeat: true,
-            stop: Some(Arc::clone(&stop)),
-        };
-        let config = ScenarioConfig::new(scenario, (duration_s * 1e9) as i64, seed);
+        let (o, e, s) = (options.clone(), endpoint.clone(), Arc::clone(&stop));
         let thread = std::thread::Builder::new()
             .name("demo".into())
-            .spawn(move || run_zenoh(&setup, &config, estimator, &options))
+            .spawn(move || run(&o, &e, s, prepared))
             .map_err(|e| format!("demo thread: {e}"))?;
         Ok(Self {
             endpoint,
-            stop,
-            thread: Some(thread),
+            runner: Runner::Thread {
+                stop,
+                thread: Some(thread),
+            },
+        })
+    }
+
+    /// Starts the system as a child process: `program CHILD_FLAG <options as JSON>` (the
+    /// console's own executable). The options are checked here first, so a bad β file or
+    /// model folder is refused before anything runs.
+    pub fn spawn(options: &DemoOptions, program: &Path) -> Result<Self, String> {
+        check(options)?;
+        let endpoint = loopback_endpoint()?;
+        let request = ChildRequest {
+            endpoint: endpoint.clone(),
+            options: options.clone(),
+        };
+        let json = serde_json::to_string(&request).map_err(|e| format!("demo options: {e}"))?;
+        let mut child = Command::new(program)
+            .arg(CHILD_FLAG)
+            .arg(json)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .map_err(|e| format!("starting the embedded system ({}): {e}", program.display()))?;
+        let stdin = child.stdin.take();
+        Ok(Self {
+            endpoint,
+            runner: Runner::Process { child, stdin },
         })
     }
 
@@ -104,26 +229,126 @@ impl EmbeddedDemo {
         &self.endpoint
     }
 
-    /// Whether the demo is still running.
-    pub fn is_running(&self) -> bool {
-        self.thread.as_ref().is_some_and(|t| !t.is_finished())
+    /// The child's process id (`None` for the thread runner).
+    pub fn child_pid(&self) -> Option<u32> {
+        match &self.runner {
+            Runner::Process { child, .. } => Some(child.id()),
+            Runner::Thread { .. } => None,
+        }
     }
 
-    /// Stops it and returns its summary.
-    pub fn stop(mut self) -> Result<DemoSummary, String> {
-        self.stop.store(true, Ordering::Relaxed);
-        match self.thread.take() {
-            Some(t) => t.join().map_err(|_| "demo thread panicked".to_string())?,
-            None => Err("demo already stopped".into()),
+    /// Whether the system is still running.
+    pub fn is_running(&mut self) -> bool {
+        match &mut self.runner {
+            Runner::Thread { thread, .. } => thread.as_ref().is_some_and(|t| !t.is_finished()),
+            Runner::Process { child, .. } => matches!(child.try_wait(), Ok(None)),
+        }
+    }
+
+    /// Stops it and returns its summary (the `spirit demo --json` object).
+    pub fn stop(mut self) -> Result<serde_json::Value, String> {
+        self.stop_inner()
+    }
+
+    fn stop_inner(&mut self) -> Result<serde_json::Value, String> {
+        match &mut self.runner {
+            Runner::Thread { stop, thread } => {
+                stop.store(true, Ordering::Relaxed);
+                let summary = thread
+                    .take()
+                    .ok_or("demo already stopped")?
+                    .join()
+                    .map_err(|_| "demo thread panicked".to_string())??;
+                serde_json::to_value(&summary).map_err(|e| format!("demo summary: {e}"))
+            }
+            Runner::Process { child, stdin } => {
+                // Closing its input is the child's signal to stop.
+                drop(stdin.take());
+                let started = Instant::now();
+                let status = loop {
+                    match child.try_wait() {
+                        Ok(Some(status)) => break status,
+                        Ok(None) if started.elapsed() < CHILD_STOP_TIMEOUT => {
+                            std::thread::sleep(Duration::from_millis(20));
+                        }
+                        Ok(None) => {
+                            let _ = child.kill();
+                            let _ = child.wait();
+                            return Err(format!(
+                                "the embedded system did not stop within {} s and was killed",
+                                CHILD_STOP_TIMEOUT.as_secs()
+                            ));
+                        }
+                        Err(e) => return Err(format!("waiting for the embedded system: {e}")),
+                    }
+                };
+                let mut out = String::new();
+                if let Some(mut stdout) = child.stdout.take() {
+                    stdout
+                        .read_to_string(&mut out)
+                        .map_err(|e| format!("reading the embedded system's summary: {e}"))?;
+                }
+                if !status.success() {
+                    return Err(format!("the embedded system exited with {status}"));
+                }
+                let line = out.lines().last().unwrap_or_default();
+                serde_json::from_str(line).map_err(|e| {
+                    format!("the embedded system's summary is not JSON ({e}): {line:?}")
+                })
+            }
         }
     }
 }
 
 impl Drop for EmbeddedDemo {
     fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
+        let running = match &self.runner {
+            Runner::Thread { thread, .. } => thread.is_some(),
+            Runner::Process { stdin, .. } => stdin.is_some(),
+        };
+        if running {
+            let _ = self.stop_inner();
         }
     }
+}
+
+fn loopback_endpoint() -> Result<String, String> {
+    let port = free_loopback_port().map_err(|e| format!("no free loopback port: {e}"))?;
+    Ok(format!("tcp/127.0.0.1:{port}"))
+}
+
+/// What the console hands its child.
+#[derive(Debug, serde::Serialize, serde::Deserialize)]
+struct ChildRequest {
+    endpoint: String,
+    options: DemoOptions,
+}
+
+/// The child process's main: runs the system described by `request` (JSON) until its standard
+/// input closes or the duration passes, then prints the summary as one JSON line. Errors go to
+/// standard error and the exit code.
+pub fn child_main(request: &str) -> Result<(), String> {
+    let request: ChildRequest = serde_json::from_str(request)
+        .map_err(|e| format!("{CHILD_FLAG}: not a request from the console: {e}"))?;
+    let prepared = prepare(&request.options)?;
+    let stop = Arc::new(AtomicBool::new(false));
+    let s = Arc::clone(&stop);
+    // The parent's end of the pipe closing (quit, crash, kill) stops the robot: never orphaned.
+    std::thread::Builder::new()
+        .name("parent-watch".into())
+        .spawn(move || {
+            let stdin = std::io::stdin();
+            for line in stdin.lock().lines() {
+                if line.is_err() {
+                    break;
+                }
+            }
+            s.store(true, Ordering::Relaxed);
+        })
+        .map_err(|e| format!("watch thread: {e}"))?;
+    let summary = run(&request.options, &request.endpoint, stop, prepared)?;
+    let json = serde_json::to_string(&summary).map_err(|e| format!("summary: {e}"))?;
+    let mut out = std::io::stdout().lock();
+    writeln!(out, "{json}").map_err(|e| format!("writing the summary: {e}"))?;
+    Ok(())
 }

@@ -65,6 +65,8 @@ struct Wake {
     ctx: OnceLock<egui::Context>,
     /// 0 none, 1 a delayed repaint requested, 2 an immediate one.
     requested: AtomicU8,
+    /// The frame pacer's interval (ns; 0 until the GUI sets one: 33 ms).
+    interval_ns: AtomicU64,
 }
 
 impl Wake {
@@ -77,7 +79,12 @@ impl Wake {
             if urgent {
                 ctx.request_repaint();
             } else {
-                ctx.request_repaint_after(Duration::from_millis(33));
+                let ns = self.interval_ns.load(Ordering::Relaxed);
+                ctx.request_repaint_after(if ns == 0 {
+                    Duration::from_millis(33)
+                } else {
+                    Duration::from_nanos(ns)
+                });
             }
         }
     }
@@ -143,11 +150,20 @@ impl LiveLink {
         })
     }
 
-    /// Repaints `ctx` when samples arrive: at once for an estimate, a cloud or an authority
-    /// change (on screen within one frame), within 33 ms otherwise. Only a context that runs
+    /// Repaints `ctx` when samples arrive: at once for an authority change, within one frame
+    /// interval otherwise (33 ms, or the pacer's: [`Self::set_frame_interval`]). Only a context that runs
     /// frames may be given: egui keeps every repaint request's cause until its next frame.
     pub fn wake_on(&self, ctx: &egui::Context) {
         let _ = self.wake.ctx.set(ctx.clone());
+    }
+
+    /// The GUI's frame interval now (the frame pacer's): data that is not urgent repaints at
+    /// that pace, so arrivals cannot drive the frame rate above it.
+    pub fn set_frame_interval(&self, interval: Duration) {
+        let ns = u64::try_from(interval.as_nanos())
+            .unwrap_or(u64::MAX)
+            .max(1);
+        self.wake.interval_ns.store(ns, Ordering::Relaxed);
     }
 
     /// Called at the start of every frame: the requests made so far are being served.
@@ -239,10 +255,9 @@ fn ingest_loop(
             let mut m = lock(model);
             for s in std::iter::once(first).chain(rx.try_iter().take(4096)) {
                 let changed = m.ingest(&s);
-                urgent |= matches!(
-                    changed,
-                    Changed::Estimate | Changed::Authority | Changed::Cloud
-                );
+                // Only an authority change is drawn at once (the operator must see guidance
+                // go off without waiting); clouds and estimates come at the paced rate.
+                urgent |= changed == Changed::Authority;
                 any |= changed != Changed::Nothing;
             }
         }

@@ -5,6 +5,6 @@ mod demo;
 mod live;
 mod replay;
 
-pub use demo::{EmbeddedDemo, LearnedPerception};
+pub use demo::{CHILD_FLAG, DemoOptions, EmbeddedDemo, child_main};
 pub use live::{LiveLink, Role, lock, log_recording};
 pub use replay::{ReplayError, ReplayPlayer};

@@ -6,6 +6,7 @@ use eframe::egui::{self, Color32, RichText, Sense, Stroke, vec2};
 use super::theme;
 use crate::app::{Command, PedalView};
 use crate::model::ConsoleModel;
+use spirit_core::authority::GuidancePhase;
 
 /// Draws the panel.
 pub fn show(
@@ -16,10 +17,21 @@ pub fn show(
 ) {
     let a = model.scene.authority.as_ref();
     let teleop = a.is_none_or(crate::model::AuthorityView::is_teleop);
+    let phase = a.and_then(|a| a.phase);
     let (color, title, alpha) = match a {
-        None => (theme::ALARM, "NO AUTHORITY STATE", "α = ?"),
-        Some(_) if teleop => (theme::TELEOP, "TELEOP — guidance off", "α = 1"),
-        Some(_) => (theme::ASSIST, "ASSIST — guidance on", "α = ½"),
+        None => (theme::ALARM, "NO AUTHORITY STATE", "α = ?".to_string()),
+        Some(_) if teleop && phase == Some(GuidancePhase::Dwelling) => (
+            theme::TELEOP,
+            "TELEOP — guidance returning",
+            "α = 1".to_string(),
+        ),
+        Some(_) if teleop => (theme::TELEOP, "TELEOP — guidance off", "α = 1".to_string()),
+        Some(v) if phase == Some(GuidancePhase::Ramping) => (
+            theme::ASSIST,
+            "ASSIST — guidance ramping on",
+            format!("α = {:.2} → ½", v.alpha),
+        ),
+        Some(_) => (theme::ASSIST, "ASSIST — guidance on", "α = ½".to_string()),
     };
     ui.horizontal(|ui| {
         let (rect, _) = ui.allocate_exact_size(vec2(44.0, 44.0), Sense::hover());

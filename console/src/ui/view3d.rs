@@ -34,12 +34,15 @@ pub struct View3d {
     pub id: u64,
     twin_layer: Arc<SceneDrawData>,
     cloud_layer: Arc<SceneDrawData>,
-    cloud_key: Option<(u64, ColorMode, [bool; 3])>,
+    cloud_key: Option<(u64, ColorMode, [bool; 3], Option<usize>)>,
+    point_budget: Option<usize>,
     cloud_generation: u64,
     overlay_generation: u64,
     residual_trees: [Option<Arc<NearestTree>>; 4],
     /// Points in the cloud layer (for the UI and benchmarks).
     pub cloud_points: usize,
+    /// Points the cloud layer would hold without a budget.
+    pub cloud_points_available: usize,
 }
 
 impl View3d {
@@ -50,11 +53,19 @@ impl View3d {
             twin_layer: Arc::new(twin_layer(model)),
             cloud_layer: Arc::new(SceneDrawData::default()),
             cloud_key: None,
+            point_budget: None,
             cloud_generation: 0,
             overlay_generation: 0,
             residual_trees: Default::default(),
             cloud_points: 0,
+            cloud_points_available: 0,
         }
+    }
+
+    /// Draws at most `budget` points of the clouds (an even stride over each), or all (`None`):
+    /// the frame pacer's last resort on a slow adapter.
+    pub fn set_point_budget(&mut self, budget: Option<usize>) {
+        self.point_budget = budget;
     }
 
     fn residual_tree(&mut self, model: &ConsoleModel, mode: TaskMode) -> Arc<NearestTree> {
@@ -72,22 +83,39 @@ impl View3d {
             settings.show_aligned,
             settings.show_partition,
         ];
-        let key = (model.scene.cloud_generation, settings.color_mode, toggles);
+        let key = (
+            model.scene.cloud_generation,
+            settings.color_mode,
+            toggles,
+            self.point_budget,
+        );
         if self.cloud_key == Some(key) {
             return;
         }
         self.cloud_key = Some(key);
+        let mode = model.scene.mode();
+        let available = usize::from(settings.show_partition)
+            * mode.map_or(0, |m| model.twin.partition_in_world[m.index()].len())
+            + usize::from(settings.show_sensor) * model.scene.cloud.as_ref().map_or(0, |c| c.len())
+            + usize::from(settings.show_aligned)
+                * model.scene.registered_cloud.as_ref().map_or(0, |c| c.len());
+        self.cloud_points_available = available;
+        let stride = self
+            .point_budget
+            .map_or(1, |b| available.div_ceil(b.max(1)).max(1));
         // The old layer is on the GPU already: free it before building the next, so a 1 M-point
         // cloud is held once, not twice.
         self.cloud_layer = Arc::new(SceneDrawData::default());
         let mut data = SceneDrawData::default();
-        let expected = model.scene.cloud.as_ref().map_or(0, |c| c.len()) * 2;
-        data.points.reserve_exact(expected + 20_000);
+        data.points.reserve_exact(available / stride + 1);
         let height = |p: &Point3<f64>| theme::ramp(p.z / 3.0);
         if settings.show_partition
-            && let Some(mode) = model.scene.mode()
+            && let Some(mode) = mode
         {
-            for q in model.twin.partition_in_world[mode.index()].iter() {
+            for q in model.twin.partition_in_world[mode.index()]
+                .iter()
+                .step_by(stride)
+            {
                 data.points.push(PointVertex {
                     position_in_world: p32(q),
                     color: theme::PARTITION,
@@ -97,7 +125,12 @@ impl View3d {
         if settings.show_sensor
             && let Some((cloud, world_from_sensor)) = model.scene.sensor_placement()
         {
-            for p in cloud.points().iter().map(|p| world_from_sensor * p) {
+            for p in cloud
+                .points()
+                .iter()
+                .step_by(stride)
+                .map(|p| world_from_sensor * p)
+            {
                 let p = &p;
                 let color = match settings.color_mode {
                     ColorMode::Height => height(p),
@@ -118,7 +151,12 @@ impl View3d {
         {
             let tree = (settings.color_mode == ColorMode::Residual)
                 .then(|| self.residual_tree(model, e.input.mode));
-            for p in cloud.points().iter().map(|p| world_from_sensor * p) {
+            for p in cloud
+                .points()
+                .iter()
+                .step_by(stride)
+                .map(|p| world_from_sensor * p)
+            {
                 let p = &p;
                 let color = match settings.color_mode {
                     ColorMode::Height => height(p),
@@ -210,7 +248,20 @@ impl View3d {
             ui.checkbox(&mut settings.show_aligned, "registered");
             ui.checkbox(&mut settings.show_partition, "partition");
             ui.checkbox(&mut settings.show_twin, "twin");
-            ui.label(egui::RichText::new(format!("{} pts", self.cloud_points)).color(theme::MUTED));
+            if self.cloud_points < self.cloud_points_available {
+                ui.label(
+                    egui::RichText::new(format!(
+                        "drawing {}k of {}k points (CPU budget)",
+                        self.cloud_points / 1000,
+                        self.cloud_points_available / 1000
+                    ))
+                    .color(theme::ALARM),
+                );
+            } else {
+                ui.label(
+                    egui::RichText::new(format!("{} pts", self.cloud_points)).color(theme::MUTED),
+                );
+            }
         });
         let (rect, response) =
             ui.allocate_exact_size(ui.available_size(), egui::Sense::click_and_drag());

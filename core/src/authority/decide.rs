@@ -1,4 +1,5 @@
-//! [`Authority`]: the per-tick decision of α (paper eq. 4 with DESIGN §3.3's fail-safes).
+//! [`Authority`]: the per-tick decision of α (paper eq. 4 with DESIGN §3.3's fail-safes), with
+//! the paper's memoryless rule or guidance that does not flicker ([`AuthorityRule`]).
 
 use nalgebra::Matrix6;
 
@@ -34,6 +35,90 @@ impl UncertaintyMetric {
     }
 }
 
+/// How guidance comes back once it went off (DESIGN §3.3, "Guidance without flicker").
+///
+/// Guidance always goes off at once (α → 1 on any fail-safe, a pedal forcing teleoperation or
+/// ‖Σ‖ > β). The paper's rule (eq. 4) is memoryless: α = ½ on the first tick the estimate is
+/// trusted again. On a machine whose perception latency nears the staleness limit that rule
+/// switches guidance on and off at the sensor's rate, which an operator feels as a force step
+/// each time; [`AuthorityRule::Smooth`] waits until the estimate has been trusted continuously
+/// for a dwell, then ramps α from 1 to ½ so F has no step.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case", tag = "rule")]
+pub enum AuthorityRule {
+    /// The paper's memoryless eq. 4.
+    Paper,
+    /// Dwell, then ramp (beyond the paper; the default).
+    Smooth(SmoothGuidance),
+}
+
+impl Default for AuthorityRule {
+    fn default() -> Self {
+        Self::Smooth(SmoothGuidance::default())
+    }
+}
+
+/// The dwell and ramp of [`AuthorityRule::Smooth`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct SmoothGuidance {
+    /// Distinct fresh estimates (by stamp) that must be trusted in a row before guidance
+    /// returns; the one that starts the dwell counts. At least 1.
+    pub dwell_estimates: u32,
+    /// The least time (ns) the estimate must have been trusted continuously.
+    pub dwell_ns: i64,
+    /// Time (ns) over which α goes linearly from 1 to ½ once the dwell is over (0: a step).
+    pub ramp_ns: i64,
+}
+
+impl Default for SmoothGuidance {
+    fn default() -> Self {
+        Self {
+            dwell_estimates: 2,
+            dwell_ns: 250_000_000,
+            ramp_ns: 200_000_000,
+        }
+    }
+}
+
+/// The longest dwell or ramp accepted (ns): a minute. Longer is a configuration mistake (the
+/// operator would wait minutes for guidance), not a preference.
+pub const MAX_DWELL_OR_RAMP_NS: i64 = 60_000_000_000;
+
+impl SmoothGuidance {
+    /// Checks the settings; errors name the setting.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(1..=1000).contains(&self.dwell_estimates) {
+            return Err(format!(
+                "dwell estimates must lie in 1–1000, got {}",
+                self.dwell_estimates
+            ));
+        }
+        for (name, v) in [("dwell", self.dwell_ns), ("ramp", self.ramp_ns)] {
+            if !(0..=MAX_DWELL_OR_RAMP_NS).contains(&v) {
+                return Err(format!(
+                    "{name} must lie in 0–60000 ms, got {} ms",
+                    v as f64 * 1e-6
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Where guidance is on its way back (what `authority/state` reports as `guidance`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GuidancePhase {
+    /// Guidance off: α = 1.
+    Off,
+    /// The estimate is trusted but the dwell is not over: α = 1 still.
+    Dwelling,
+    /// α on its way from 1 to ½.
+    Ramping,
+    /// Guidance on: α = ½.
+    On,
+}
+
 /// Settings of the authority rule.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct AuthorityConfig {
@@ -48,6 +133,9 @@ pub struct AuthorityConfig {
     /// Optional hysteresis as a fraction h ∈ [0, 1): once above β, return to assistance only
     /// below (1 − h)·β. `None` (the default) is the paper's memoryless rule.
     pub hysteresis: Option<f64>,
+    /// How guidance returns: dwell and ramp (the default), or the paper's rule.
+    #[serde(default)]
+    pub rule: AuthorityRule,
 }
 
 impl AuthorityConfig {
@@ -70,6 +158,9 @@ impl AuthorityConfig {
             && !(0.0..1.0).contains(&h)
         {
             return Err(format!("hysteresis must lie in [0, 1), got {h}"));
+        }
+        if let AuthorityRule::Smooth(s) = &self.rule {
+            s.validate()?;
         }
         Ok(())
     }
@@ -158,7 +249,18 @@ pub enum Reason {
         /// β.
         beta: f64,
     },
-    /// ‖Σ‖ ≤ β (or below the hysteresis band): guidance on.
+    /// ‖Σ‖ ≤ β, but guidance waits for the dwell ([`AuthorityRule::Smooth`]): α = 1 still.
+    Dwelling {
+        /// ‖Σ‖.
+        metric: f64,
+        /// β.
+        beta: f64,
+        /// How long the estimate has been trusted (ns).
+        trusted_ns: i64,
+        /// Distinct estimates trusted so far in this dwell.
+        estimates: u32,
+    },
+    /// ‖Σ‖ ≤ β (or below the hysteresis band): guidance on (or ramping on).
     BelowThreshold {
         /// ‖Σ‖.
         metric: f64,
@@ -174,8 +276,10 @@ pub enum Reason {
 /// The outcome of one tick.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Decision {
-    /// α ∈ {½, 1}.
+    /// α ∈ [½, 1]: ½ or 1, or between them while ramping toward ½.
     pub alpha: f64,
+    /// Where guidance is: off, dwelling, ramping or on.
+    pub phase: GuidancePhase,
     /// Who decided.
     pub source: Source,
     /// Why.
@@ -188,14 +292,15 @@ pub struct Decision {
     pub refused: Option<Reason>,
 }
 
-/// A change worth logging: α changed, or a pedal request was refused.
+/// A change worth logging: guidance switched off or on (α toward 1 or toward ½), or a pedal
+/// request was refused.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct AuthorityEvent {
     /// When (ns).
     pub stamp_ns: i64,
-    /// α before.
+    /// α applied before.
     pub old_alpha: f64,
-    /// α after.
+    /// α it goes to: 1, or ½ (reached at the end of the ramp under the smooth rule).
     pub new_alpha: f64,
     /// Who.
     pub source: Source,
@@ -205,13 +310,31 @@ pub struct AuthorityEvent {
     pub refusal: bool,
 }
 
+/// The return of guidance under [`AuthorityRule::Smooth`], across ticks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Return {
+    Off,
+    Dwelling {
+        since_ns: i64,
+        estimates: u32,
+        last_stamp_ns: i64,
+    },
+    Ramping {
+        since_ns: i64,
+    },
+    On,
+}
+
 /// The authority state machine. Starts in teleoperation (α = 1, no estimate).
 #[derive(Debug, Clone)]
 pub struct Authority {
     config: AuthorityConfig,
     alpha: f64,
+    /// The α guidance is heading to (1 or ½): events fire when it changes.
+    target: f64,
     above: bool,
     refusing: bool,
+    back: Return,
 }
 
 impl Authority {
@@ -221,8 +344,10 @@ impl Authority {
         Ok(Self {
             config,
             alpha: ALPHA_TELEOP,
+            target: ALPHA_TELEOP,
             above: true,
             refusing: false,
+            back: Return::Off,
         })
     }
 
@@ -271,6 +396,111 @@ impl Authority {
         None
     }
 
+    /// Applies the rule's return of guidance to the memoryless decision `(alpha, source,
+    /// reason)` of eq. 4: returns the α applied, the α it heads to, the phase and the reason.
+    /// Teleoperation (α = 1 for any cause) is never delayed; only the return to ½ under the
+    /// uncertainty rule is, and a pedal forcing assistance is the operator's own choice, so it
+    /// applies at once.
+    fn smooth(
+        &mut self,
+        input: &AuthorityInput<'_>,
+        alpha: f64,
+        source: Source,
+        reason: Reason,
+        metric_beta: Option<(f64, f64)>,
+    ) -> (f64, f64, GuidancePhase, Reason) {
+        let AuthorityRule::Smooth(s) = self.config.rule else {
+            self.back = if alpha < ALPHA_TELEOP {
+                Return::On
+            } else {
+                Return::Off
+            };
+            let phase = if alpha < ALPHA_TELEOP {
+                GuidancePhase::On
+            } else {
+                GuidancePhase::Off
+            };
+            return (alpha, alpha, phase, reason);
+        };
+        let now = input.now_ns;
+        let (Some((metric, beta)), Some(e), Source::Uncertainty, true) =
+            (metric_beta, input.estimate, source, alpha < ALPHA_TELEOP)
+        else {
+            // Teleoperation (at once), or assistance forced by the pedal (at once).
+            let on = alpha < ALPHA_TELEOP;
+            self.back = if on { Return::On } else { Return::Off };
+            let phase = if on {
+                GuidancePhase::On
+            } else {
+                GuidancePhase::Off
+            };
+            return (alpha, alpha, phase, reason);
+        };
+        self.back = match self.back {
+            Return::Off => Return::Dwelling {
+                since_ns: now,
+                estimates: 1,
+                last_stamp_ns: e.stamp_ns,
+            },
+            Return::Dwelling {
+                since_ns,
+                estimates,
+                last_stamp_ns,
+            } if e.stamp_ns != last_stamp_ns => Return::Dwelling {
+                since_ns,
+                estimates: estimates.saturating_add(1),
+                last_stamp_ns: e.stamp_ns,
+            },
+            other => other,
+        };
+        if let Return::Dwelling {
+            since_ns,
+            estimates,
+            ..
+        } = self.back
+            && estimates >= s.dwell_estimates
+            && now.saturating_sub(since_ns) >= s.dwell_ns
+        {
+            self.back = Return::Ramping { since_ns: now };
+        }
+        if let Return::Ramping { since_ns } = self.back
+            && now.saturating_sub(since_ns) >= s.ramp_ns
+        {
+            self.back = Return::On;
+        }
+        match self.back {
+            Return::Dwelling {
+                since_ns,
+                estimates,
+                ..
+            } => (
+                ALPHA_TELEOP,
+                ALPHA_TELEOP,
+                GuidancePhase::Dwelling,
+                Reason::Dwelling {
+                    metric,
+                    beta,
+                    trusted_ns: now.saturating_sub(since_ns),
+                    estimates,
+                },
+            ),
+            Return::Ramping { since_ns } => {
+                let progress = now.saturating_sub(since_ns) as f64 / s.ramp_ns.max(1) as f64;
+                let a = ALPHA_TELEOP - (ALPHA_TELEOP - ALPHA_ASSIST) * progress.clamp(0.0, 1.0);
+                // The ramp only runs toward assistance: never below ½, never above where it was.
+                (
+                    a.clamp(ALPHA_ASSIST, ALPHA_TELEOP),
+                    ALPHA_ASSIST,
+                    GuidancePhase::Ramping,
+                    reason,
+                )
+            }
+            Return::On => (ALPHA_ASSIST, ALPHA_ASSIST, GuidancePhase::On, reason),
+            // Not reached (the dwell starts above); doubt means teleoperation.
+            Return::Off => (ALPHA_TELEOP, ALPHA_TELEOP, GuidancePhase::Off, reason),
+        }
+    }
+
     /// Decides α for one tick and returns the decision with the events it caused.
     pub fn decide(&mut self, input: &AuthorityInput<'_>) -> (Decision, Vec<AuthorityEvent>) {
         let beta = input.task_mode.map(|m| self.config.beta_for(m));
@@ -314,12 +544,14 @@ impl Authority {
             // Unreachable (a trusted estimate implies a known mode), but doubt means teleop.
             (ALPHA_TELEOP, Source::Failsafe, Reason::UnknownMode)
         };
+        let (alpha, target, phase, reason) =
+            self.smooth(input, alpha, source, reason, metric.zip(beta));
         let mut events = Vec::new();
-        if (alpha - self.alpha).abs() > 0.0 {
+        if (target - self.target).abs() > 0.0 {
             events.push(AuthorityEvent {
                 stamp_ns: input.now_ns,
                 old_alpha: self.alpha,
-                new_alpha: alpha,
+                new_alpha: target,
                 source,
                 reason: reason.clone(),
                 refusal: false,
@@ -338,9 +570,11 @@ impl Authority {
         }
         self.refusing = refused.is_some();
         self.alpha = alpha;
+        self.target = target;
         (
             Decision {
                 alpha,
+                phase,
                 source,
                 reason,
                 metric,

@@ -20,6 +20,7 @@ fn config() -> AuthorityConfig {
         staleness_ns: 200 * MS,
         future_tolerance_ns: 10 * MS,
         hysteresis: None,
+        rule: AuthorityRule::Paper,
     }
 }
 
@@ -580,4 +581,215 @@ fn wrench_laws_blend_and_saturate() {
         h
     );
     assert_eq!(blend_wrench(f64::NAN, &h, &a, &limits), h);
+}
+
+fn smooth(dwell_estimates: u32, dwell_ms: i64, ramp_ms: i64) -> AuthorityConfig {
+    AuthorityConfig {
+        rule: AuthorityRule::Smooth(SmoothGuidance {
+            dwell_estimates,
+            dwell_ns: dwell_ms * MS,
+            ramp_ns: ramp_ms * MS,
+        }),
+        ..config()
+    }
+}
+
+#[test]
+fn smooth_rule_dwells_then_ramps_and_goes_off_at_once() {
+    // Default-like settings: two estimates and 250 ms of trust, then a 200 ms ramp.
+    let mut a = Authority::new(smooth(2, 250, 200)).expect("valid");
+    let g = Some(TaskMode::GraspValve);
+    let mut events = Vec::new();
+    let mut run = |a: &mut Authority, now: i64, e: &EstimateInput| {
+        let (d, ev) = a.decide(&AuthorityInput {
+            now_ns: now * MS,
+            estimate: Some(e),
+            task_mode: g,
+            pedal: PedalRequest::None,
+        });
+        events.extend(ev);
+        d
+    };
+    // Estimates every 100 ms, each fresh when used; trusted from t = 1000 ms.
+    let mut trace = Vec::new();
+    for now in 1000..=1700 {
+        let stamp = now - (now - 1000) % 100;
+        let d = run(&mut a, now, &estimate(stamp, TaskMode::GraspValve, 0.005));
+        trace.push((now, d.alpha, d.phase));
+    }
+    let at = |t: i64| trace[(t - 1000) as usize];
+    assert_eq!(at(1000).1, 1.0, "not at once");
+    assert_eq!(at(1000).2, GuidancePhase::Dwelling);
+    assert_eq!(at(1249).1, 1.0, "dwell lasts 250 ms");
+    // Second estimate at 1100, 250 ms reached at 1250: the ramp starts.
+    assert_eq!(at(1250).2, GuidancePhase::Ramping);
+    assert_relative_eq!(at(1350).1, 0.75, epsilon = 1e-12);
+    assert_eq!(at(1450), (1450, 0.5, GuidancePhase::On));
+    // α only falls during the ramp.
+    for w in trace.windows(2) {
+        assert!(w[1].1 <= w[0].1, "α rose during the return: {w:?}");
+    }
+    // One event: 1 → ½ when the ramp starts, none per ramp step.
+    assert_eq!(events.len(), 1);
+    assert_eq!(
+        (events[0].stamp_ns, events[0].old_alpha, events[0].new_alpha),
+        (1250 * MS, 1.0, 0.5)
+    );
+    // Above β mid-way: α = 1 on that very tick, and the dwell starts over.
+    let high = estimate(1800, TaskMode::GraspValve, 0.02);
+    assert_eq!(run(&mut a, 1800, &high).alpha, 1.0);
+    let d = run(&mut a, 1801, &estimate(1801, TaskMode::GraspValve, 0.005));
+    assert_eq!((d.alpha, d.phase), (1.0, GuidancePhase::Dwelling));
+    assert!(matches!(
+        d.reason,
+        Reason::Dwelling {
+            estimates: 1,
+            trusted_ns: 0,
+            ..
+        }
+    ));
+}
+
+#[test]
+fn smooth_rule_needs_distinct_estimates_not_only_time() {
+    // One estimate reused for 500 ms (the sensor died but it is still fresh): no return.
+    let mut a = Authority::new(AuthorityConfig {
+        staleness_ns: 1000 * MS,
+        ..smooth(2, 250, 0)
+    })
+    .expect("valid");
+    let e = estimate(1000, TaskMode::TurnValve, 0.001);
+    for now in 1000..1500 {
+        let d = tick(
+            &mut a,
+            now,
+            Some(&e),
+            Some(TaskMode::TurnValve),
+            PedalRequest::None,
+        );
+        assert_eq!(d.alpha, 1.0, "at {now} ms with one estimate");
+    }
+    let e2 = estimate(1500, TaskMode::TurnValve, 0.001);
+    let d = tick(
+        &mut a,
+        1500,
+        Some(&e2),
+        Some(TaskMode::TurnValve),
+        PedalRequest::None,
+    );
+    assert_eq!(
+        (d.alpha, d.phase),
+        (0.5, GuidancePhase::On),
+        "ramp of 0: a step"
+    );
+}
+
+#[test]
+fn smooth_rule_is_the_papers_with_no_dwell_and_no_ramp() {
+    // Same random inputs through both rules: identical α and events.
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    for _ in 0..100 {
+        let mut paper = Authority::new(config()).expect("valid");
+        let mut smooth0 = Authority::new(smooth(1, 0, 0)).expect("valid");
+        let mut now = 0i64;
+        for _ in 0..100 {
+            now += rng.random_range(0..60);
+            let e = estimate(
+                now - rng.random_range(-20..300),
+                TaskMode::ALL[rng.random_range(0..2)],
+                rng.random_range(0.0..0.03),
+            );
+            let task = Some(TaskMode::ALL[rng.random_range(0..2)]);
+            let pedal = [
+                PedalRequest::None,
+                PedalRequest::None,
+                PedalRequest::ForceTeleop,
+                PedalRequest::ForceAssist,
+            ][rng.random_range(0..4)];
+            let input = AuthorityInput {
+                now_ns: now * MS,
+                estimate: Some(&e),
+                task_mode: task,
+                pedal,
+            };
+            let (dp, ep) = paper.decide(&input);
+            let (ds, es) = smooth0.decide(&input);
+            assert_eq!(dp.alpha, ds.alpha);
+            assert_eq!(ep, es);
+        }
+    }
+}
+
+#[test]
+fn smooth_rule_properties_over_random_input_sequences() {
+    // Never α < 1 while a fail-safe holds or Σ is above β; α ∈ [½, 1]; α moves toward ½ only
+    // by the ramp's slope, and only after the dwell; force-teleop always wins at once.
+    let mut rng = ChaCha8Rng::seed_from_u64(99);
+    let (dwell_ms, ramp_ms) = (250, 200);
+    for _ in 0..200 {
+        let mut a = Authority::new(smooth(2, dwell_ms, ramp_ms)).expect("valid");
+        let mut now = 0i64;
+        let mut last_alpha = 1.0;
+        let mut trusted_since: Option<i64> = None;
+        let mut stamp = 0i64;
+        for _ in 0..300 {
+            let dt = rng.random_range(1..40);
+            now += dt;
+            if rng.random_bool(0.3) {
+                stamp = now - rng.random_range(0..120);
+            }
+            let mut e = estimate(stamp, TaskMode::PickCage, rng.random_range(0.0..0.04));
+            if rng.random_bool(0.05) {
+                e.covariance[(1, 1)] = f64::NAN;
+            }
+            let pedal = if rng.random_bool(0.05) {
+                PedalRequest::ForceTeleop
+            } else {
+                PedalRequest::None
+            };
+            let task = rng.random_bool(0.97).then_some(TaskMode::PickCage);
+            let d = tick(&mut a, now, Some(&e), task, pedal);
+            assert!(
+                (ALPHA_ASSIST..=ALPHA_TELEOP).contains(&d.alpha),
+                "{}",
+                d.alpha
+            );
+            let trusted = d.source == Source::Uncertainty
+                && !matches!(d.reason, Reason::AboveThreshold { .. });
+            if !trusted {
+                assert_eq!(d.alpha, ALPHA_TELEOP, "guidance on under {:?}", d.reason);
+                assert_eq!(d.phase, GuidancePhase::Off);
+                trusted_since = None;
+            } else {
+                let since = *trusted_since.get_or_insert(now);
+                if d.alpha < ALPHA_TELEOP {
+                    assert!(now - since >= dwell_ms, "α < 1 before the dwell");
+                    // The ramp's slope: ½ over ramp_ms.
+                    let max_step = 0.5 * dt as f64 / ramp_ms as f64 + 1e-12;
+                    assert!(
+                        last_alpha - d.alpha <= max_step,
+                        "α stepped {last_alpha} → {}",
+                        d.alpha
+                    );
+                }
+            }
+            if pedal == PedalRequest::ForceTeleop {
+                assert_eq!(d.alpha, ALPHA_TELEOP);
+            }
+            last_alpha = d.alpha;
+        }
+    }
+}
+
+#[test]
+fn smooth_settings_out_of_range_are_refused() {
+    for (n, dwell, ramp) in [
+        (0, 250, 200),
+        (2, -1, 200),
+        (2, 250, 61_000),
+        (2, 61_000, 0),
+    ] {
+        let e = Authority::new(smooth(n, dwell, ramp)).expect_err("out of range");
+        assert!(e.contains("dwell") || e.contains("ramp"), "{e}");
+    }
 }

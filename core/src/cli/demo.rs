@@ -73,6 +73,8 @@ pub struct DemoArgs {
     #[arg(long)]
     json: bool,
     #[command(flatten)]
+    rule: spirit_core::runtime::AuthorityRuleArgs,
+    #[command(flatten)]
     twin: TwinSource,
 }
 
@@ -128,12 +130,14 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         !(args.lockstep && args.record.is_some()),
         "--record records zenoh traffic; a --lockstep run has none"
     );
-    let (setup, mut estimator) = demo_perception(
+    let rule = args.rule.rule().map_err(anyhow::Error::msg)?;
+    let (mut setup, mut estimator) = demo_perception(
         &args.twin,
         &args.beta,
         args.models.as_deref(),
         args.icp_refine,
     )?;
+    setup.control.authority.rule = rule;
     let config = |variant, seed| {
         let mut c = ScenarioConfig::new(args.scenario, (args.duration * 1e9) as i64, seed);
         c.variant = variant;

@@ -59,6 +59,8 @@ pub struct NodeArgs {
     #[arg(long)]
     json: bool,
     #[command(flatten)]
+    rule: spirit_core::runtime::AuthorityRuleArgs,
+    #[command(flatten)]
     twin: TwinSource,
     #[command(flatten)]
     net: NetArgs,
@@ -102,7 +104,9 @@ pub fn run(role: Role, args: &NodeArgs) -> anyhow::Result<()> {
     } else {
         [1.0; 4]
     };
-    let setup = DemoSetup::new(args.twin.load()?, beta)?;
+    let rule = args.rule.rule().map_err(anyhow::Error::msg)?;
+    let mut setup = DemoSetup::new(args.twin.load()?, beta)?;
+    setup.control.authority.rule = rule;
     let duration_ns = args.duration.map_or(i64::MAX / 4, |d| (d * 1e9) as i64);
     let mut config = ScenarioConfig::new(args.scenario, duration_ns, args.seed);
     config.sensor_hz = args.sensor_hz;

@@ -7,7 +7,7 @@ use nalgebra::{Isometry3, Matrix6, Quaternion, Translation3, UnitQuaternion, Vec
 
 use super::{MsgError, v1};
 use crate::authority::{
-    AuthorityEvent, Decision, EstimateInput, PedalRequest, Reason, Source, Twist6,
+    AuthorityEvent, Decision, EstimateInput, GuidancePhase, PedalRequest, Reason, Source, Twist6,
 };
 use crate::sim::{HapticSnapshot, RobotSnapshot};
 use crate::task_mode::TaskMode;
@@ -247,6 +247,19 @@ pub fn reason_text(r: &Reason) -> (&'static str, String) {
             "above_threshold",
             format!("‖Σ‖ = {metric:.3e} > β = {beta:.3e}"),
         ),
+        Reason::Dwelling {
+            metric,
+            beta,
+            trusted_ns,
+            estimates,
+        } => (
+            "dwelling",
+            format!(
+                "‖Σ‖ = {metric:.3e} ≤ β = {beta:.3e}; trusted for {:.0} ms, {estimates} estimate{}: guidance returns after the dwell",
+                *trusted_ns as f64 / 1e6,
+                if *estimates == 1 { "" } else { "s" }
+            ),
+        ),
         Reason::BelowThreshold { metric, beta } => (
             "below_threshold",
             format!("‖Σ‖ = {metric:.3e} ≤ β = {beta:.3e}"),
@@ -281,6 +294,28 @@ pub fn authority_state_to_wire(
             .as_ref()
             .map(|r| reason_text(r).1)
             .unwrap_or_default(),
+        guidance: guidance_phase_to_wire(d.phase) as i32,
+    }
+}
+
+/// The guidance phase → wire.
+pub fn guidance_phase_to_wire(p: GuidancePhase) -> v1::GuidancePhase {
+    match p {
+        GuidancePhase::Off => v1::GuidancePhase::Off,
+        GuidancePhase::Dwelling => v1::GuidancePhase::Dwelling,
+        GuidancePhase::Ramping => v1::GuidancePhase::Ramping,
+        GuidancePhase::On => v1::GuidancePhase::On,
+    }
+}
+
+/// The wire's guidance phase; `None` when unset (an older publisher) or unknown.
+pub fn guidance_phase_from_wire(p: i32) -> Option<GuidancePhase> {
+    match v1::GuidancePhase::try_from(p).ok()? {
+        v1::GuidancePhase::Off => Some(GuidancePhase::Off),
+        v1::GuidancePhase::Dwelling => Some(GuidancePhase::Dwelling),
+        v1::GuidancePhase::Ramping => Some(GuidancePhase::Ramping),
+        v1::GuidancePhase::On => Some(GuidancePhase::On),
+        v1::GuidancePhase::Unspecified => None,
     }
 }
 

@@ -154,6 +154,7 @@ fn authority_decisions_and_events_go_on_the_wire() {
         staleness_ns: 200_000_000,
         future_tolerance_ns: 0,
         hysteresis: None,
+        rule: crate::authority::AuthorityRule::default(),
     })
     .expect("valid");
     let (d, events) = a.decide(&AuthorityInput {

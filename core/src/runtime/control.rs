@@ -54,6 +54,7 @@ impl Default for ControlParams {
                 staleness_ns: 300_000_000,
                 future_tolerance_ns: 50_000_000,
                 hysteresis: None,
+                rule: crate::authority::AuthorityRule::default(),
             },
             // 400 N/m and 20 N·m/rad with near-critical damping for the 3 kg / 0.05 kg·m² tool.
             human_gains: [400.0, 20.0, 45.0, 1.5],

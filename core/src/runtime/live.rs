@@ -21,7 +21,7 @@ use super::nodes::{
 };
 use super::perceive::PoseEstimator;
 use super::recorder_node::RecorderNode;
-use super::scenario::{DemoSummary, Monitor, RunFigures, ScenarioConfig};
+use super::scenario::{DemoSummary, Monitor, Quantiles, RunFigures, ScenarioConfig};
 use super::setup::{DemoSetup, RunNodes};
 use crate::net::{NetArgs, Node, wall_clock_ns};
 use crate::record::RecorderOptions;
@@ -306,6 +306,7 @@ pub fn run_zenoh(
         perception: Some(log.figures()),
         loop_jitter_us: Some(loop_figures.lateness_us.quantiles()),
         estimate_to_state_ms: Some(loop_figures.estimate_to_state_us.quantiles().scaled(1e-3)),
+        estimate_age_ms: Some(Quantiles::of_unsorted(loop_figures.estimate_age_ms)),
         messages_published: ctx.counters.snapshot(),
         transport: "zenoh",
     };

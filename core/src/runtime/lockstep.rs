@@ -180,6 +180,7 @@ pub fn run_lockstep(
         perception: Some(log.figures()),
         loop_jitter_us: None,
         estimate_to_state_ms: None,
+        estimate_age_ms: None,
         messages_published: published.0,
         transport: "lockstep",
         recording: None,

@@ -17,6 +17,7 @@ mod perceive;
 mod recorder_node;
 mod replay;
 mod robot;
+mod rule_args;
 mod scenario;
 mod setup;
 
@@ -42,9 +43,10 @@ pub use perceive::{
 pub use recorder_node::{RECORDER_QUEUE, RecorderNode, RecorderNodeError, RecordingStats};
 pub use replay::{ReplayOptions, ReplayStats, replay};
 pub use robot::{RobotParams, RobotSim, SensorSim, key_views, start_pose};
+pub use rule_args::{AuthorityRuleArgs, RuleName};
 pub use scenario::{
-    DemoSummary, Detection, FalseSwitch, Monitor, PerceptionFigures, Quantiles, RunFigures,
-    Scenario, ScenarioConfig, TaskOutcome, Variant,
+    DemoSummary, Detection, FLICKER_WINDOW_NS, FalseSwitch, Monitor, PerceptionFigures, Quantiles,
+    RunFigures, Scenario, ScenarioConfig, TaskOutcome, Variant,
 };
 pub use setup::{DEMO_VOXEL_M, DemoSetup, RunNodes};
 

@@ -400,6 +400,9 @@ pub struct AuthorityFigures {
     pub lateness_us: Histogram,
     /// Estimate published → the authority state that used it published (µs).
     pub estimate_to_state_us: Histogram,
+    /// Cloud capture → its estimate received here (ms), one per estimate (a 10 Hz hour is
+    /// 36k values; ages reach seconds on an overloaded machine, past the µs histogram).
+    pub estimate_age_ms: Vec<f64>,
 }
 
 /// The authority node at 1 kHz: `perception/estimate`, `robot/state`, `haptic/state`, `cmd/pedal`
@@ -446,6 +449,9 @@ pub fn authority_loop(
             last_est = received;
             if let Ok((input, pose)) = estimate_from_wire(&m) {
                 published_ns = Some(input.stamp_ns + i64::try_from(m.latency_ns).unwrap_or(0));
+                figures
+                    .estimate_age_ms
+                    .push(now.saturating_sub(input.stamp_ns) as f64 * 1e-6);
                 estimate_correct = if input.perception_error.is_none() {
                     (hooks.judge)(&input, &pose)
                 } else {

@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use super::control::ControlOutput;
 use super::failure::{FailureKind, FailureSchedule, FixtureDisturbance};
-use crate::authority::{ALPHA_TELEOP, Reason, Source};
+use crate::authority::{ALPHA_ASSIST, ALPHA_TELEOP, Reason, Source};
 use crate::sim::TaskResult;
 use crate::task_mode::TaskMode;
 
@@ -118,6 +118,10 @@ pub struct FalseSwitch {
     pub reason: Reason,
 }
 
+/// A switch of guidance less than this (ns) after the previous one is flicker: the operator
+/// feels guidance come and go within a second.
+pub const FLICKER_WINDOW_NS: i64 = 1_000_000_000;
+
 /// Observes every control tick of a run and keeps the figures of the summary.
 pub struct Monitor {
     start_ns: i64,
@@ -127,6 +131,10 @@ pub struct Monitor {
     mode: Option<TaskMode>,
     mode_changed_ns: i64,
     alpha_switches: u64,
+    last_switch_ns: Option<i64>,
+    flicker_switches: u64,
+    stale_outside_failures: u64,
+    recoveries: Vec<Option<i64>>,
     false_switches: Vec<FalseSwitch>,
     explained_switches: BTreeMap<String, u64>,
     detections: Vec<Option<i64>>,
@@ -154,6 +162,10 @@ impl Monitor {
             mode: None,
             mode_changed_ns: start_ns,
             alpha_switches: 0,
+            last_switch_ns: None,
+            flicker_switches: 0,
+            stale_outside_failures: 0,
+            recoveries: vec![None; n],
             false_switches: Vec::new(),
             explained_switches: BTreeMap::new(),
             detections: vec![None; n],
@@ -179,14 +191,42 @@ impl Monitor {
             self.mode = out.mode;
             self.mode_changed_ns = now_ns;
         }
-        for (w, d) in self.schedule.windows.iter().zip(&mut self.detections) {
-            if d.is_none() && t >= w.onset_ns && t <= w.end_ns() + self.grace_ns && alpha >= 1.0 {
-                *d = Some(t - w.onset_ns);
+        for (i, w) in self.schedule.windows.iter().enumerate() {
+            if self.detections[i].is_none()
+                && t >= w.onset_ns
+                && t <= w.end_ns() + self.grace_ns
+                && alpha >= 1.0
+            {
+                self.detections[i] = Some(t - w.onset_ns);
+            }
+            // Guidance fully back (α = ½) after the window, before the next one starts.
+            let next_onset = self
+                .schedule
+                .windows
+                .get(i + 1)
+                .map_or(i64::MAX, |n| n.onset_ns);
+            if self.recoveries[i].is_none()
+                && self.detections[i].is_some()
+                && t >= w.end_ns()
+                && t < next_onset
+                && alpha <= ALPHA_ASSIST
+            {
+                self.recoveries[i] = Some(t - w.end_ns());
             }
         }
-        if (alpha - self.alpha).abs() > 0.0 {
+        // A switch is guidance turning off (α reaches 1) or on (α leaves 1: the ramp starts);
+        // the ramp's intermediate values are not switches.
+        let (was_on, on) = (self.alpha < ALPHA_TELEOP, alpha < ALPHA_TELEOP);
+        if was_on != on {
             self.alpha_switches += 1;
-            if alpha >= 1.0 {
+            if self
+                .last_switch_ns
+                .is_some_and(|last| now_ns.saturating_sub(last) < FLICKER_WINDOW_NS)
+            {
+                self.flicker_switches += 1;
+            }
+            self.last_switch_ns = Some(now_ns);
+            if !on {
                 self.classify_teleop_switch(now_ns, t, out, estimate_correct);
             }
         }
@@ -240,6 +280,7 @@ impl Monitor {
         } else if matches!(reason, Reason::StaleEstimate { .. }) {
             // Perception fell behind the staleness limit (an overloaded machine): the fail-safe
             // is right, the input really was old. Counted apart, never hidden.
+            self.stale_outside_failures += 1;
             Some("perception_overrun")
         } else if now_ns - self.mode_changed_ns <= self.grace_ns
             && matches!(
@@ -292,17 +333,31 @@ impl Monitor {
             .iter()
             .zip(&self.detections)
             .filter(|(w, _)| w.onset_ns <= last_t)
-            .map(|(w, d)| Detection {
+            .zip(&self.recoveries)
+            .map(|((w, d), r)| Detection {
                 kind: w.kind,
                 onset_s: w.onset_ns as f64 * 1e-9,
                 latency_ms: d.map(|ns| ns as f64 * 1e-6),
+                recovered_after_ms: r.map(|ns| ns as f64 * 1e-6),
             })
-            .collect();
+            .collect::<Vec<_>>();
+        let recovery_ms = Quantiles::of_unsorted(
+            detections
+                .iter()
+                .filter_map(|d: &Detection| d.recovered_after_ms)
+                .collect(),
+        );
+        let duration_s = (end_ns - self.start_ns) as f64 * 1e-9;
+        let sensor_frames = extra
+            .messages_published
+            .iter()
+            .find(|(k, _)| k.ends_with("/sensor/points"))
+            .map(|(_, n)| *n);
         DemoSummary {
             scenario: config.scenario,
             variant: config.variant,
             seed: config.seed,
-            duration_s: (end_ns - self.start_ns) as f64 * 1e-9,
+            duration_s,
             all_tasks_done: tasks.len() == 4 && tasks.iter().all(|t| t.success),
             tasks,
             failures_injected: injected,
@@ -315,6 +370,12 @@ impl Monitor {
             false_teleop_details: self.false_switches.clone(),
             explained_teleop_switches: self.explained_switches.clone(),
             alpha_switches: self.alpha_switches,
+            alpha_switches_per_min: self.alpha_switches as f64 * 60.0 / duration_s.max(1e-9),
+            flicker_switches: self.flicker_switches,
+            stale_estimate_failsafes: self.stale_outside_failures,
+            recovery_ms,
+            sensor_rate_hz: sensor_frames.map(|n| n as f64 / duration_s.max(1e-9)),
+            estimate_age_ms: extra.estimate_age_ms,
             assist_fraction: self.assist_ticks as f64 / self.ticks.max(1) as f64,
             braking_ticks: self.braking_ticks,
             wrong_estimate_ticks: self.wrong_estimate_ticks,
@@ -386,6 +447,9 @@ pub struct Detection {
     pub onset_s: f64,
     /// Onset → α = 1 (ms), `None` if never detected.
     pub latency_ms: Option<f64>,
+    /// End of the window → α back at ½ (ms; dwell and ramp included), `None` if guidance did
+    /// not come back before the next window (or the run's end).
+    pub recovered_after_ms: Option<f64>,
 }
 
 /// One task's outcome.
@@ -439,6 +503,8 @@ pub struct RunFigures {
     pub loop_jitter_us: Option<Quantiles>,
     /// Estimate published → authority state reflecting it (ms), over zenoh only.
     pub estimate_to_state_ms: Option<Quantiles>,
+    /// Cloud capture → its estimate at the authority node (ms), over zenoh only.
+    pub estimate_age_ms: Option<Quantiles>,
     /// Messages per key expression.
     pub messages_published: BTreeMap<String, u64>,
     /// "lockstep" (one thread, sim clock) or "zenoh" (every node a session, wall clock).
@@ -483,8 +549,20 @@ pub struct DemoSummary {
     pub false_teleop_details: Vec<FalseSwitch>,
     /// Switches to teleoperation by cause (`cause:reason`).
     pub explained_teleop_switches: BTreeMap<String, u64>,
-    /// Changes of α.
+    /// Switches of guidance (off: α reaches 1; on: α leaves 1).
     pub alpha_switches: u64,
+    /// The same per minute of the run.
+    pub alpha_switches_per_min: f64,
+    /// Switches less than a second after the previous one ([`FLICKER_WINDOW_NS`]).
+    pub flicker_switches: u64,
+    /// Stale-estimate fail-safes outside the injected failures (perception overruns).
+    pub stale_estimate_failsafes: u64,
+    /// End of each detected failure → α back at ½ (ms).
+    pub recovery_ms: Quantiles,
+    /// Clouds published per second, zenoh runs (`sensor/points`).
+    pub sensor_rate_hz: Option<f64>,
+    /// Cloud capture → its estimate at the authority node (ms), zenoh runs.
+    pub estimate_age_ms: Option<Quantiles>,
     /// Fraction of ticks with guidance on.
     pub assist_fraction: f64,
     /// Ticks the robot was braked for lack of input.

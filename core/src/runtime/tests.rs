@@ -16,6 +16,13 @@ use crate::sim::{HapticSnapshot, RobotSnapshot, TaskTolerances, twin_goal};
 use crate::task_mode::TaskMode;
 use crate::twin::DigitalTwin;
 
+/// The control law's tests look at single ticks: the paper's memoryless rule, so α = ½ on the
+/// first trusted tick (the smooth rule's dwell and ramp have tests of their own).
+fn paper_rule(mut params: super::ControlParams) -> super::ControlParams {
+    params.authority.rule = crate::authority::AuthorityRule::Paper;
+    params
+}
+
 fn setup() -> &'static DemoSetup {
     static SETUP: OnceLock<DemoSetup> = OnceLock::new();
     SETUP.get_or_init(|| {
@@ -159,7 +166,8 @@ fn hand_at(now_ns: i64, pose: Isometry3<f64>) -> HapticSnapshot {
 #[test]
 fn a_correct_estimate_puts_the_fixture_on_the_twin_goal() {
     let s = setup();
-    let mut control = ControlLoop::new(s.control.clone(), s.world_from_partition).expect("loop");
+    let mut control =
+        ControlLoop::new(paper_rule(s.control.clone()), s.world_from_partition).expect("loop");
     for mode in TaskMode::ALL {
         let r = robot(1_000, mode);
         let e = estimate_for(&r, mode, &(Matrix6::identity() * 1e-7));
@@ -187,7 +195,7 @@ fn vanilla_vf_ignores_what_spirit_refuses() {
     let good = estimate_for(&r, TaskMode::GraspValve, &(Matrix6::identity() * 1e-7));
     let mut bad = estimate_for(&r, TaskMode::GraspValve, &(Matrix6::identity() * 1e3));
     for variant in [false, true] {
-        let mut params = s.control.clone();
+        let mut params = paper_rule(s.control.clone());
         params.ignore_uncertainty = variant;
         let mut control = ControlLoop::new(params, s.world_from_partition).expect("loop");
         control.haptic(hand_at(1_000, r.world_from_tool));
@@ -219,7 +227,8 @@ fn vanilla_vf_ignores_what_spirit_refuses() {
 #[test]
 fn a_lost_haptic_device_brakes_the_robot_with_guidance_off() {
     let s = setup();
-    let mut control = ControlLoop::new(s.control.clone(), s.world_from_partition).expect("loop");
+    let mut control =
+        ControlLoop::new(paper_rule(s.control.clone()), s.world_from_partition).expect("loop");
     let mut r = robot(0, TaskMode::PickCage);
     r.twist = Twist6::new(0.2, 0.0, 0.0, 0.0, 0.0, 0.0);
     let e = estimate_for(&r, TaskMode::PickCage, &(Matrix6::identity() * 1e-7));
@@ -243,7 +252,8 @@ fn a_lost_haptic_device_brakes_the_robot_with_guidance_off() {
 #[test]
 fn a_stale_force_assist_pedal_lapses_but_force_teleop_does_not() {
     let s = setup();
-    let mut control = ControlLoop::new(s.control.clone(), s.world_from_partition).expect("loop");
+    let mut control =
+        ControlLoop::new(paper_rule(s.control.clone()), s.world_from_partition).expect("loop");
     let mut r = robot(0, TaskMode::TurnValve);
     let mut e = estimate_for(&r, TaskMode::TurnValve, &(Matrix6::identity() * 1.0));
     let at =
@@ -335,4 +345,63 @@ fn every_injected_failure_is_detected_within_its_bound() {
         "guidance never followed a wrong estimate"
     );
     assert!(s.all_tasks_done, "{:#?}", s.tasks);
+    // The smooth rule (the default): no flicker, and guidance back within one frame (period
+    // + the modelled perception latency) + dwell + ramp + a tick after each window ends. A
+    // window whose successor starts first has no recovery; the last may be cut by the run.
+    assert_eq!(s.flicker_switches, 0, "{:#?}", s.detections);
+    let recovered: Vec<f64> = s
+        .detections
+        .iter()
+        .filter_map(|d| d.recovered_after_ms)
+        .collect();
+    assert!(
+        recovered.len() + 1 >= s.failures_detected,
+        "{:#?}",
+        s.detections
+    );
+    let bound = 100.0 + 30.0 + 250.0 + 200.0 + 1.0;
+    for r in &recovered {
+        assert!(
+            *r <= bound,
+            "guidance came back {r} ms after a window (bound {bound})"
+        );
+        assert!(
+            *r >= 250.0 + 200.0,
+            "guidance came back before dwell + ramp: {r} ms"
+        );
+    }
+    assert!(s.alpha_switches_per_min > 0.0);
+}
+
+#[test]
+fn the_papers_rule_returns_guidance_at_once_and_the_smooth_rule_waits() {
+    let paper = {
+        let mut setup = DemoSetup::new(
+            DigitalTwin::mockup().expect("twin"),
+            setup().control.authority.beta,
+        )
+        .expect("setup");
+        setup.control.authority.rule = crate::authority::AuthorityRule::Paper;
+        let mut estimator = setup.estimator().expect("estimator");
+        let config = ScenarioConfig::new(Scenario::Failures, 20_000_000_000, 1);
+        run_lockstep(&setup, &config, &mut estimator, 1_700_000_000_000_000_000).expect("run")
+    };
+    let smooth = {
+        let s = setup();
+        let mut estimator = s.estimator().expect("estimator");
+        let config = ScenarioConfig::new(Scenario::Failures, 20_000_000_000, 1);
+        run_lockstep(s, &config, &mut estimator, 1_700_000_000_000_000_000).expect("run")
+    };
+    let first = |s: &DemoSummary| {
+        s.detections
+            .iter()
+            .find_map(|d| d.recovered_after_ms)
+            .expect("a recovery")
+    };
+    assert!(
+        first(&paper) < 250.0,
+        "paper rule: back on the first trusted estimate, {} ms",
+        first(&paper)
+    );
+    assert!(first(&smooth) >= 450.0, "smooth: {} ms", first(&smooth));
 }

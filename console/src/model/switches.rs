@@ -1,0 +1,98 @@
+//! [`GuidanceSwitches`]: how often guidance switched on and off, as the operator feels it —
+//! switches per minute and flicker (a switch less than a second after the previous one), counted
+//! from the authority events. The same definitions as the demo summary's (`runtime::Monitor`).
+
+use std::collections::VecDeque;
+
+use spirit_core::authority::ALPHA_TELEOP;
+use spirit_core::runtime::FLICKER_WINDOW_NS;
+
+/// Switches kept for the per-minute rate (ns).
+const MINUTE_NS: i64 = 60_000_000_000;
+
+/// Guidance switches seen on `authority/events`.
+#[derive(Debug, Clone, Default)]
+pub struct GuidanceSwitches {
+    on: Option<bool>,
+    last_ns: Option<i64>,
+    recent_ns: VecDeque<i64>,
+    /// Switches since the console started.
+    pub total: u64,
+    /// Of those, flicker: less than a second after the previous switch.
+    pub flicker: u64,
+    /// Stamp of the latest flicker (ns).
+    pub last_flicker_ns: Option<i64>,
+    /// Switches off because the estimate was stale (perception overran the staleness limit, or
+    /// the sensor died).
+    pub stale_failsafes: u64,
+}
+
+impl GuidanceSwitches {
+    /// An authority event at `stamp_ns` toward `new_alpha` (1: off; below 1: on) for `reason`
+    /// (the wire's machine-readable kind). Events that do not change whether guidance is on (a
+    /// repeated state) are not switches.
+    pub fn event(&mut self, stamp_ns: i64, new_alpha: f64, reason: &str) {
+        let on = new_alpha < ALPHA_TELEOP;
+        if self.on == Some(on) {
+            return;
+        }
+        if !on && reason == "stale_estimate" {
+            self.stale_failsafes += 1;
+        }
+        let first = self.on.is_none();
+        self.on = Some(on);
+        if first && !on {
+            // The first event that says "off" is where the console started listening.
+            return;
+        }
+        self.total += 1;
+        if self
+            .last_ns
+            .is_some_and(|t| stamp_ns.saturating_sub(t) < FLICKER_WINDOW_NS)
+        {
+            self.flicker += 1;
+            self.last_flicker_ns = Some(stamp_ns);
+        }
+        self.last_ns = Some(stamp_ns);
+        self.recent_ns.push_back(stamp_ns);
+        while self
+            .recent_ns
+            .front()
+            .is_some_and(|&t| t <= stamp_ns - MINUTE_NS)
+        {
+            self.recent_ns.pop_front();
+        }
+    }
+
+    /// Switches in the minute before `now_ns`.
+    pub fn last_minute(&self, now_ns: i64) -> usize {
+        self.recent_ns
+            .iter()
+            .filter(|&&t| t > now_ns - MINUTE_NS && t <= now_ns)
+            .count()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const S: i64 = 1_000_000_000;
+
+    #[test]
+    fn switches_per_minute_and_flicker() {
+        let mut g = GuidanceSwitches::default();
+        g.event(0, 1.0, "no_estimate"); // where the console started: not a switch
+        g.event(2 * S, 0.5, "below_threshold"); // on
+        g.event(2 * S + S / 2, 0.5, "below_threshold"); // repeated: not a switch
+        g.event(10 * S, 1.0, "above_threshold"); // off, 8 s later: not flicker
+        g.event(10 * S + 300_000_000, 0.5, "below_threshold"); // on again 0.3 s later: flicker
+        g.event(10 * S + 600_000_000, 1.0, "stale_estimate"); // and off: flicker
+        assert_eq!(g.total, 4);
+        assert_eq!(g.stale_failsafes, 1);
+        assert_eq!(g.flicker, 2);
+        assert_eq!(g.last_minute(11 * S), 4);
+        assert_eq!(g.last_minute(70 * S + S / 2), 2);
+        assert_eq!(g.last_flicker_ns, Some(10 * S + 600_000_000));
+    }
+}
