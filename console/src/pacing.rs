@@ -45,7 +45,7 @@ impl FpsLimit {
         }
         match max_fps {
             None => Ok(Self::Adaptive { cpu_budget_cores }),
-            Some(f) if f == 0.0 => Ok(Self::Adaptive { cpu_budget_cores }),
+            Some(f) if f.abs() < 1e-12 => Ok(Self::Adaptive { cpu_budget_cores }),
             Some(f) if f.is_finite() && (1.0..=1000.0).contains(&f) => Ok(Self::Fixed(f)),
             Some(f) => Err(format!(
                 "--max-fps must lie in 1–1000 frames/s (or 0 for adaptive), got {f}"
@@ -195,7 +195,7 @@ impl FramePacer {
         (wall > 0.0).then(|| {
             (
                 (c1 - c0) / wall,
-                (self.frames.saturating_sub(1)) as f64 / wall,
+                self.frames.saturating_sub(1) as f64 / wall,
             )
         })
     }

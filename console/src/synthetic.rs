@@ -94,8 +94,11 @@ impl SyntheticSession {
     /// The messages in stamp order.
     pub fn messages(&self, twin: &TwinView) -> Result<Vec<RawSample>, String> {
         let beta = [2e-4; 4];
+        // The paper's memoryless rule: α follows the failure window exactly, so the images
+        // show its start and end where the session puts them.
         let mut authority = Authority::new(AuthorityConfig {
             beta,
+            rule: spirit_core::authority::AuthorityRule::Paper,
             ..spirit_core::runtime::ControlParams::default().authority
         })?;
         let m = self.mode.index();

@@ -119,7 +119,7 @@ fn bad_backend_pacing_and_authority_rule_flags_are_refused_with_their_names() {
     refused(&["--demo", "--dwell-ms=-5"], "--dwell-ms");
     refused(&["--demo", "--ramp-ms", "61000"], "--ramp-ms");
     refused(&["--demo", "--dwell-estimates", "0"], "--dwell-estimates");
-    refused(&["--demo", "--max-fps", "-3"], "--max-fps");
+    refused(&["--demo", "--max-fps=-3"], "--max-fps");
     refused(&["--demo", "--cpu-budget", "0"], "--cpu-budget");
     refused(&["--demo", "--gui-nice", "25"], "--gui-nice");
     refused(&["--demo", "--quit-after", "0"], "--quit-after");

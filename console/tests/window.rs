@@ -188,10 +188,10 @@ fn run_window(backend: &str) {
     if backend == "gl" {
         assert_eq!(point_path, "instance buffer", "GL has no vertex storage");
     }
-    // A debug build on two busy cores: a few frames at least (the figures are the release
-    // build's, BENCHMARKS.md).
+    // A debug build on two busy cores, and on GL under Xvfb the release build drew only 6
+    // frames in 20 s (BENCHMARKS.md): frames at all, not a rate.
     assert!(
-        console_report["frames"].as_u64().unwrap_or(0) >= 5,
+        console_report["frames"].as_u64().unwrap_or(0) >= 2,
         "{backend}: too few frames: {console_report}"
     );
     let demo = &report["demo"];

@@ -291,7 +291,7 @@ impl EmbeddedDemo {
                 if !status.success() {
                     return Err(format!("the embedded system exited with {status}"));
                 }
-                let line = out.lines().last().unwrap_or_default();
+                let line = out.lines().next_back().unwrap_or_default();
                 serde_json::from_str(line).map_err(|e| {
                     format!("the embedded system's summary is not JSON ({e}): {line:?}")
                 })

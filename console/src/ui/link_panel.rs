@@ -40,36 +40,8 @@ pub fn show(ui: &mut egui::Ui, model: &ConsoleModel, now_ns: i64, ingest_dropped
             ui.label(RichText::new(format!("{n} up")).color(theme::MUTED));
         }
     });
-    let sw = &model.switches;
-    let flicker_recent = sw
-        .last_flicker_ns
-        .is_some_and(|t| now_ns.saturating_sub(t) < 60_000_000_000);
-    ui.label(
-        RichText::new(format!(
-            "guidance switches: {} in the last minute · flicker {} · stale-estimate fail-safes {}",
-            sw.last_minute(now_ns),
-            sw.flicker,
-            sw.stale_failsafes
-        ))
-        .color(if flicker_recent {
-            theme::ALARM
-        } else {
-            theme::MUTED
-        }),
-    );
-    if let Some(e) = &model.scene.estimate
-        && let Some(a) = &model.scene.authority
-    {
-        // Perception overruns: how old the estimate in use is, against the staleness limit.
-        let age_ms = (now_ns.saturating_sub(e.input.stamp_ns)) as f64 * 1e-6;
-        let late = e.latency_ms > 150.0 || a.reason == "stale_estimate";
-        ui.label(
-            RichText::new(format!(
-                "perception: {:.0} ms compute+link, estimate {age_ms:.0} ms old",
-                e.latency_ms
-            ))
-            .color(if late { theme::ALARM } else { theme::MUTED }),
-        );
+    if live {
+        guidance_and_perception(ui, model, now_ns);
     }
     if ingest_dropped > 0 {
         ui.label(
@@ -108,4 +80,41 @@ pub fn show(ui: &mut egui::Ui, model: &ConsoleModel, now_ns: i64, ingest_dropped
                 ui.end_row();
             }
         });
+}
+
+/// Guidance switches and flicker (from the authority events) and how late perception is: what
+/// an operator on a loaded machine needs to see. Live links only (a replay's wall clock is not
+/// its log time).
+fn guidance_and_perception(ui: &mut egui::Ui, model: &ConsoleModel, now_ns: i64) {
+    let sw = &model.switches;
+    let flicker_recent = sw
+        .last_flicker_ns
+        .is_some_and(|t| now_ns.saturating_sub(t) < 60_000_000_000);
+    ui.label(
+        RichText::new(format!(
+            "guidance switches: {} in the last minute · flicker {} · stale-estimate fail-safes {}",
+            sw.last_minute(now_ns),
+            sw.flicker,
+            sw.stale_failsafes
+        ))
+        .color(if flicker_recent {
+            theme::ALARM
+        } else {
+            theme::MUTED
+        }),
+    );
+    if let Some(e) = &model.scene.estimate
+        && let Some(a) = &model.scene.authority
+    {
+        // Perception overruns: how old the estimate in use is, against the staleness limit.
+        let age_ms = now_ns.saturating_sub(e.input.stamp_ns) as f64 * 1e-6;
+        let late = e.latency_ms > 150.0 || a.reason == "stale_estimate";
+        ui.label(
+            RichText::new(format!(
+                "perception: {:.0} ms compute+link, estimate {age_ms:.0} ms old",
+                e.latency_ms
+            ))
+            .color(if late { theme::ALARM } else { theme::MUTED }),
+        );
+    }
 }

@@ -600,7 +600,7 @@ fn smooth_rule_dwells_then_ramps_and_goes_off_at_once() {
     let mut a = Authority::new(smooth(2, 250, 200)).expect("valid");
     let g = Some(TaskMode::GraspValve);
     let mut events = Vec::new();
-    let mut run = |a: &mut Authority, now: i64, e: &EstimateInput| {
+    let run = |a: &mut Authority, now: i64, e: &EstimateInput, events: &mut Vec<AuthorityEvent>| {
         let (d, ev) = a.decide(&AuthorityInput {
             now_ns: now * MS,
             estimate: Some(e),
@@ -614,7 +614,12 @@ fn smooth_rule_dwells_then_ramps_and_goes_off_at_once() {
     let mut trace = Vec::new();
     for now in 1000..=1700 {
         let stamp = now - (now - 1000) % 100;
-        let d = run(&mut a, now, &estimate(stamp, TaskMode::GraspValve, 0.005));
+        let d = run(
+            &mut a,
+            now,
+            &estimate(stamp, TaskMode::GraspValve, 0.005),
+            &mut events,
+        );
         trace.push((now, d.alpha, d.phase));
     }
     let at = |t: i64| trace[(t - 1000) as usize];
@@ -637,8 +642,13 @@ fn smooth_rule_dwells_then_ramps_and_goes_off_at_once() {
     );
     // Above β mid-way: α = 1 on that very tick, and the dwell starts over.
     let high = estimate(1800, TaskMode::GraspValve, 0.02);
-    assert_eq!(run(&mut a, 1800, &high).alpha, 1.0);
-    let d = run(&mut a, 1801, &estimate(1801, TaskMode::GraspValve, 0.005));
+    assert_eq!(run(&mut a, 1800, &high, &mut events).alpha, 1.0);
+    let d = run(
+        &mut a,
+        1801,
+        &estimate(1801, TaskMode::GraspValve, 0.005),
+        &mut events,
+    );
     assert_eq!((d.alpha, d.phase), (1.0, GuidancePhase::Dwelling));
     assert!(matches!(
         d.reason,

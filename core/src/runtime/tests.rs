@@ -309,7 +309,8 @@ fn nominal_run_completes_every_task_with_no_false_teleop_switch_and_repeats_exac
     assert!(a.all_tasks_done, "{:#?}", a.tasks);
     assert_eq!(a.false_teleop_switches, 0, "{:#?}", a.false_teleop_details);
     assert_eq!(a.assist_on_wrong_estimate_ticks, 0);
-    assert!(a.assist_fraction > 0.9, "{}", a.assist_fraction);
+    // The smooth rule waits dwell + ramp (0.45 s) after the start and each task change.
+    assert!(a.assist_fraction > 0.85, "{}", a.assist_fraction);
     assert_eq!(
         a.messages_published["spirit/demo/cmd/wrench"] as f64,
         (a.duration_s * 1000.0).round() + 1.0
