@@ -1,5 +1,5 @@
 //! The README's main command as a user meets it: the real `spirit-console --demo` binary in a
-//! real X window (Xvfb), on Vulkan (lavapipe) and on GL (llvmpipe), for ~20 s each. A screenshot
+//! real X window (Xvfb), on Vulkan (lavapipe) and on GL (llvmpipe), up to a minute each. A screenshot
 //! of the X screen (ImageMagick's `import`, not the console's own rendering) must show the
 //! authority panel's badge and a 3D view with content; the console must not panic, must report
 //! no wgpu error, and its embedded system must have run (clouds, estimates, guidance on).
@@ -11,8 +11,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// Seconds each window runs.
-const RUN_S: f64 = 20.0;
+/// Seconds each window stays open at most (a debug build's embedded system takes a while to
+/// start; the screenshot is taken once it is up).
+const RUN_S: f64 = 60.0;
 
 struct Xvfb {
     child: Child,
@@ -133,22 +134,31 @@ fn run_window(backend: &str) {
         }
         all
     });
-    let up = Instant::now();
-    loop {
-        match rx.recv_timeout(Duration::from_secs(1)) {
-            Ok(line) if line.contains("3D view") => break,
-            Ok(_) | Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
-            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
-                panic!("{backend}: the console exited before opening its window")
+    let wait_for = |needle: &str, within: Duration| {
+        let t = Instant::now();
+        loop {
+            match rx.recv_timeout(Duration::from_secs(1)) {
+                Ok(line) if line.contains(needle) => return,
+                Ok(_) | Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                    panic!("{backend}: the console exited before logging {needle:?}")
+                }
             }
+            assert!(
+                t.elapsed() < within,
+                "{backend}: no {needle:?} within {within:?}"
+            );
         }
-        assert!(
-            up.elapsed() < Duration::from_secs(180),
-            "{backend}: no window within 180 s"
-        );
-    }
-    // The screenshot late in the run: the system is up and has been shown for a while.
-    std::thread::sleep(Duration::from_secs_f64(RUN_S - 6.0));
+    };
+    // The window is up when the console logs its 3D view's device; the system when the
+    // authority node's liveliness token reaches the console.
+    wait_for("3D view", Duration::from_secs(120));
+    wait_for(
+        "node authority is alive",
+        Duration::from_secs_f64(RUN_S - 15.0),
+    );
+    // Let the panels show the system (a few frames even at GL's rate under Xvfb).
+    std::thread::sleep(Duration::from_secs(10));
     let imported = Command::new("import")
         .args(["-display", &x.display, "-window", "root"])
         .arg(&shot)

@@ -360,7 +360,9 @@ fn every_injected_failure_is_detected_within_its_bound() {
         "{:#?}",
         s.detections
     );
-    let bound = 100.0 + 30.0 + 250.0 + 200.0 + 1.0;
+    // One more sensor period of slack: the first clean frame after a window may still be
+    // above β.
+    let bound = 2.0 * 100.0 + 30.0 + 250.0 + 200.0 + 1.0;
     for r in &recovered {
         assert!(
             *r <= bound,
