@@ -2,6 +2,7 @@
 //! user chose to see ([`ViewSettings`]), the pedal, and the frame: `logic` (feeds, pedal,
 //! commands) then `ui` (panels that only read the model and push [`Command`]s).
 
+use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
@@ -431,19 +432,20 @@ impl ConsoleApp {
             if let Some(p) = &self.pacer {
                 let s = p.status();
                 let fps = s.measured_fps.unwrap_or(s.target_fps);
-                text.push_str(&format!(" · {fps:.0} frames/s"));
-                match (s.budget_cores, s.cpu_cores) {
-                    (Some(b), Some(c)) => text.push_str(&format!(
+                let _ = write!(text, " · {fps:.0} frames/s");
+                let _ = match (s.budget_cores, s.cpu_cores) {
+                    (Some(b), Some(c)) => write!(
+                        text,
                         " (adaptive: console CPU {c:.2} of {b:.2} core{})",
                         if gpu.cpu_adapter {
                             ", software rasteriser"
                         } else {
                             ""
                         }
-                    )),
-                    (Some(b), None) => text.push_str(&format!(" (adaptive, {b:.2} core budget)")),
-                    (None, _) => text.push_str(&format!(" (capped at {:.0})", s.target_fps)),
-                }
+                    ),
+                    (Some(b), None) => write!(text, " (adaptive, {b:.2} core budget)"),
+                    (None, _) => write!(text, " (capped at {:.0})", s.target_fps),
+                };
             }
             ui.label(egui::RichText::new(text).small().color(theme::MUTED));
             let (count, latest) = gpu.errors.snapshot();

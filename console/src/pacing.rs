@@ -278,7 +278,7 @@ mod tests {
         }
         assert!(decimated, "the pacer lowered the points drawn");
         let b = p.point_budget().unwrap_or(200_000);
-        assert!(b >= MIN_POINT_BUDGET && b < 200_000, "budget {b}");
+        assert!((MIN_POINT_BUDGET..200_000).contains(&b), "budget {b}");
         // Now the frames get cheap: the points come back.
         for _ in 0..200 {
             let wait = p.frame(wall, Some(cpu)).as_secs_f64();

@@ -120,20 +120,25 @@ fn run_window(backend: &str) {
         .expect("spirit-console");
     // Collect stderr as it comes; the window is up when the console logs its 3D view's device.
     let stderr_pipe = console.stderr.take().expect("stderr");
-    let (tx, rx) = std::sync::mpsc::channel::<String>();
-    let reader = std::thread::spawn(move || {
-        use std::io::BufRead as _;
-        let mut all = String::new();
-        for line in std::io::BufReader::new(stderr_pipe)
-            .lines()
-            .map_while(Result::ok)
-        {
-            let _ = tx.send(line.clone());
-            all.push_str(&line);
-            all.push('\n');
-        }
-        all
-    });
+    // Bounded, and never blocking: once nobody waits on a line it is only kept in `all`, so
+    // the console never stalls on a full stderr pipe.
+    let (tx, rx) = std::sync::mpsc::sync_channel::<String>(4096);
+    let reader = std::thread::Builder::new()
+        .name("console-stderr".into())
+        .spawn(move || {
+            use std::io::BufRead as _;
+            let mut all = String::new();
+            for line in std::io::BufReader::new(stderr_pipe)
+                .lines()
+                .map_while(Result::ok)
+            {
+                let _ = tx.try_send(line.clone());
+                all.push_str(&line);
+                all.push('\n');
+            }
+            all
+        })
+        .expect("stderr reader thread");
     let wait_for = |needle: &str, within: Duration| {
         let t = Instant::now();
         loop {
@@ -152,7 +157,7 @@ fn run_window(backend: &str) {
     };
     // The window is up when the console logs its 3D view's device; the system when the
     // authority node's liveliness token reaches the console.
-    wait_for("3D view", Duration::from_secs(120));
+    wait_for("3D view", Duration::from_mins(2));
     wait_for(
         "node authority is alive",
         Duration::from_secs_f64(RUN_S - 15.0),
@@ -170,7 +175,7 @@ fn run_window(backend: &str) {
         if console.try_wait().expect("wait").is_some() {
             break;
         }
-        if started.elapsed() > Duration::from_secs(60) {
+        if started.elapsed() > Duration::from_mins(1) {
             let _ = console.kill();
             panic!("{backend}: the console did not close after --quit-after");
         }

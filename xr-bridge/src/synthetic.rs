@@ -136,6 +136,11 @@ pub fn authority_sample(
         beta,
         mode: v1::TaskMode::GraspValve as i32,
         refused: String::new(),
+        guidance: if alpha < 1.0 {
+            v1::GuidancePhase::On
+        } else {
+            v1::GuidancePhase::Off
+        } as i32,
     };
     sample(
         robot,

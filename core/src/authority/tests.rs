@@ -766,11 +766,7 @@ fn smooth_rule_properties_over_random_input_sequences() {
             );
             let trusted = d.source == Source::Uncertainty
                 && !matches!(d.reason, Reason::AboveThreshold { .. });
-            if !trusted {
-                assert_eq!(d.alpha, ALPHA_TELEOP, "guidance on under {:?}", d.reason);
-                assert_eq!(d.phase, GuidancePhase::Off);
-                trusted_since = None;
-            } else {
+            if trusted {
                 let since = *trusted_since.get_or_insert(now);
                 if d.alpha < ALPHA_TELEOP {
                     assert!(now - since >= dwell_ms, "α < 1 before the dwell");
@@ -782,6 +778,10 @@ fn smooth_rule_properties_over_random_input_sequences() {
                         d.alpha
                     );
                 }
+            } else {
+                assert_eq!(d.alpha, ALPHA_TELEOP, "guidance on under {:?}", d.reason);
+                assert_eq!(d.phase, GuidancePhase::Off);
+                trusted_since = None;
             }
             if pedal == PedalRequest::ForceTeleop {
                 assert_eq!(d.alpha, ALPHA_TELEOP);

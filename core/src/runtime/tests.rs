@@ -18,7 +18,7 @@ use crate::twin::DigitalTwin;
 
 /// The control law's tests look at single ticks: the paper's memoryless rule, so α = ½ on the
 /// first trusted tick (the smooth rule's dwell and ramp have tests of their own).
-fn paper_rule(mut params: super::ControlParams) -> super::ControlParams {
+fn paper_rule(mut params: ControlParams) -> ControlParams {
     params.authority.rule = crate::authority::AuthorityRule::Paper;
     params
 }
