@@ -72,6 +72,8 @@ print(json.dumps({
     "stale_estimate_failsafes": d.get("stale_estimate_failsafes"),
     "alpha_switches_per_min": round(d.get("alpha_switches_per_min", 0), 2),
     "flicker_switches": d.get("flicker_switches"),
+    "unexplained_flicker": d.get("unexplained_flicker"),
+    "perception_ms": {k: (d.get("perception") or {}).get(k) for k in ("capture_ms", "queued_ms", "compute_ms")},
     "failures": [d.get("failures_injected"), d.get("failures_detected")],
     "detection_latency_ms": d.get("detection_latency_ms"),
     "detection_bound_ms": d.get("detection_bound_ms"),

@@ -124,6 +124,7 @@ pub struct ConsoleApp {
     pacer: Option<FramePacer>,
     started: Instant,
     gpu: Option<GpuInfo>,
+    pending_present_mode: Option<eframe::egui_wgpu::wgpu::PresentMode>,
     quit_at: Option<Instant>,
     report: Option<PathBuf>,
 }
@@ -170,6 +171,7 @@ impl ConsoleApp {
             pacer: None,
             started: Instant::now(),
             gpu: None,
+            pending_present_mode: None,
             quit_at: None,
             report: None,
         }
@@ -228,6 +230,12 @@ impl ConsoleApp {
     /// The device in use, shown in the title bar with any wgpu error it reported.
     pub fn set_gpu_info(&mut self, gpu: GpuInfo) {
         self.gpu = Some(gpu);
+    }
+
+    /// The window surface's present mode, applied on the next frame (eframe creates the surface
+    /// before the adapter is known to the app).
+    pub fn set_present_mode(&mut self, mode: eframe::egui_wgpu::wgpu::PresentMode) {
+        self.pending_present_mode = Some(mode);
     }
 
     /// The frame pacer, if any.
@@ -575,7 +583,13 @@ impl eframe::App for ConsoleApp {
         eframe::set_value(storage, SETTINGS_KEY, &self.settings);
     }
 
-    fn logic(&mut self, ctx: &egui::Context, _frame: &mut eframe::Frame) {
+    fn logic(&mut self, ctx: &egui::Context, frame: &mut eframe::Frame) {
+        if let Some(present_mode) = self.pending_present_mode.take()
+            && let Some(mut config) = frame.wgpu_surface_config()
+        {
+            config.present_mode = present_mode;
+            frame.set_wgpu_surface_config(config);
+        }
         ConsoleApp::logic(self, ctx);
     }
 

@@ -12,7 +12,7 @@ use clap::Parser;
 use spirit_console::app::{ConsoleApp, Feed, GpuInfo};
 use spirit_console::headless::{AdapterPreference, HeadlessRenderer, wgpu_setup};
 use spirit_console::model::{ConsoleModel, TwinView};
-use spirit_console::pacing::{FpsLimit, FramePacer};
+use spirit_console::pacing::{FpsLimit, FramePacer, VsyncChoice};
 use spirit_console::pedal::{KeyPedal, PedalController, PedalInput};
 use spirit_console::render::BackendChoice;
 use spirit_console::source::{
@@ -126,6 +126,10 @@ struct Args {
     /// Window, adaptive frame rate: the console's CPU budget (cores, all its threads).
     #[arg(long, default_value_t = 0.75, value_name = "CORES")]
     cpu_budget: f64,
+    /// Window: wait for the display's vertical blank (auto: not on a software rasteriser, whose
+    /// frames the pacer caps anyway).
+    #[arg(long, value_enum, default_value_t = VsyncChoice::Auto)]
+    vsync: VsyncChoice,
     /// The console's scheduling priority (nice, 0–19) for its GUI, render and link threads, so
     /// that a robot stack on the same machine (the embedded demo's own process) wins the CPU.
     #[arg(long, default_value_t = 10, value_name = "NICE")]
@@ -322,11 +326,15 @@ fn main() -> anyhow::Result<()> {
             let info = state.adapter.get_info();
             let errors = spirit_console::render::install_error_handler(&state.device, &info);
             let point_path = spirit_console::render::install(state);
+            let cpu_adapter = info.device_type == eframe::egui_wgpu::wgpu::DeviceType::Cpu;
+            let present_mode = args.vsync.present_mode(cpu_adapter);
+            app.set_present_mode(present_mode);
             tracing::info!(
                 adapter = %info.name,
                 backend = ?info.backend,
                 device_type = ?info.device_type,
                 points = point_path.label(),
+                present = ?present_mode,
                 "3D view"
             );
             app.set_gpu_info(GpuInfo {
@@ -334,7 +342,7 @@ fn main() -> anyhow::Result<()> {
                     "{} · {:?} · {:?}",
                     info.name, info.backend, info.device_type
                 ),
-                cpu_adapter: info.device_type == eframe::egui_wgpu::wgpu::DeviceType::Cpu,
+                cpu_adapter,
                 point_path,
                 errors,
             });

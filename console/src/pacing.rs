@@ -11,6 +11,33 @@
 
 use std::time::Duration;
 
+use eframe::egui_wgpu::wgpu;
+
+/// Whether presenting a frame waits for the display's vertical blank (`--vsync`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum VsyncChoice {
+    /// Off on a software rasteriser, on elsewhere.
+    #[default]
+    Auto,
+    /// Wait for the vertical blank (no tearing; the display's rate caps the frame rate).
+    On,
+    /// Present at once; the frame pacer alone sets the rate.
+    Off,
+}
+
+impl VsyncChoice {
+    /// The present mode for an adapter. A software rasteriser's "display" (Xvfb, a remote
+    /// desktop) has no vertical blank worth waiting for, and waiting in FIFO present there cost
+    /// most of each frame (BENCHMARKS.md, issue #14); the pacer already caps the rate, so `Auto`
+    /// presents at once there.
+    pub fn present_mode(self, cpu_adapter: bool) -> wgpu::PresentMode {
+        match (self, cpu_adapter) {
+            (Self::On, _) | (Self::Auto, false) => wgpu::PresentMode::AutoVsync,
+            (Self::Off, _) | (Self::Auto, true) => wgpu::PresentMode::AutoNoVsync,
+        }
+    }
+}
+
 /// The lowest frame rate the adaptive pacer goes to (frames/s): the authority panel must stay
 /// readable.
 pub const MIN_FPS: f64 = 4.0;
@@ -204,6 +231,26 @@ impl FramePacer {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn vsync_auto_is_off_only_on_a_software_rasteriser() {
+        assert_eq!(
+            VsyncChoice::Auto.present_mode(true),
+            wgpu::PresentMode::AutoNoVsync
+        );
+        assert_eq!(
+            VsyncChoice::Auto.present_mode(false),
+            wgpu::PresentMode::AutoVsync
+        );
+        assert_eq!(
+            VsyncChoice::On.present_mode(true),
+            wgpu::PresentMode::AutoVsync
+        );
+        assert_eq!(
+            VsyncChoice::Off.present_mode(false),
+            wgpu::PresentMode::AutoNoVsync
+        );
+    }
 
     /// Drives a pacer for `seconds` with a frame that costs `cpu_per_frame` s of CPU plus
     /// `cpu_idle` cores of background work (ingest), and returns it.

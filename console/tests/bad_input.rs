@@ -162,6 +162,36 @@ fn a_non_positive_definite_covariance_is_not_drawn_and_is_shown() {
 }
 
 #[test]
+fn a_failed_registration_is_said_to_have_failed_not_to_have_a_bad_covariance() {
+    let samples = good();
+    let t = samples.last().map_or(0, |s| s.received_ns);
+    let mut m = model_of(&samples);
+    // What perception publishes when registration fails: its error and a NaN Σ.
+    let fields = EstimateFields {
+        stamp_ns: t,
+        frame_id: "partition",
+        mode: TaskMode::PickCage,
+        target_from_sensor: nalgebra::Isometry3::identity(),
+        covariance: Matrix6::from_element(f64::NAN),
+        method: "test",
+        latency_ns: 0,
+        error: Some("ICP found no correspondences"),
+    };
+    m.ingest(&raw(
+        "perception/estimate",
+        "spirit.v1.Estimate",
+        estimate_to_wire(&fields).encode_to_vec(),
+        t,
+    ));
+    let text = &m.notices["covariance"].text;
+    assert!(
+        text.contains("registration failed: ICP found no correspondences"),
+        "{text}"
+    );
+    assert!(!text.contains("cannot be drawn"), "{text}");
+}
+
+#[test]
 fn a_peer_that_disappears_is_an_event_and_a_notice() {
     let mut m = model_of(&good());
     m.set_alive(["sim".to_string(), "perceive".to_string()].into(), 1);

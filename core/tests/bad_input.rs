@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use nalgebra::{Isometry3, Matrix6, Vector3};
 use prost::Message as _;
-use spirit_core::authority::{ALPHA_ASSIST, ALPHA_TELEOP, Twist6};
+use spirit_core::authority::{ALPHA_ASSIST, ALPHA_TELEOP, AuthorityRule, Twist6};
 use spirit_core::msg::convert::{
     EstimateFields, estimate_to_wire, haptic_state_to_wire, reason_text, robot_state_to_wire,
 };
@@ -48,9 +48,12 @@ fn bad_input_on_every_control_topic_falls_back_to_teleop_and_recovers() {
         cal.betas().expect("β"),
     )
     .expect("setup");
+    // The paper's memoryless rule: this test is about inputs, so α is ½ or 1 on every tick and
+    // guidance is back on the first good estimate (the smooth rule has tests of its own).
+    let mut params = setup.control.clone();
+    params.authority.rule = AuthorityRule::Paper;
     let mut control =
-        spirit_core::runtime::ControlLoop::new(setup.control.clone(), setup.world_from_partition)
-            .expect("loop");
+        spirit_core::runtime::ControlLoop::new(params, setup.world_from_partition).expect("loop");
     let endpoint = format!("tcp/127.0.0.1:{}", free_loopback_port().expect("port"));
     let authority = Node::open(
         &NetArgs::loopback(Some(endpoint.clone()), None),

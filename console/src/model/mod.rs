@@ -281,17 +281,19 @@ impl ConsoleModel {
                 let stamp = input.stamp_ns;
                 self.t_secs(stamp);
                 let view = EstimateView::new(input, pose, m.method.clone(), m.latency_ns);
-                if let Some(problem) = &view.glyph_error {
+                // A failed registration is published with a NaN Σ on purpose: say that it
+                // failed (and why), not that its Σ cannot be drawn.
+                if let Some(e) = &view.input.perception_error {
+                    self.notice(
+                        "covariance",
+                        sample.received_ns,
+                        format!("perception/estimate: registration failed: {e}"),
+                    );
+                } else if let Some(problem) = &view.glyph_error {
                     self.notice(
                         "covariance",
                         sample.received_ns,
                         format!("perception/estimate: Σ cannot be drawn: {problem}"),
-                    );
-                } else if let Some(e) = &view.input.perception_error {
-                    self.notice(
-                        "covariance",
-                        sample.received_ns,
-                        format!("perception/estimate: flagged invalid by perception: {e}"),
                     );
                 } else {
                     self.clear_notice("covariance");

@@ -92,7 +92,9 @@ mod tests {
         assert_eq!(g.stale_failsafes, 1);
         assert_eq!(g.flicker, 2);
         assert_eq!(g.last_minute(11 * S), 4);
-        assert_eq!(g.last_minute(70 * S + S / 2), 2);
+        // The minute before 70.2 s holds the switches at 10.3 s and 10.6 s.
+        assert_eq!(g.last_minute(70 * S + 200_000_000), 2);
+        assert_eq!(g.last_minute(70 * S + S / 2), 1);
         assert_eq!(g.last_flicker_ns, Some(10 * S + 600_000_000));
     }
 }

@@ -232,6 +232,27 @@ fn print_summary(s: &DemoSummary) {
             r.path.display()
         );
     }
+    println!(
+        "guidance switches {:.1}/min, flicker {} ({} unexplained by a failure or task change), stale-estimate fail-safes outside failures {}",
+        s.alpha_switches_per_min,
+        s.flicker_switches,
+        s.unexplained_flicker,
+        s.stale_estimate_failsafes
+    );
+    if let (Some(hz), Some(age), Some(p)) = (s.sensor_rate_hz, &s.estimate_age_ms, &s.perception) {
+        println!(
+            "sensor {hz:.1} Hz; ms p50/p99: capture {:.0}/{:.0}, cloud → perception {:.0}/{:.0}, compute {:.0}/{:.0}, estimate age {:.0}/{:.0} (max {:.0})",
+            p.capture_ms.p50,
+            p.capture_ms.p99,
+            p.queued_ms.p50,
+            p.queued_ms.p99,
+            p.compute_ms.p50,
+            p.compute_ms.p99,
+            age.p50,
+            age.p99,
+            age.max
+        );
+    }
     if let Some(p) = &s.perception {
         println!(
             "perception {} frames ({} failed), {:.1} ms p50; tr Σ nominal p50 {:.2e} max {:.2e}, in failures p50 {:.2e} min-side n/a",

@@ -193,7 +193,7 @@ pub fn run(role: Role, args: &NodeArgs) -> anyhow::Result<()> {
                 .num_threads(1)
                 .thread_name(|i| format!("perception-{i}"))
                 .build()?;
-            perceive_loop(&node, estimator.as_mut(), &workers, &ctx, &mut |_| {})?;
+            perceive_loop(&node, estimator.as_mut(), &workers, &ctx, &mut |_, _| {})?;
         }
         Role::Authority => {
             let mut ticks: u64 = 0;

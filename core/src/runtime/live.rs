@@ -36,7 +36,7 @@ pub struct LiveOptions {
     pub listen: Vec<String>,
     /// Print a one-line status to stderr this often (s).
     pub status_every_s: Option<f64>,
-    /// Threads for perception and the sensor's ray casting (0 counts as 1).
+    /// Threads for perception (0 counts as 1); the sensor's ray casting has one of its own.
     pub perception_threads: usize,
     /// Run the three 1 kHz loops with SCHED_FIFO priority (where permitted).
     pub realtime: bool,
@@ -147,15 +147,21 @@ pub fn run_zenoh(
     else {
         return Err("opening nodes".into());
     };
-    // Perception and ray casting share one worker so the 1 kHz loops keep a core on a 2-core
-    // machine (measured: with rayon's default pool the loop's p99 lateness was 3 ms).
-    let workers = Arc::new(
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(options.perception_threads.max(1))
-            .thread_name(|i| format!("perception-{i}"))
-            .build()
-            .map_err(|e| format!("perception worker pool: {e}"))?,
-    );
+    // Perception and the simulated sensor's ray casting each get workers of their own: on a
+    // shared one every cloud waited for the previous estimate and every estimate for the next
+    // ray cast (≈ 40 % of that worker's time; BENCHMARKS.md, issue #14). Not rayon's default
+    // pool, so the 1 kHz loops keep a core on a 2-core machine (with the default pool their p99
+    // lateness was 3 ms).
+    let sensor_workers = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .thread_name(|i| format!("sensor-{i}"))
+        .build()
+        .map_err(|e| format!("sensor worker pool: {e}"))?;
+    let workers = rayon::ThreadPoolBuilder::new()
+        .num_threads(options.perception_threads.max(1))
+        .thread_name(|i| format!("perception-{i}"))
+        .build()
+        .map_err(|e| format!("perception worker pool: {e}"))?;
     let ctx = LoopContext {
         realtime: options.realtime,
         ..LoopContext::default()
@@ -191,7 +197,7 @@ pub fn run_zenoh(
         .map_err(|e| e.to_string())?;
 
     let period = config.sensor_period_ns();
-    let (c, sh, w) = (ctx.clone(), Arc::clone(&shared), Arc::clone(&workers));
+    let (c, sh) = (ctx.clone(), Arc::clone(&shared));
     let sensor = spawn("sensor")
         .spawn(move || {
             sensor_loop(
@@ -199,7 +205,7 @@ pub fn run_zenoh(
                 &mut sensor,
                 &sh.camera,
                 period,
-                &w,
+                &sensor_workers,
                 Some(&sh.truth),
                 &c,
             )
@@ -221,10 +227,11 @@ pub fn run_zenoh(
                 estimator.as_mut(),
                 &workers,
                 &c,
-                &mut |out| {
+                &mut |out, queued_ms| {
                     let noisy = sc.active(out.stamp_ns - start_ns).map(|w| w.kind)
                         == Some(FailureKind::NoiseBurst);
                     log.add(out, noisy);
+                    log.queued_ms.push(queued_ms);
                 },
             )
             .map(|()| log)
@@ -289,9 +296,10 @@ pub fn run_zenoh(
     }
     let joined = |name: &str| format!("node thread {name} panicked");
     let tasks = sim.join().map_err(|_| joined("sim"))??;
-    sensor.join().map_err(|_| joined("sensor"))??;
+    let capture_ms = sensor.join().map_err(|_| joined("sensor"))??;
     haptic.join().map_err(|_| joined("haptic"))??;
-    let log = perceive_thread.join().map_err(|_| joined("perceive"))??;
+    let mut log = perceive_thread.join().map_err(|_| joined("perceive"))??;
+    log.capture_ms = capture_ms;
     let (monitor, loop_figures) = authority.join().map_err(|_| joined("authority"))??;
     let end_ns = wall_clock_ns();
     let recording = match recorder {

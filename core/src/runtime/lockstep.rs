@@ -38,6 +38,9 @@ pub(crate) struct PerceptionLog {
     pub compute_ms: Vec<f64>,
     pub trace_nominal: Vec<f64>,
     pub trace_failure: Vec<f64>,
+    /// Zenoh runs only (a lockstep run's clock does not move while it computes).
+    pub queued_ms: Vec<f64>,
+    pub capture_ms: Vec<f64>,
 }
 
 impl PerceptionLog {
@@ -66,6 +69,8 @@ impl PerceptionLog {
             frames: self.frames,
             failed: self.failed,
             compute_ms: Quantiles::of_unsorted(self.compute_ms.clone()),
+            capture_ms: Quantiles::of_unsorted(self.capture_ms.clone()),
+            queued_ms: Quantiles::of_unsorted(self.queued_ms.clone()),
             trace_nominal: Quantiles::of_unsorted(self.trace_nominal.clone()),
             trace_failure: Quantiles::of_unsorted(self.trace_failure.clone()),
         }

@@ -262,7 +262,9 @@ pub const CAMERA_PREVIEW_EVERY: u64 = 3;
 
 /// Depth frames every `period_ns` from `camera` on `workers`: `sensor/points` out, and every
 /// `CAMERA_PREVIEW_EVERY`th frame its depth image on `camera/depth`. Each frame's stamp and
-/// true camera pose go to `truth` (the last 64), for scoring.
+/// true camera pose go to `truth` (the last 64), for scoring. Returns each frame's capture time
+/// (ms): its stamp → published, the simulated sensor's ray casting (a real sensor's is its own
+/// hardware's), which every estimate's age includes.
 pub fn sensor_loop(
     node: &Node,
     sensor: &mut SensorSim,
@@ -271,7 +273,7 @@ pub fn sensor_loop(
     workers: &rayon::ThreadPool,
     truth: Option<&FrameTruth>,
     ctx: &LoopContext,
-) -> Result<(), NetError> {
+) -> Result<Vec<f64>, NetError> {
     let cloud_pub = ctx
         .counters
         .publisher::<foxglove::messages::PointCloud>(node, Topic::SensorPoints)?;
@@ -281,6 +283,7 @@ pub fn sensor_loop(
     let t0 = Instant::now();
     let mut k: u64 = 0;
     let mut captured: u64 = 0;
+    let mut capture_ms = Vec::new();
     while ctx.running() {
         sleep_until(t0 + Duration::from_nanos(k * period_ns.max(1) as u64));
         k += 1;
@@ -296,6 +299,7 @@ pub fn sensor_loop(
                     }
                 }
                 cloud_pub.put(&cloud_to_foxglove(&cloud));
+                capture_ms.push(wall_clock_ns().saturating_sub(now) as f64 * 1e-6);
                 captured += 1;
                 if captured.is_multiple_of(CAMERA_PREVIEW_EVERY) {
                     let c = sensor.camera();
@@ -312,7 +316,7 @@ pub fn sensor_loop(
             Err(e) => tracing::warn!(error = %e, "sensor capture failed"),
         }
     }
-    Ok(())
+    Ok(capture_ms)
 }
 
 /// The haptic device at 1 kHz: `robot/state` (the goal shown to the operator) and
@@ -348,13 +352,14 @@ pub fn haptic_loop(node: &Node, haptic: &mut HapticSim, ctx: &LoopContext) -> Re
 }
 
 /// One estimate per new cloud for the robot's current mode: `sensor/points` and `robot/state`
-/// in, `perception/estimate` out. `observe` sees every output with its cloud's stamp.
+/// in, `perception/estimate` out. `observe` sees every output with its cloud's stamp, and how
+/// long the cloud had waited (ms, its stamp → this loop starting on it: capture and delivery).
 pub fn perceive_loop(
     node: &Node,
     estimator: &mut dyn PoseEstimator,
     workers: &rayon::ThreadPool,
     ctx: &LoopContext,
-    observe: &mut dyn FnMut(&PerceptionOutput),
+    observe: &mut dyn FnMut(&PerceptionOutput, f64),
 ) -> Result<(), NetError> {
     let estimate_pub = ctx
         .counters
@@ -375,8 +380,9 @@ pub fn perceive_loop(
         let (Ok(cloud), Some(mode)) = (cloud_from_foxglove(&m), mode) else {
             continue;
         };
+        let queued_ms = wall_clock_ns().saturating_sub(cloud.stamp_ns()) as f64 * 1e-6;
         let out = workers.install(|| perceive(estimator, mode, &cloud));
-        observe(&out);
+        observe(&out, queued_ms);
         estimate_pub.put(&out.to_wire(estimator.method(), wall_clock_ns()));
     }
     Ok(())

@@ -133,6 +133,7 @@ pub struct Monitor {
     alpha_switches: u64,
     last_switch_ns: Option<i64>,
     flicker_switches: u64,
+    unexplained_flicker: u64,
     stale_outside_failures: u64,
     recoveries: Vec<Option<i64>>,
     false_switches: Vec<FalseSwitch>,
@@ -164,6 +165,7 @@ impl Monitor {
             alpha_switches: 0,
             last_switch_ns: None,
             flicker_switches: 0,
+            unexplained_flicker: 0,
             stale_outside_failures: 0,
             recoveries: vec![None; n],
             false_switches: Vec::new(),
@@ -224,6 +226,19 @@ impl Monitor {
                 .is_some_and(|last| now_ns.saturating_sub(last) < FLICKER_WINDOW_NS)
             {
                 self.flicker_switches += 1;
+                // Inside an injected failure, or within a flicker window after it ends, the
+                // switches answer the failure (a noise burst leaves some frames good enough to
+                // trust); within one after a task-mode change, guidance was let go for the old
+                // task and taken up for the new one. Anywhere else they are what the operator
+                // must never feel.
+                let failure =
+                    self.schedule.windows.iter().any(|w| {
+                        t >= w.onset_ns && t <= w.end_ns().saturating_add(FLICKER_WINDOW_NS)
+                    });
+                let task_change = now_ns.saturating_sub(self.mode_changed_ns) <= FLICKER_WINDOW_NS;
+                if !failure && !task_change {
+                    self.unexplained_flicker += 1;
+                }
             }
             self.last_switch_ns = Some(now_ns);
             if !on {
@@ -372,6 +387,7 @@ impl Monitor {
             alpha_switches: self.alpha_switches,
             alpha_switches_per_min: self.alpha_switches as f64 * 60.0 / duration_s.max(1e-9),
             flicker_switches: self.flicker_switches,
+            unexplained_flicker: self.unexplained_flicker,
             stale_estimate_failsafes: self.stale_outside_failures,
             recovery_ms,
             sensor_rate_hz: sensor_frames.map(|n| n as f64 / duration_s.max(1e-9)),
@@ -482,6 +498,12 @@ pub struct PerceptionFigures {
     pub failed: u64,
     /// Compute time per frame (ms).
     pub compute_ms: Quantiles,
+    /// The simulated sensor's capture per frame: stamp → cloud published (ms), zenoh runs (NaN
+    /// in lockstep, whose clock stands still while it computes).
+    pub capture_ms: Quantiles,
+    /// Cloud stamp → perception starting on it (ms): capture, delivery and waiting for the
+    /// worker; zenoh runs (NaN in lockstep).
+    pub queued_ms: Quantiles,
     /// tr Σ on frames outside failures, and inside (the separation β relies on).
     pub trace_nominal: Quantiles,
     /// tr Σ on frames captured during a noise burst.
@@ -555,6 +577,9 @@ pub struct DemoSummary {
     pub alpha_switches_per_min: f64,
     /// Switches less than a second after the previous one ([`FLICKER_WINDOW_NS`]).
     pub flicker_switches: u64,
+    /// Of those, the ones neither inside an injected failure (or the second after it) nor within
+    /// a second of a task-mode change: the flicker an operator must never feel.
+    pub unexplained_flicker: u64,
     /// Stale-estimate fail-safes outside the injected failures (perception overruns).
     pub stale_estimate_failsafes: u64,
     /// End of each detected failure → α back at ½ (ms).

@@ -311,6 +311,15 @@ fn nominal_run_completes_every_task_with_no_false_teleop_switch_and_repeats_exac
     assert_eq!(a.assist_on_wrong_estimate_ticks, 0);
     // The smooth rule waits dwell + ramp (0.45 s) after the start and each task change.
     assert!(a.assist_fraction > 0.85, "{}", a.assist_fraction);
+    // Issue #14's figures for a nominal run: no flicker but where the task changes (guidance
+    // let go for the old task, taken up for the new one), and (lockstep: perception never
+    // overruns its clock) no stale-estimate fail-safe.
+    assert_eq!(
+        a.unexplained_flicker, 0,
+        "{} flicker, {:#?}",
+        a.flicker_switches, a.explained_teleop_switches
+    );
+    assert_eq!(a.stale_estimate_failsafes, 0);
     assert_eq!(
         a.messages_published["spirit/demo/cmd/wrench"] as f64,
         (a.duration_s * 1000.0).round() + 1.0
@@ -346,10 +355,16 @@ fn every_injected_failure_is_detected_within_its_bound() {
         "guidance never followed a wrong estimate"
     );
     assert!(s.all_tasks_done, "{:#?}", s.tasks);
-    // The smooth rule (the default): no flicker, and guidance back within one frame (period
-    // + the modelled perception latency) + dwell + ramp + a tick after each window ends. A
-    // window whose successor starts first has no recovery; the last may be cut by the run.
-    assert_eq!(s.flicker_switches, 0, "{:#?}", s.detections);
+    // The smooth rule (the default): no flicker but inside the failures (a noise burst leaves
+    // some frames good enough to trust again after the dwell) and at task changes; guidance
+    // back within one frame (period + the modelled perception latency) + dwell + ramp + a
+    // tick after each window ends. A window whose successor starts first has no recovery; the
+    // last may be cut by the run.
+    assert_eq!(
+        s.unexplained_flicker, 0,
+        "{:#?} {:#?}",
+        s.detections, s.explained_teleop_switches
+    );
     let recovered: Vec<f64> = s
         .detections
         .iter()
