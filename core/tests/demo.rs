@@ -3,6 +3,7 @@
 
 use std::time::Duration;
 
+use spirit_core::authority::AuthorityRule;
 use spirit_core::msg::v1;
 use spirit_core::net::{NetArgs, Node, Topic};
 use spirit_core::runtime::{
@@ -21,6 +22,11 @@ fn every_node_talks_over_zenoh_and_an_outside_session_can_watch() {
         cal.betas().expect("β"),
     )
     .expect("setup");
+    // This test is about the network, not the rule: in a debug build perception runs close to
+    // the staleness limit, where the smooth rule's dwell rarely completes and guidance (and so
+    // `authority/events`) may never come; the paper's rule switches on every fresh estimate.
+    let mut setup = setup;
+    setup.control.authority.rule = AuthorityRule::Paper;
     let estimator = setup.estimator().expect("estimator");
     let port = free_loopback_port().expect("port");
     let endpoint = format!("tcp/127.0.0.1:{port}");
