@@ -92,57 +92,155 @@ fn meshes_reject_bad_geometry() {
     assert_eq!(ok.degenerate_dropped(), 1);
 }
 
-#[test]
-fn bvh_matches_brute_force_ray_casting() {
-    let twin = DigitalTwin::mockup().expect("builds");
-    let mesh = twin.merged_mesh().expect("merges");
-    let bvh = Bvh::build(&mesh);
-    let mut rng = ChaCha8Rng::seed_from_u64(3);
+/// The nearest hit over every triangle, by the plane–ray formula and a barycentric inside test
+/// (a second algorithm to Möller–Trumbore): distance and the lowest triangle index at it.
+fn brute_force_cast(
+    mesh: &TriangleMesh,
+    origin: &Point3<f64>,
+    dir: &Vector3<f64>,
+    max_m: f64,
+) -> Option<(f64, usize)> {
+    let mut best: Option<(f64, usize)> = None;
+    for i in 0..mesh.triangles().len() {
+        if let Some(s) = plane_hit(mesh, i, origin, dir, max_m)
+            && best.is_none_or(|(b, _)| s < b)
+        {
+            best = Some((s, i));
+        }
+    }
+    best
+}
+
+/// Where the ray meets triangle `i` (plane–ray distance, barycentric inside test), if it does.
+fn plane_hit(
+    mesh: &TriangleMesh,
+    i: usize,
+    origin: &Point3<f64>,
+    dir: &Vector3<f64>,
+    max_m: f64,
+) -> Option<f64> {
+    let [a, b, c] = mesh.corners(i);
+    let n = (b - a).cross(&(c - a));
+    let denom = n.dot(dir);
+    if denom.abs() < 1e-14 {
+        return None;
+    }
+    let s = n.dot(&(a - origin)) / denom;
+    if s <= 1e-12 || s > max_m {
+        return None;
+    }
+    let p = origin + dir * s;
+    let tolerance = 1e-9 * n.norm();
+    [(a, b), (b, c), (c, a)]
+        .iter()
+        .all(|(u, v)| (v - u).cross(&(p - u)).dot(&n) >= -tolerance)
+        .then_some(s)
+}
+
+/// Casts `rays` random rays from `origins` towards `targets` and holds the BVH to brute force:
+/// the same hit or miss, the same distance, the same triangle where the nearest is unambiguous.
+fn assert_bvh_matches_brute_force(
+    mesh: &TriangleMesh,
+    seed: u64,
+    rays: usize,
+    origins: &[std::ops::Range<f64>; 3],
+    targets: &[std::ops::Range<f64>; 3],
+) -> usize {
+    let bvh = Bvh::build(mesh);
+    assert_eq!(bvh.len(), mesh.triangles().len());
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut hits = 0;
-    for _ in 0..400 {
-        let origin = Point3::new(
-            rng.random_range(-3.0..3.0),
-            rng.random_range(-1.5..-0.5),
-            rng.random_range(0.5..2.5),
-        );
-        let target = Point3::new(
-            rng.random_range(-3.0..3.0),
-            rng.random_range(-0.3..0.3),
-            rng.random_range(0.0..2.0),
-        );
+    let pick = |rng: &mut ChaCha8Rng, r: &[std::ops::Range<f64>; 3]| {
+        Point3::new(
+            rng.random_range(r[0].clone()),
+            rng.random_range(r[1].clone()),
+            rng.random_range(r[2].clone()),
+        )
+    };
+    for _ in 0..rays {
+        let origin = pick(&mut rng, origins);
+        let target = pick(&mut rng, targets);
         let dir = (target - origin).normalize();
         let fast = bvh.cast(&origin, &dir, 10.0);
-        // Brute force over every triangle with the plane–ray formula and barycentric inside test.
-        let mut best: Option<f64> = None;
-        for i in 0..mesh.triangles().len() {
-            let [a, b, c] = mesh.corners(i);
-            let n = (b - a).cross(&(c - a));
-            let denom = n.dot(&dir);
-            if denom.abs() < 1e-14 {
-                continue;
-            }
-            let s = n.dot(&(a - origin)) / denom;
-            if s <= 1e-12 || s > 10.0 {
-                continue;
-            }
-            let p = origin + dir * s;
-            let inside = [(a, b), (b, c), (c, a)]
-                .iter()
-                .all(|(u, v)| (v - u).cross(&(p - u)).dot(&n) >= -1e-14);
-            if inside && best.is_none_or(|b| s < b) {
-                best = Some(s);
-            }
-        }
-        match (fast, best) {
-            (Some(h), Some(s)) => {
+        match (fast, brute_force_cast(mesh, &origin, &dir, 10.0)) {
+            (Some(h), Some((s, _))) => {
                 assert_relative_eq!(h.distance_m, s, epsilon = 1e-9);
+                // The triangle it names is hit there (on a shared edge either neighbour may be
+                // named), and the normal is that triangle's.
+                let at = plane_hit(mesh, h.triangle, &origin, &dir, 10.0);
+                assert!(
+                    at.is_some_and(|t| (t - s).abs() < 1e-9),
+                    "triangle {} is not hit at {s} m (plane formula: {at:?})",
+                    h.triangle
+                );
+                let [a, b, c] = mesh.corners(h.triangle);
+                let n = (b - a).cross(&(c - a)).normalize();
+                assert_relative_eq!(h.normal, n, epsilon = 1e-9);
                 hits += 1;
             }
             (None, None) => {}
             other => panic!("BVH and brute force disagree: {other:?}"),
         }
     }
+    hits
+}
+
+#[test]
+fn bvh_matches_brute_force_ray_casting() {
+    let twin = DigitalTwin::mockup().expect("builds");
+    let mesh = twin.merged_mesh().expect("merges");
+    let hits = assert_bvh_matches_brute_force(
+        &mesh,
+        3,
+        400,
+        &[-3.0..3.0, -1.5..-0.5, 0.5..2.5],
+        &[-3.0..3.0, -0.3..0.3, 0.0..2.0],
+    );
     assert!(hits > 100, "only {hits} hits");
+}
+
+/// Long thin facets in every direction (pipes at random angles, crossing) and a dense cluster of
+/// small ones: the geometry where a BVH's boxes overlap most, so a traversal that prunes wrongly
+/// would show.
+#[test]
+fn bvh_matches_brute_force_on_crossing_slivers() {
+    let mut rng = ChaCha8Rng::seed_from_u64(17);
+    let mut parts = Vec::new();
+    for i in 0..40 {
+        let a = Point3::new(
+            rng.random_range(-2.0..2.0),
+            rng.random_range(-2.0..2.0),
+            rng.random_range(0.0..2.0),
+        );
+        let dir = Vector3::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+        )
+        .normalize();
+        let b = a + dir * rng.random_range(0.5..4.0);
+        parts
+            .push(cylinder(&format!("p{i}"), a, b, rng.random_range(0.01..0.2), 24).expect("pipe"));
+    }
+    parts.push(
+        torus(
+            "t",
+            &Isometry3::translation(0.0, 0.0, 1.0),
+            0.5,
+            0.1,
+            (64, 24),
+        )
+        .expect("torus"),
+    );
+    let mesh = TriangleMesh::merged("slivers", &parts).expect("merges");
+    let hits = assert_bvh_matches_brute_force(
+        &mesh,
+        5,
+        600,
+        &[-4.0..4.0, -4.0..-3.0, 0.0..3.0],
+        &[-2.0..2.0, -2.0..2.0, 0.0..2.0],
+    );
+    assert!(hits > 200, "only {hits} hits");
 }
 
 #[test]
