@@ -258,43 +258,46 @@ async fn the_bridge_serves_the_running_demo_to_a_client_and_the_webxr_page() {
     );
 
     // The authority can switch between the telemetry read above and the screenshot (the demo
-    // runs on), so the panel's state is read on both sides of the screenshot, and a screenshot
-    // taken across a switch is taken again.
+    // runs on), and a screenshot can show the frame painted just before a switch the page has
+    // already made: the panel's state is read on both sides of the screenshot, and a screenshot
+    // whose panel does not show that state is taken again (a few times, then it fails).
     let panel_class = "document.getElementById('authority').className";
-    let (png, classes) = {
+    // The α panel has the authority colour (assist green / teleop amber, style.css) of a state
+    // the page was in around the screenshot.
+    let (assist, teleop) = ([0x1f, 0x6f, 0x45], [0x9a, 0x5a, 0x16]);
+    let near = |p: &image::Rgb<u8>, c: [u8; 3]| p.0.iter().zip(c).all(|(x, y)| x.abs_diff(y) < 12);
+    let count = |img: &image::RgbImage, c: [u8; 3]| img.pixels().filter(|p| near(p, c)).count();
+    let out = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("xr-page.png");
+    let (img, classes, panel_pixels) = {
         let mut attempt = 0;
         loop {
             let before = page.eval(panel_class).await;
             let png = page.screenshot().await;
             let after = page.eval(panel_class).await;
             attempt += 1;
-            if before == after || attempt == 5 {
-                break (png, [before, after]);
+            std::fs::write(&out, &png).expect("screenshot file");
+            let img = image::load_from_memory(&png).expect("png").to_rgb8();
+            let classes = [before, after];
+            let panel_pixels = classes
+                .iter()
+                .map(|class| match class.as_str() {
+                    Some("teleop") => count(&img, teleop),
+                    Some("assist") => count(&img, assist),
+                    other => panic!("the α panel has no authority class: {other:?}"),
+                })
+                .max()
+                .unwrap_or(0);
+            if panel_pixels > 1000 || attempt == 5 {
+                break (img, classes, panel_pixels);
             }
+            tokio::time::sleep(std::time::Duration::from_millis(300)).await;
         }
     };
-    let out = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("xr-page.png");
-    std::fs::write(&out, &png).expect("screenshot file");
-    let img = image::load_from_memory(&png).expect("png").to_rgb8();
-    // The α panel has the authority colour (assist green / teleop amber, style.css) of a state
-    // the page was in around the screenshot.
-    let (assist, teleop) = ([0x1f, 0x6f, 0x45], [0x9a, 0x5a, 0x16]);
-    let near = |p: &image::Rgb<u8>, c: [u8; 3]| p.0.iter().zip(c).all(|(x, y)| x.abs_diff(y) < 12);
-    let count = |c: [u8; 3]| img.pixels().filter(|p| near(p, c)).count();
-    let panel_pixels = classes
-        .iter()
-        .map(|class| match class.as_str() {
-            Some("teleop") => count(teleop),
-            Some("assist") => count(assist),
-            other => panic!("the α panel has no authority class: {other:?}"),
-        })
-        .max()
-        .unwrap_or(0);
     assert!(
         panel_pixels > 1000,
         "α panel ({classes:?}) not visible ({panel_pixels} pixels; assist {}, teleop {}), see {}",
-        count(assist),
-        count(teleop),
+        count(&img, assist),
+        count(&img, teleop),
         out.display()
     );
     // The cloud: saturated (height-coloured) pixels right of the panel, where the twin is grey.
