@@ -290,7 +290,7 @@ async fn the_bridge_serves_the_running_demo_to_a_client_and_the_webxr_page() {
             if panel_pixels > 1000 || attempt == 5 {
                 break (img, classes, panel_pixels);
             }
-            tokio::time::sleep(std::time::Duration::from_millis(300)).await;
+            tokio::time::sleep(Duration::from_millis(300)).await;
         }
     };
     assert!(
