@@ -73,6 +73,7 @@ print(json.dumps({
     "alpha_switches_per_min": round(d.get("alpha_switches_per_min", 0), 2),
     "flicker_switches": d.get("flicker_switches"),
     "unexplained_flicker": d.get("unexplained_flicker"),
+    "flicker_by_cause": d.get("flicker_by_cause"),
     "perception_ms": {k: (d.get("perception") or {}).get(k) for k in ("capture_ms", "queued_ms", "compute_ms")},
     "failures": [d.get("failures_injected"), d.get("failures_detected")],
     "detection_latency_ms": d.get("detection_latency_ms"),

@@ -16,6 +16,10 @@ pub struct TopicHealth {
     pub last_latency_ms: Option<f64>,
     /// Largest latency seen in the last second (ms).
     pub max_latency_ms: f64,
+    /// Latencies of the last second that are larger than every later one, oldest first (a
+    /// monotonic queue: the front is the window's maximum, each message costs O(1) amortised —
+    /// five topics arrive at 1 kHz and rescanning a second of them per message was a tenth of
+    /// the console's CPU).
     latencies: VecDeque<(i64, f64)>,
     /// Receive time of the latest message (ns).
     pub last_received_ns: Option<i64>,
@@ -50,7 +54,10 @@ pub struct LinkHealth {
 impl LinkHealth {
     /// Counts an accepted message on `topic`, received at `received_ns`, stamped `stamp_ns`.
     pub fn accept(&mut self, topic: &str, received_ns: i64, stamp_ns: Option<i64>) {
-        let t = self.topics.entry(topic.to_string()).or_default();
+        let t = match self.topics.get_mut(topic) {
+            Some(t) => t,
+            None => self.topics.entry(topic.to_string()).or_default(),
+        };
         t.received += 1;
         t.last_received_ns = Some(received_ns);
         t.recent_ns.push_back(received_ns);
@@ -61,8 +68,11 @@ impl LinkHealth {
         {
             t.recent_ns.pop_front();
         }
-        t.last_latency_ms = stamp_ns.map(|s| (received_ns - s) as f64 * 1e-6);
+        t.last_latency_ms = stamp_ns.map(|s| received_ns.saturating_sub(s) as f64 * 1e-6);
         if let Some(l) = t.last_latency_ms {
+            while t.latencies.back().is_some_and(|&(_, b)| b <= l) {
+                t.latencies.pop_back();
+            }
             t.latencies.push_back((received_ns, l));
         }
         while t
@@ -72,7 +82,7 @@ impl LinkHealth {
         {
             t.latencies.pop_front();
         }
-        t.max_latency_ms = t.latencies.iter().map(|&(_, l)| l).fold(0.0, f64::max);
+        t.max_latency_ms = t.latencies.front().map_or(0.0, |&(_, l)| l.max(0.0));
     }
 
     /// Counts a refused message on `topic`.
@@ -123,5 +133,34 @@ mod tests {
         let (_, left) = l.set_alive(["sim".to_string()].into());
         assert_eq!(left, vec!["perceive".to_string()]);
         assert!(l.lost.contains("perceive"));
+    }
+
+    #[test]
+    fn max_latency_is_the_maximum_of_the_last_second() {
+        // Seeded pseudo-random latencies at uneven arrival times, against a rescan of the window.
+        let mut l = LinkHealth::default();
+        let mut seen: Vec<(i64, f64)> = Vec::new();
+        let mut state = 0x2545_f491_4f6c_dd1d_u64;
+        let mut t = 1_000_000_000_i64;
+        for _ in 0..5000 {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            t += (state % 3_000_000) as i64;
+            let latency_ns = (state >> 20) % 50_000_000;
+            l.accept("robot/state", t, Some(t - latency_ns as i64));
+            seen.push((t, latency_ns as f64 * 1e-6));
+            let brute = seen
+                .iter()
+                .filter(|&&(r, _)| r > t - 1_000_000_000)
+                .map(|&(_, v)| v)
+                .fold(0.0, f64::max);
+            // The same sample's value, so bit for bit equal.
+            assert_eq!(
+                l.topics["robot/state"].max_latency_ms.to_bits(),
+                brute.to_bits(),
+                "at {t}"
+            );
+        }
     }
 }

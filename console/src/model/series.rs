@@ -57,11 +57,19 @@ impl TimeSeries {
         self.samples.back().copied()
     }
 
-    /// At most `2 * buckets` points over the window: per bucket of equal time, its minimum and
-    /// maximum in time order. Fewer samples than that are returned as they are.
+    /// At most `2 * buckets + 2` points over the window: per bucket of equal time, its minimum
+    /// and maximum in time order, and the window's first and newest samples. Fewer samples than that are returned as they are. Either way the
+    /// inner points of a run of equal values are left out: the line through the run's ends is
+    /// the same picture, and a mostly constant series (α, β) then costs a handful of segments
+    /// instead of hundreds — each a pair of feathered triangles a software rasteriser pays for.
     pub fn decimated(&self, buckets: usize) -> Vec<[f64; 2]> {
+        let mut out = self.min_max_per_bucket(buckets.max(1));
+        drop_inner_points_of_flat_runs(&mut out);
+        out
+    }
+
+    fn min_max_per_bucket(&self, buckets: usize) -> Vec<[f64; 2]> {
         let n = self.samples.len();
-        let buckets = buckets.max(1);
         if n <= 2 * buckets {
             return self.samples.iter().copied().collect();
         }
@@ -103,8 +111,35 @@ impl TimeSeries {
         if let Some((_, lo, hi)) = current {
             flush(&mut out, lo, hi);
         }
+        // The line spans the whole window: its first and newest samples are always drawn.
+        if out.first() != Some(first) {
+            out.insert(0, *first);
+        }
+        if out.last() != Some(last) {
+            out.push(*last);
+        }
         out
     }
+}
+
+/// Keeps the first and last point of every run of equal values (in time order).
+fn drop_inner_points_of_flat_runs(points: &mut Vec<[f64; 2]>) {
+    if points.len() < 3 {
+        return;
+    }
+    let mut kept = 1;
+    for i in 1..points.len() {
+        // Exactly equal (bit for bit, as `total_cmp` orders): only then is the line unchanged.
+        let same = |a: [f64; 2], b: [f64; 2]| a[1].total_cmp(&b[1]).is_eq();
+        let is_inner = i + 1 < points.len()
+            && same(points[i], points[kept - 1])
+            && same(points[i], points[i + 1]);
+        if !is_inner {
+            points[kept] = points[i];
+            kept += 1;
+        }
+    }
+    points.truncate(kept);
 }
 
 #[cfg(test)]
@@ -132,11 +167,52 @@ mod tests {
             s.push(f64::from(i) * 1e-3, v);
         }
         let d = s.decimated(500);
-        assert!(d.len() <= 1000, "{}", d.len());
+        assert!(d.len() <= 1002, "{}", d.len());
         assert!(d.iter().any(|p| (p[1] - 9.0).abs() < 1e-12), "spike lost");
         assert!(
             d.windows(2).all(|w| w[0][0] <= w[1][0]),
             "not in time order"
         );
+        // The flat stretches either side of the spike are a few points, not two per bucket.
+        assert!(d.len() <= 8, "flat runs kept: {} points", d.len());
+        assert_eq!(d.first(), Some(&[0.0, 1.0]));
+        assert_eq!(d.last(), Some(&[59.999, 1.0]));
+    }
+
+    #[test]
+    fn flat_runs_keep_their_ends_and_every_change() {
+        let mut s = TimeSeries::new(60.0);
+        // α-like steps: 1, 1, 1, ½, ½, 1, then a lone sample.
+        for (i, v) in [1.0, 1.0, 1.0, 0.5, 0.5, 1.0, 1.0, 1.0, 0.7]
+            .iter()
+            .enumerate()
+        {
+            s.push(i as f64, *v);
+        }
+        let d = s.decimated(100);
+        let expected = [
+            [0.0, 1.0],
+            [2.0, 1.0],
+            [3.0, 0.5],
+            [4.0, 0.5],
+            [5.0, 1.0],
+            [7.0, 1.0],
+            [8.0, 0.7],
+        ];
+        assert_eq!(d, expected);
+        // Brute force: every dropped point lies on the segment between its kept neighbours.
+        let all: Vec<[f64; 2]> = (0..9)
+            .map(|i| [i as f64, [1.0, 1.0, 1.0, 0.5, 0.5, 1.0, 1.0, 1.0, 0.7][i]])
+            .collect();
+        for p in &all {
+            let right = d.iter().position(|q| q[0] >= p[0]).unwrap_or(d.len() - 1);
+            let (a, b) = (d[right.saturating_sub(1)], d[right]);
+            let on_line = if (b[0] - a[0]).abs() < 1e-12 {
+                (p[1] - b[1]).abs() < 1e-12
+            } else {
+                (a[1] + (b[1] - a[1]) * (p[0] - a[0]) / (b[0] - a[0]) - p[1]).abs() < 1e-12
+            };
+            assert!(on_line, "{p:?} is off the drawn line");
+        }
     }
 }

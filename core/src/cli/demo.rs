@@ -232,10 +232,21 @@ fn print_summary(s: &DemoSummary) {
             r.path.display()
         );
     }
+    let by_cause = s
+        .flicker_by_cause
+        .iter()
+        .map(|(cause, n)| format!("{cause} {n}"))
+        .collect::<Vec<_>>()
+        .join(", ");
     println!(
-        "guidance switches {:.1}/min, flicker {} ({} unexplained by a failure or task change), stale-estimate fail-safes outside failures {}",
+        "guidance switches {:.1}/min, flicker {} ({}; {} unexplained by a failure, a task change or a caught registration failure), stale-estimate fail-safes outside failures {}",
         s.alpha_switches_per_min,
         s.flicker_switches,
+        if by_cause.is_empty() {
+            "none"
+        } else {
+            &by_cause
+        },
         s.unexplained_flicker,
         s.stale_estimate_failsafes
     );

@@ -134,6 +134,9 @@ pub struct Monitor {
     last_switch_ns: Option<i64>,
     flicker_switches: u64,
     unexplained_flicker: u64,
+    flicker_by_cause: BTreeMap<&'static str, u64>,
+    /// Why guidance last went off, when a real failure explained it (see `classify_teleop_switch`).
+    last_off_cause: Option<&'static str>,
     stale_outside_failures: u64,
     recoveries: Vec<Option<i64>>,
     false_switches: Vec<FalseSwitch>,
@@ -166,6 +169,8 @@ impl Monitor {
             last_switch_ns: None,
             flicker_switches: 0,
             unexplained_flicker: 0,
+            flicker_by_cause: BTreeMap::new(),
+            last_off_cause: None,
             stale_outside_failures: 0,
             recoveries: vec![None; n],
             false_switches: Vec::new(),
@@ -221,6 +226,11 @@ impl Monitor {
         let (was_on, on) = (self.alpha < ALPHA_TELEOP, alpha < ALPHA_TELEOP);
         if was_on != on {
             self.alpha_switches += 1;
+            // A switch off is filed first: a flicker that is itself a switch off has that
+            // switch's cause.
+            if !on {
+                self.last_off_cause = self.classify_teleop_switch(now_ns, t, out, estimate_correct);
+            }
             if self
                 .last_switch_ns
                 .is_some_and(|last| now_ns.saturating_sub(last) < FLICKER_WINDOW_NS)
@@ -229,21 +239,29 @@ impl Monitor {
                 // Inside an injected failure, or within a flicker window after it ends, the
                 // switches answer the failure (a noise burst leaves some frames good enough to
                 // trust); within one after a task-mode change, guidance was let go for the old
-                // task and taken up for the new one. Anywhere else they are what the operator
-                // must never feel.
+                // task and taken up for the new one; after a registration the simulator's truth
+                // calls wrong (Σ or the fail-safe caught it), guidance went off for a real
+                // perception failure and came back when perception did — a flicker the operator
+                // feels, counted apart because only a better estimator removes it. Anything
+                // else is what the operator must never feel.
                 let failure =
                     self.schedule.windows.iter().any(|w| {
                         t >= w.onset_ns && t <= w.end_ns().saturating_add(FLICKER_WINDOW_NS)
                     });
                 let task_change = now_ns.saturating_sub(self.mode_changed_ns) <= FLICKER_WINDOW_NS;
-                if !failure && !task_change {
+                let cause = if failure {
+                    "injected_failure"
+                } else if task_change {
+                    "task_mode_change"
+                } else if let Some(real) = self.last_off_cause {
+                    real
+                } else {
                     self.unexplained_flicker += 1;
-                }
+                    "unexplained"
+                };
+                *self.flicker_by_cause.entry(cause).or_insert(0) += 1;
             }
             self.last_switch_ns = Some(now_ns);
-            if !on {
-                self.classify_teleop_switch(now_ns, t, out, estimate_correct);
-            }
         }
         if estimate_correct == Some(false) {
             self.wrong_estimate_ticks += 1;
@@ -267,13 +285,15 @@ impl Monitor {
         }
     }
 
+    /// Files a switch to teleoperation under its cause; returns the cause when it was a real
+    /// perception failure outside the injected ones (a wrong registration caught, or none).
     fn classify_teleop_switch(
         &mut self,
         now_ns: i64,
         t: i64,
         out: &ControlOutput,
         estimate_correct: Option<bool>,
-    ) {
+    ) -> Option<&'static str> {
         let reason = &out.decision.reason;
         let kind = crate::msg::convert::reason_text(reason).0;
         let explained = if out.decision.source == Source::Pedal {
@@ -319,6 +339,7 @@ impl Monitor {
                 reason: reason.clone(),
             }),
         }
+        explained.filter(|why| matches!(*why, "wrong_estimate_caught" | "perception_error"))
     }
 
     /// The summary, given the task results and what else the runner measured.
@@ -388,6 +409,11 @@ impl Monitor {
             alpha_switches_per_min: self.alpha_switches as f64 * 60.0 / duration_s.max(1e-9),
             flicker_switches: self.flicker_switches,
             unexplained_flicker: self.unexplained_flicker,
+            flicker_by_cause: self
+                .flicker_by_cause
+                .iter()
+                .map(|(k, v)| ((*k).to_string(), *v))
+                .collect(),
             stale_estimate_failsafes: self.stale_outside_failures,
             recovery_ms,
             sensor_rate_hz: sensor_frames.map(|n| n as f64 / duration_s.max(1e-9)),
@@ -577,9 +603,13 @@ pub struct DemoSummary {
     pub alpha_switches_per_min: f64,
     /// Switches less than a second after the previous one ([`FLICKER_WINDOW_NS`]).
     pub flicker_switches: u64,
-    /// Of those, the ones neither inside an injected failure (or the second after it) nor within
-    /// a second of a task-mode change: the flicker an operator must never feel.
+    /// Of those, the ones neither inside an injected failure (or the second after it), nor within
+    /// a second of a task-mode change, nor after a real registration failure (the truth says the
+    /// estimate was wrong) that took guidance off: the flicker an operator must never feel.
     pub unexplained_flicker: u64,
+    /// Every flicker switch by cause: `injected_failure`, `task_mode_change`,
+    /// `wrong_estimate_caught`, `perception_error`, `unexplained`.
+    pub flicker_by_cause: BTreeMap<String, u64>,
     /// Stale-estimate fail-safes outside the injected failures (perception overruns).
     pub stale_estimate_failsafes: u64,
     /// End of each detected failure → α back at ½ (ms).
@@ -614,4 +644,80 @@ pub struct DemoSummary {
     pub transport: &'static str,
     /// What was recorded (`--record`).
     pub recording: Option<super::recorder_node::RecordingStats>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::authority::Twist6;
+    use crate::authority::{Decision, GuidancePhase};
+
+    fn tick(alpha: f64, above: bool) -> ControlOutput {
+        let (metric, beta) = (if above { 2.0 } else { 0.5 }, 1.0);
+        ControlOutput {
+            wrench: Twist6::zeros(),
+            decision: Decision {
+                alpha,
+                phase: if alpha >= ALPHA_TELEOP {
+                    GuidancePhase::Off
+                } else {
+                    GuidancePhase::On
+                },
+                source: Source::Uncertainty,
+                reason: if above {
+                    Reason::AboveThreshold { metric, beta }
+                } else {
+                    Reason::BelowThreshold { metric, beta }
+                },
+                metric: Some(metric),
+                beta: Some(beta),
+                refused: None,
+            },
+            events: Vec::new(),
+            feedback: Twist6::zeros(),
+            fixture_target: None,
+            mode: Some(TaskMode::GraspValve),
+            braking: None,
+        }
+    }
+
+    /// Guidance on from 2 s, off for 0.4 s at 5 s (Σ above β), on again: one flicker, filed
+    /// under what the truth says the estimate was during the blip.
+    fn flicker_cause(estimate_wrong_in_blip: bool) -> (u64, BTreeMap<String, u64>, u64) {
+        let ms = 1_000_000;
+        let mut m = Monitor::new(0, Arc::new(FailureSchedule::none()), 300 * ms);
+        for i in 0..8_000_i64 {
+            let blip = (5_000..5_400).contains(&i);
+            let alpha = if i < 2_000 || blip {
+                ALPHA_TELEOP
+            } else {
+                ALPHA_ASSIST
+            };
+            let correct = !(blip && estimate_wrong_in_blip);
+            m.observe(i * ms, &tick(alpha, blip || i < 2_000), Some(correct));
+        }
+        (
+            m.flicker_switches,
+            m.flicker_by_cause
+                .iter()
+                .map(|(k, v)| ((*k).to_string(), *v))
+                .collect(),
+            m.unexplained_flicker,
+        )
+    }
+
+    #[test]
+    fn flicker_after_a_caught_wrong_estimate_is_counted_apart_from_a_false_alarm() {
+        let (flicker, by_cause, unexplained) = flicker_cause(true);
+        assert_eq!(flicker, 1);
+        assert_eq!(unexplained, 0);
+        assert_eq!(
+            by_cause,
+            BTreeMap::from([("wrong_estimate_caught".to_string(), 1)])
+        );
+        // Σ above β on an estimate the truth calls right: a false alarm the operator felt.
+        let (flicker, by_cause, unexplained) = flicker_cause(false);
+        assert_eq!((flicker, unexplained), (1, 1));
+        assert_eq!(by_cause, BTreeMap::from([("unexplained".to_string(), 1)]));
+    }
 }
