@@ -58,9 +58,9 @@ impl TimeSeries {
     }
 
     /// At most `2 * buckets + 2` points over the window: per bucket of equal time, its minimum
-    /// and maximum in time order, and the window's first and newest samples. Fewer samples than that are returned as they are. Either way the
-    /// inner points of a run of equal values are left out: the line through the run's ends is
-    /// the same picture, and a mostly constant series (α, β) then costs a handful of segments
+    /// and maximum in time order, and the window's first and newest samples. Fewer samples than
+    /// that are returned as they are. Either way the inner points of a run of equal values are
+    /// left out: the line through the run's ends is the same picture, and a mostly constant series (α, β) then costs a handful of segments
     /// instead of hundreds — each a pair of feathered triangles a software rasteriser pays for.
     pub fn decimated(&self, buckets: usize) -> Vec<[f64; 2]> {
         let mut out = self.min_max_per_bucket(buckets.max(1));
@@ -127,10 +127,10 @@ fn drop_inner_points_of_flat_runs(points: &mut Vec<[f64; 2]>) {
     if points.len() < 3 {
         return;
     }
+    // Exactly equal (bit for bit, as `total_cmp` orders): only then is the line unchanged.
+    let same = |a: [f64; 2], b: [f64; 2]| a[1].total_cmp(&b[1]).is_eq();
     let mut kept = 1;
     for i in 1..points.len() {
-        // Exactly equal (bit for bit, as `total_cmp` orders): only then is the line unchanged.
-        let same = |a: [f64; 2], b: [f64; 2]| a[1].total_cmp(&b[1]).is_eq();
         let is_inner = i + 1 < points.len()
             && same(points[i], points[kept - 1])
             && same(points[i], points[i + 1]);

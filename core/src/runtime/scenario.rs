@@ -133,7 +133,6 @@ pub struct Monitor {
     alpha_switches: u64,
     last_switch_ns: Option<i64>,
     flicker_switches: u64,
-    unexplained_flicker: u64,
     flicker_by_cause: BTreeMap<&'static str, u64>,
     /// Why guidance last went off, when a real failure explained it (see `classify_teleop_switch`).
     last_off_cause: Option<&'static str>,
@@ -168,7 +167,6 @@ impl Monitor {
             alpha_switches: 0,
             last_switch_ns: None,
             flicker_switches: 0,
-            unexplained_flicker: 0,
             flicker_by_cause: BTreeMap::new(),
             last_off_cause: None,
             stale_outside_failures: 0,
@@ -253,11 +251,8 @@ impl Monitor {
                     "injected_failure"
                 } else if task_change {
                     "task_mode_change"
-                } else if let Some(real) = self.last_off_cause {
-                    real
                 } else {
-                    self.unexplained_flicker += 1;
-                    "unexplained"
+                    self.last_off_cause.unwrap_or("unexplained")
                 };
                 *self.flicker_by_cause.entry(cause).or_insert(0) += 1;
             }
@@ -408,7 +403,11 @@ impl Monitor {
             alpha_switches: self.alpha_switches,
             alpha_switches_per_min: self.alpha_switches as f64 * 60.0 / duration_s.max(1e-9),
             flicker_switches: self.flicker_switches,
-            unexplained_flicker: self.unexplained_flicker,
+            unexplained_flicker: self
+                .flicker_by_cause
+                .get("unexplained")
+                .copied()
+                .unwrap_or(0),
             flicker_by_cause: self
                 .flicker_by_cause
                 .iter()
@@ -702,7 +701,7 @@ mod tests {
                 .iter()
                 .map(|(k, v)| ((*k).to_string(), *v))
                 .collect(),
-            m.unexplained_flicker,
+            m.flicker_by_cause.get("unexplained").copied().unwrap_or(0),
         )
     }
 
