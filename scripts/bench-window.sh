@@ -35,8 +35,8 @@ bin=target/release/spirit-console
 [ -x "$bin" ] || { echo "bench-window: build it first: cargo build --release --bin spirit-console" >&2; exit 1; }
 command -v Xvfb >/dev/null || { echo "bench-window: Xvfb missing (scripts/setup-headless.sh)" >&2; exit 1; }
 
-display=:77
-Xvfb "$display" -screen 0 1600x900x24 -nolisten tcp >/dev/null 2>&1 &
+# Xvfb picks a free display itself (-displayfd) and writes its number once it accepts clients.
+Xvfb -displayfd 1 -screen 0 1600x900x24 -nolisten tcp >"$out/xvfb.display" 2>/dev/null &
 xvfb=$!
 builder=""
 cleanup() {
@@ -45,7 +45,9 @@ cleanup() {
     rm -rf "$out/beside-target"
 }
 trap cleanup EXIT
-sleep 1
+for _ in $(seq 100); do [ -s "$out/xvfb.display" ] && break; sleep 0.1; done
+[ -s "$out/xvfb.display" ] || { echo "bench-window: Xvfb reported no display within 10 s" >&2; exit 1; }
+display=":$(tr -d '[:space:]' <"$out/xvfb.display")"
 if [ "$beside" = 1 ]; then
     set -m
     (cargo build --release --locked -p spirit-core --target-dir "$out/beside-target" >/dev/null 2>&1) &

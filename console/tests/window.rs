@@ -7,7 +7,7 @@
 //! Needs `Xvfb` and `import` (Debian `xvfb`, `imagemagick`: `scripts/setup-headless.sh`
 //! installs them). Both runs are in one test so they do not share the two cores.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -21,36 +21,63 @@ struct Xvfb {
 }
 
 impl Xvfb {
+    /// Starts Xvfb on a display number it picks itself (`-displayfd`: the first free one, stale
+    /// lock files of dead servers taken over), and waits until it accepts connections — the
+    /// number is written to our pipe only then. A fixed range of numbers ran out on a CI machine
+    /// once earlier runs had left their lock files behind.
     fn start() -> Self {
-        for n in 90..110 {
-            if Path::new(&format!("/tmp/.X11-unix/X{n}")).exists()
-                || Path::new(&format!("/tmp/.X{n}-lock")).exists()
-            {
-                continue;
-            }
-            let display = format!(":{n}");
-            let child = Command::new("Xvfb")
-                .args([&display, "-screen", "0", "1600x900x24", "-nolisten", "tcp"])
-                .stdout(Stdio::null())
-                .stderr(Stdio::null())
-                .spawn()
-                .expect("Xvfb (Debian xvfb; scripts/setup-headless.sh installs it)");
-            let started = Instant::now();
-            while !Path::new(&format!("/tmp/.X11-unix/X{n}")).exists() {
-                assert!(
-                    started.elapsed() < Duration::from_secs(10),
-                    "Xvfb {display} did not start"
-                );
-                std::thread::sleep(Duration::from_millis(50));
-            }
-            return Self { child, display };
+        use std::io::BufRead as _;
+        let mut child = Command::new("Xvfb")
+            .args([
+                "-displayfd",
+                "1",
+                "-screen",
+                "0",
+                "1600x900x24",
+                "-nolisten",
+                "tcp",
+            ])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("Xvfb (Debian xvfb; scripts/setup-headless.sh installs it)");
+        let stdout = child.stdout.take().expect("Xvfb's stdout");
+        let (tx, rx) = std::sync::mpsc::sync_channel(1);
+        std::thread::Builder::new()
+            .name("xvfb-displayfd".into())
+            .spawn(move || {
+                let mut line = String::new();
+                let _ = std::io::BufReader::new(stdout).read_line(&mut line);
+                let _ = tx.send(line);
+            })
+            .expect("thread");
+        let line = rx.recv_timeout(Duration::from_secs(20)).unwrap_or_default();
+        let Ok(n) = line.trim().parse::<u32>() else {
+            let _ = child.kill();
+            panic!("Xvfb did not report a display within 20 s (got {line:?})");
+        };
+        Self {
+            child,
+            display: format!(":{n}"),
         }
-        panic!("no free X display number in :90–:109");
     }
 }
 
 impl Drop for Xvfb {
+    /// SIGTERM first, so Xvfb removes its lock file and socket (a SIGKILL leaves both behind),
+    /// then SIGKILL if it has not gone within 5 s.
     fn drop(&mut self) {
+        let _ = rustix::process::kill_process(
+            rustix::process::Pid::from_child(&self.child),
+            rustix::process::Signal::TERM,
+        );
+        let asked = Instant::now();
+        while asked.elapsed() < Duration::from_secs(5) {
+            if let Ok(Some(_)) = self.child.try_wait() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
         let _ = self.child.kill();
         let _ = self.child.wait();
     }
