@@ -205,6 +205,7 @@ impl ConsoleApp {
                 "cpu_cores": cpu_cores,
                 "cpu_budget_cores": status.and_then(|s| s.budget_cores),
                 "point_budget": status.and_then(|s| s.point_budget),
+                "render_scale": status.map(|s| s.render_scale),
                 "adapter": self.gpu.as_ref().map(|g| g.adapter.clone()),
                 "point_path": self.gpu.as_ref().map(|g| g.point_path.label()),
                 "wgpu_errors": self.gpu.as_ref().map(|g| g.errors.snapshot().0),
@@ -218,6 +219,12 @@ impl ConsoleApp {
                 None => serde_json::Value::Null,
             },
         })
+    }
+
+    /// Renders the 3D view at `scale` of its pixels per axis (see [`View3d::set_render_scale`]);
+    /// a pacer, once set, decides it per frame instead (unless pinned).
+    pub fn set_render_scale(&mut self, scale: f32) {
+        self.view.set_render_scale(scale);
     }
 
     /// Paces live frames with `pacer` (a window); without one, live frames come every 33 ms.
@@ -332,6 +339,7 @@ impl ConsoleApp {
                             crate::os::process_cpu_secs(),
                         );
                         self.view.set_point_budget(p.point_budget());
+                        self.view.set_render_scale(p.render_scale());
                         wait
                     }
                     None => std::time::Duration::from_millis(33),

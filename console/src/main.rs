@@ -126,6 +126,11 @@ struct Args {
     /// Window, adaptive frame rate: the console's CPU budget (cores, all its threads).
     #[arg(long, default_value_t = 0.75, value_name = "CORES")]
     cpu_budget: f64,
+    /// The 3D view's resolution scale per axis, 0.25–1, fixed (window and headless; absent: full
+    /// size headless, and in a window the adaptive pacer lowers it to 0.5 when even its lowest
+    /// frame rate is over the CPU budget).
+    #[arg(long, value_name = "SCALE")]
+    render_scale: Option<f32>,
     /// Window: wait for the display's vertical blank (auto: not on a software rasteriser, whose
     /// frames the pacer caps anyway).
     #[arg(long, value_enum, default_value_t = VsyncChoice::Auto)]
@@ -226,6 +231,12 @@ fn main() -> anyhow::Result<()> {
         args.pedal_debounce_ms
     );
     let size = parse_size(&args.size)?;
+    if let Some(s) = args.render_scale {
+        anyhow::ensure!(
+            s.is_finite() && (0.25..=1.0).contains(&s),
+            "--render-scale must lie in 0.25–1, got {s}"
+        );
+    }
     let pedal_config = PedalConfig {
         mode: match args.pedal_mode {
             PedalModeArg::Hold => PedalMode::Hold,
@@ -292,10 +303,17 @@ fn main() -> anyhow::Result<()> {
         } else {
             spirit_console::cue::default_player()
         });
+    if let Some(s) = args.render_scale {
+        app.set_render_scale(s);
+    }
     if args.headless {
         return headless(app, &args, size);
     }
-    app = app.with_pacer(FramePacer::new(limit));
+    let mut pacer = FramePacer::new(limit);
+    if let Some(s) = args.render_scale {
+        pacer.pin_render_scale(s);
+    }
+    app = app.with_pacer(pacer);
     if let Some(s) = args.quit_after {
         app.quit_after(Duration::from_secs_f64(s));
     }
@@ -314,6 +332,10 @@ fn main() -> anyhow::Result<()> {
             )),
             ..Default::default()
         },
+        // egui's dithering adds noise per fragment against banding in gradients, which the
+        // console's flat panels do not have; on a software rasteriser every fragment is CPU
+        // time, and the headless renderer (egui-wgpu's own default) draws without it too.
+        dithering: false,
         ..eframe::NativeOptions::default()
     };
     eframe::run_native(
@@ -444,6 +466,7 @@ fn headless(mut app: ConsoleApp, args: &Args, size: [u32; 2]) -> anyhow::Result<
             "frames": args.frames,
             "out": args.out,
             "size": size,
+            "render_scale": args.render_scale.unwrap_or(1.0),
             "adapter": info.name,
             "device_type": format!("{:?}", info.device_type),
             "mean_frame_ms": mean,

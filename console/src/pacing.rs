@@ -6,7 +6,8 @@
 //! fixed `--max-fps`, or (the default) adaptively, so the console's own CPU time stays within a
 //! budget of cores — measured over one-second windows from the process's CPU clock (the embedded
 //! system runs in its own process, so this is the GUI's cost alone). When even the lowest frame
-//! rate is over budget, it also lowers how many points the 3D view draws. Data is ingested and
+//! rate is over budget, it lowers the 3D view's resolution (on a software rasteriser its cost
+//! follows its pixels, BENCHMARKS.md), then how many points it draws. Data is ingested and
 //! recorded at full rate whatever the frame rate: only drawing is paced.
 
 use std::time::Duration;
@@ -45,6 +46,10 @@ pub const MIN_FPS: f64 = 4.0;
 pub const MAX_FPS: f64 = 60.0;
 /// The fewest points the adaptive pacer draws when it has to decimate.
 pub const MIN_POINT_BUDGET: usize = 20_000;
+/// The lowest resolution scale of the 3D view (per axis: a quarter of its pixels), and the step
+/// the pacer takes towards it and back.
+pub const MIN_RENDER_SCALE: f32 = 0.5;
+const RENDER_SCALE_STEP: f32 = 0.25;
 /// Length of a measurement window (s).
 const WINDOW_S: f64 = 1.0;
 
@@ -94,6 +99,8 @@ pub struct PacingStatus {
     pub budget_cores: Option<f64>,
     /// At most this many points drawn, when the pacer decimates.
     pub point_budget: Option<usize>,
+    /// The 3D view's resolution scale per axis (1: full), [`MIN_RENDER_SCALE`]–1.
+    pub render_scale: f32,
     /// Frames drawn so far.
     pub frames: u64,
 }
@@ -108,6 +115,8 @@ pub struct FramePacer {
     cpu_cores: Option<f64>,
     point_budget: Option<usize>,
     points_total: usize,
+    render_scale: f32,
+    render_scale_pinned: bool,
     frames: u64,
     /// CPU time and wall time over the whole run (s), from the first frame.
     first: Option<(f64, f64)>,
@@ -129,10 +138,19 @@ impl FramePacer {
             cpu_cores: None,
             point_budget: None,
             points_total: 0,
+            render_scale: 1.0,
+            render_scale_pinned: false,
             frames: 0,
             first: None,
             last: None,
         }
+    }
+
+    /// Holds the 3D view's resolution scale at `scale` (`--render-scale`): the pacer then lowers
+    /// only the frame rate and the points.
+    pub fn pin_render_scale(&mut self, scale: f32) {
+        self.render_scale = scale;
+        self.render_scale_pinned = true;
     }
 
     /// How many points the 3D view has to draw (before any budget).
@@ -177,22 +195,41 @@ impl FramePacer {
             // Over budget: scale the rate actually achieved by how far over, with a margin.
             let base = measured_fps.min(self.fps);
             let next = base * cpu_budget_cores / cpu * 0.9;
-            if next < MIN_FPS && self.fps <= MIN_FPS * 1.01 && self.points_total > MIN_POINT_BUDGET
-            {
-                let current = self.point_budget.unwrap_or(self.points_total);
-                self.point_budget = Some((current / 2).max(MIN_POINT_BUDGET));
+            if next < MIN_FPS && self.fps <= MIN_FPS * 1.01 {
+                if !self.render_scale_pinned && self.render_scale > MIN_RENDER_SCALE {
+                    self.render_scale =
+                        (self.render_scale - RENDER_SCALE_STEP).max(MIN_RENDER_SCALE);
+                } else if self.points_total > MIN_POINT_BUDGET {
+                    let current = self.point_budget.unwrap_or(self.points_total);
+                    self.point_budget = Some((current / 2).max(MIN_POINT_BUDGET));
+                }
             }
             self.fps = next.clamp(MIN_FPS, MAX_FPS);
         } else if cpu < 0.8 * cpu_budget_cores {
-            // Room to spare: give points back first, then frames, a step at a time.
+            // Room to spare: give points back first, then resolution, then frames, a step at a
+            // time.
             if let Some(b) = self.point_budget {
                 let more = b.saturating_mul(2);
                 self.point_budget = (more < self.points_total).then_some(more);
+            } else if !self.render_scale_pinned && self.render_scale < 1.0 {
+                // Only when the finer view would fit: its cost taken as all the CPU scaled by
+                // the pixels (an overestimate, since ingest does not scale), so the view does
+                // not swap between two resolutions every second.
+                let finer = (self.render_scale + RENDER_SCALE_STEP).min(1.0);
+                let predicted = cpu * f64::from((finer / self.render_scale).powi(2));
+                if predicted < 0.9 * cpu_budget_cores {
+                    self.render_scale = finer;
+                }
             } else {
                 let room = (cpu_budget_cores / cpu.max(1e-3) * 0.9).min(1.25);
                 self.fps = (self.fps * room).clamp(MIN_FPS, MAX_FPS);
             }
         }
+    }
+
+    /// The 3D view's resolution scale per axis now (1: full).
+    pub fn render_scale(&self) -> f32 {
+        self.render_scale
     }
 
     /// The most points to draw now (`None`: all).
@@ -211,6 +248,7 @@ impl FramePacer {
                 FpsLimit::Fixed(_) => None,
             },
             point_budget: self.point_budget,
+            render_scale: self.render_scale,
             frames: self.frames,
         }
     }
@@ -333,6 +371,55 @@ mod tests {
             cpu += 0.001;
         }
         assert_eq!(p.point_budget(), None, "all points drawn again");
+    }
+
+    #[test]
+    fn over_budget_at_the_lowest_rate_lowers_resolution_before_points_and_holds_it() {
+        // A frame whose cost follows the 3D view's pixels: 300 ms at full resolution, plus 0.1
+        // cores of ingest. At 4 frames/s that is 1.3 cores; at half scale 0.4.
+        let mut p = FramePacer::new(FpsLimit::Adaptive {
+            cpu_budget_cores: 0.75,
+        });
+        p.set_points_total(200_000);
+        let (mut wall, mut cpu) = (0.0, 0.0);
+        let mut scales = Vec::new();
+        while wall < 60.0 {
+            let wait = p.frame(wall, Some(cpu)).as_secs_f64();
+            let cost = 0.3 * f64::from(p.render_scale().powi(2));
+            let step = wait.max(cost);
+            wall += step;
+            cpu += cost + 0.1 * step;
+            scales.push(p.render_scale());
+        }
+        assert!(
+            (p.render_scale() - MIN_RENDER_SCALE).abs() < 1e-6,
+            "resolution lowered: {}",
+            p.render_scale()
+        );
+        assert_eq!(
+            p.point_budget(),
+            None,
+            "points kept while resolution was enough"
+        );
+        let cores = p.status().cpu_cores.expect("measured");
+        assert!(cores <= 0.75, "CPU {cores} over budget at half scale");
+        // Settled: the last 30 s at one scale, no swapping back and forth.
+        let tail = &scales[scales.len() / 2..];
+        assert!(
+            tail.iter().all(|s| (s - MIN_RENDER_SCALE).abs() < 1e-6),
+            "{tail:?}"
+        );
+        // Cheap frames: full resolution comes back.
+        for _ in 0..400 {
+            let wait = p.frame(wall, Some(cpu)).as_secs_f64();
+            wall += wait;
+            cpu += 0.001;
+        }
+        assert!(
+            (p.render_scale() - 1.0).abs() < 1e-6,
+            "{}",
+            p.render_scale()
+        );
     }
 
     #[test]

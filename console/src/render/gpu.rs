@@ -339,8 +339,10 @@ impl Renderer3d {
         });
         let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
             label: Some("view3d composite"),
-            mag_filter: wgpu::FilterMode::Nearest,
-            min_filter: wgpu::FilterMode::Nearest,
+            // Linear: a view rendered below its size (the pacer's resolution scale) is
+            // stretched smoothly; at full size texel and pixel centres coincide, so it is exact.
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
             ..wgpu::SamplerDescriptor::default()
         });
         Self {

@@ -36,6 +36,7 @@ pub struct View3d {
     cloud_layer: Arc<SceneDrawData>,
     cloud_key: Option<(u64, ColorMode, [bool; 3], Option<usize>)>,
     point_budget: Option<usize>,
+    render_scale: f32,
     cloud_generation: u64,
     overlay_generation: u64,
     residual_trees: [Option<Arc<NearestTree>>; 4],
@@ -54,6 +55,7 @@ impl View3d {
             cloud_layer: Arc::new(SceneDrawData::default()),
             cloud_key: None,
             point_budget: None,
+            render_scale: 1.0,
             cloud_generation: 0,
             overlay_generation: 0,
             residual_trees: Default::default(),
@@ -66,6 +68,22 @@ impl View3d {
     /// the frame pacer's last resort on a slow adapter.
     pub fn set_point_budget(&mut self, budget: Option<usize>) {
         self.point_budget = budget;
+    }
+
+    /// Renders the view at `scale` of its pixels per axis (clamped to 0.25–1) and stretches it
+    /// over its rectangle: the frame pacer's lever on a software rasteriser, whose cost follows
+    /// the pixels. Point sprites keep their size on screen.
+    pub fn set_render_scale(&mut self, scale: f32) {
+        self.render_scale = if scale.is_finite() {
+            scale.clamp(0.25, 1.0)
+        } else {
+            1.0
+        };
+    }
+
+    /// The resolution scale per axis the view renders at.
+    pub fn render_scale(&self) -> f32 {
+        self.render_scale
     }
 
     fn residual_tree(&mut self, model: &ConsoleModel, mode: TaskMode) -> Arc<NearestTree> {
@@ -180,7 +198,8 @@ impl View3d {
         self.cloud_generation += 1;
     }
 
-    /// The paint callback for this frame, for a view of `size_px` physical pixels.
+    /// The paint callback for this frame, for a view of `size_px` physical pixels (rendered at
+    /// the view's resolution scale of them).
     pub fn callback(
         &mut self,
         model: &ConsoleModel,
@@ -192,6 +211,8 @@ impl View3d {
         self.overlay_generation += 1;
         let overlay = Arc::new(overlay_layer(model, settings));
         let aspect = f64::from(size_px[0].max(1)) / f64::from(size_px[1].max(1));
+        let scale = self.render_scale;
+        let render_px = size_px.map(|n| ((n as f32 * scale).round() as u32).max(1));
         let twin = if settings.show_twin {
             Arc::clone(&self.twin_layer)
         } else {
@@ -206,8 +227,8 @@ impl View3d {
             ],
             frame: ViewFrame {
                 clip_from_world: settings.camera.clip_from_world(aspect),
-                size_px,
-                point_radius_px: settings.point_radius * pixels_per_point,
+                size_px: render_px,
+                point_radius_px: settings.point_radius * pixels_per_point * scale,
             },
             background: theme::VIEW_BACKGROUND,
         }
@@ -248,6 +269,15 @@ impl View3d {
             ui.checkbox(&mut settings.show_aligned, "registered");
             ui.checkbox(&mut settings.show_partition, "partition");
             ui.checkbox(&mut settings.show_twin, "twin");
+            if self.render_scale < 1.0 {
+                ui.label(
+                    egui::RichText::new(format!(
+                        "3D at {:.0} % resolution (CPU budget)",
+                        self.render_scale * 100.0
+                    ))
+                    .color(theme::ALARM),
+                );
+            }
             if self.cloud_points < self.cloud_points_available {
                 ui.label(
                     egui::RichText::new(format!(
