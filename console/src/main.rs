@@ -12,7 +12,7 @@ use clap::Parser;
 use spirit_console::app::{ConsoleApp, Feed, GpuInfo};
 use spirit_console::headless::{AdapterPreference, HeadlessRenderer, wgpu_setup};
 use spirit_console::model::{ConsoleModel, TwinView};
-use spirit_console::pacing::{FpsLimit, FramePacer, VsyncChoice};
+use spirit_console::pacing::{AntialiasChoice, FpsLimit, FramePacer, VsyncChoice};
 use spirit_console::pedal::{KeyPedal, PedalController, PedalInput};
 use spirit_console::render::BackendChoice;
 use spirit_console::source::{
@@ -131,6 +131,10 @@ struct Args {
     /// frame rate is over the CPU budget).
     #[arg(long, value_name = "SCALE")]
     render_scale: Option<f32>,
+    /// Anti-aliased UI shapes (window and headless; auto: not on a software rasteriser, where
+    /// egui's feathered edges cost triangles and fill every frame).
+    #[arg(long, value_enum, default_value_t = AntialiasChoice::Auto)]
+    antialias: AntialiasChoice,
     /// Window: wait for the display's vertical blank (auto: not on a software rasteriser, whose
     /// frames the pacer caps anyway).
     #[arg(long, value_enum, default_value_t = VsyncChoice::Auto)]
@@ -350,6 +354,9 @@ fn main() -> anyhow::Result<()> {
             let point_path = spirit_console::render::install(state);
             let cpu_adapter = info.device_type == eframe::egui_wgpu::wgpu::DeviceType::Cpu;
             let present_mode = args.vsync.present_mode(cpu_adapter);
+            let feathering = args.antialias.feathering(cpu_adapter);
+            cc.egui_ctx
+                .tessellation_options_mut(|o| o.feathering = feathering);
             app.set_present_mode(present_mode);
             tracing::info!(
                 adapter = %info.name,
@@ -357,6 +364,7 @@ fn main() -> anyhow::Result<()> {
                 device_type = ?info.device_type,
                 points = point_path.label(),
                 present = ?present_mode,
+                feathering,
                 "3D view"
             );
             app.set_gpu_info(GpuInfo {
@@ -412,6 +420,12 @@ fn headless(mut app: ConsoleApp, args: &Args, size: [u32; 2]) -> anyhow::Result<
         link.wake_on(renderer.context());
     }
     let info = renderer.adapter_info();
+    let feathering = args
+        .antialias
+        .feathering(info.device_type == eframe::egui_wgpu::wgpu::DeviceType::Cpu);
+    renderer
+        .context()
+        .tessellation_options_mut(|o| o.feathering = feathering);
     eprintln!(
         "adapter: {} ({:?}, {:?})",
         info.name, info.device_type, info.backend
@@ -467,6 +481,7 @@ fn headless(mut app: ConsoleApp, args: &Args, size: [u32; 2]) -> anyhow::Result<
             "out": args.out,
             "size": size,
             "render_scale": args.render_scale.unwrap_or(1.0),
+            "feathering": feathering,
             "adapter": info.name,
             "device_type": format!("{:?}", info.device_type),
             "mean_frame_ms": mean,

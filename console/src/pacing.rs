@@ -39,6 +39,30 @@ impl VsyncChoice {
     }
 }
 
+/// Whether egui anti-aliases its shapes (`--antialias`): feathering gives every edge a ring of
+/// thin blended triangles, which a software rasteriser pays for in triangle setup and fill.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum AntialiasChoice {
+    /// Off on a software rasteriser, on elsewhere.
+    #[default]
+    Auto,
+    /// Feathered edges.
+    On,
+    /// Hard edges.
+    Off,
+}
+
+impl AntialiasChoice {
+    /// Whether to feather on this adapter.
+    pub fn feathering(self, cpu_adapter: bool) -> bool {
+        match self {
+            Self::On => true,
+            Self::Off => false,
+            Self::Auto => !cpu_adapter,
+        }
+    }
+}
+
 /// The lowest frame rate the adaptive pacer goes to (frames/s): the authority panel must stay
 /// readable.
 pub const MIN_FPS: f64 = 4.0;

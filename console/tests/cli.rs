@@ -123,6 +123,9 @@ fn bad_backend_pacing_and_authority_rule_flags_are_refused_with_their_names() {
     refused(&["--demo", "--cpu-budget", "0"], "--cpu-budget");
     refused(&["--demo", "--gui-nice", "25"], "--gui-nice");
     refused(&["--demo", "--quit-after", "0"], "--quit-after");
+    refused(&["--demo", "--render-scale", "2"], "--render-scale");
+    refused(&["--demo", "--render-scale", "NaN"], "--render-scale");
+    refused(&["--demo", "--antialias", "maybe"], "auto, on, off");
 }
 
 #[test]
