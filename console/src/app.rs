@@ -221,8 +221,8 @@ impl ConsoleApp {
         })
     }
 
-    /// Renders the 3D view at `scale` of its pixels per axis (see [`View3d::set_render_scale`]);
-    /// a pacer, once set, decides it per frame instead (unless pinned).
+    /// Renders the 3D view at `scale` of its pixels per axis (see [`View3d::set_render_scale`]),
+    /// for frames without a pacer (headless); a pacer decides it per frame instead.
     pub fn set_render_scale(&mut self, scale: f32) {
         self.view.set_render_scale(scale);
     }

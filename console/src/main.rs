@@ -307,9 +307,6 @@ fn main() -> anyhow::Result<()> {
         } else {
             spirit_console::cue::default_player()
         });
-    if let Some(s) = args.render_scale {
-        app.set_render_scale(s);
-    }
     if args.headless {
         return headless(app, &args, size);
     }
@@ -408,6 +405,10 @@ fn lower_priority(nice: i32) {
 }
 
 fn headless(mut app: ConsoleApp, args: &Args, size: [u32; 2]) -> anyhow::Result<()> {
+    // No pacer headless: the scale asked for is the scale drawn.
+    if let Some(s) = args.render_scale {
+        app.set_render_scale(s);
+    }
     let preference = if args.gpu {
         AdapterPreference::Gpu
     } else {

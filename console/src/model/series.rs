@@ -60,8 +60,9 @@ impl TimeSeries {
     /// At most `2 * buckets + 2` points over the window: per bucket of equal time, its minimum
     /// and maximum in time order, and the window's first and newest samples. Fewer samples than
     /// that are returned as they are. Either way the inner points of a run of equal values are
-    /// left out: the line through the run's ends is the same picture, and a mostly constant series (α, β) then costs a handful of segments
-    /// instead of hundreds — each a pair of feathered triangles a software rasteriser pays for.
+    /// left out: the line through the run's ends is the same picture, and a mostly constant
+    /// series (α, β) then costs a handful of segments instead of hundreds — each a pair of
+    /// feathered triangles a software rasteriser pays for.
     pub fn decimated(&self, buckets: usize) -> Vec<[f64; 2]> {
         let mut out = self.min_max_per_bucket(buckets.max(1));
         drop_inner_points_of_flat_runs(&mut out);
