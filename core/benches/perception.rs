@@ -1,5 +1,5 @@
 //! Perception benchmarks (issue #2 figures): `cargo bench -p spirit-core --bench perception [-- NAME…]`
-//! with NAME among `icp`, `fpfh`, `kdtree`, `ransac`, `memory` (all but `memory` by default;
+//! with NAME among `icp`, `fpfh`, `kdtree`, `ransac`, `noisy`, `memory` (all but `memory` by default;
 //! `memory` must run alone, since it reports the process's peak resident set).
 //!
 //! Each timing is the median (and p90) of repeated runs after warm-up, single-threaded (a
@@ -20,6 +20,7 @@ use spirit_core::registration::pipeline::{
     Method, PipelineParams, PreparedCloud, StageTimings, register_prepared,
 };
 use spirit_core::registration::{CloudRole, IcpParams, IcpVariant, icp};
+use spirit_core::runtime::{NoiseParams, add_noise};
 use spirit_core::twin::{DepthCamera, DigitalTwin, PinholeIntrinsics};
 
 fn pool(threads: usize) -> rayon::ThreadPool {
@@ -299,6 +300,81 @@ fn bench_ransac(setup: &EvalSetup, scenes: usize) {
     }
 }
 
+fn bench_noisy(setup: &EvalSetup, scenes: usize) {
+    // The demo's per-frame perception (partitioned RANSAC + ICP, the source prepared per frame)
+    // on clean views and on the same views during a noise burst (`add_noise`, the failures
+    // scenario's default: half the points displaced by 10 cm): where the time goes, and how many
+    // points each stage sees. Two threads, as in the demo.
+    let list = setup.scenes(scenes, None, 11).expect("scenes");
+    let p = pool(2);
+    let params = setup.params;
+    for (label, noisy) in [("clean", false), ("noise burst", true)] {
+        let mut totals = Vec::new();
+        let mut stages = StageTimings::default();
+        let mut points = 0usize;
+        let mut ok = 0usize;
+        for (k, s) in list.iter().enumerate() {
+            let (target, truth) = setup.target_and_truth(s, Scope::Partitioned);
+            let cloud = if noisy {
+                add_noise(&s.source, &NoiseParams::default(), k as u64)
+            } else {
+                s.source.clone()
+            };
+            let t = Instant::now();
+            let mut prep = StageTimings::default();
+            let out = p.install(|| {
+                let src = PreparedCloud::prepare(
+                    &cloud,
+                    CloudRole::Source,
+                    &params,
+                    &Point3::origin(),
+                    true,
+                    &mut prep,
+                )?;
+                register_prepared(
+                    &src,
+                    target,
+                    &Isometry3::identity(),
+                    Method::RansacIcp,
+                    &params,
+                )
+            });
+            totals.push(t.elapsed().as_secs_f64() * 1e3);
+            stages.downsample += prep.downsample;
+            stages.normals += prep.normals;
+            stages.features += prep.features;
+            if let Ok(o) = out {
+                stages.total += o.timings.features;
+                stages.global += o.timings.global;
+                stages.refine += o.timings.refine;
+                points += o.source_points;
+                let pose = o.result.target_from_source;
+                ok += usize::from(
+                    rotation_angle_between(&pose, &truth).to_degrees() < 5.0
+                        && translation_between(&pose, &truth) < 0.1,
+                );
+            }
+        }
+        let n = list.len() as f64;
+        report(
+            &format!("demo perception, {scenes} views, {label}"),
+            2,
+            (quantile(&totals, 0.5), quantile(&totals, 0.9)),
+            &format!(
+                "max {:.1} ms; mean ms: down {:.1} normals {:.1} fpfh {:.1} match {:.1} ransac {:.1} icp {:.1}; {:.0} source pts; within 5°/10 cm {ok}/{scenes}",
+                totals.iter().copied().fold(0.0, f64::max),
+                stages.downsample / n,
+                stages.normals / n,
+                stages.features / n,
+                stages.total / n,
+                stages.global / n,
+                stages.refine / n,
+                points as f64 / n
+            ),
+        );
+    }
+}
+
 fn peak_rss_mb() -> f64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
@@ -461,5 +537,8 @@ fn main() {
     }
     if want("ransac") {
         bench_ransac(&setup, 200);
+    }
+    if want("noisy") {
+        bench_noisy(&setup, 40);
     }
 }

@@ -17,6 +17,7 @@ use super::{
 };
 use crate::cloud::{NormalsParams, PointCloud, SpatialIndex, estimate_normals, voxel_downsample};
 use crate::features::{Fpfh, FpfhParams, compute_fpfh, match_features};
+use crate::lie::{rotation_angle_between, translation_between};
 
 /// A registration method of `spirit register` (and the paper's ablation names).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, clap::ValueEnum, serde::Serialize)]
@@ -155,6 +156,16 @@ pub struct PreparedCloud {
     /// FPFH per point, when requested.
     pub features: Option<Vec<Fpfh>>,
 }
+
+/// ICP iterations each RANSAC runner-up gets before it must beat the best refinement's score to
+/// get the rest of the budget.
+pub const ALTERNATIVE_SCREEN_ITERATIONS: usize = 6;
+
+/// A screened runner-up this close to the best refinement (rad, m) is the same solution, and is
+/// not refined further: a fifth of RANSAC's own distinctness bound (5°, 5 cm), well above ICP's
+/// jitter on noisy clouds, where every runner-up tends to slide into the winner's basin.
+const SAME_SOLUTION_RAD: f64 = 0.0175;
+const SAME_SOLUTION_M: f64 = 0.01;
 
 /// Minimum points a cloud must keep after down-sampling.
 pub const MIN_POINTS: usize = 10;
@@ -368,15 +379,67 @@ pub fn register_prepared(
             )?;
             let mut best_score = first.stats.truncated_sq_sum(params.voxel_m);
             let mut best = first.result;
+            // A runner-up gets a few iterations first, and the rest of the budget only if it
+            // already beats the best; one that slid into the best's basin is dropped. On a noise
+            // burst's clouds registration fails outright (0 of 40 views within 5°/10 cm, `cargo
+            // bench --bench perception -- noisy`), ICP never converges, and refining every
+            // runner-up to the full budget was half the frame — work still in flight when the
+            // burst ends delays guidance's return (issue #14). Partitioned success on nominal views
+            // is unchanged (100 %, `spirit eval registration --seed 7`; OOD 13 → 12 %, all
+            // failures either way); whole-twin RANSAC+ICP, which no product path uses, drops from
+            // 12 to 8 %: a runner-up that needs more than the screen to overtake is lost (a
+            // margin of 1.3 keeps 12 % but saves nothing on noisy frames). BENCHMARKS.md.
+            let screen_params = IcpParams {
+                max_iterations: ALTERNATIVE_SCREEN_ITERATIONS.min(icp_params.max_iterations),
+                ..icp_params
+            };
             for alt in &alternatives {
-                if let Ok(o) = icp(
+                let Ok(screened) = icp(
                     src_pts,
                     dst_pts,
                     dst_normals,
                     &target.index,
                     alt,
-                    &icp_params,
-                ) {
+                    &screen_params,
+                ) else {
+                    continue;
+                };
+                let screened_score = screened.stats.truncated_sq_sum(params.voxel_m);
+                let pose = &screened.result.target_from_source;
+                let same_as_best = rotation_angle_between(pose, &best.target_from_source)
+                    < SAME_SOLUTION_RAD
+                    && translation_between(pose, &best.target_from_source) < SAME_SOLUTION_M;
+                if same_as_best {
+                    // It fell into the best's basin: refining it further would only redo that.
+                    continue;
+                }
+                let outcome = if screened.result.termination == Termination::MaxIterations
+                    && screened_score < best_score
+                {
+                    let rest = IcpParams {
+                        max_iterations: icp_params
+                            .max_iterations
+                            .saturating_sub(screen_params.max_iterations)
+                            .max(1),
+                        ..icp_params
+                    };
+                    icp(
+                        src_pts,
+                        dst_pts,
+                        dst_normals,
+                        &target.index,
+                        &screened.result.target_from_source,
+                        &rest,
+                    )
+                    .ok()
+                    .map(|mut o| {
+                        o.result.iterations += screened.result.iterations;
+                        o
+                    })
+                } else {
+                    Some(screened)
+                };
+                if let Some(o) = outcome {
                     let score = o.stats.truncated_sq_sum(params.voxel_m);
                     if score < best_score {
                         best_score = score;
