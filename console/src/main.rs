@@ -80,7 +80,18 @@ struct Args {
     /// Do not grab the evdev device (its presses then also reach other programs).
     #[arg(long, requires = "pedal_device")]
     no_grab: bool,
-    /// Pedal mode.
+    /// A second pedal that forces assistance (α = ½; the authority refuses it without a fresh,
+    /// finite estimate): a key of the focused window. None by default.
+    #[arg(long, value_name = "KEY", conflicts_with = "assist_device")]
+    assist_key: Option<String>,
+    /// The force-assist pedal as an evdev device (Linux; another device than --pedal-device,
+    /// since each is grabbed).
+    #[arg(long, value_name = "PATH")]
+    assist_device: Option<PathBuf>,
+    /// Only this key code of the assist device counts.
+    #[arg(long, requires = "assist_device")]
+    assist_code: Option<u16>,
+    /// Pedal mode (both pedals).
     #[arg(long, value_enum, default_value = "hold")]
     pedal_mode: PedalModeArg,
     /// Pedal debounce (ms).
@@ -172,27 +183,62 @@ fn parse_size(s: &str) -> anyhow::Result<[u32; 2]> {
     Ok([w, h])
 }
 
-fn pedal_input(args: &Args) -> anyhow::Result<Box<dyn PedalInput>> {
-    if let Some(path) = &args.pedal_device {
+/// A pedal's input: an evdev device when `device` is given, else a key of the window.
+fn open_pedal_input(
+    flag: &str,
+    key: &str,
+    device: Option<&PathBuf>,
+    code: Option<u16>,
+    grab: bool,
+) -> anyhow::Result<Box<dyn PedalInput>> {
+    if let Some(path) = device {
         #[cfg(target_os = "linux")]
         {
-            let p = spirit_console::pedal::EvdevPedal::open(path, args.pedal_code, !args.no_grab)
-                .map_err(anyhow::Error::msg)?;
+            let p = spirit_console::pedal::EvdevPedal::open(path, code, grab)
+                .map_err(|e| anyhow::anyhow!("--{flag}-device {}: {e}", path.display()))?;
             return Ok(Box::new(p));
         }
         #[cfg(not(target_os = "linux"))]
+        {
+            let _ = (code, grab);
+            bail!(
+                "--{flag}-device {}: evdev input is Linux only",
+                path.display()
+            );
+        }
+    }
+    let k = eframe::egui::Key::from_name(key).with_context(|| {
+        format!("--{flag}-key {key}: not a key name (Space, Enter, F1–F35, A–Z, …)")
+    })?;
+    Ok(Box::new(KeyPedal::new(k)))
+}
+
+fn pedal_controller(args: &Args, config: PedalConfig) -> anyhow::Result<PedalController> {
+    let teleop = open_pedal_input(
+        "pedal",
+        &args.pedal_key,
+        args.pedal_device.as_ref(),
+        args.pedal_code,
+        !args.no_grab,
+    )?;
+    let controller = PedalController::new(teleop, config);
+    if args.assist_key.is_none() && args.assist_device.is_none() {
+        return Ok(controller);
+    }
+    if args.assist_key.as_deref() == Some(args.pedal_key.as_str()) && args.pedal_device.is_none() {
         bail!(
-            "--pedal-device {}: evdev input is Linux only",
-            path.display()
+            "--assist-key {}: the same key as --pedal-key (one key cannot force both)",
+            args.pedal_key
         );
     }
-    let key = eframe::egui::Key::from_name(&args.pedal_key).with_context(|| {
-        format!(
-            "--pedal-key {}: not a key name (Space, Enter, F1–F35, A–Z, …)",
-            args.pedal_key
-        )
-    })?;
-    Ok(Box::new(KeyPedal::new(key)))
+    let assist = open_pedal_input(
+        "assist",
+        args.assist_key.as_deref().unwrap_or_default(),
+        args.assist_device.as_ref(),
+        args.assist_code,
+        !args.no_grab,
+    )?;
+    Ok(controller.with_assist(assist))
 }
 
 fn main() -> anyhow::Result<()> {
@@ -259,9 +305,7 @@ fn main() -> anyhow::Result<()> {
         .map_or(args.robot.clone(), |r| r.robot.clone());
     let model = Arc::new(Mutex::new(ConsoleModel::new(robot.clone(), twin)));
     let pedal = match args.role {
-        Role::Operator if replay.is_none() => {
-            Some(PedalController::new(pedal_input(&args)?, pedal_config))
-        }
+        Role::Operator if replay.is_none() => Some(pedal_controller(&args, pedal_config)?),
         _ => None,
     };
     let feed = if let Some(player) = replay {

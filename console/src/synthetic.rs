@@ -189,6 +189,7 @@ impl SyntheticSession {
                 estimate: estimate.as_ref(),
                 task_mode: Some(self.mode),
                 pedal: PedalRequest::None,
+                interlock: None,
             });
             out.push(sample(
                 robot,

@@ -48,6 +48,7 @@ fn main() {
             estimate: Some(&estimate),
             task_mode: Some(TaskMode::GraspValve),
             pedal: PedalRequest::None,
+            interlock: None,
         });
         let wrench = blend_wrench(
             decision.alpha,

@@ -75,6 +75,15 @@ fn every_node_talks_over_zenoh_and_an_outside_session_can_watch() {
         summary.false_teleop_details
     );
     assert_eq!(summary.transport, "zenoh");
+    // Issue #15: stale-estimate switches count as "explained", so the assertion above cannot
+    // see perception overrunning its period. On loopback they must stay rare even on a loaded
+    // 2-core CI machine (the window-starved console of issue #14 made 138 a minute).
+    assert!(
+        summary.stale_estimate_failsafes <= 12,
+        "{} stale-estimate fail-safes in 60 s: perception overruns its period ({:?})",
+        summary.stale_estimate_failsafes,
+        summary.perception
+    );
     for key in [
         "robot/state",
         "haptic/state",

@@ -143,3 +143,60 @@ fn topics_follow_design_section_4() {
         .expect("valid");
     assert!(format!("{config}").contains("7447"));
 }
+
+#[test]
+fn a_late_sample_stamped_before_the_held_one_does_not_replace_it() {
+    let (a, b) = pair("r-order");
+    let latest = b
+        .latest::<v1::Estimate>(Topic::PerceptionEstimate)
+        .expect("subscribes");
+    let publisher = a
+        .publisher::<v1::Estimate>(Topic::PerceptionEstimate)
+        .expect("declares");
+    let stamp_of = |l: &spirit_core::net::Latest<v1::Estimate>| {
+        l.get()
+            .and_then(|(m, _)| estimate_from_wire(&m).ok())
+            .map(|(i, _)| i.stamp_ns)
+    };
+    let now = spirit_core::net::wall_clock_ns();
+    wait_for(Duration::from_secs(10), || {
+        publisher.put(&estimate(now)).ok()?;
+        stamp_of(&latest)
+    })
+    .expect("the link is up");
+    // An older estimate delivered after the newer one: counted as rejected, the newer one kept.
+    publisher.put(&estimate(now - 50_000_000)).expect("puts");
+    let stats = wait_for(Duration::from_secs(10), || {
+        let s = latest.stats();
+        (s.rejected >= 1).then_some(s)
+    })
+    .expect("the late one is rejected");
+    assert!(
+        stats.by_cause.keys().any(|c| c.contains("stamped before")),
+        "{:?}",
+        stats.by_cause
+    );
+    assert_eq!(stamp_of(&latest), Some(now));
+    // A newer one replaces it as before.
+    publisher.put(&estimate(now + 1)).expect("puts");
+    assert_eq!(
+        wait_for(Duration::from_secs(10), || stamp_of(&latest)
+            .filter(|&s| s == now + 1)),
+        Some(now + 1)
+    );
+    // A value stamped far ahead of this clock (a broken clock) does not shut out real ones.
+    publisher
+        .put(&estimate(now + 3_600_000_000_000))
+        .expect("puts");
+    wait_for(Duration::from_secs(10), || {
+        stamp_of(&latest).filter(|&s| s == now + 3_600_000_000_000)
+    })
+    .expect("the future one arrives");
+    publisher.put(&estimate(now + 2)).expect("puts");
+    assert_eq!(
+        wait_for(Duration::from_secs(10), || stamp_of(&latest)
+            .filter(|&s| s == now + 2)),
+        Some(now + 2),
+        "a real sample replaces one stamped an hour ahead"
+    );
+}

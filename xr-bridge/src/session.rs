@@ -112,7 +112,9 @@ pub async fn run(
     stats: Arc<SessionStats>,
 ) {
     stats.opened.fetch_add(1, Ordering::Relaxed);
-    stats.open.fetch_add(1, Ordering::Relaxed);
+    // Counted open until this future is dropped, however it ends (a panic in the session's
+    // task included): a leaked count would lock every later client out at the session limit.
+    let _open = OpenSession::new(Arc::clone(&stats));
     let (sink, stream) = socket.split();
     let initial = Requested {
         point_budget: limits.max_point_budget,
@@ -143,7 +145,22 @@ pub async fn run(
         Ok(reason) => tracing::info!(%peer, %reason, "client session ended"),
         Err(reason) => tracing::warn!(%peer, %reason, "client session closed"),
     }
-    stats.open.fetch_sub(1, Ordering::Relaxed);
+}
+
+/// One open session in [`SessionStats::open`], from `new` to drop.
+struct OpenSession(Arc<SessionStats>);
+
+impl OpenSession {
+    fn new(stats: Arc<SessionStats>) -> Self {
+        stats.open.fetch_add(1, Ordering::Relaxed);
+        Self(stats)
+    }
+}
+
+impl Drop for OpenSession {
+    fn drop(&mut self) {
+        self.0.open.fetch_sub(1, Ordering::Relaxed);
+    }
 }
 
 async fn read_loop(
@@ -251,11 +268,14 @@ impl Pace {
     }
 }
 
+/// The period of `rate_hz`, at most an hour (0, a negative or a non-finite rate: an hour). Never
+/// panics: the decoder bounds rates, but the session must not trust that.
 fn interval(rate_hz: f32) -> Duration {
-    if rate_hz > 0.0 {
-        Duration::from_secs_f32(1.0 / rate_hz)
+    let hour = Duration::from_hours(1);
+    if rate_hz.is_finite() && rate_hz > 0.0 {
+        Duration::try_from_secs_f32(1.0 / rate_hz).map_or(hour, |d| d.min(hour))
     } else {
-        Duration::from_hours(1)
+        hour
     }
 }
 
@@ -514,5 +534,39 @@ impl Writer {
 async fn sleep_until(wake: Option<Instant>) {
     if let Some(t) = wake {
         tokio::time::sleep_until(t).await;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn intervals_never_panic_and_stay_within_an_hour() {
+        assert_eq!(interval(4.0), Duration::from_millis(250));
+        for rate in [
+            1e-25,
+            f32::MIN_POSITIVE,
+            0.0,
+            -1.0,
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+        ] {
+            assert_eq!(interval(rate), Duration::from_hours(1), "{rate}");
+        }
+    }
+
+    #[test]
+    fn a_session_that_panics_still_leaves_the_open_count() {
+        // Issue #15: a panic skipped the decrement, and 32 such sessions locked everyone out.
+        let stats = Arc::new(SessionStats::default());
+        let s = Arc::clone(&stats);
+        let result = std::panic::catch_unwind(move || {
+            let _open = OpenSession::new(s);
+            panic!("a bug inside the session");
+        });
+        assert!(result.is_err());
+        assert_eq!(stats.open.load(Ordering::Relaxed), 0);
     }
 }

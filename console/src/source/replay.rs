@@ -72,7 +72,7 @@ impl ReplayPlayer {
                 "not an MCAP file (no magic bytes at the start)".into(),
             ));
         }
-        let stream = mcap::MessageStream::new(bytes).map_err(|e| format(e.to_string()))?;
+        let stream = spirit_core::record::read_messages(bytes, false);
         let mut samples = Vec::new();
         let mut truncated = None;
         let mut skipped = 0;
@@ -81,7 +81,7 @@ impl ReplayPlayer {
             let m = match m {
                 Ok(m) => m,
                 Err(e) => {
-                    truncated = Some(e.to_string());
+                    truncated = Some(e);
                     break;
                 }
             };

@@ -184,7 +184,7 @@ pub struct EstimateInput {
 }
 
 /// Everything one control tick decides on.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct AuthorityInput<'a> {
     /// The tick's time (ns since the epoch, injected clock).
     pub now_ns: i64,
@@ -194,6 +194,11 @@ pub struct AuthorityInput<'a> {
     pub task_mode: Option<TaskMode>,
     /// The operator's pedal request.
     pub pedal: PedalRequest,
+    /// A fault of the control loop that forbids guidance whatever Σ says: no fresh haptic
+    /// state ([`Reason::HapticLost`]: without the operator's hand in the loop the fixture must
+    /// not drive the robot alone) or an unusable fixture wrench ([`Reason::FixtureInvalid`]).
+    /// α = 1 with this reason, as a fail-safe. `None` when the loop is sound.
+    pub interlock: Option<Reason>,
 }
 
 /// Who set α.
@@ -267,6 +272,10 @@ pub enum Reason {
         /// β.
         beta: f64,
     },
+    /// No fresh haptic state: the robot is braked, and the fixture may not drive it alone.
+    HapticLost,
+    /// The virtual fixture's wrench is not finite (a broken target or gains): it is dropped.
+    FixtureInvalid,
     /// The operator forced teleoperation.
     PedalForcedTeleop,
     /// The operator forced assistance, with a fresh finite estimate.
@@ -509,22 +518,28 @@ impl Authority {
             (None, Some(e)) => Some(self.config.metric.of(&e.covariance)),
             _ => None,
         };
+        // The hysteresis memory follows Σ on every tick, whoever sets α: after the pedal or a
+        // haptic loss releases, the band applies to what Σ did meanwhile.
+        match (&distrust, metric, beta) {
+            (None, Some(m), Some(b)) => {
+                let threshold = if self.above {
+                    b * (1.0 - self.config.hysteresis.unwrap_or(0.0))
+                } else {
+                    b
+                };
+                self.above = m > threshold;
+            }
+            _ => self.above = true,
+        }
         let mut refused = None;
         let (alpha, source, reason) = if input.pedal == PedalRequest::ForceTeleop {
             (ALPHA_TELEOP, Source::Pedal, Reason::PedalForcedTeleop)
-        } else if let Some(why) = distrust {
+        } else if let Some(why) = input.interlock.clone().or(distrust) {
             if input.pedal == PedalRequest::ForceAssist {
                 refused = Some(why.clone());
             }
-            self.above = true;
             (ALPHA_TELEOP, Source::Failsafe, why)
         } else if let (Some(m), Some(b)) = (metric, beta) {
-            let threshold = if self.above {
-                b * (1.0 - self.config.hysteresis.unwrap_or(0.0))
-            } else {
-                b
-            };
-            self.above = m > threshold;
             if input.pedal == PedalRequest::ForceAssist {
                 (ALPHA_ASSIST, Source::Pedal, Reason::PedalForcedAssist)
             } else if self.above {

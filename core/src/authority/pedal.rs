@@ -55,6 +55,8 @@ pub struct Pedal {
     candidate: Option<(bool, i64)>,
     toggled_on: bool,
     last_ns: Option<i64>,
+    /// Set by [`Pedal::input_failed`]: whether teleoperation was requested when it failed.
+    failed: Option<bool>,
 }
 
 impl Pedal {
@@ -66,6 +68,7 @@ impl Pedal {
             candidate: None,
             toggled_on: false,
             last_ns: None,
+            failed: None,
         }
     }
 
@@ -76,6 +79,14 @@ impl Pedal {
             return false;
         }
         self.last_ns = Some(now_ns);
+        if self.failed.take().is_some() {
+            // The input reads again: its level is what it is, at once (a recovery is not a
+            // bounce, and a foot held through the failure must not drop teleoperation for a
+            // debounce), and a toggle does not flip.
+            self.candidate = None;
+            self.stable_pressed = pressed;
+            return true;
+        }
         if pressed == self.stable_pressed {
             self.candidate = None;
             return true;
@@ -114,6 +125,33 @@ impl Pedal {
         self.stable_pressed = pressed;
     }
 
+    /// The input failed at `now_ns` (device gone, read error). Doubt resolves toward α = 1: a
+    /// force-assist request ends at once, toggled or held; teleoperation requested when the
+    /// input failed stays requested until the input reads again (the operator's foot may be on
+    /// it). The next [`Self::sample`] takes the level as read.
+    pub fn input_failed(&mut self, now_ns: i64) {
+        if self.last_ns.is_none_or(|t| now_ns >= t) {
+            self.last_ns = Some(now_ns);
+        }
+        let teleop = self.request() == PedalRequest::ForceTeleop;
+        self.failed = Some(teleop);
+        self.candidate = None;
+        self.stable_pressed = false;
+        if self.config.engaged == PedalRequest::ForceAssist {
+            self.toggled_on = false;
+        }
+    }
+
+    /// The settings.
+    pub fn config(&self) -> PedalConfig {
+        self.config
+    }
+
+    /// True between [`Self::input_failed`] and the next sample.
+    pub fn is_failed(&self) -> bool {
+        self.failed.is_some()
+    }
+
     /// The debounced level.
     pub fn is_pressed(&self) -> bool {
         self.stable_pressed
@@ -121,6 +159,11 @@ impl Pedal {
 
     /// The operator's current request.
     pub fn request(&self) -> PedalRequest {
+        match self.failed {
+            Some(true) => return PedalRequest::ForceTeleop,
+            Some(false) => return PedalRequest::None,
+            None => {}
+        }
         let engaged = match self.config.mode {
             PedalMode::Hold => self.stable_pressed,
             PedalMode::Toggle => self.toggled_on,

@@ -45,6 +45,7 @@ fn tick(
         estimate: e,
         task_mode: mode,
         pedal,
+        interlock: None,
     })
     .0
 }
@@ -304,6 +305,7 @@ fn events_record_every_change_and_refusals_once() {
             estimate: e,
             task_mode: g,
             pedal: p,
+            interlock: None,
         })
         .1
     };
@@ -411,6 +413,130 @@ fn hysteresis_needs_the_metric_to_drop_below_the_band() {
         tick(&mut b, 1000, Some(&at(0.009)), g, PedalRequest::None).alpha,
         0.5
     );
+}
+
+#[test]
+fn hysteresis_remembers_what_sigma_did_under_the_pedal_and_haptic_loss() {
+    // Issue #15: the memory was updated only when the uncertainty rule decided, so Σ rising
+    // above β while the pedal forced teleoperation was forgotten on release.
+    let mut cfg = config();
+    cfg.hysteresis = Some(0.2);
+    let g = Some(TaskMode::GraspValve);
+    let at = |tr: f64| estimate(1000, TaskMode::GraspValve, tr);
+    let mut a = Authority::new(cfg.clone()).expect("valid");
+    assert_eq!(
+        tick(&mut a, 1000, Some(&at(0.007)), g, PedalRequest::None).alpha,
+        0.5
+    );
+    tick(&mut a, 1000, Some(&at(0.011)), g, PedalRequest::ForceTeleop);
+    assert_eq!(
+        tick(&mut a, 1000, Some(&at(0.009)), g, PedalRequest::None).alpha,
+        1.0,
+        "Σ went above β under the pedal: inside the band it stays teleop"
+    );
+    assert_eq!(
+        tick(&mut a, 1000, Some(&at(0.0079)), g, PedalRequest::None).alpha,
+        0.5
+    );
+    // The same through a haptic loss.
+    let mut b = Authority::new(cfg).expect("valid");
+    assert_eq!(
+        tick(&mut b, 1000, Some(&at(0.007)), g, PedalRequest::None).alpha,
+        0.5
+    );
+    let (d, _) = b.decide(&AuthorityInput {
+        now_ns: 1000 * MS,
+        estimate: Some(&at(0.011)),
+        task_mode: g,
+        pedal: PedalRequest::None,
+        interlock: Some(Reason::HapticLost),
+    });
+    assert_eq!(
+        (d.alpha, d.source, d.reason),
+        (1.0, Source::Failsafe, Reason::HapticLost)
+    );
+    assert_eq!(
+        tick(&mut b, 1000, Some(&at(0.009)), g, PedalRequest::None).alpha,
+        1.0
+    );
+}
+
+#[test]
+fn a_lost_haptic_device_refuses_force_assist() {
+    let mut a = Authority::new(config()).expect("valid");
+    let e = estimate(1000, TaskMode::GraspValve, 0.001);
+    let (d, events) = a.decide(&AuthorityInput {
+        now_ns: 1000 * MS,
+        estimate: Some(&e),
+        task_mode: Some(TaskMode::GraspValve),
+        pedal: PedalRequest::ForceAssist,
+        interlock: Some(Reason::HapticLost),
+    });
+    assert_eq!(d.alpha, 1.0);
+    assert_eq!(d.refused, Some(Reason::HapticLost));
+    assert!(
+        events
+            .iter()
+            .any(|e| e.refusal && e.reason == Reason::HapticLost)
+    );
+}
+
+#[test]
+fn every_uncertainty_metric_matches_an_independent_reference() {
+    // Σ = Q D Qᵀ with known eigenvalues D and a random rotation Q mixing all six axes: the
+    // trace is Σ D; the translation trace is the sum of Σ's first three diagonal entries
+    // computed by hand from Q and D; the largest eigenvalue is max D (and what power iteration,
+    // a second algorithm, converges to).
+    let d = [4e-3, 1e-3, 2e-4, 7e-3, 5e-4, 3e-3];
+    let mut rng = ChaCha8Rng::seed_from_u64(15);
+    let m = Matrix6::from_fn(|_, _| rng.random_range(-1.0..1.0));
+    let q = m.qr().q();
+    let sigma = q * Matrix6::from_diagonal(&Vector6::from_column_slice(&d)) * q.transpose();
+    assert_relative_eq!(
+        UncertaintyMetric::Trace.of(&sigma),
+        d.iter().sum::<f64>(),
+        epsilon = 1e-15
+    );
+    let by_hand: f64 = (0..3)
+        .map(|i| (0..6).map(|k| q[(i, k)] * q[(i, k)] * d[k]).sum::<f64>())
+        .sum();
+    assert_relative_eq!(
+        UncertaintyMetric::TranslationTrace.of(&sigma),
+        by_hand,
+        epsilon = 1e-15
+    );
+    let max = UncertaintyMetric::MaxEigenvalue.of(&sigma);
+    assert_relative_eq!(max, 7e-3, epsilon = 1e-15);
+    let mut v = Vector6::repeat(1.0);
+    for _ in 0..500 {
+        v = (sigma * v).normalize();
+    }
+    assert_relative_eq!((v.transpose() * sigma * v)[(0, 0)], max, epsilon = 1e-12);
+    // The metric chooses the switch: β between the translation trace and the trace.
+    let mut cfg = config();
+    let beta = 0.5 * (by_hand + d.iter().sum::<f64>());
+    cfg.beta = [beta; 4];
+    for (metric, alpha) in [
+        (UncertaintyMetric::Trace, 1.0),
+        (UncertaintyMetric::TranslationTrace, 0.5),
+    ] {
+        cfg.metric = metric;
+        let mut a = Authority::new(cfg.clone()).expect("valid");
+        let e = EstimateInput {
+            stamp_ns: 1000 * MS,
+            mode: TaskMode::GraspValve,
+            covariance: sigma,
+            perception_error: None,
+        };
+        let got = tick(
+            &mut a,
+            1000,
+            Some(&e),
+            Some(TaskMode::GraspValve),
+            PedalRequest::None,
+        );
+        assert_eq!(got.alpha, alpha, "{metric:?}");
+    }
 }
 
 #[test]
@@ -543,6 +669,124 @@ fn pedal_hold_toggle_and_debounce() {
 }
 
 #[test]
+fn a_failed_pedal_input_ends_force_assist_and_holds_force_teleop() {
+    // Issue #15: in toggle mode a failed input left `toggled_on` set, so a toggled
+    // force-assist outlived the pedal that asked for it.
+    for mode in [PedalMode::Toggle, PedalMode::Hold] {
+        let mut assist = Pedal::new(PedalConfig {
+            mode,
+            engaged: PedalRequest::ForceAssist,
+            debounce_ns: 20 * MS,
+        });
+        assist.sample(true, 0);
+        assist.advance(25 * MS);
+        if mode == PedalMode::Toggle {
+            assist.sample(false, 30 * MS);
+            assist.advance(55 * MS);
+        }
+        assert_eq!(assist.request(), PedalRequest::ForceAssist, "{mode:?}");
+        assist.input_failed(60 * MS);
+        assert_eq!(
+            assist.request(),
+            PedalRequest::None,
+            "{mode:?}: assist ends at once"
+        );
+        // Recovery reads the level as it is, with no toggle flip.
+        assist.sample(false, 70 * MS);
+        assist.advance(100 * MS);
+        assert_eq!(
+            assist.request(),
+            PedalRequest::None,
+            "{mode:?}: not re-armed"
+        );
+
+        let mut teleop = Pedal::new(PedalConfig {
+            mode,
+            engaged: PedalRequest::ForceTeleop,
+            debounce_ns: 20 * MS,
+        });
+        teleop.sample(true, 0);
+        teleop.advance(25 * MS);
+        assert_eq!(teleop.request(), PedalRequest::ForceTeleop, "{mode:?}");
+        teleop.input_failed(30 * MS);
+        assert!(teleop.is_failed());
+        assert_eq!(
+            teleop.request(),
+            PedalRequest::ForceTeleop,
+            "{mode:?}: teleop holds while the input is down"
+        );
+        // The foot is still on it when the input comes back: no gap of a debounce.
+        teleop.sample(true, 40 * MS);
+        assert_eq!(teleop.request(), PedalRequest::ForceTeleop, "{mode:?}");
+        assert!(!teleop.is_failed());
+    }
+    // A teleop pedal that was not engaged when it failed requests nothing (the screen says
+    // the input failed); it does not lock guidance out.
+    let mut idle = Pedal::new(PedalConfig::default());
+    idle.input_failed(0);
+    idle.input_failed(1);
+    assert_eq!(idle.request(), PedalRequest::None);
+    // Debounce still applies after recovery: a bounce right after does not toggle.
+    let mut t = Pedal::new(PedalConfig {
+        mode: PedalMode::Toggle,
+        engaged: PedalRequest::ForceTeleop,
+        debounce_ns: 20 * MS,
+    });
+    t.input_failed(0);
+    t.sample(false, 10 * MS);
+    t.sample(true, 12 * MS);
+    t.sample(false, 15 * MS);
+    t.advance(50 * MS);
+    assert_eq!(
+        t.request(),
+        PedalRequest::None,
+        "a 3 ms bounce is not a press"
+    );
+}
+
+#[test]
+fn a_huge_fixture_wrench_is_saturated_and_a_broken_one_dropped_keeping_the_operators() {
+    // Issue #15: a finite but huge F_a overflowed the blend (or its norm) and zeroed the whole
+    // command, F_h included; a NaN limit disabled saturation.
+    let limits = WrenchLimits {
+        max_force_n: 40.0,
+        max_torque_nm: 5.0,
+    };
+    let h = Vector6::new(10.0, 0.0, 0.0, 0.0, 0.0, 1.0);
+    for huge in [1e160, 1e300, f64::MAX] {
+        let a = Vector6::new(0.0, huge, 0.0, 0.0, 0.0, 0.0);
+        let f = blend_wrench(0.5, &h, &a, &limits);
+        assert!(f.iter().all(|v| v.is_finite()), "{huge}: {f:?}");
+        assert_relative_eq!(f.fixed_rows::<3>(0).norm(), 40.0, epsilon = 1e-9);
+        assert!(f[1] > 39.0, "{huge}: pulls along F_a's direction: {f:?}");
+        assert_relative_eq!(f[5], 0.5, epsilon = 1e-12);
+    }
+    let single = saturate(&Vector6::new(1e200, 1e200, 0.0, 0.0, 0.0, 0.0), &limits);
+    assert_relative_eq!(single[0], 40.0 / 2f64.sqrt(), epsilon = 1e-9);
+    // Not finite: dropped, the operator's command kept (saturated).
+    for broken in [f64::NAN, f64::INFINITY] {
+        let a = Vector6::new(broken, 0.0, 0.0, 0.0, 0.0, 0.0);
+        assert_eq!(blend_wrench(0.5, &h, &a, &limits), h, "{broken}");
+    }
+    // A NaN limit saturates to zero, never "not at all", and validation refuses it by name.
+    let nan = WrenchLimits {
+        max_force_n: f64::NAN,
+        max_torque_nm: 5.0,
+    };
+    assert_eq!(saturate(&h, &nan).fixed_rows::<3>(0).norm(), 0.0);
+    let e = nan.validate().expect_err("NaN limit");
+    assert!(e.contains("max_force_n"), "{e}");
+    for bad in [0.0, -1.0, f64::INFINITY] {
+        let l = WrenchLimits {
+            max_force_n: 40.0,
+            max_torque_nm: bad,
+        };
+        assert!(l.validate().expect_err("refused").contains("max_torque_nm"));
+    }
+    assert!(limits.validate().is_ok());
+}
+
+#[test]
 fn wrench_laws_blend_and_saturate() {
     let gains = ImpedanceGains::diagonal(500.0, 20.0, 30.0, 2.0);
     let current = Isometry3::new(Vector3::new(1.0, 0.0, 1.5), Vector3::zeros());
@@ -606,6 +850,7 @@ fn smooth_rule_dwells_then_ramps_and_goes_off_at_once() {
             estimate: Some(e),
             task_mode: g,
             pedal: PedalRequest::None,
+            interlock: None,
         });
         events.extend(ev);
         d
@@ -721,6 +966,7 @@ fn smooth_rule_is_the_papers_with_no_dwell_and_no_ramp() {
                 estimate: Some(&e),
                 task_mode: task,
                 pedal,
+                interlock: None,
             };
             let (dp, ep) = paper.decide(&input);
             let (ds, es) = smooth0.decide(&input);

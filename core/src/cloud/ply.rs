@@ -352,6 +352,11 @@ pub fn parse_ply(bytes: &[u8]) -> Result<PlyData, PlyError> {
                 data.colors = Some(Vec::with_capacity(cap));
             }
         }
+        if element.properties.is_empty() {
+            // Rows of nothing take no bytes: the count cannot be checked against the body, and
+            // looping over it (up to 2^64 − 1) would hang. There is nothing to read.
+            continue;
+        }
         let mut row_values = vec![0.0; element.properties.len()];
         let mut list: Vec<f64> = Vec::new();
         for row in 0..element.count {

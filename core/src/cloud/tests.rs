@@ -294,6 +294,15 @@ element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n3 0 0
         parse_ply(liar),
         Err(PlyError::Truncated { read: 0, .. })
     ));
+    // Issue #15: an element with no properties and a count of 2^64 − 1 looped ~forever.
+    for format in ["ascii", "binary_little_endian"] {
+        let empty_rows = format!(
+            "ply\nformat {format} 1.0\nelement junk 18446744073709551615\nelement vertex 0\n\
+             property float x\nproperty float y\nproperty float z\nend_header\n"
+        );
+        let data = parse_ply(empty_rows.as_bytes()).expect("nothing to read in the junk rows");
+        assert!(data.points.is_empty(), "{format}");
+    }
 }
 
 #[test]

@@ -174,6 +174,9 @@ struct Reader<'a> {
     at: usize,
 }
 
+/// The smallest sample on disk (bytes): split, point count and two 4×4 f64 poses.
+const MIN_SAMPLE_BYTES: usize = 1 + 4 + 2 * 128;
+
 impl<'a> Reader<'a> {
     fn take(&mut self, n: usize, what: impl FnOnce() -> String) -> Result<&'a [u8], DatasetError> {
         let end = self.at.checked_add(n).filter(|&e| e <= self.bytes.len());
@@ -218,7 +221,26 @@ pub fn decode(bytes: &[u8]) -> Result<ModeDataset, DatasetError> {
     let header_bytes = r.take(hlen, || format!("the {hlen}-byte header"))?;
     let header: DatasetHeader =
         serde_json::from_slice(header_bytes).map_err(|e| DatasetError::Header(e.to_string()))?;
-    let count: usize = header.counts.iter().sum();
+    // Counts come from the file: summed without overflow, and bounded by what the bytes left
+    // can hold (a sample is at least its split, point count and two poses) before anything is
+    // reserved for them.
+    let count = header
+        .counts
+        .iter()
+        .try_fold(0usize, |acc, &c| acc.checked_add(c))
+        .ok_or_else(|| DatasetError::Header(format!("counts {:?} overflow", header.counts)))?;
+    let left = bytes.len() - r.at;
+    if count > left / MIN_SAMPLE_BYTES {
+        return Err(DatasetError::Truncated {
+            offset: bytes.len(),
+            what: format!(
+                "the header's counts {:?} say {count} samples, but the {left} bytes left hold \
+                 at most {}",
+                header.counts,
+                left / MIN_SAMPLE_BYTES
+            ),
+        });
+    }
     let mut samples = Vec::with_capacity(count);
     for i in 0..count {
         let split_byte = r.take(1, || format!("sample {i} of {count}: its split"))?[0];

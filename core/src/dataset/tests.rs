@@ -117,3 +117,32 @@ fn another_version_a_bad_magic_and_a_cut_file_are_named() {
     nan[at..at + 4].copy_from_slice(&f32::NAN.to_le_bytes());
     assert!(matches!(decode(&nan), Err(DatasetError::Invalid { .. })));
 }
+
+#[test]
+fn header_counts_that_the_file_cannot_hold_are_refused_before_allocating() {
+    // Issue #15: [usize::MAX, 1, 0] overflowed the sum; [1e12, 0, 0] reserved ~1.4e14 bytes.
+    let bytes = encode(&small(TaskMode::GraspValve)).expect("encode");
+    let hlen = u32::from_le_bytes([bytes[12], bytes[13], bytes[14], bytes[15]]) as usize;
+    let header: serde_json::Value = serde_json::from_slice(&bytes[16..16 + hlen]).expect("json");
+    let with_counts = |counts: serde_json::Value| {
+        let mut h = header.clone();
+        h["counts"] = counts;
+        let json = serde_json::to_vec(&h).expect("json");
+        let mut out = bytes[..12].to_vec();
+        out.extend_from_slice(&u32::try_from(json.len()).expect("small").to_le_bytes());
+        out.extend_from_slice(&json);
+        out.extend_from_slice(&bytes[16 + hlen..]);
+        out
+    };
+    let overflow = with_counts(serde_json::json!([usize::MAX, 1, 0]));
+    let e = decode(&overflow).expect_err("overflow");
+    assert!(e.to_string().contains("overflow"), "{e}");
+    let huge = with_counts(serde_json::json!([1_000_000_000_000u64, 0, 0]));
+    let e = decode(&huge).expect_err("too many samples");
+    assert!(
+        matches!(e, DatasetError::Truncated { .. }) && e.to_string().contains("at most"),
+        "{e}"
+    );
+    // The unmodified header still reads.
+    assert!(decode(&with_counts(header["counts"].clone())).is_ok());
+}

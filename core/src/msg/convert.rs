@@ -36,6 +36,18 @@ pub fn stamp_ns(
             problem: format!("nanos {} outside [0, 1e9)", t.nanos),
         });
     }
+    if !(0..=MAX_STAMP_SECONDS).contains(&t.seconds) {
+        return Err(MsgError::Invalid {
+            message,
+            field: "timestamp",
+            problem: format!(
+                "{} s since the epoch is outside the plausible range [0, {MAX_STAMP_SECONDS}] \
+                 (1970–2100)",
+                t.seconds
+            ),
+        });
+    }
+    // In range, so neither can overflow; checked all the same.
     t.seconds
         .checked_mul(1_000_000_000)
         .and_then(|s| s.checked_add(i64::from(t.nanos)))
@@ -45,6 +57,11 @@ pub fn stamp_ns(
             problem: format!("{} s overflows i64 nanoseconds", t.seconds),
         })
 }
+
+/// The latest plausible stamp, 2100-01-01T00:00:00Z (s since the epoch). Stamps are bounded on
+/// entry so that every age computed from them (`now − stamp`) stays far from i64's range; a
+/// stamp before the epoch or after 2100 is a broken clock or a hostile message.
+pub const MAX_STAMP_SECONDS: i64 = 4_102_444_800;
 
 /// Domain → wire task mode.
 pub fn task_mode_to_wire(mode: TaskMode) -> v1::TaskMode {
@@ -263,6 +280,14 @@ pub fn reason_text(r: &Reason) -> (&'static str, String) {
         Reason::BelowThreshold { metric, beta } => (
             "below_threshold",
             format!("‖Σ‖ = {metric:.3e} ≤ β = {beta:.3e}"),
+        ),
+        Reason::HapticLost => (
+            "haptic_lost",
+            "no fresh haptic state: robot braked, the fixture may not drive it alone".into(),
+        ),
+        Reason::FixtureInvalid => (
+            "fixture_invalid",
+            "the virtual fixture's wrench is not finite: dropped, the operator's kept".into(),
         ),
         Reason::PedalForcedTeleop => (
             "pedal_forced_teleop",

@@ -17,12 +17,21 @@ pub trait WireMessage: Message + Default {
     fn descriptor() -> &'static [u8] {
         SPIRIT_V1_DESCRIPTOR
     }
+    /// The message's own stamp (ns since the epoch) when it has a valid one: what orders
+    /// samples that arrive out of order.
+    fn stamp_ns(&self) -> Option<i64> {
+        None
+    }
 }
 
 macro_rules! wire {
     ($($ty:ident),*) => {
         $(impl WireMessage for v1::$ty {
             const SCHEMA_NAME: &'static str = concat!("spirit.v1.", stringify!($ty));
+
+            fn stamp_ns(&self) -> Option<i64> {
+                super::convert::stamp_ns(self.timestamp.as_ref(), Self::SCHEMA_NAME).ok()
+            }
         })*
     };
 }

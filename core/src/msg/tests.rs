@@ -139,11 +139,36 @@ fn wrenches_and_pedals_validate() {
             ..
         })
     ));
-    assert_eq!(
-        stamp_ns(Some(&timestamp(-1)), "t").expect("valid"),
+    let now = 1_765_000_000_123_456_789;
+    assert_eq!(stamp_ns(Some(&timestamp(now)), "t").expect("valid"), now);
+    assert_eq!(stamp_ns(Some(&timestamp(0)), "t").expect("valid"), 0);
+}
+
+#[test]
+fn implausible_stamps_are_refused_by_name() {
+    // Before the epoch, after 2100, and i64's extremes (whose ages would overflow downstream).
+    for seconds in [
         -1,
-        "pre-epoch stamps round-trip"
-    );
+        MAX_STAMP_SECONDS + 1,
+        i64::MAX / 1_000_000_000,
+        i64::MAX,
+        i64::MIN,
+    ] {
+        let t = prost_types::Timestamp { seconds, nanos: 0 };
+        let err = stamp_ns(Some(&t), "spirit.v1.HapticState").expect_err("implausible");
+        let text = err.to_string();
+        assert!(
+            text.contains("timestamp")
+                && text.contains("plausible")
+                && text.contains("HapticState"),
+            "{seconds}: {text}"
+        );
+    }
+    let t = prost_types::Timestamp {
+        seconds: MAX_STAMP_SECONDS,
+        nanos: 999_999_999,
+    };
+    assert!(stamp_ns(Some(&t), "t").is_ok(), "the last plausible second");
 }
 
 #[test]
@@ -162,6 +187,7 @@ fn authority_decisions_and_events_go_on_the_wire() {
         estimate: None,
         task_mode: Some(TaskMode::PickCage),
         pedal: PedalRequest::ForceAssist,
+        interlock: None,
     });
     let state = authority_state_to_wire(0, &d, Some(TaskMode::PickCage));
     assert!((state.alpha - 1.0).abs() < f64::EPSILON);

@@ -102,8 +102,10 @@ impl Node {
         Ok(())
     }
 
-    /// Keeps the newest valid `M` received on `topic`. Decoding happens in zenoh's callback;
-    /// the caller only ever takes a lock for a copy, so it never waits on the network.
+    /// Keeps the newest valid `M` received on `topic`: newest by its own stamp, so a sample
+    /// delivered late (stamped before the one held) is rejected rather than replacing it, for up
+    /// to [`OUT_OF_ORDER_HOLD_NS`] after the held one arrived. Decoding happens in zenoh's
+    /// callback; the caller only ever takes a lock for a copy, so it never waits on the network.
     pub fn latest<M: WireMessage + Clone + Send + 'static>(
         &self,
         topic: Topic,
@@ -123,6 +125,12 @@ impl Node {
                     decode::<M>(&sample.payload().to_bytes()).map_err(|e| e.to_string())
                 });
                 let mut s = sink.lock().unwrap_or_else(PoisonError::into_inner);
+                let outcome = outcome.and_then(|m| match &s.value {
+                    Some((held, held_ns)) if superseded(&m, held, *held_ns, now) => {
+                        Err("stamped before the value already held".to_string())
+                    }
+                    _ => Ok(m),
+                });
                 match outcome {
                     Ok(m) => {
                         s.stats.accept();
@@ -200,6 +208,28 @@ impl Node {
             _subscriber: subscriber,
         })
     }
+}
+
+/// How long a held value's stamp wins over later arrivals stamped before it (ns). Longer would
+/// let a sender whose clock stepped back be ignored for longer; every consumer's staleness
+/// limit is shorter, so within it order is kept.
+pub const OUT_OF_ORDER_HOLD_NS: i64 = 1_000_000_000;
+
+/// How far ahead of this clock a held value may be stamped and still win over later arrivals
+/// (ns): the authority's default future tolerance. A value stamped further ahead is a broken
+/// clock and must not shut out real samples.
+pub const OUT_OF_ORDER_FUTURE_SLACK_NS: i64 = 50_000_000;
+
+/// True when `new` (arriving at `now_ns`) is older than `held` (which arrived at `held_ns`), so
+/// a late-delivered sample must not replace the newer one — unless `held` arrived long ago or
+/// is stamped implausibly far ahead of this clock. Messages without stamps keep arrival order.
+fn superseded<M: WireMessage>(new: &M, held: &M, held_ns: i64, now_ns: i64) -> bool {
+    let (Some(new_stamp), Some(held_stamp)) = (new.stamp_ns(), held.stamp_ns()) else {
+        return false;
+    };
+    new_stamp < held_stamp
+        && now_ns.saturating_sub(held_ns) < OUT_OF_ORDER_HOLD_NS
+        && held_stamp.saturating_sub(now_ns) <= OUT_OF_ORDER_FUTURE_SLACK_NS
 }
 
 /// The encoding must be protobuf with `M`'s schema: another version or type is a rejection.

@@ -4,12 +4,16 @@
 //!
 //! - [`Recorder`]: writes to any `Write + Seek` (a file in the CLI, memory in tests).
 //! - [`recover`]: reads a truncated recording's intact prefix and writes a valid file.
+//! - [`read_messages`]: every reader of recordings (recovery, replay, the console's timeline)
+//!   reads through it, with record lengths bounded.
 //!
 //! The recorder *node* (zenoh subscriptions) is `runtime::RecorderNode`.
 
+mod read;
 mod recorder;
 mod recovery;
 
+pub use read::{MAX_RECORD_BYTES, read_messages};
 pub use recorder::{ChannelId, Recorder, RecorderOptions};
 pub use recovery::{RecoveryReport, recover};
 

@@ -3,8 +3,6 @@
 use std::collections::BTreeMap;
 use std::io::Cursor;
 
-use mcap::read::{MessageStream, Options};
-
 use super::{RecordError, Recorder, RecorderOptions};
 
 /// What [`recover`] salvaged.
@@ -28,8 +26,7 @@ pub fn recover(input: &[u8]) -> Result<(Vec<u8>, RecoveryReport), RecordError> {
             "the file does not start with the MCAP magic bytes".into(),
         ));
     }
-    let stream = MessageStream::new_with_options(input, Options::IgnoreEndMagic.into())
-        .map_err(|e| RecordError::NotMcap(e.to_string()))?;
+    let stream = super::read_messages(input, true);
     let mut out = Recorder::new(
         Cursor::new(Vec::new()),
         RecorderOptions {
@@ -48,7 +45,7 @@ pub fn recover(input: &[u8]) -> Result<(Vec<u8>, RecoveryReport), RecordError> {
         let message = match item {
             Ok(m) => m,
             Err(e) => {
-                report.stopped_by = Some(e.to_string());
+                report.stopped_by = Some(e);
                 break;
             }
         };

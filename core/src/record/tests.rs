@@ -163,3 +163,66 @@ fn a_recording_cut_short_recovers_every_message_up_to_the_last_flush() {
         Err(RecordError::NotMcap(_))
     ));
 }
+
+/// An uncompressed one-message MCAP whose message record inside the chunk claims `len` bytes.
+fn mcap_with_message_length(len: u64) -> Vec<u8> {
+    let mut w = mcap::WriteOptions::new()
+        .compression(None)
+        .create(Cursor::new(Vec::new()))
+        .expect("writer");
+    let channel = w
+        .add_channel(
+            0,
+            "spirit/r/test",
+            "raw",
+            &std::collections::BTreeMap::new(),
+        )
+        .expect("channel");
+    w.write_to_known_channel(
+        &mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence: 1,
+            log_time: 5,
+            publish_time: 5,
+        },
+        b"HOSTILE-PAYLOAD",
+    )
+    .expect("message");
+    w.finish().expect("finish");
+    let mut bytes = w.into_inner().into_inner();
+    let at = bytes
+        .windows(15)
+        .position(|x| x == b"HOSTILE-PAYLOAD")
+        .expect("payload in the chunk");
+    // opcode(1) length(8) channel(2) sequence(4) log time(8) publish time(8), then the data.
+    let record = at - 31;
+    assert_eq!(bytes[record], 0x05, "a message record");
+    bytes[record + 1..record + 9].copy_from_slice(&len.to_le_bytes());
+    bytes
+}
+
+#[test]
+fn a_record_length_beyond_the_bound_is_an_error_not_an_allocation() {
+    // Issue #15: a 2^40 length inside a chunk was reserved before it was checked (1 TiB).
+    // channel (2) + sequence (4) + log and publish times (16) + the 15-byte payload.
+    let good = mcap_with_message_length(22 + 15);
+    let read: Vec<_> = read_messages(&good, false).collect();
+    assert_eq!(read.len(), 1, "the unmodified file reads");
+    assert_eq!(
+        read[0].as_ref().expect("message").data.as_ref(),
+        b"HOSTILE-PAYLOAD"
+    );
+    // Beyond the bound, and within it but past the chunk's end (the `mcap` crate's reader
+    // underflows its chunk counter there: a panic with overflow checks, caught and reported).
+    for len in [1u64 << 40, u64::MAX, MAX_RECORD_BYTES as u64 + 1, 1000] {
+        let hostile = mcap_with_message_length(len);
+        let errors: Vec<String> = read_messages(&hostile, false)
+            .filter_map(Result::err)
+            .collect();
+        assert_eq!(errors.len(), 1, "{len}: {errors:?}");
+        let (report_bytes, report) = recover(&hostile).expect("recovery reports, never aborts");
+        assert_eq!(report.messages, 0, "{len}");
+        assert!(report.stopped_by.is_some(), "{len}");
+        assert!(report_bytes.starts_with(mcap::MAGIC));
+    }
+}

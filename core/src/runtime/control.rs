@@ -5,9 +5,9 @@
 use nalgebra::{Isometry3, Translation3, Vector3};
 
 use crate::authority::{
-    ALPHA_TELEOP, Authority, AuthorityConfig, AuthorityEvent, AuthorityInput, Decision,
-    EstimateInput, ImpedanceGains, PedalRequest, Twist6, WrenchLimits, blend_wrench,
-    impedance_wrench, saturate,
+    Authority, AuthorityConfig, AuthorityEvent, AuthorityInput, Decision, EstimateInput,
+    ImpedanceGains, PedalRequest, Reason, Twist6, WrenchLimits, blend_wrench, impedance_wrench,
+    saturate,
 };
 use crate::sim::{DelayLine, HapticSnapshot, RobotSnapshot, TaskTolerances, twin_goal};
 use crate::task_mode::TaskMode;
@@ -72,6 +72,27 @@ impl Default for ControlParams {
     }
 }
 
+/// Why an input's sample was refused on arrival.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum StampRefused {
+    /// Stamped further ahead of this clock than the future tolerance.
+    #[error("{input}: stamped {ahead_ns} ns in the future (beyond the tolerance): clocks disagree")]
+    Future {
+        /// The topic.
+        input: &'static str,
+        /// How far ahead (ns).
+        ahead_ns: i64,
+    },
+    /// Stamped before the newest sample already received.
+    #[error("{input}: stamped {behind_ns} ns before the newest sample")]
+    Older {
+        /// The topic.
+        input: &'static str,
+        /// How far behind (ns).
+        behind_ns: i64,
+    },
+}
+
 /// The newest perception estimate as the control loop keeps it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReceivedEstimate {
@@ -134,6 +155,17 @@ impl ControlLoop {
         world_from_partition: [Isometry3<f64>; 4],
     ) -> Result<Self, String> {
         let authority = Authority::new(params.authority.clone())?;
+        params.limits.validate()?;
+        for (name, g) in [
+            ("human", params.human_gains),
+            ("fixture", params.fixture_gains),
+        ] {
+            if !g.iter().all(|v| v.is_finite() && *v >= 0.0) {
+                return Err(format!(
+                    "{name} gains must be finite and non-negative, got {g:?}"
+                ));
+            }
+        }
         Ok(Self {
             human: ControlParams::gains(params.human_gains),
             fixture: ControlParams::gains(params.fixture_gains),
@@ -151,11 +183,36 @@ impl ControlLoop {
         &self.params
     }
 
-    /// Records a haptic state as it arrives; it reaches the robot T later.
-    pub fn haptic(&mut self, h: HapticSnapshot) {
-        if self.hand.push(h.stamp_ns, h) {
-            self.newest_hand_ns = Some(h.stamp_ns);
+    /// Records a haptic state arriving at `now_ns`; it reaches the robot T later. A sample
+    /// stamped beyond the future tolerance is refused (its clock disagrees with ours): let in, it
+    /// would make the delay line refuse every real sample until then and keep a frozen hand
+    /// "fresh". An older sample than the newest is refused too (time never runs backwards on
+    /// one link); with no newer one the hand goes stale and the robot is braked.
+    pub fn haptic(&mut self, h: HapticSnapshot, now_ns: i64) -> Result<(), StampRefused> {
+        let ahead_ns = h.stamp_ns.saturating_sub(now_ns);
+        if ahead_ns > self.params.authority.future_tolerance_ns {
+            return Err(StampRefused::Future {
+                input: "haptic/state",
+                ahead_ns,
+            });
         }
+        if !self.hand.push(h.stamp_ns, h) {
+            return Err(StampRefused::Older {
+                input: "haptic/state",
+                behind_ns: self
+                    .newest_hand_ns
+                    .map_or(0, |t| t.saturating_sub(h.stamp_ns)),
+            });
+        }
+        self.newest_hand_ns = Some(h.stamp_ns);
+        Ok(())
+    }
+
+    /// True when a stamp is fresh at `now_ns`: at most `timeout_ns` old and at most the future
+    /// tolerance ahead (saturating: any i64 stamp is safe here).
+    fn fresh(&self, now_ns: i64, stamp_ns: i64, timeout_ns: i64) -> bool {
+        let age_ns = now_ns.saturating_sub(stamp_ns);
+        (-self.params.authority.future_tolerance_ns..=timeout_ns).contains(&age_ns)
     }
 
     fn fixture_target(
@@ -178,17 +235,23 @@ impl ControlLoop {
         let now = input.now_ns;
         let robot = input
             .robot
-            .filter(|r| now - r.stamp_ns <= self.params.input_timeout_ns);
+            .filter(|r| self.fresh(now, r.stamp_ns, self.params.input_timeout_ns));
         let mode = robot.and_then(|r| r.mode);
         let pedal = match input.pedal {
+            // Force-teleop holds whatever its stamp says: doubt resolves toward α = 1.
             Some((_, PedalRequest::ForceTeleop)) => PedalRequest::ForceTeleop,
             Some((t, PedalRequest::ForceAssist))
-                if now - t <= self.params.pedal_assist_timeout_ns =>
+                if self.fresh(now, t, self.params.pedal_assist_timeout_ns) =>
             {
                 PedalRequest::ForceAssist
             }
             _ => PedalRequest::None,
         };
+        let hand_fresh = self
+            .newest_hand_ns
+            .is_some_and(|t| self.fresh(now, t, self.params.input_timeout_ns));
+        // The operator's command as it reaches the robot (T late); none before T has elapsed.
+        let hand = self.hand.delayed(now).filter(|_| hand_fresh);
         if let Some(e) = input.estimate
             && e.input.perception_error.is_none()
         {
@@ -213,22 +276,42 @@ impl ControlLoop {
         } else {
             input.estimate.map(|e| &e.input)
         };
-        let (decision, events) = self.authority.decide(&AuthorityInput {
-            now_ns: now,
-            estimate,
-            task_mode: mode,
-            pedal,
-        });
         let fixture_target = match (pose, robot, mode) {
             (Some(p), Some(r), Some(m)) => Some(
                 Translation3::from(input.fixture_disturbance_m) * self.fixture_target(&p, r, m),
             ),
             _ => None,
         };
-        let hand = self.hand.delayed(now);
-        let hand_fresh = self
-            .newest_hand_ns
-            .is_some_and(|t| now - t <= self.params.input_timeout_ns);
+        // F_a, when there is a robot to pull: computed before α, because an unusable one (not
+        // finite: a broken target or gains) forbids guidance, and that is the decision's to say.
+        let autonomy = match (fixture_target, robot) {
+            (Some(s_a), Some(r)) => impedance_wrench(
+                &self.fixture,
+                &s_a,
+                &Twist6::zeros(),
+                &r.world_from_tool,
+                &r.twist,
+            ),
+            _ => Twist6::zeros(),
+        };
+        let autonomy_finite = autonomy.iter().all(|v| v.is_finite());
+        // Without the operator's hand in the loop the fixture must not drive the robot alone:
+        // the decision itself says so (α = 1, `haptic_lost`), so the α published is the α
+        // applied.
+        let interlock = if hand.is_none() {
+            Some(Reason::HapticLost)
+        } else if !autonomy_finite {
+            Some(Reason::FixtureInvalid)
+        } else {
+            None
+        };
+        let (decision, events) = self.authority.decide(&AuthorityInput {
+            now_ns: now,
+            estimate,
+            task_mode: mode,
+            pedal,
+            interlock,
+        });
         let Some(r) = robot else {
             return ControlOutput {
                 wrench: Twist6::zeros(),
@@ -241,7 +324,7 @@ impl ControlLoop {
             };
         };
         let (human, braking) = match hand {
-            Some(h) if hand_fresh => (
+            Some(h) => (
                 impedance_wrench(
                     &self.human,
                     &h.world_from_hand,
@@ -256,21 +339,12 @@ impl ControlLoop {
                 Some("no fresh haptic state"),
             ),
         };
-        let autonomy = fixture_target.map_or_else(Twist6::zeros, |s_a| {
-            impedance_wrench(
-                &self.fixture,
-                &s_a,
-                &Twist6::zeros(),
-                &r.world_from_tool,
-                &r.twist,
-            )
-        });
-        // Without the operator's hand in the loop the fixture must not drive the robot alone.
-        let alpha = if braking.is_some() {
-            ALPHA_TELEOP
+        let autonomy = if autonomy_finite {
+            autonomy
         } else {
-            decision.alpha
+            Twist6::zeros()
         };
+        let alpha = decision.alpha;
         let wrench = blend_wrench(alpha, &human, &autonomy, &self.params.limits);
         let feedback = if alpha < 1.0 {
             saturate(&(autonomy * (1.0 - alpha)), &self.params.limits)

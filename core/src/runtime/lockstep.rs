@@ -157,7 +157,10 @@ pub fn run_lockstep(
         }
         haptic.step(now, snapshot.task_goal.as_ref(), dt);
         published.add(Topic::HapticState, 1);
-        control.haptic(haptic.snapshot());
+        // The simulated device shares the loop's clock: a refusal here is a bug in the simulator.
+        if let Err(why) = control.haptic(haptic.snapshot(), now) {
+            return Err(format!("lockstep haptic sample: {why}"));
+        }
         let out = control.tick(&ControlInputs {
             now_ns: now,
             estimate: estimate.as_ref(),

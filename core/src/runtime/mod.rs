@@ -23,7 +23,8 @@ mod setup;
 
 pub use calibrate::{BetaCalibration, CalibrationParams, ModeCalibration, calibrate_beta};
 pub use control::{
-    ControlInputs, ControlLoop, ControlOutput, ControlParams, ReceivedEstimate, fixture_target,
+    ControlInputs, ControlLoop, ControlOutput, ControlParams, ReceivedEstimate, StampRefused,
+    fixture_target,
 };
 pub use failure::{
     FailureKind, FailureSchedule, FailureWindow, FixtureDisturbance, NoiseParams, add_noise,

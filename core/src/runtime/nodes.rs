@@ -409,6 +409,8 @@ pub struct AuthorityFigures {
     /// Cloud capture → its estimate received here (ms), one per estimate (a 10 Hz hour is
     /// 36k values; ages reach seconds on an overloaded machine, past the µs histogram).
     pub estimate_age_ms: Vec<f64>,
+    /// Haptic samples refused on arrival (stamped in the future or before the newest).
+    pub refused_stamps: u64,
 }
 
 /// The authority node at 1 kHz: `perception/estimate`, `robot/state`, `haptic/state`, `cmd/pedal`
@@ -454,7 +456,11 @@ pub fn authority_loop(
         if let Some((m, received)) = estimate_sub.newer_than(last_est) {
             last_est = received;
             if let Ok((input, pose)) = estimate_from_wire(&m) {
-                published_ns = Some(input.stamp_ns + i64::try_from(m.latency_ns).unwrap_or(0));
+                published_ns = Some(
+                    input
+                        .stamp_ns
+                        .saturating_add(i64::try_from(m.latency_ns).unwrap_or(i64::MAX)),
+                );
                 figures
                     .estimate_age_ms
                     .push(now.saturating_sub(input.stamp_ns) as f64 * 1e-6);
@@ -471,8 +477,14 @@ pub fn authority_loop(
         }
         if let Some((m, received)) = hand_sub.newer_than(last_hand) {
             last_hand = received;
-            if let Ok(h) = haptic_state_from_wire(&m) {
-                control.haptic(h);
+            if let Ok(h) = haptic_state_from_wire(&m)
+                && let Err(why) = control.haptic(h, now)
+            {
+                figures.refused_stamps += 1;
+                // The first, then one in a thousand: a host whose clock is off sends 1 kHz.
+                if figures.refused_stamps % 1000 == 1 {
+                    tracing::warn!(refused = figures.refused_stamps, "{why}");
+                }
             }
         }
         let robot = robot_sub
@@ -491,7 +503,7 @@ pub fn authority_loop(
         if let Some(p) = published_ns {
             figures
                 .estimate_to_state_us
-                .add((wall_clock_ns() - p) as f64 * 1e-3);
+                .add(wall_clock_ns().saturating_sub(p) as f64 * 1e-3);
         }
         for e in &out.events {
             events_pub.put(&authority_event_to_wire(e));

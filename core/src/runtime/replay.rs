@@ -41,8 +41,7 @@ pub fn replay(
     if !recording.starts_with(mcap::MAGIC) {
         return Err("not an MCAP file (no magic bytes at the start)".into());
     }
-    let stream =
-        mcap::MessageStream::new(recording).map_err(|e| format!("not an MCAP file: {e}"))?;
+    let stream = crate::record::read_messages(recording, false);
     let mut stats = ReplayStats::default();
     let started = Instant::now();
     let mut first_log: Option<u64> = None;
@@ -51,7 +50,7 @@ pub fn replay(
         let message = match message {
             Ok(m) => m,
             Err(e) => {
-                stats.truncated = Some(e.to_string());
+                stats.truncated = Some(e);
                 break;
             }
         };

@@ -171,7 +171,9 @@ fn a_correct_estimate_puts_the_fixture_on_the_twin_goal() {
     for mode in TaskMode::ALL {
         let r = robot(1_000, mode);
         let e = estimate_for(&r, mode, &(Matrix6::identity() * 1e-7));
-        control.haptic(hand_at(1_000, r.world_from_tool));
+        control
+            .haptic(hand_at(1_000, r.world_from_tool), 1_000)
+            .expect("in order");
         let out = control.tick(&inputs(1_000, Some(&e), Some(&r)));
         let goal = twin_goal(mode, r.valve_angle_rad, &TaskTolerances::default());
         let target = out.fixture_target.expect("target");
@@ -198,7 +200,9 @@ fn vanilla_vf_ignores_what_spirit_refuses() {
         let mut params = paper_rule(s.control.clone());
         params.ignore_uncertainty = variant;
         let mut control = ControlLoop::new(params, s.world_from_partition).expect("loop");
-        control.haptic(hand_at(1_000, r.world_from_tool));
+        control
+            .haptic(hand_at(1_000, r.world_from_tool), 1_000)
+            .expect("in order");
         assert_eq!(
             control
                 .tick(&inputs(1_000, Some(&good), Some(&r)))
@@ -232,13 +236,30 @@ fn a_lost_haptic_device_brakes_the_robot_with_guidance_off() {
     let mut r = robot(0, TaskMode::PickCage);
     r.twist = Twist6::new(0.2, 0.0, 0.0, 0.0, 0.0, 0.0);
     let e = estimate_for(&r, TaskMode::PickCage, &(Matrix6::identity() * 1e-7));
-    control.haptic(hand_at(0, r.world_from_tool));
+    control
+        .haptic(hand_at(0, r.world_from_tool), 0)
+        .expect("in order");
+    let on = control.tick(&inputs(0, Some(&e), Some(&r)));
+    assert_eq!(
+        on.decision.alpha, ALPHA_ASSIST,
+        "guided while the hand is in the loop"
+    );
     let now = 200_000_000; // 200 ms later: the device went silent
     r.stamp_ns = now;
     let mut e2 = e.clone();
     e2.input.stamp_ns = now;
     let out = control.tick(&inputs(now, Some(&e2), Some(&r)));
     assert_eq!(out.braking, Some("no fresh haptic state"));
+    // The α published is the α applied, with the reason (issue #15: it said ½ while braking).
+    assert_eq!(out.decision.alpha, ALPHA_TELEOP);
+    assert_eq!(out.decision.reason, Reason::HapticLost);
+    assert!(
+        out.events
+            .iter()
+            .any(|ev| ev.new_alpha == ALPHA_TELEOP && ev.reason == Reason::HapticLost),
+        "the switch to teleoperation is an event: {:?}",
+        out.events
+    );
     // Pure damping against the motion, no fixture term.
     let d = s.control.human_gains[2];
     assert!((out.wrench - Twist6::new(-0.2 * d, 0.0, 0.0, 0.0, 0.0, 0.0)).norm() < 1e-9);
@@ -260,7 +281,9 @@ fn a_stale_force_assist_pedal_lapses_but_force_teleop_does_not() {
         |control: &mut ControlLoop, r: &mut RobotSnapshot, e: &mut ReceivedEstimate, now, pedal| {
             r.stamp_ns = now;
             e.input.stamp_ns = now;
-            control.haptic(hand_at(now, r.world_from_tool));
+            control
+                .haptic(hand_at(now, r.world_from_tool), now)
+                .expect("in order");
             let mut i = inputs(now, Some(e), Some(r));
             i.pedal = Some(pedal);
             control.tick(&i).decision
@@ -422,4 +445,153 @@ fn the_papers_rule_returns_guidance_at_once_and_the_smooth_rule_waits() {
         first(&paper)
     );
     assert!(first(&smooth) >= 450.0, "smooth: {} ms", first(&smooth));
+}
+
+#[test]
+fn a_future_stamped_haptic_sample_is_refused_and_cannot_freeze_the_hand() {
+    // One sample stamped 5 s ahead (the haptic host's clock stepped) used to enter the delay
+    // line, which then refused every real sample as older: F_h froze on the last pre-jump
+    // sample and `hand_fresh` stayed true for 5 s, with no fail-safe.
+    let s = setup();
+    let mut control =
+        ControlLoop::new(paper_rule(s.control.clone()), s.world_from_partition).expect("loop");
+    let mode = TaskMode::GraspValve;
+    let mut r = robot(1_000_000_000, mode);
+    let first = r.world_from_tool;
+    control
+        .haptic(hand_at(r.stamp_ns, first), r.stamp_ns)
+        .expect("in order");
+    let ahead = control.haptic(hand_at(r.stamp_ns + 5_000_000_000, first), r.stamp_ns);
+    assert!(
+        matches!(
+            ahead,
+            Err(StampRefused::Future {
+                ahead_ns: 5_000_000_000,
+                ..
+            })
+        ),
+        "{ahead:?}"
+    );
+    // The operator moves the hand 10 cm: the command follows, the frozen sample is not used.
+    let moved = Translation3::new(0.1, 0.0, 0.0) * first;
+    for k in 1..=5 {
+        let now = r.stamp_ns + k * 1_000_000;
+        control
+            .haptic(hand_at(now, moved), now)
+            .expect("real samples accepted");
+    }
+    r.stamp_ns += 5_000_000;
+    let e = estimate_for(&r, mode, &(Matrix6::identity() * 1e3));
+    let out = control.tick(&inputs(r.stamp_ns, Some(&e), Some(&r)));
+    assert_eq!(out.braking, None);
+    assert!(
+        out.wrench[0] > 1.0,
+        "F_h pulls toward the moved hand: {:?}",
+        out.wrench
+    );
+    // Silence afterwards: the hand goes stale after the timeout, as for any lost device.
+    r.stamp_ns += 200_000_000;
+    let e = estimate_for(&r, mode, &(Matrix6::identity() * 1e3));
+    let out = control.tick(&inputs(r.stamp_ns, Some(&e), Some(&r)));
+    assert_eq!(out.decision.reason, Reason::HapticLost);
+}
+
+#[test]
+fn robot_and_pedal_stamps_from_the_future_do_not_keep_them_fresh() {
+    let s = setup();
+    let mut control =
+        ControlLoop::new(paper_rule(s.control.clone()), s.world_from_partition).expect("loop");
+    let mode = TaskMode::PickCage;
+    let now = 10_000_000_000;
+    // A robot state stamped an hour ahead is not fresh: the robot counts as lost.
+    let r_future = robot(now + 3_600_000_000_000, mode);
+    control
+        .haptic(hand_at(now, r_future.world_from_tool), now)
+        .expect("in order");
+    let e = estimate_for(&robot(now, mode), mode, &(Matrix6::identity() * 1e-7));
+    let out = control.tick(&inputs(now, Some(&e), Some(&r_future)));
+    assert_eq!(out.braking, Some("no fresh robot state"));
+    assert_eq!(out.decision.alpha, ALPHA_TELEOP);
+    assert_eq!(out.wrench, Twist6::zeros());
+    // A force-assist request stamped in the future never lapsed; now it is ignored, and one
+    // stamped i64::MIN (age overflow) neither panics nor holds.
+    let r = robot(now, mode);
+    let high = estimate_for(&r, mode, &(Matrix6::identity() * 1e3));
+    for t in [now + 3_600_000_000_000, i64::MIN, i64::MAX] {
+        let mut i = inputs(now, Some(&high), Some(&r));
+        i.pedal = Some((t, PedalRequest::ForceAssist));
+        let d = control.tick(&i).decision;
+        assert_eq!(d.alpha, ALPHA_TELEOP, "pedal stamped {t}");
+        assert_ne!(
+            d.source,
+            crate::authority::Source::Pedal,
+            "pedal stamped {t}"
+        );
+    }
+    // Force-teleop holds whatever its stamp says.
+    let good = estimate_for(&r, mode, &(Matrix6::identity() * 1e-7));
+    let mut i = inputs(now, Some(&good), Some(&r));
+    i.pedal = Some((i64::MIN, PedalRequest::ForceTeleop));
+    assert_eq!(control.tick(&i).decision.reason, Reason::PedalForcedTeleop);
+    // Extreme robot stamps do not overflow the age arithmetic.
+    for t in [i64::MIN, i64::MAX] {
+        let rr = robot(t, mode);
+        let out = control.tick(&inputs(now, Some(&good), Some(&rr)));
+        assert_eq!(
+            out.braking,
+            Some("no fresh robot state"),
+            "robot stamped {t}"
+        );
+    }
+}
+
+#[test]
+fn a_broken_fixture_switches_guidance_off_and_keeps_the_operators_command() {
+    let s = setup();
+    let mut control =
+        ControlLoop::new(paper_rule(s.control.clone()), s.world_from_partition).expect("loop");
+    let mode = TaskMode::TurnValve;
+    let r = robot(1_000, mode);
+    let hand = Translation3::new(0.05, 0.0, 0.0) * r.world_from_tool;
+    control
+        .haptic(hand_at(1_000, hand), 1_000)
+        .expect("in order");
+    let mut e = estimate_for(&r, mode, &(Matrix6::identity() * 1e-7));
+    assert_eq!(
+        control
+            .tick(&inputs(1_000, Some(&e), Some(&r)))
+            .decision
+            .alpha,
+        ALPHA_ASSIST
+    );
+    // A trusted Σ with a pose that makes F_a NaN (a corrupt estimate that passed Σ's checks).
+    e.partition_from_sensor.translation.vector.x = f64::NAN;
+    let out = control.tick(&inputs(1_001, Some(&e), Some(&r)));
+    assert_eq!(out.decision.alpha, ALPHA_TELEOP);
+    assert_eq!(out.decision.reason, Reason::FixtureInvalid);
+    assert!(
+        out.events
+            .iter()
+            .any(|ev| ev.reason == Reason::FixtureInvalid)
+    );
+    assert!(out.wrench.iter().all(|v| v.is_finite()));
+    assert!(out.wrench[0] > 1.0, "F_h kept: {:?}", out.wrench);
+    assert_eq!(out.feedback, Twist6::zeros());
+}
+
+#[test]
+fn invalid_wrench_limits_and_gains_are_refused_at_start() {
+    let s = setup();
+    let mut p = s.control.clone();
+    p.limits.max_force_n = f64::NAN;
+    let e = ControlLoop::new(p, s.world_from_partition)
+        .err()
+        .expect("NaN limit");
+    assert!(e.contains("max_force_n"), "{e}");
+    let mut p = s.control.clone();
+    p.fixture_gains[1] = -1.0;
+    let e = ControlLoop::new(p, s.world_from_partition)
+        .err()
+        .expect("negative gain");
+    assert!(e.contains("fixture gains"), "{e}");
 }

@@ -14,6 +14,10 @@ pub const MAX_POINT_BUDGET: u32 = 1_000_000;
 /// The highest cloud or camera rate a client may ask for (Hz).
 pub const MAX_RATE_HZ: f32 = 120.0;
 
+/// The lowest non-zero rate a client may ask for (Hz): one frame a minute. Anything slower is
+/// a broken client, and its period would not fit a `Duration` (1 / 1e-25 s).
+pub const MIN_RATE_HZ: f32 = 1.0 / 60.0;
+
 const MAX_NAME: usize = 64;
 
 /// A hand gesture the client reports.
@@ -139,17 +143,19 @@ pub fn decode_client(bytes: &[u8]) -> Result<(Header, ClientMessage), DecodeErro
                 ));
             }
             let max_cloud_rate_hz = r.f32("hello.max_cloud_rate_hz")?;
-            if !(max_cloud_rate_hz > 0.0 && max_cloud_rate_hz <= MAX_RATE_HZ) {
+            if !(MIN_RATE_HZ..=MAX_RATE_HZ).contains(&max_cloud_rate_hz) {
                 return Err(invalid(
                     "hello.max_cloud_rate_hz",
-                    format!("{max_cloud_rate_hz}, must be in (0, {MAX_RATE_HZ}]"),
+                    format!("{max_cloud_rate_hz}, must be in [{MIN_RATE_HZ}, {MAX_RATE_HZ}]"),
                 ));
             }
             let camera_rate_hz = r.f32("hello.camera_rate_hz")?;
-            if !(0.0..=MAX_RATE_HZ).contains(&camera_rate_hz) {
+            if !(camera_rate_hz == 0.0 || (MIN_RATE_HZ..=MAX_RATE_HZ).contains(&camera_rate_hz)) {
                 return Err(invalid(
                     "hello.camera_rate_hz",
-                    format!("{camera_rate_hz}, must be in [0, {MAX_RATE_HZ}]"),
+                    format!(
+                        "{camera_rate_hz}, must be 0 (off) or in [{MIN_RATE_HZ}, {MAX_RATE_HZ}]"
+                    ),
                 ));
             }
             let name = r.string("hello.name", MAX_NAME)?;

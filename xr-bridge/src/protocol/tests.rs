@@ -197,6 +197,26 @@ fn malformed_client_frames_are_refused_with_a_reason() {
     .encode(1, 0);
     let e = decode_client(&nan_rate).expect_err("NaN rate");
     assert!(e.to_string().contains("hello.max_cloud_rate_hz"), "{e}");
+    // Issue #15: 1e-25 Hz passed "(0, 120]" and panicked in Duration::from_secs_f32.
+    for (cloud, camera, field) in [
+        (1e-25f32, 0.0f32, "hello.max_cloud_rate_hz"),
+        (f32::MIN_POSITIVE, 0.0, "hello.max_cloud_rate_hz"),
+        (-1.0, 0.0, "hello.max_cloud_rate_hz"),
+        (f32::INFINITY, 0.0, "hello.max_cloud_rate_hz"),
+        (30.0, 1e-25, "hello.camera_rate_hz"),
+        (30.0, f32::NAN, "hello.camera_rate_hz"),
+        (30.0, -0.5, "hello.camera_rate_hz"),
+    ] {
+        let hello = ClientMessage::Hello {
+            point_budget: 10,
+            max_cloud_rate_hz: cloud,
+            camera_rate_hz: camera,
+            name: String::new(),
+        }
+        .encode(1, 0);
+        let e = decode_client(&hello).expect_err("implausible rate");
+        assert!(e.to_string().contains(field), "{cloud} {camera}: {e}");
+    }
     let bad_quaternion = {
         let mut w = Writer::default();
         Header {
