@@ -202,10 +202,10 @@ impl PedalController {
     }
 
     fn request(&self) -> PedalRequest {
-        let requests: Vec<PedalRequest> = self.channels.iter().map(|c| c.pedal.request()).collect();
-        if requests.contains(&PedalRequest::ForceTeleop) {
+        let any = |r| self.channels.iter().any(|c| c.pedal.request() == r);
+        if any(PedalRequest::ForceTeleop) {
             PedalRequest::ForceTeleop
-        } else if requests.contains(&PedalRequest::ForceAssist) {
+        } else if any(PedalRequest::ForceAssist) {
             PedalRequest::ForceAssist
         } else {
             PedalRequest::None

@@ -339,11 +339,8 @@ impl ControlLoop {
                 Some("no fresh haptic state"),
             ),
         };
-        let autonomy = if autonomy_finite {
-            autonomy
-        } else {
-            Twist6::zeros()
-        };
+        // α < 1 only with a finite F_a (the interlock above), so a broken F_a reaches neither the
+        // blend nor the feedback.
         let alpha = decision.alpha;
         let wrench = blend_wrench(alpha, &human, &autonomy, &self.params.limits);
         let feedback = if alpha < 1.0 {
