@@ -57,10 +57,12 @@ fi
 export XDG_RUNTIME_DIR=${XDG_RUNTIME_DIR:-$(mktemp -d)}
 chmod 0700 "$XDG_RUNTIME_DIR"
 ( sleep $((seconds > 30 ? seconds - 10 : seconds / 2)); import -display "$display" -window root "$out/screen.png" ) &
+shot=$!
 DISPLAY=$display HOME="$out" XDG_DATA_HOME="$out/data" RUST_LOG=warn \
     "$bin" --demo --scenario "$scenario" --backend "$backend" --quit-after "$seconds" \
     --report "$out/report.json" "${extra[@]}"
-wait
+# The screenshot only: a bare `wait` would also wait for Xvfb, which runs until the trap.
+wait "$shot" || true
 python3 - "$out/report.json" <<'PY'
 import json, sys
 r = json.load(open(sys.argv[1]))
@@ -86,6 +88,15 @@ print(json.dumps({
     "explained": d.get("explained_teleop_switches"),
     "assist_fraction": round(d.get("assist_fraction", 0), 3),
     "loop_jitter_us": d.get("loop_jitter_us"),
+    # Recoveries slower than dwell + ramp + one frame, with what held guidance off after the
+    # window (beyond the dwell and the ramp themselves).
+    "slow_recoveries": [
+        {"onset_s": round(x["onset_s"], 1), "kind": x["kind"],
+         "recovered_after_ms": round(x["recovered_after_ms"]),
+         "held_after_ms": {k: round(v) for k, v in (x.get("held_after_ms") or {}).items()}}
+        for x in d.get("detections", [])
+        if (x.get("recovered_after_ms") or 0) > 550
+    ],
 }, indent=1))
 PY
 echo "report: $out/report.json  screenshot: $out/screen.png"

@@ -211,6 +211,9 @@ impl ConsoleApp {
                 "wgpu_errors": self.gpu.as_ref().map(|g| g.errors.snapshot().0),
                 "guidance_switches": model.switches.total,
                 "flicker_switches": model.switches.flicker,
+                "flicker_by_cause": model.switches.flicker_by_cause.iter()
+                    .map(|(c, n)| (format!("{c:?}"), *n))
+                    .collect::<std::collections::BTreeMap<_, _>>(),
                 "stale_estimate_failsafes": model.switches.stale_failsafes,
             },
             "demo": match demo {

@@ -324,6 +324,9 @@ fn main() -> anyhow::Result<()> {
         let demo = EmbeddedDemo::spawn(&options, &program).map_err(anyhow::Error::msg)?;
         lower_priority(args.gui_nice);
         let mut net = args.net.clone();
+        // The embedded demo is the one place peer mode is the default (loopback, no router):
+        // a peer also keeps retrying while the child starts, where a client would give up.
+        net.mode = Some(spirit_core::net::ZenohMode::Peer);
         net.connect = vec![demo.endpoint().to_string()];
         net.listen.clear();
         net.no_multicast_scouting = true;

@@ -26,6 +26,7 @@ pub mod cloud;
 pub mod dataset;
 pub mod eval;
 pub mod features;
+pub mod fuzz;
 pub mod learned;
 pub mod lie;
 pub mod msg;

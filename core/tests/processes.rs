@@ -28,6 +28,8 @@ fn four_node_processes_complete_the_task_sequence_over_zenoh() {
             .args([
                 "--robot",
                 "procs",
+                "--mode",
+                "peer",
                 "--no-multicast-scouting",
                 "--no-realtime",
                 "--beta",

@@ -1,26 +1,40 @@
-//! The shipped router configuration on loopback: identities are authenticated, the ACL denies by
-//! default, a supervisor's pedal never reaches the authority node, a wrong password cannot join;
+//! The shipped router configuration on loopback with the ACL `spirit router` generates:
+//! identities are authenticated, the ACL denies by default, a supervisor's pedal never reaches
+//! the authority node, a wrong password cannot join, robot A's identities cannot act on robot B;
 //! a router that goes away and comes back is rejoined by its clients on their own.
 
+use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use spirit_core::authority::PedalRequest;
 use spirit_core::msg::convert::pedal_to_wire;
 use spirit_core::msg::v1;
-use spirit_core::net::{NetArgs, Node, Topic, ZenohMode, open_router};
+use spirit_core::net::{AccessControl, NetArgs, Node, Topic, ZenohMode, open_router};
 use spirit_core::runtime::free_loopback_port;
 
 fn repo_file(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(rel)
 }
 
-/// The shipped router.json5 with an absolute credentials path (tests do not run from the root).
+/// The shipped router.json5 with an absolute credentials path (tests do not run from the root):
+/// the shipped credentials, plus the identities of robots r1 and r2.
 fn router_config(dir: &Path) -> PathBuf {
     let text =
         std::fs::read_to_string(repo_file("config/zenoh/router.json5")).expect("shipped config");
-    let creds = repo_file("config/zenoh/credentials.txt");
-    let text = text.replace("config/zenoh/credentials.txt", &creds.display().to_string());
+    let mut creds = std::fs::read_to_string(repo_file("config/zenoh/credentials.txt"))
+        .expect("shipped credentials");
+    for r in ["r1", "r2", "rr"] {
+        for role in ["robot", "authority", "operator"] {
+            let _ = writeln!(creds, "{role}-{r}:change-me-{role}");
+        }
+    }
+    let creds_path = dir.join("credentials.txt");
+    std::fs::write(&creds_path, creds).expect("write credentials");
+    let text = text.replace(
+        "config/zenoh/credentials.txt",
+        &creds_path.display().to_string(),
+    );
     let path = dir.join("router.json5");
     std::fs::write(&path, text).expect("write config");
     path
@@ -40,6 +54,11 @@ fn client(dir: &Path, endpoint: &str, user: &str, password: &str) -> NetArgs {
     }
 }
 
+fn acl(robots: &[&str]) -> AccessControl {
+    let robots: Vec<String> = robots.iter().map(ToString::to_string).collect();
+    AccessControl::for_robots(&robots, &[]).expect("valid robots")
+}
+
 fn wait_for<T>(timeout: Duration, mut f: impl FnMut() -> Option<T>) -> Option<T> {
     let start = Instant::now();
     while start.elapsed() < timeout {
@@ -56,11 +75,15 @@ fn the_acl_keeps_a_supervisor_off_the_pedal_and_a_wrong_password_out() {
     let dir = std::env::temp_dir().join(format!("spirit-router-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
     let endpoint = format!("tcp/127.0.0.1:{}", free_loopback_port().expect("port"));
-    let _router =
-        open_router(&router_config(&dir), std::slice::from_ref(&endpoint)).expect("router opens");
+    let _router = open_router(
+        &router_config(&dir),
+        std::slice::from_ref(&endpoint),
+        &acl(&["r1"]),
+    )
+    .expect("router opens");
 
     let authority = Node::open(
-        &client(&dir, &endpoint, "authority", "change-me-authority"),
+        &client(&dir, &endpoint, "authority-r1", "change-me-authority"),
         "r1",
         "authority",
     )
@@ -73,7 +96,7 @@ fn the_acl_keeps_a_supervisor_off_the_pedal_and_a_wrong_password_out() {
         .expect("authority publisher");
 
     let operator = Node::open(
-        &client(&dir, &endpoint, "operator", "change-me-operator"),
+        &client(&dir, &endpoint, "operator-r1", "change-me-operator"),
         "r1",
         "operator",
     )
@@ -140,7 +163,7 @@ fn the_acl_keeps_a_supervisor_off_the_pedal_and_a_wrong_password_out() {
     assert!(seen.is_some(), "supervisor receives authority/state");
 
     // A wrong password cannot open a session at all.
-    let wrong = client(&dir, &endpoint, "operator", "not-the-password");
+    let wrong = client(&dir, &endpoint, "operator-r1", "not-the-password");
     let started = Instant::now();
     let result = Node::open(&wrong, "r1", "intruder");
     assert!(result.is_err(), "wrong password connected");
@@ -158,16 +181,17 @@ fn clients_reconnect_when_the_router_comes_back() {
     std::fs::create_dir_all(&dir).expect("dir");
     let config = router_config(&dir);
     let endpoint = format!("tcp/127.0.0.1:{}", free_loopback_port().expect("port"));
-    let router = open_router(&config, std::slice::from_ref(&endpoint)).expect("router");
+    let router =
+        open_router(&config, std::slice::from_ref(&endpoint), &acl(&["rr"])).expect("router");
     let authority = Node::open(
-        &client(&dir, &endpoint, "authority", "change-me-authority"),
+        &client(&dir, &endpoint, "authority-rr", "change-me-authority"),
         "rr",
         "authority",
     )
     .expect("a");
     let pedal = authority.latest::<v1::Pedal>(Topic::CmdPedal).expect("sub");
     let operator = Node::open(
-        &client(&dir, &endpoint, "operator", "change-me-operator"),
+        &client(&dir, &endpoint, "operator-rr", "change-me-operator"),
         "rr",
         "operator",
     )
@@ -198,10 +222,110 @@ fn clients_reconnect_when_the_router_comes_back() {
     std::thread::sleep(Duration::from_millis(500));
     assert!(!deliver(2, Duration::from_secs(2)), "no router, no pedal");
 
-    let _router = open_router(&config, std::slice::from_ref(&endpoint)).expect("router again");
+    let _router =
+        open_router(&config, std::slice::from_ref(&endpoint), &acl(&["rr"])).expect("router again");
     assert!(
         deliver(3, Duration::from_secs(30)),
         "clients reconnected by themselves"
     );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Identities are per robot: robot r1's identity cannot publish r2's estimate, r1's operator
+/// cannot press r2's pedal — while r2's own identities can (the positive control, on the same
+/// router and the same subscribers).
+#[test]
+fn robot_a_cannot_publish_robot_bs_estimate_nor_operator_a_press_bs_pedal() {
+    let dir = std::env::temp_dir().join(format!("spirit-router-acl-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let endpoint = format!("tcp/127.0.0.1:{}", free_loopback_port().expect("port"));
+    let _router = open_router(
+        &router_config(&dir),
+        std::slice::from_ref(&endpoint),
+        &acl(&["r1", "r2"]),
+    )
+    .expect("router opens");
+    let open = |user: &str, password: &str, robot: &str, name: &str| {
+        Node::open(&client(&dir, &endpoint, user, password), robot, name)
+            .unwrap_or_else(|e| panic!("{user} joins: {e}"))
+    };
+    // r2's authority node listens to r2's estimate and pedal.
+    let authority_r2 = open("authority-r2", "change-me-authority", "r2", "authority");
+    let estimates = authority_r2
+        .latest::<v1::Estimate>(Topic::PerceptionEstimate)
+        .expect("subscribe estimate");
+    let pedal = authority_r2
+        .latest::<v1::Pedal>(Topic::CmdPedal)
+        .expect("subscribe pedal");
+
+    // Intruders: r1's identities, writing under r2's keys.
+    let robot_r1 = open("robot-r1", "change-me-robot", "r2", "perception");
+    let forged_estimate = robot_r1
+        .publisher::<v1::Estimate>(Topic::PerceptionEstimate)
+        .expect("declaring is local");
+    let operator_r1 = open("operator-r1", "change-me-operator", "r2", "console");
+    let forged_pedal = operator_r1
+        .publisher::<v1::Pedal>(Topic::CmdPedal)
+        .expect("declaring is local");
+    for k in 0..50 {
+        forged_estimate
+            .put(&v1::Estimate {
+                method: "forged".into(),
+                ..Default::default()
+            })
+            .expect("put is local; the router drops it");
+        forged_pedal
+            .put(&pedal_to_wire(1000 + k, PedalRequest::ForceAssist, true))
+            .expect("put is local; the router drops it");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    assert!(
+        estimates.get().is_none(),
+        "robot-r1 published r2's estimate"
+    );
+    assert!(pedal.get().is_none(), "operator-r1 pressed r2's pedal");
+
+    // r2's own identities get through the same router to the same subscribers.
+    let robot_r2 = open("robot-r2", "change-me-robot", "r2", "perception");
+    let estimate_pub = robot_r2
+        .publisher::<v1::Estimate>(Topic::PerceptionEstimate)
+        .expect("publisher");
+    let operator_r2 = open("operator-r2", "change-me-operator", "r2", "console");
+    let pedal_pub = operator_r2
+        .publisher::<v1::Pedal>(Topic::CmdPedal)
+        .expect("publisher");
+    let got = wait_for(Duration::from_secs(10), || {
+        estimate_pub
+            .put(&v1::Estimate {
+                method: "own".into(),
+                ..Default::default()
+            })
+            .expect("put");
+        estimates.get()
+    })
+    .expect("robot-r2's estimate delivered");
+    assert_eq!(got.0.method, "own");
+    let got = wait_for(Duration::from_secs(10), || {
+        pedal_pub
+            .put(&pedal_to_wire(1, PedalRequest::ForceTeleop, true))
+            .expect("put");
+        pedal.get()
+    })
+    .expect("operator-r2's pedal delivered");
+    assert_eq!(got.0.request, v1::PedalRequest::ForceTeleop as i32);
+    assert_eq!(pedal.stats().rejected, 0);
+
+    // A file with ACL rules of its own is refused: the generated list is the only one.
+    let text = std::fs::read_to_string(router_config(&dir)).expect("config");
+    let widened = text.replacen(
+        "mode: \"router\",",
+        "mode: \"router\", access_control: { enabled: true, rules: [{ id: \"all\", permission: \"allow\", messages: [\"put\"], flows: [\"ingress\"], key_exprs: [\"**\"] }] },",
+        1,
+    );
+    let path = dir.join("widened.json5");
+    std::fs::write(&path, widened).expect("write");
+    let err = open_router(&path, &[], &acl(&["r1"])).expect_err("own rules refused");
+    assert!(err.to_string().contains("rules of its own"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -77,7 +77,7 @@ struct Args {
     /// on this address [default when given without a value: 127.0.0.1:8765].
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
     foxglove: Option<SocketAddr>,
-    /// zenoh session mode [default: peer].
+    /// zenoh session mode [default: client: through a router; peer only when asked].
     #[arg(long, value_enum)]
     mode: Option<ZenohMode>,
     /// A zenoh JSON5 configuration file; the flags override it.

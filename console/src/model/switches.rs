@@ -2,7 +2,7 @@
 //! switches per minute and flicker (a switch less than a second after the previous one), counted
 //! from the authority events. The same definitions as the demo summary's (`runtime::Monitor`).
 
-use std::collections::VecDeque;
+use std::collections::{BTreeMap, VecDeque};
 
 use spirit_core::authority::ALPHA_TELEOP;
 use spirit_core::runtime::FLICKER_WINDOW_NS;
@@ -22,6 +22,12 @@ pub struct GuidanceSwitches {
     pub flicker: u64,
     /// Stamp of the latest flicker (ns).
     pub last_flicker_ns: Option<i64>,
+    /// Flicker by the cause of the switch off it belongs to.
+    pub flicker_by_cause: BTreeMap<FlickerCause, u64>,
+    /// Stamp of the latest flicker that is a fault of the system rather than perception
+    /// honestly reporting (see [`FlickerCause::is_fault`]) (ns).
+    pub last_fault_flicker_ns: Option<i64>,
+    last_off_cause: Option<FlickerCause>,
     /// Switches off because the estimate was stale (perception overran the staleness limit, or
     /// the sensor died).
     pub stale_failsafes: u64,
@@ -41,6 +47,9 @@ impl GuidanceSwitches {
         }
         let first = self.on.is_none();
         self.on = Some(on);
+        if !on {
+            self.last_off_cause = Some(FlickerCause::of_reason(reason));
+        }
         if first && !on {
             // The first event that says "off" is where the console started listening.
             return;
@@ -52,6 +61,11 @@ impl GuidanceSwitches {
         {
             self.flicker += 1;
             self.last_flicker_ns = Some(stamp_ns);
+            let cause = self.last_off_cause.unwrap_or(FlickerCause::Other);
+            *self.flicker_by_cause.entry(cause).or_insert(0) += 1;
+            if cause.is_fault() {
+                self.last_fault_flicker_ns = Some(stamp_ns);
+            }
         }
         self.last_ns = Some(stamp_ns);
         self.recent_ns.push_back(stamp_ns);
@@ -70,6 +84,61 @@ impl GuidanceSwitches {
             .iter()
             .filter(|&&t| t > now_ns - MINUTE_NS && t <= now_ns)
             .count()
+    }
+}
+
+/// Why guidance went off before it came back (or went off again) within a second: what the
+/// console can tell from the wire's reason alone (it does not know the simulator's truth, so
+/// an injected failure is filed under the reason it produced).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum FlickerCause {
+    /// Σ above β, or a covariance that is not one: the uncertainty doing its job.
+    Uncertainty,
+    /// Registration failed outright.
+    PerceptionError,
+    /// The task mode changed (an estimate of the old mode, none yet, or no mode).
+    TaskMode,
+    /// The operator's pedal.
+    Pedal,
+    /// The estimate was stale or future-stamped: perception overran its deadline, the sensor
+    /// or the link stalled, or a clock stepped.
+    Timing,
+    /// Anything else (haptic lost, fixture invalid, a reason this console does not know).
+    Other,
+}
+
+impl FlickerCause {
+    /// The cause of a switch off for the wire's reason kind.
+    pub fn of_reason(reason: &str) -> Self {
+        match reason {
+            "above_threshold" | "non_finite_covariance" | "not_positive_definite" => {
+                Self::Uncertainty
+            }
+            "perception_error" => Self::PerceptionError,
+            "mode_mismatch" | "unknown_mode" | "no_estimate" => Self::TaskMode,
+            "pedal_forced_teleop" | "pedal_forced_assist" => Self::Pedal,
+            "stale_estimate" | "future_estimate" => Self::Timing,
+            _ => Self::Other,
+        }
+    }
+
+    /// Flicker the system itself caused (late or lost inputs): shown as an alarm. Flicker from
+    /// uncertainty, a failed registration, a task change or the pedal is the rule answering a
+    /// real change, counted and shown, not raised.
+    pub fn is_fault(self) -> bool {
+        matches!(self, Self::Timing | Self::Other)
+    }
+
+    /// Short label for the link panel.
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::Uncertainty => "Σ above β",
+            Self::PerceptionError => "registration failed",
+            Self::TaskMode => "task change",
+            Self::Pedal => "pedal",
+            Self::Timing => "stale input",
+            Self::Other => "other",
+        }
     }
 }
 
@@ -96,5 +165,24 @@ mod tests {
         assert_eq!(g.last_minute(70 * S + 200_000_000), 2);
         assert_eq!(g.last_minute(70 * S + S / 2), 1);
         assert_eq!(g.last_flicker_ns, Some(10 * S + 600_000_000));
+        // The first flicker belongs to the switch off above β, the second to the stale one:
+        // only that one is a fault.
+        assert_eq!(g.flicker_by_cause.get(&FlickerCause::Uncertainty), Some(&1));
+        assert_eq!(g.flicker_by_cause.get(&FlickerCause::Timing), Some(&1));
+        assert_eq!(g.last_fault_flicker_ns, Some(10 * S + 600_000_000));
+    }
+
+    #[test]
+    fn flicker_after_a_task_change_is_counted_but_not_a_fault() {
+        let mut g = GuidanceSwitches::default();
+        g.event(0, 1.0, "no_estimate");
+        g.event(S, 0.5, "below_threshold");
+        g.event(5 * S, 1.0, "mode_mismatch");
+        g.event(5 * S + 400_000_000, 0.5, "below_threshold");
+        assert_eq!(g.flicker, 1);
+        assert_eq!(g.flicker_by_cause.get(&FlickerCause::TaskMode), Some(&1));
+        assert_eq!(g.last_fault_flicker_ns, None);
+        assert_eq!(FlickerCause::of_reason("haptic_lost"), FlickerCause::Other);
+        assert!(FlickerCause::of_reason("future_estimate").is_fault());
     }
 }

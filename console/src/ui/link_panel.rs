@@ -87,17 +87,29 @@ pub fn show(ui: &mut egui::Ui, model: &ConsoleModel, now_ns: i64, ingest_dropped
 /// its log time).
 fn guidance_and_perception(ui: &mut egui::Ui, model: &ConsoleModel, now_ns: i64) {
     let sw = &model.switches;
-    let flicker_recent = sw
-        .last_flicker_ns
+    // Red only for flicker the system caused (late or lost inputs); flicker from Σ, a failed
+    // registration, a task change or the pedal is the rule answering a real change.
+    let fault_recent = sw
+        .last_fault_flicker_ns
         .is_some_and(|t| now_ns.saturating_sub(t) < 60_000_000_000);
+    let causes = sw
+        .flicker_by_cause
+        .iter()
+        .map(|(c, n)| format!("{} {n}", c.label()))
+        .collect::<Vec<_>>()
+        .join(", ");
+    let flicker = if causes.is_empty() {
+        format!("flicker {}", sw.flicker)
+    } else {
+        format!("flicker {} ({causes})", sw.flicker)
+    };
     ui.label(
         RichText::new(format!(
-            "guidance switches: {} in the last minute · flicker {} · stale-estimate fail-safes {}",
+            "guidance switches: {} in the last minute · {flicker} · stale-estimate fail-safes {}",
             sw.last_minute(now_ns),
-            sw.flicker,
             sw.stale_failsafes
         ))
-        .color(if flicker_recent {
+        .color(if fault_recent {
             theme::ALARM
         } else {
             theme::MUTED

@@ -35,6 +35,15 @@ pub fn expand(args: Vec<String>) -> anyhow::Result<Vec<String>> {
 fn flags_from(path: &Path, explicit: &BTreeSet<String>) -> anyhow::Result<Vec<String>> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("reading settings {}", path.display()))?;
+    flags_from_text(path, &text, explicit)
+}
+
+/// The flags a settings file's `text` stands for (`path` names it in errors).
+fn flags_from_text(
+    path: &Path,
+    text: &str,
+    explicit: &BTreeSet<String>,
+) -> anyhow::Result<Vec<String>> {
     let table: toml::Table = text
         .parse()
         .with_context(|| format!("{} is not valid TOML", path.display()))?;
@@ -73,4 +82,64 @@ fn flags_from(path: &Path, explicit: &BTreeSet<String>) -> anyhow::Result<Vec<St
         }
     }
     Ok(flags)
+}
+
+#[cfg(test)]
+mod tests {
+    use std::time::Duration;
+
+    use clap::Parser as _;
+
+    use super::*;
+
+    /// Mutations of the shipped settings file, expanded and then parsed by the real `spirit
+    /// demo` arguments: an error or a valid command line, never a panic or a hang (issue #15,
+    /// item 17; `SPIRIT_FUZZ_SECS` per target, default 3 s).
+    #[test]
+    fn fuzz_settings_files_into_the_demo_arguments() {
+        let shipped = include_str!("../../../config/demo-failures.toml");
+        let secs = std::env::var("SPIRIT_FUZZ_SECS")
+            .ok()
+            .and_then(|s| s.parse::<f64>().ok())
+            .filter(|s| s.is_finite() && *s > 0.0)
+            .unwrap_or(3.0);
+        let path = Path::new("fuzz.toml");
+        let report = spirit_core::fuzz::fuzz(
+            "settings",
+            &[shipped.as_bytes().to_vec()],
+            7,
+            Duration::from_secs_f64(secs),
+            u64::MAX,
+            Duration::from_secs(2),
+            |bytes| {
+                let text = String::from_utf8_lossy(bytes);
+                let Ok(flags) = flags_from_text(path, &text, &BTreeSet::new()) else {
+                    return Ok(false);
+                };
+                let argv = ["spirit".to_string(), "demo".to_string()]
+                    .into_iter()
+                    .chain(flags);
+                Ok(crate::cli::Cli::try_parse_from(argv).is_ok())
+            },
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        assert!(report.cases > 100, "{report:?}");
+        println!("settings: {report:?}");
+    }
+
+    #[test]
+    fn the_shipped_file_expands_to_its_flags() {
+        let text = include_str!("../../../config/demo-failures.toml");
+        let flags = flags_from_text(Path::new("f.toml"), text, &BTreeSet::new()).expect("valid");
+        assert!(
+            flags.windows(2).any(|w| w == ["--scenario", "failures"]),
+            "{flags:?}"
+        );
+        let explicit = BTreeSet::from(["seed".to_string()]);
+        let flags = flags_from_text(Path::new("f.toml"), text, &explicit).expect("valid");
+        assert!(
+            !flags.contains(&"--seed".to_string()),
+            "the command line wins"
+        );
+    }
 }

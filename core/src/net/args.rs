@@ -16,7 +16,9 @@ pub enum ZenohMode {
 /// Connection flags, flattened into every binary's arguments.
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct NetArgs {
-    /// Session mode [default: peer].
+    /// Session mode [default: client, or the --zenoh-config file's]. A client reaches others
+    /// only through a router (which enforces the ACL); peer mode talks to peers directly and is
+    /// for loopback systems and labs without a router: ask for it explicitly.
     #[arg(long, value_enum)]
     pub mode: Option<ZenohMode>,
     /// Endpoints to connect to, e.g. tcp/127.0.0.1:7447 (repeatable).
@@ -54,8 +56,40 @@ impl NetArgs {
         }
     }
 
-    /// The zenoh configuration these flags describe.
+    /// The mode these flags ask for: the flag, else the file's (`None`), else client — so a
+    /// process never bypasses the router by default (issue #15, item 14).
+    pub fn effective_mode(&self) -> Option<ZenohMode> {
+        match (self.mode, &self.zenoh_config) {
+            (Some(m), _) => Some(m),
+            (None, Some(_)) => None,
+            (None, None) => Some(ZenohMode::Client),
+        }
+    }
+
+    /// The zenoh configuration these flags describe. A client that could find no router (no
+    /// `--connect` and scouting off) or that is asked to `--listen` is refused with the flags
+    /// to change.
     pub fn to_config(&self) -> Result<zenoh::Config, NetError> {
+        if self.effective_mode() == Some(ZenohMode::Client) {
+            let why = if self.mode.is_some() {
+                "--mode client"
+            } else {
+                "client mode (the default)"
+            };
+            if !self.listen.is_empty() {
+                return Err(NetError::Config(format!(
+                    "--listen {}: {why} only connects to a router; listen with --mode peer",
+                    self.listen.join(" ")
+                )));
+            }
+            if self.connect.is_empty() && self.no_multicast_scouting && self.zenoh_config.is_none()
+            {
+                return Err(NetError::Config(format!(
+                    "{why} needs a router to connect to: --connect ENDPOINT (e.g. \
+                     tcp/127.0.0.1:7447), or --mode peer to talk to peers directly"
+                )));
+            }
+        }
         let mut config = match &self.zenoh_config {
             Some(path) => zenoh::Config::from_file(path)
                 .map_err(|e| NetError::Config(format!("{}: {e}", path.display())))?,
@@ -65,7 +99,7 @@ impl NetArgs {
             c.insert_json5(key, &value)
                 .map_err(|e| NetError::Config(format!("{key} = {value}: {e}")))
         };
-        if let Some(mode) = self.mode {
+        if let Some(mode) = self.effective_mode() {
             set(
                 &mut config,
                 "mode",
@@ -103,5 +137,67 @@ impl NetArgs {
             set(&mut config, "transport/auth/usrpwd", usrpwd.to_string())?;
         }
         Ok(config)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn args() -> NetArgs {
+        NetArgs {
+            connect: vec!["tcp/127.0.0.1:7447".into()],
+            no_multicast_scouting: true,
+            ..NetArgs::default()
+        }
+    }
+
+    #[test]
+    fn the_default_is_a_client_of_a_router() {
+        let config = args().to_config().expect("valid");
+        assert_eq!(config.get_json("mode").expect("mode"), "\"client\"");
+        // Peer only when asked.
+        let peer = NetArgs {
+            mode: Some(ZenohMode::Peer),
+            listen: vec!["tcp/127.0.0.1:0".into()],
+            ..args()
+        };
+        assert_eq!(
+            peer.to_config()
+                .expect("valid")
+                .get_json("mode")
+                .expect("mode"),
+            "\"peer\""
+        );
+        assert_eq!(
+            NetArgs::loopback(None, None).effective_mode(),
+            Some(ZenohMode::Peer)
+        );
+    }
+
+    #[test]
+    fn a_client_that_cannot_reach_a_router_is_refused_with_the_flags() {
+        let listen = NetArgs {
+            listen: vec!["tcp/0.0.0.0:7447".into()],
+            ..args()
+        };
+        let e = listen
+            .to_config()
+            .expect_err("a client cannot listen")
+            .to_string();
+        assert!(e.contains("--listen") && e.contains("--mode peer"), "{e}");
+        let nowhere = NetArgs {
+            connect: Vec::new(),
+            ..args()
+        };
+        let e = nowhere.to_config().expect_err("no router").to_string();
+        assert!(e.contains("--connect") && e.contains("--mode peer"), "{e}");
+        // Scouting on: the client looks for a router itself.
+        let scouting = NetArgs {
+            connect: Vec::new(),
+            no_multicast_scouting: false,
+            ..args()
+        };
+        assert!(scouting.to_config().is_ok());
     }
 }

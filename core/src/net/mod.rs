@@ -8,13 +8,15 @@
 //!   subscribers never block the publisher and count what they reject, by cause.
 //!
 //! - [`open_router`]: the deployment router with user/password identities and a default-deny ACL
-//!   (`config/zenoh/router.json5`).
+//!   (`config/zenoh/router.json5`), generated per robot by [`AccessControl`].
 
+mod acl;
 mod args;
 mod node;
 mod router;
 mod topic;
 
+pub use acl::{AccessControl, Identity, Role};
 pub use args::{NetArgs, ZenohMode};
 pub use node::{AliveNodes, Latest, Node, RawSample, RawSubscriber, TypedPublisher, wall_clock_ns};
 pub use router::open_router;

@@ -1,15 +1,21 @@
 //! [`open_router`]: a zenoh router (the zenoh crate in router mode) for deployments — the one
-//! place identities are authenticated and the ACL is enforced (DESIGN §4).
+//! place identities are authenticated and the ACL is enforced (DESIGN §4). The ACL is generated
+//! per robot ([`AccessControl`]), never hand-written in the file.
 
 use std::path::Path;
 
 use zenoh::Wait;
 
 use super::NetError;
+use super::acl::AccessControl;
 
-/// Loads a router configuration, checks that it is one (mode `router`) and that access control
-/// is on, applies `listen` overrides, and opens the router.
-pub fn open_router(config_path: &Path, listen: &[String]) -> Result<zenoh::Session, NetError> {
+/// Loads a router configuration, checks that it is one (mode `router`) and holds no ACL rules
+/// of its own, installs `acl` (default deny), applies `listen` overrides, and opens the router.
+pub fn open_router(
+    config_path: &Path,
+    listen: &[String],
+    acl: &AccessControl,
+) -> Result<zenoh::Session, NetError> {
     let name = config_path.display();
     let mut config = zenoh::Config::from_file(config_path)
         .map_err(|e| NetError::Config(format!("{name}: {e}")))?;
@@ -19,14 +25,18 @@ pub fn open_router(config_path: &Path, listen: &[String]) -> Result<zenoh::Sessi
             "{name}: mode is {mode}, expected \"router\""
         )));
     }
-    let acl = config
-        .get_json("access_control/enabled")
-        .unwrap_or_default();
-    if acl != "true" {
+    // One source of truth for who may publish what: a rule in the file beside the generated
+    // ones would widen them unseen.
+    let rules = config.get_json("access_control/rules").unwrap_or_default();
+    if !matches!(rules.trim(), "" | "[]" | "null") {
         return Err(NetError::Config(format!(
-            "{name}: access_control.enabled is {acl}; spirit's router refuses to run without its ACL"
+            "{name}: access_control has rules of its own; spirit's router generates them per \
+             robot (--robot, --bind; --print-acl shows them): remove the file's access_control"
         )));
     }
+    config
+        .insert_json5("access_control", &acl.to_json().to_string())
+        .map_err(|e| NetError::Config(format!("{name}: generated access_control: {e}")))?;
     if !listen.is_empty() {
         let endpoints = serde_json::to_string(listen).unwrap_or_else(|_| "[]".into());
         config

@@ -226,3 +226,38 @@ fn a_record_length_beyond_the_bound_is_an_error_not_an_allocation() {
         assert!(report_bytes.starts_with(mcap::MAGIC));
     }
 }
+
+#[test]
+fn a_chunk_record_overrunning_its_chunk_is_named_by_offset_without_a_panic() {
+    // Within the length bound but past the chunk's end: the `mcap` reader would underflow; the
+    // chunk is found first and is the error, with its offset.
+    let hostile = mcap_with_message_length(1000);
+    let errors: Vec<String> = read_messages(&hostile, false)
+        .filter_map(Result::err)
+        .collect();
+    assert_eq!(errors.len(), 1, "{errors:?}");
+    assert!(
+        errors[0].contains("malformed chunk at byte") && errors[0].contains("claims 1000 bytes"),
+        "{errors:?}"
+    );
+}
+
+#[test]
+fn a_string_length_beyond_its_record_is_an_error_not_a_4_gib_reservation() {
+    // Found by `core/tests/fuzz.rs`: mcap's parser reserved a string's length as read.
+    let good = mcap_with_message_length(22 + 15);
+    let topic = b"spirit/r/test";
+    let at = good
+        .windows(topic.len())
+        .position(|x| x == topic)
+        .expect("topic in the file");
+    let mut hostile = good.clone();
+    hostile[at - 4..at].copy_from_slice(&u32::MAX.to_le_bytes());
+    let items: Vec<_> = read_messages(&hostile, false).collect();
+    let errors: Vec<&String> = items.iter().filter_map(|r| r.as_ref().err()).collect();
+    assert_eq!(errors.len(), 1, "{items:?}");
+    assert!(
+        errors[0].contains("topic claims 4294967295 bytes"),
+        "{errors:?}"
+    );
+}

@@ -138,6 +138,9 @@ pub struct Monitor {
     last_off_cause: Option<&'static str>,
     stale_outside_failures: u64,
     recoveries: Vec<Option<i64>>,
+    /// Per window: what kept guidance off between the window's end and its recovery, as time
+    /// (ns) per reason kind — the dwell and the ramp themselves not counted.
+    held_after: Vec<BTreeMap<&'static str, i64>>,
     false_switches: Vec<FalseSwitch>,
     explained_switches: BTreeMap<String, u64>,
     detections: Vec<Option<i64>>,
@@ -171,6 +174,7 @@ impl Monitor {
             last_off_cause: None,
             stale_outside_failures: 0,
             recoveries: vec![None; n],
+            held_after: vec![BTreeMap::new(); n],
             false_switches: Vec::new(),
             explained_switches: BTreeMap::new(),
             detections: vec![None; n],
@@ -189,6 +193,7 @@ impl Monitor {
     /// Takes one tick's output at `now_ns`; `estimate_correct` says whether the estimate in use
     /// is within 5°/0.1 m of the truth (the simulator knows it; `None` without an estimate).
     pub fn observe(&mut self, now_ns: i64, out: &ControlOutput, estimate_correct: Option<bool>) {
+        let dt_ns = now_ns.saturating_sub(self.end_ns).max(0);
         self.end_ns = now_ns;
         let t = now_ns - self.start_ns;
         let alpha = out.decision.alpha;
@@ -217,6 +222,23 @@ impl Monitor {
                 && alpha <= ALPHA_ASSIST
             {
                 self.recoveries[i] = Some(t - w.end_ns());
+            } else if self.recoveries[i].is_none()
+                && self.detections[i].is_some()
+                && t >= w.end_ns()
+                && t < next_onset
+            {
+                // Not back yet: why. Dwelling and ramping are the rule's own time; anything else
+                // (a wrong registration Σ caught, a stale estimate, a task-mode change) is what
+                // made this recovery slower than dwell + ramp + one frame.
+                let kind = crate::msg::convert::reason_text(&out.decision.reason).0;
+                let kind = match (kind, estimate_correct) {
+                    ("dwelling" | "below_threshold", _) => None,
+                    ("above_threshold", Some(false)) => Some("wrong_estimate_caught"),
+                    (k, _) => Some(k),
+                };
+                if let Some(kind) = kind {
+                    *self.held_after[i].entry(kind).or_insert(0) += dt_ns;
+                }
             }
         }
         // A switch is guidance turning off (α reaches 1) or on (α leaves 1: the ramp starts);
@@ -365,11 +387,16 @@ impl Monitor {
             .zip(&self.detections)
             .filter(|(w, _)| w.onset_ns <= last_t)
             .zip(&self.recoveries)
-            .map(|((w, d), r)| Detection {
+            .zip(&self.held_after)
+            .map(|(((w, d), r), held)| Detection {
                 kind: w.kind,
                 onset_s: w.onset_ns as f64 * 1e-9,
                 latency_ms: d.map(|ns| ns as f64 * 1e-6),
                 recovered_after_ms: r.map(|ns| ns as f64 * 1e-6),
+                held_after_ms: held
+                    .iter()
+                    .map(|(k, ns)| ((*k).to_string(), *ns as f64 * 1e-6))
+                    .collect(),
             })
             .collect::<Vec<_>>();
         let recovery_ms = Quantiles::of_unsorted(
@@ -491,6 +518,11 @@ pub struct Detection {
     /// End of the window → α back at ½ (ms; dwell and ramp included), `None` if guidance did
     /// not come back before the next window (or the run's end).
     pub recovered_after_ms: Option<f64>,
+    /// After the window's end, before guidance was back: how long (ms) each reason kept it off
+    /// (`reason_text` kinds; `wrong_estimate_caught` for a Σ above β on a registration the
+    /// simulator's truth calls wrong). Dwell and ramp are not in it: an empty map is a recovery
+    /// the rule alone timed.
+    pub held_after_ms: BTreeMap<String, f64>,
 }
 
 /// One task's outcome.
