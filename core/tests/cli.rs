@@ -594,3 +594,49 @@ fn the_lockstep_demo_runs_on_the_committed_learned_experts() {
         "{e}"
     );
 }
+
+#[test]
+fn certs_are_made_once_per_identity_and_never_overwritten_and_the_acl_prints() {
+    let dir = temp_dir("certs");
+    let out = ok(&[
+        "certs",
+        "--out",
+        s(&dir),
+        "--robot",
+        "r1",
+        "--bind",
+        "alice=operator:r1",
+    ]);
+    assert!(out.contains("alice"), "{out}");
+    for name in [
+        "ca",
+        "router",
+        "robot-r1",
+        "authority-r1",
+        "operator-r1",
+        "supervisor",
+        "xr",
+        "alice",
+    ] {
+        let pem = std::fs::read_to_string(dir.join(format!("{name}.pem"))).expect(name);
+        assert!(pem.starts_with("-----BEGIN CERTIFICATE-----"), "{name}");
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt as _;
+            let mode = std::fs::metadata(dir.join(format!("{name}.key")))
+                .expect("key")
+                .permissions()
+                .mode();
+            assert_eq!(mode & 0o077, 0, "{name}.key is readable by others");
+        }
+    }
+    let err = fails(&["certs", "--out", s(&dir), "--robot", "r1"]);
+    assert!(err.contains("exists"), "{err}");
+    let err = fails(&["certs", "--out", s(&dir), "--robot", "r/1"]);
+    assert!(err.contains("robot name"), "{err}");
+    // The ACL for an mTLS router names certificates, not users.
+    let acl = ok(&["router", "--print-acl", "--certificates", "--robot", "r1"]);
+    let acl: serde_json::Value = serde_json::from_str(&acl).expect("JSON");
+    assert_eq!(acl["subjects"][0]["cert_common_names"][0], "robot-r1");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use spirit_core::authority::PedalRequest;
 use spirit_core::msg::convert::pedal_to_wire;
 use spirit_core::msg::v1;
-use spirit_core::net::{AccessControl, NetArgs, Node, Topic, ZenohMode, open_router};
+use spirit_core::net::{AccessControl, NetArgs, Node, TlsArgs, Topic, ZenohMode, open_router};
 use spirit_core::runtime::free_loopback_port;
 
 fn repo_file(rel: &str) -> PathBuf {
@@ -51,6 +51,7 @@ fn client(dir: &Path, endpoint: &str, user: &str, password: &str) -> NetArgs {
         zenoh_config: None,
         user: Some(user.to_string()),
         password_file: Some(password_file),
+        tls: TlsArgs::default(),
     }
 }
 
@@ -75,7 +76,7 @@ fn the_acl_keeps_a_supervisor_off_the_pedal_and_a_wrong_password_out() {
     let dir = std::env::temp_dir().join(format!("spirit-router-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
     let endpoint = format!("tcp/127.0.0.1:{}", free_loopback_port().expect("port"));
-    let _router = open_router(
+    let (_router, _) = open_router(
         &router_config(&dir),
         std::slice::from_ref(&endpoint),
         &acl(&["r1"]),
@@ -181,7 +182,7 @@ fn clients_reconnect_when_the_router_comes_back() {
     std::fs::create_dir_all(&dir).expect("dir");
     let config = router_config(&dir);
     let endpoint = format!("tcp/127.0.0.1:{}", free_loopback_port().expect("port"));
-    let router =
+    let (router, _) =
         open_router(&config, std::slice::from_ref(&endpoint), &acl(&["rr"])).expect("router");
     let authority = Node::open(
         &client(&dir, &endpoint, "authority-rr", "change-me-authority"),
@@ -239,12 +240,13 @@ fn robot_a_cannot_publish_robot_bs_estimate_nor_operator_a_press_bs_pedal() {
     let dir = std::env::temp_dir().join(format!("spirit-router-acl-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
     let endpoint = format!("tcp/127.0.0.1:{}", free_loopback_port().expect("port"));
-    let _router = open_router(
+    let (_router, identify) = open_router(
         &router_config(&dir),
         std::slice::from_ref(&endpoint),
         &acl(&["r1", "r2"]),
     )
     .expect("router opens");
+    assert_eq!(identify, spirit_core::net::Identify::Password);
     let open = |user: &str, password: &str, robot: &str, name: &str| {
         Node::open(&client(&dir, &endpoint, user, password), robot, name)
             .unwrap_or_else(|e| panic!("{user} joins: {e}"))

@@ -12,7 +12,7 @@ use std::sync::Arc;
 
 use anyhow::{Context, bail};
 use clap::Parser;
-use spirit_core::net::{NetArgs, ZenohMode};
+use spirit_core::net::{NetArgs, TlsArgs, ZenohMode};
 use spirit_core::twin::DigitalTwin;
 use spirit_xr_bridge::foxglove_endpoint::FoxgloveEndpoint;
 use spirit_xr_bridge::hub::{Hub, open_node};
@@ -89,6 +89,10 @@ struct Args {
     /// File whose first line is the password for --user.
     #[arg(long, value_name = "FILE", requires = "user")]
     password_file: Option<PathBuf>,
+    /// TLS to a TLS router (`--connect tls/HOST:PORT`): `--tls-ca`, and for mutual TLS
+    /// `--tls-cert`/`--tls-key` (the `xr` identity's certificate from `spirit certs`).
+    #[command(flatten)]
+    tls: TlsArgs,
 }
 
 fn state_dir(args: &Args) -> anyhow::Result<PathBuf> {
@@ -152,6 +156,7 @@ fn main() -> anyhow::Result<()> {
         zenoh_config: args.zenoh_config.clone(),
         user: args.user.clone(),
         password_file: args.password_file.clone(),
+        tls: args.tls.clone(),
     };
     let twin = DigitalTwin::mockup().context("building the twin")?;
     let scene = BridgeScene::new(&twin, args.k_sigma).map_err(anyhow::Error::msg)?;

@@ -3,6 +3,7 @@
 mod ablation;
 mod ablation_plot;
 mod calibrate;
+mod certs;
 mod dataset;
 mod demo;
 mod eval;
@@ -62,8 +63,10 @@ enum Command {
     Record(record::RecordArgs),
     /// Publish a recording back onto zenoh.
     Replay(replay::ReplayArgs),
-    /// Run the deployment zenoh router (user/password identities, default-deny ACL).
+    /// Run the deployment zenoh router (user/password or mTLS identities, default-deny ACL).
     Router(router::RouterArgs),
+    /// Make a deployment's CA, router and client certificates (mutual TLS).
+    Certs(certs::CertsArgs),
 }
 
 /// Where the twin comes from: the built-in mock-up, or a directory written by `twin export`.
@@ -97,6 +100,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Train(a) => train::run(&a),
         Command::Demo(a) => demo::run(&a),
         Command::Router(a) => router::run(&a),
+        Command::Certs(a) => certs::run(&a),
         Command::Record(a) => record::run(&a),
         Command::Sim(a) => node::run(node::Role::Sim, &a),
         Command::Haptic(a) => node::run(node::Role::Haptic, &a),

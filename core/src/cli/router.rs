@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use spirit_core::net::{AccessControl, Identity};
+use spirit_core::net::{AccessControl, Identify, Identity};
 
 /// Arguments of `spirit router`.
 #[derive(Debug, clap::Args)]
@@ -28,6 +28,10 @@ pub struct RouterArgs {
     /// Print the generated access_control section (JSON, for zenoh's config) and exit.
     #[arg(long)]
     print_acl: bool,
+    /// With --print-acl: subjects by client-certificate common name (an mTLS router) instead
+    /// of user name.
+    #[arg(long = "certificates", requires = "print_acl")]
+    print_acl_for_certificates: bool,
     /// Stop after this many seconds (default: run until killed).
     #[arg(long)]
     duration: Option<f64>,
@@ -36,7 +40,12 @@ pub struct RouterArgs {
 pub fn run(args: &RouterArgs) -> anyhow::Result<()> {
     let acl = AccessControl::for_robots(&args.robots, &args.binds).map_err(anyhow::Error::msg)?;
     if args.print_acl {
-        println!("{}", serde_json::to_string_pretty(&acl.to_json())?);
+        let identify = if args.print_acl_for_certificates {
+            Identify::Certificate
+        } else {
+            Identify::Password
+        };
+        println!("{}", serde_json::to_string_pretty(&acl.to_json(identify))?);
         return Ok(());
     }
     if let Some(s) = args.duration
@@ -47,7 +56,7 @@ pub fn run(args: &RouterArgs) -> anyhow::Result<()> {
     let Some(config) = &args.config else {
         anyhow::bail!("--config FILE is required to run the router");
     };
-    let session = spirit_core::net::open_router(config, &args.listen, &acl)?;
+    let (session, identify) = spirit_core::net::open_router(config, &args.listen, &acl)?;
     let users = acl
         .identities()
         .iter()
@@ -55,9 +64,13 @@ pub fn run(args: &RouterArgs) -> anyhow::Result<()> {
         .collect::<Vec<_>>()
         .join(", ");
     eprintln!(
-        "spirit router {} running with {} (ACL default deny; identities: {users})",
+        "spirit router {} running with {} (ACL default deny; identities by {}: {users})",
         session.zid(),
-        config.display()
+        config.display(),
+        match identify {
+            Identify::Password => "user name",
+            Identify::Certificate => "client certificate (mTLS)",
+        }
     );
     match args.duration {
         Some(s) => std::thread::sleep(Duration::from_secs_f64(s)),

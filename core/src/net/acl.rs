@@ -151,6 +151,16 @@ fn check_name(what: &str, name: &str) -> Result<(), String> {
     Ok(())
 }
 
+/// How the router tells identities apart: the user name of `transport.auth.usrpwd`, or the
+/// common name of the client's TLS certificate (mTLS, `spirit certs`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Identify {
+    /// User name and password.
+    Password,
+    /// The client certificate's common name (the router has `enable_mtls`).
+    Certificate,
+}
+
 /// The identities of a deployment, turned into zenoh's `access_control` section.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct AccessControl {
@@ -199,8 +209,8 @@ impl AccessControl {
     /// zenoh's `access_control` section: default deny; per identity, subscribe and receive
     /// under its robots (`spirit/<robot>/**`, or `spirit/**` for an unbound watcher), announce
     /// liveliness only under `spirit/<robot>/alive/**`, and publish only its role's topics of
-    /// its robots.
-    pub fn to_json(&self) -> Value {
+    /// its robots. Subjects match `identify`'s attribute.
+    pub fn to_json(&self, identify: Identify) -> Value {
         let mut rules = Vec::new();
         let mut subjects = Vec::new();
         let mut policies = Vec::new();
@@ -259,7 +269,10 @@ impl AccessControl {
                     .collect();
                 rule("publish", &["ingress"], &["put"], keys);
             }
-            subjects.push(json!({ "id": i.user, "usernames": [i.user] }));
+            subjects.push(match identify {
+                Identify::Password => json!({ "id": i.user, "usernames": [i.user] }),
+                Identify::Certificate => json!({ "id": i.user, "cert_common_names": [i.user] }),
+            });
             policies.push(json!({ "rules": own, "subjects": [i.user] }));
         }
         json!({
@@ -296,7 +309,7 @@ mod tests {
     fn each_identity_publishes_only_its_roles_topics_of_its_robot() {
         let acl = AccessControl::for_robots(&["r1".into(), "r2".into()], &[])
             .expect("valid")
-            .to_json();
+            .to_json(Identify::Password);
         assert_eq!(acl["default_permission"], "deny");
         let keys = rule(&acl, "robot-r1-publish")["key_exprs"].clone();
         assert_eq!(
@@ -322,6 +335,7 @@ mod tests {
         );
         // Every identity has a subject and a policy holding exactly its own rules.
         assert_eq!(acl["subjects"].as_array().map(Vec::len), Some(8));
+        assert_eq!(acl["subjects"][0]["usernames"], json!(["robot-r1"]));
         for p in acl["policies"].as_array().expect("policies") {
             let user = p["subjects"][0].as_str().expect("user");
             for r in p["rules"].as_array().expect("rules") {
@@ -336,7 +350,7 @@ mod tests {
         assert_eq!(alice.robots, ["r1", "r3"]);
         let acl = AccessControl::for_robots(&["r1".into()], &[alice])
             .expect("valid")
-            .to_json();
+            .to_json(Identify::Password);
         assert_eq!(
             rule(&acl, "alice-publish")["key_exprs"],
             json!([
@@ -369,6 +383,18 @@ mod tests {
         // A watcher may be bound or not.
         assert!(Identity::parse("carol=supervisor").is_ok());
         assert!(Identity::parse("carol=supervisor:r2").is_ok());
+    }
+
+    #[test]
+    fn with_mtls_subjects_are_certificate_common_names() {
+        let acl = AccessControl::for_robots(&["r1".into()], &[])
+            .expect("valid")
+            .to_json(Identify::Certificate);
+        assert_eq!(
+            acl["subjects"][0],
+            json!({ "id": "robot-r1", "cert_common_names": ["robot-r1"] })
+        );
+        assert!(acl["subjects"][0].get("usernames").is_none());
     }
 
     #[test]

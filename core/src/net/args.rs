@@ -40,6 +40,25 @@ pub struct NetArgs {
     /// File whose first line is the password for --user (kept off the command line).
     #[arg(long, value_name = "FILE", requires = "user")]
     pub password_file: Option<PathBuf>,
+    /// TLS to the router (`tls/HOST:PORT` endpoints).
+    #[command(flatten)]
+    pub tls: TlsArgs,
+}
+
+/// TLS flags for a client of a TLS router (zenoh's `transport.link.tls`; `spirit certs` makes
+/// the files).
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct TlsArgs {
+    /// The deployment's CA certificate (PEM) the router's certificate must chain to.
+    #[arg(long, value_name = "FILE")]
+    pub tls_ca: Option<PathBuf>,
+    /// This identity's client certificate (PEM; its common name is the identity the router's
+    /// ACL knows): mutual TLS. Needs --tls-key and --tls-ca.
+    #[arg(long, value_name = "FILE", requires_all = ["tls_key", "tls_ca"])]
+    pub tls_cert: Option<PathBuf>,
+    /// The client certificate's private key (PEM).
+    #[arg(long, value_name = "FILE", requires = "tls_cert")]
+    pub tls_key: Option<PathBuf>,
 }
 
 impl NetArgs {
@@ -53,6 +72,7 @@ impl NetArgs {
             zenoh_config: None,
             user: None,
             password_file: None,
+            tls: TlsArgs::default(),
         }
     }
 
@@ -135,6 +155,28 @@ impl NetArgs {
             }
             let usrpwd = serde_json::json!({ "user": user, "password": password });
             set(&mut config, "transport/auth/usrpwd", usrpwd.to_string())?;
+        }
+        let tls = [
+            ("root_ca_certificate", &self.tls.tls_ca, "--tls-ca"),
+            ("connect_certificate", &self.tls.tls_cert, "--tls-cert"),
+            ("connect_private_key", &self.tls.tls_key, "--tls-key"),
+        ];
+        for (key, path, flag) in tls {
+            if let Some(path) = path {
+                // zenoh reads the files only when it connects; a wrong path is named now.
+                if !path.is_file() {
+                    return Err(NetError::Config(format!(
+                        "{flag} {}: no such file",
+                        path.display()
+                    )));
+                }
+                let value = serde_json::to_string(&path.display().to_string())
+                    .unwrap_or_else(|_| "\"\"".into());
+                set(&mut config, &format!("transport/link/tls/{key}"), value)?;
+            }
+        }
+        if self.tls.tls_cert.is_some() {
+            set(&mut config, "transport/link/tls/enable_mtls", "true".into())?;
         }
         Ok(config)
     }

@@ -8,16 +8,19 @@
 //!   subscribers never block the publisher and count what they reject, by cause.
 //!
 //! - [`open_router`]: the deployment router with user/password identities and a default-deny ACL
-//!   (`config/zenoh/router.json5`), generated per robot by [`AccessControl`].
+//!   (`config/zenoh/router.json5`), generated per robot by [`AccessControl`]; over TLS with
+//!   client certificates (`config/zenoh/router-tls.json5`, [`Certificates`]).
 
 mod acl;
 mod args;
+mod certs;
 mod node;
 mod router;
 mod topic;
 
-pub use acl::{AccessControl, Identity, Role};
-pub use args::{NetArgs, ZenohMode};
+pub use acl::{AccessControl, Identify, Identity, Role};
+pub use args::{NetArgs, TlsArgs, ZenohMode};
+pub use certs::{Certificates, IssuedCert};
 pub use node::{AliveNodes, Latest, Node, RawSample, RawSubscriber, TypedPublisher, wall_clock_ns};
 pub use router::open_router;
 pub use topic::Topic;

@@ -7,15 +7,17 @@ use std::path::Path;
 use zenoh::Wait;
 
 use super::NetError;
-use super::acl::AccessControl;
+use super::acl::{AccessControl, Identify};
 
 /// Loads a router configuration, checks that it is one (mode `router`) and holds no ACL rules
-/// of its own, installs `acl` (default deny), applies `listen` overrides, and opens the router.
+/// of its own, installs `acl` (default deny; identities by client certificate when the file
+/// turns on mTLS, by user name otherwise), applies `listen` overrides, and opens the router.
+/// Returns the session and how identities are told apart.
 pub fn open_router(
     config_path: &Path,
     listen: &[String],
     acl: &AccessControl,
-) -> Result<zenoh::Session, NetError> {
+) -> Result<(zenoh::Session, Identify), NetError> {
     let name = config_path.display();
     let mut config = zenoh::Config::from_file(config_path)
         .map_err(|e| NetError::Config(format!("{name}: {e}")))?;
@@ -34,8 +36,16 @@ pub fn open_router(
              robot (--robot, --bind; --print-acl shows them): remove the file's access_control"
         )));
     }
+    let mtls = config
+        .get_json("transport/link/tls/enable_mtls")
+        .unwrap_or_default();
+    let identify = if mtls.trim() == "true" {
+        Identify::Certificate
+    } else {
+        Identify::Password
+    };
     config
-        .insert_json5("access_control", &acl.to_json().to_string())
+        .insert_json5("access_control", &acl.to_json(identify).to_string())
         .map_err(|e| NetError::Config(format!("{name}: generated access_control: {e}")))?;
     if !listen.is_empty() {
         let endpoints = serde_json::to_string(listen).unwrap_or_else(|_| "[]".into());
@@ -43,5 +53,5 @@ pub fn open_router(
             .insert_json5("listen/endpoints", &endpoints)
             .map_err(|e| NetError::Config(format!("listen {endpoints}: {e}")))?;
     }
-    Ok(zenoh::open(config).wait()?)
+    Ok((zenoh::open(config).wait()?, identify))
 }
