@@ -170,16 +170,18 @@ fn header_err(line: usize, message: impl Into<String>) -> PlyError {
     }
 }
 
+#[deny(clippy::indexing_slicing)]
 fn parse_header(bytes: &[u8]) -> Result<Header, PlyError> {
     let mut pos = 0;
     let mut line_no = 0;
     let mut encoding = None;
     let mut elements: Vec<Element> = Vec::new();
     loop {
-        let Some(end) = bytes[pos..].iter().position(|&b| b == b'\n') else {
+        let rest = bytes.get(pos..).unwrap_or_default();
+        let Some(end) = rest.iter().position(|&b| b == b'\n') else {
             return Err(header_err(line_no + 1, "file ends before 'end_header'"));
         };
-        let raw = &bytes[pos..pos + end];
+        let raw = rest.get(..end).unwrap_or_default();
         pos += end + 1;
         line_no += 1;
         let line = std::str::from_utf8(raw)
@@ -268,22 +270,29 @@ struct Body<'a> {
     encoding: Encoding,
 }
 
+/// `b` as an array of `N` bytes (zeros if its length is not `N`).
+fn arr<const N: usize>(b: &[u8]) -> [u8; N] {
+    b.try_into().unwrap_or([0; N])
+}
+
+#[deny(clippy::indexing_slicing)]
 impl Body<'_> {
     /// The next value, `Ok(None)` at the end of the data, `Err` on a malformed value.
     fn next(&mut self, ty: Scalar) -> Result<Option<f64>, String> {
         match self.encoding {
             Encoding::Ascii => {
-                while self.pos < self.bytes.len() && self.bytes[self.pos].is_ascii_whitespace() {
+                let space = |b: Option<&u8>| b.map(u8::is_ascii_whitespace);
+                while space(self.bytes.get(self.pos)) == Some(true) {
                     self.pos += 1;
                 }
                 let start = self.pos;
-                while self.pos < self.bytes.len() && !self.bytes[self.pos].is_ascii_whitespace() {
+                while space(self.bytes.get(self.pos)) == Some(false) {
                     self.pos += 1;
                 }
                 if start == self.pos {
                     return Ok(None);
                 }
-                let tok = std::str::from_utf8(&self.bytes[start..self.pos])
+                let tok = std::str::from_utf8(self.bytes.get(start..self.pos).unwrap_or_default())
                     .map_err(|_| "value is not text".to_string())?;
                 tok.parse::<f64>()
                     .map(Some)
@@ -295,17 +304,16 @@ impl Body<'_> {
                     return Ok(None);
                 };
                 self.pos += n;
+                // `b` has the type's size (the `get` above): `arr` cannot miss.
                 Ok(Some(match ty {
-                    Scalar::I8 => f64::from(b[0] as i8),
-                    Scalar::U8 => f64::from(b[0]),
-                    Scalar::I16 => f64::from(i16::from_le_bytes([b[0], b[1]])),
-                    Scalar::U16 => f64::from(u16::from_le_bytes([b[0], b[1]])),
-                    Scalar::I32 => f64::from(i32::from_le_bytes([b[0], b[1], b[2], b[3]])),
-                    Scalar::U32 => f64::from(u32::from_le_bytes([b[0], b[1], b[2], b[3]])),
-                    Scalar::F32 => f64::from(f32::from_le_bytes([b[0], b[1], b[2], b[3]])),
-                    Scalar::F64 => {
-                        f64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]])
-                    }
+                    Scalar::I8 => f64::from(i8::from_le_bytes(arr(b))),
+                    Scalar::U8 => f64::from(u8::from_le_bytes(arr(b))),
+                    Scalar::I16 => f64::from(i16::from_le_bytes(arr(b))),
+                    Scalar::U16 => f64::from(u16::from_le_bytes(arr(b))),
+                    Scalar::I32 => f64::from(i32::from_le_bytes(arr(b))),
+                    Scalar::U32 => f64::from(u32::from_le_bytes(arr(b))),
+                    Scalar::F32 => f64::from(f32::from_le_bytes(arr(b))),
+                    Scalar::F64 => f64::from_le_bytes(arr(b)),
                 }))
             }
         }
@@ -313,6 +321,7 @@ impl Body<'_> {
 }
 
 /// Parses a whole PLY file held in memory.
+#[deny(clippy::indexing_slicing)]
 pub fn parse_ply(bytes: &[u8]) -> Result<PlyData, PlyError> {
     let header = parse_header(bytes)?;
     let mut body = Body {
@@ -370,10 +379,10 @@ pub fn parse_ply(bytes: &[u8]) -> Result<PlyData, PlyError> {
                 row,
                 message,
             };
-            for (k, prop) in element.properties.iter().enumerate() {
+            for (value, prop) in row_values.iter_mut().zip(&element.properties) {
                 match prop {
                     Property::Scalar { ty, .. } => {
-                        row_values[k] = body.next(*ty).map_err(body_err)?.ok_or_else(truncated)?;
+                        *value = body.next(*ty).map_err(body_err)?.ok_or_else(truncated)?;
                     }
                     Property::List { name, count, item } => {
                         let n = body.next(*count).map_err(body_err)?.ok_or_else(truncated)?;
@@ -387,8 +396,13 @@ pub fn parse_ply(bytes: &[u8]) -> Result<PlyData, PlyError> {
                         if element.name == "face"
                             && (name == "vertex_indices" || name == "vertex_index")
                         {
-                            for i in 1..list.len().saturating_sub(1) {
-                                let tri = [list[0], list[i], list[i + 1]];
+                            let (first, rest) = list.split_first().unwrap_or((&0.0, &[]));
+                            for pair in rest.windows(2) {
+                                let tri = [
+                                    *first,
+                                    pair.first().copied().unwrap_or(-1.0),
+                                    pair.last().copied().unwrap_or(-1.0),
+                                ];
                                 let mut out = [0u32; 3];
                                 for (slot, &v) in out.iter_mut().zip(&tri) {
                                     if v < 0.0 || v.fract() != 0.0 || v >= data.points.len() as f64
@@ -409,7 +423,9 @@ pub fn parse_ply(bytes: &[u8]) -> Result<PlyData, PlyError> {
                 }
             }
             if is_vertex {
-                let get = |idx: [Option<usize>; 3]| idx.map(|i| i.map_or(0.0, |i| row_values[i]));
+                let get = |idx: [Option<usize>; 3]| {
+                    idx.map(|i| i.and_then(|i| row_values.get(i).copied()).unwrap_or(0.0))
+                };
                 let [x, y, z] = get(xyz);
                 data.points.push(Point3::new(x, y, z));
                 if let Some(ns) = data.normals.as_mut() {
@@ -418,7 +434,7 @@ pub fn parse_ply(bytes: &[u8]) -> Result<PlyData, PlyError> {
                 }
                 if let Some(cs) = data.colors.as_mut() {
                     let float_colour = rgb.iter().flatten().any(|&i| {
-                        matches!(element.properties[i], Property::Scalar { ty, .. } if ty.is_float())
+                        matches!(element.properties.get(i), Some(Property::Scalar { ty, .. }) if ty.is_float())
                     });
                     let scale = if float_colour { 255.0 } else { 1.0 };
                     cs.push(get(rgb).map(|v| (v * scale).round().clamp(0.0, 255.0) as u8));

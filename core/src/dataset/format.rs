@@ -11,8 +11,13 @@
 //! trailer  8 bytes  sample count u32 · "END!"
 //! ```
 //!
+//! The reader indexes nothing it read (clippy's `indexing_slicing` is denied here): every
+//! access is checked, every count bounded by the bytes left.
+//!
 //! Another version, a bad magic, a header that does not parse, a count that disagrees with the
 //! trailer or a file cut anywhere is an error that says which and where.
+
+#![deny(clippy::indexing_slicing)]
 
 use nalgebra::{Isometry3, Matrix4, Point3};
 
@@ -130,12 +135,9 @@ pub enum DatasetError {
 
 fn pose_to_row_major(pose: &Isometry3<f64>) -> [f64; 16] {
     let m = pose.to_homogeneous();
+    // Row-major: the transpose's column-major storage.
     let mut out = [0.0; 16];
-    for r in 0..4 {
-        for c in 0..4 {
-            out[r * 4 + c] = m[(r, c)];
-        }
-    }
+    out.copy_from_slice(m.transpose().as_slice());
     out
 }
 
@@ -186,14 +188,24 @@ impl<'a> Reader<'a> {
                 what: what(),
             });
         };
-        let s = &self.bytes[self.at..end];
+        let s = self.bytes.get(self.at..end).unwrap_or_default();
         self.at = end;
         Ok(s)
     }
 
+    /// The next `N` bytes as an array.
+    fn array<const N: usize>(
+        &mut self,
+        what: impl FnOnce() -> String,
+    ) -> Result<[u8; N], DatasetError> {
+        let b = self.take(N, what)?;
+        Ok(std::array::from_fn(|k| {
+            b.get(k).copied().unwrap_or_default()
+        }))
+    }
+
     fn u32(&mut self, what: impl FnOnce() -> String) -> Result<u32, DatasetError> {
-        let b = self.take(4, what)?;
-        Ok(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        Ok(u32::from_le_bytes(self.array(what)?))
     }
 }
 
@@ -203,7 +215,7 @@ pub fn decode(bytes: &[u8]) -> Result<ModeDataset, DatasetError> {
     let magic = r
         .take(8, || "the magic".into())
         .map_err(|_| DatasetError::Magic {
-            found: bytes[..bytes.len().min(8)].to_vec(),
+            found: bytes.iter().take(8).copied().collect(),
         })?;
     if magic != MAGIC {
         return Err(DatasetError::Magic {
@@ -243,7 +255,7 @@ pub fn decode(bytes: &[u8]) -> Result<ModeDataset, DatasetError> {
     }
     let mut samples = Vec::with_capacity(count);
     for i in 0..count {
-        let split_byte = r.take(1, || format!("sample {i} of {count}: its split"))?[0];
+        let [split_byte] = r.array(|| format!("sample {i} of {count}: its split"))?;
         let split = Split::from_byte(split_byte).ok_or_else(|| DatasetError::Invalid {
             sample: i,
             problem: format!("split byte {split_byte} is not 0, 1 or 2"),
@@ -253,8 +265,8 @@ pub fn decode(bytes: &[u8]) -> Result<ModeDataset, DatasetError> {
         for (k, pose) in poses.iter_mut().enumerate() {
             let raw = r.take(128, || format!("sample {i}: pose {k}"))?;
             let mut v = [0.0; 16];
-            for (j, c) in raw.chunks_exact(8).enumerate() {
-                v[j] = f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]);
+            for (slot, c) in v.iter_mut().zip(raw.chunks_exact(8)) {
+                *slot = f64::from_le_bytes(c.try_into().unwrap_or_default());
             }
             *pose = isometry_from_matrix(&Matrix4::from_row_slice(&v)).map_err(|e| {
                 DatasetError::Invalid {
@@ -268,8 +280,11 @@ pub fn decode(bytes: &[u8]) -> Result<ModeDataset, DatasetError> {
         })?;
         let mut points = Vec::with_capacity(n);
         for c in raw.chunks_exact(12) {
-            let f = |o: usize| f32::from_le_bytes([c[o], c[o + 1], c[o + 2], c[o + 3]]);
-            let p = Point3::new(f(0), f(4), f(8));
+            let mut xyz = c
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes(b.try_into().unwrap_or_default()));
+            let mut next = || xyz.next().unwrap_or(f32::NAN);
+            let p = Point3::new(next(), next(), next());
             if !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite()) {
                 return Err(DatasetError::Invalid {
                     sample: i,

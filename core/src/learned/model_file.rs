@@ -181,6 +181,7 @@ pub fn encode(expert: &Expert) -> Result<Vec<u8>, ModelFileError> {
         .map_err(|e| ModelFileError::Safetensors(e.to_string()))
 }
 
+#[deny(clippy::indexing_slicing)]
 fn read_tensor(
     st: &SafeTensors<'_>,
     name: &str,
@@ -201,12 +202,12 @@ fn read_tensor(
         Dtype::F32 => view
             .data()
             .chunks_exact(4)
-            .map(|c| f64::from(f32::from_le_bytes([c[0], c[1], c[2], c[3]])))
+            .map(|c| f64::from(f32::from_le_bytes(c.try_into().unwrap_or_default())))
             .collect(),
         _ => view
             .data()
             .chunks_exact(8)
-            .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
+            .map(|c| f64::from_le_bytes(c.try_into().unwrap_or_default()))
             .collect(),
     };
     if values.iter().any(|v| !v.is_finite()) {
@@ -217,6 +218,7 @@ fn read_tensor(
 
 /// Reads an expert from safetensors bytes, checking format, version, mode count, every tensor's
 /// type and shape, and finiteness; then rebuilds its GP posterior.
+#[deny(clippy::indexing_slicing)]
 pub fn decode(bytes: &[u8]) -> Result<Expert, ModelFileError> {
     let (_, metadata) = SafeTensors::read_metadata(bytes)
         .map_err(|e| ModelFileError::Safetensors(e.to_string()))?;
@@ -258,8 +260,16 @@ pub fn decode(bytes: &[u8]) -> Result<Expert, ModelFileError> {
     for (name, _, _) in layer_shapes() {
         let (ws, w) = read_tensor(&st, &format!("{name}.weight"), Dtype::F32, 2)?;
         let (_, b) = read_tensor(&st, &format!("{name}.bias"), Dtype::F32, 1)?;
+        // Rank 2 was checked, and safetensors checks the bytes against the shape.
+        let (&[rows, cols], true) = (ws.as_slice(), w.len() == ws.iter().product::<usize>()) else {
+            return Err(ModelFileError::Tensor {
+                name: format!("{name}.weight"),
+                found: format!("shape {ws:?} with {} values", w.len()),
+                expected: "a matrix".into(),
+            });
+        };
         dense.push(Dense {
-            w: DMatrix::from_row_slice(ws[0], ws[1], &w),
+            w: DMatrix::from_row_slice(rows, cols, &w),
             b: DVector::from_vec(b),
         });
     }
@@ -272,10 +282,17 @@ pub fn decode(bytes: &[u8]) -> Result<Expert, ModelFileError> {
     let head = [next()?, next()?, next()?];
     let net = Regressor::new(encoder, head)?;
     let (gs, g) = read_tensor(&st, "gp.train_global", Dtype::F64, 2)?;
-    if gs[1] != GLOBAL_DIM || gs[0] == 0 {
+    let &[rows, cols] = gs.as_slice() else {
         return Err(ModelFileError::Tensor {
             name: "gp.train_global".into(),
-            found: format!("{} × {}", gs[0], gs[1]),
+            found: format!("shape {gs:?}"),
+            expected: format!("N × {GLOBAL_DIM} with N > 0"),
+        });
+    };
+    if cols != GLOBAL_DIM || rows == 0 {
+        return Err(ModelFileError::Tensor {
+            name: "gp.train_global".into(),
+            found: format!("{rows} × {cols}"),
             expected: format!("N × {GLOBAL_DIM} with N > 0"),
         });
     }

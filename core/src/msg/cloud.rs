@@ -1,5 +1,7 @@
 //! [`PointCloud`] ↔ `foxglove.PointCloud` (packed float32 x, y, z; 12-byte stride), the schema
-//! the Foxglove app and our console both draw.
+//! the Foxglove app and our console both draw. The decoder indexes nothing it read.
+
+#![deny(clippy::indexing_slicing)]
 
 use foxglove::messages::packed_element_field::NumericType;
 use foxglove::messages::{PackedElementField, PointCloud as FoxgloveCloud, Timestamp};
@@ -94,18 +96,22 @@ pub fn cloud_from_foxglove(m: &FoxgloveCloud) -> Result<PointCloud, MsgError> {
                 ),
             ));
         }
-        axes[k] = (f.offset as usize, size);
+        if let Some(axis) = axes.get_mut(k) {
+            *axis = (f.offset as usize, size);
+        }
     }
     let points = m
         .data
         .chunks_exact(stride)
         .map(|row| {
+            // In the stride by the checks above; a miss would be NaN (a dropped point), never
+            // a panic.
             let read = |(offset, size): (usize, usize)| {
-                let b = &row[offset..offset + size];
-                if size == 4 {
-                    f64::from(f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-                } else {
-                    f64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]])
+                let b = row.get(offset..offset + size).unwrap_or_default();
+                match (<[u8; 4]>::try_from(b), <[u8; 8]>::try_from(b)) {
+                    (Ok(b), _) => f64::from(f32::from_le_bytes(b)),
+                    (_, Ok(b)) => f64::from_le_bytes(b),
+                    _ => f64::NAN,
                 }
             };
             Point3::new(read(axes[0]), read(axes[1]), read(axes[2]))

@@ -1,4 +1,7 @@
 //! [`read_messages`]: the messages of a recording in file order, every record length bounded.
+//! Nothing read is indexed (clippy's `indexing_slicing` is denied here).
+
+#![deny(clippy::indexing_slicing)]
 
 use mcap::sans_io::LinearReaderOptions;
 
@@ -43,7 +46,7 @@ pub fn read_messages(
     // chunk is the stream's error, after every message before it.
     let bad_chunk = first_overrunning_chunk(bytes);
     let bytes = match &bad_chunk {
-        Some((offset, _)) => &bytes[..*offset],
+        Some((offset, _)) => bytes.get(..*offset).unwrap_or_default(),
         None => bytes,
     };
     let mut bad_chunk = bad_chunk.map(|(_, why)| why);
@@ -98,10 +101,11 @@ fn next_message(
         };
         match event {
             LinearReadEvent::ReadRequest(need) => {
-                let n = need.min(bytes.len() - *fed);
-                reader.insert(n).copy_from_slice(&bytes[*fed..*fed + n]);
-                reader.notify_read(n);
-                *fed += n;
+                let chunk = bytes.get(*fed..).unwrap_or_default();
+                let chunk = chunk.get(..need.min(chunk.len())).unwrap_or_default();
+                reader.insert(chunk.len()).copy_from_slice(chunk);
+                reader.notify_read(chunk.len());
+                *fed += chunk.len();
             }
             LinearReadEvent::Record { opcode, data } => {
                 if opcode == op::DATA_END {
@@ -182,11 +186,14 @@ fn check_nested_lengths(opcode: u8, body: &[u8]) -> Result<(), String> {
         Ok(())
     };
     // A u32 length, then that many bytes: returns the bytes' range.
+    let u32_at = |at: usize| -> Option<usize> {
+        let b: [u8; 4] = body.get(at..at.checked_add(4)?)?.try_into().ok()?;
+        Some(u32::from_le_bytes(b) as usize)
+    };
     let prefixed = |at: &mut usize, field: &str| -> Result<std::ops::Range<usize>, String> {
-        let Some(len) = body.get(*at..*at + 4) else {
+        let Some(len) = u32_at(*at) else {
             return Err(format!("{name} record ends before its {field} length"));
         };
-        let len = u32::from_le_bytes([len[0], len[1], len[2], len[3]]) as usize;
         let start = *at + 4;
         if body.len() - start < len {
             return Err(format!(
@@ -212,11 +219,9 @@ fn check_nested_lengths(opcode: u8, body: &[u8]) -> Result<(), String> {
             let mut inner = map.start;
             while inner < map.end {
                 for field in ["metadata key", "metadata value"] {
-                    let Some(len) = body.get(inner..inner + 4).filter(|_| inner + 4 <= map.end)
-                    else {
+                    let Some(len) = u32_at(inner).filter(|_| inner + 4 <= map.end) else {
                         return Err(format!("channel record: {field} runs past the metadata"));
                     };
-                    let len = u32::from_le_bytes([len[0], len[1], len[2], len[3]]) as usize;
                     if map.end - (inner + 4) < len {
                         return Err(format!(
                             "channel record: {field} claims {len} bytes, {} are left in the metadata",
