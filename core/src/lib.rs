@@ -15,8 +15,9 @@
 //!    [`uncertainty`] — GP posteriors, aleatoric fit, conformal, metrics (pure numerics).
 //! 5. [`learned`] — the regressor, its NTK Jacobians, candle training, experts and the gate.
 //!
-//! Layer 6, [`msg`], holds the wire types (protobuf) and their conversions; layer 7, [`record`],
-//! writes them to MCAP and [`net`] carries them over zenoh.
+//! Layer 6, [`msg`], holds the wire types (protobuf) and their conversions, and [`viewer`] what
+//! every viewer derives from them (the sensor-pose history so far); layer 7, [`record`], writes
+//! them to MCAP and [`net`] carries them over zenoh. [`fuzz`] is the decoders' shared mutator.
 //!
 //! Everything here is pure: no I/O beyond the explicit file readers and writers in
 //! [`cloud::ply`] and [`twin::mesh_io`], no clocks, no threads other than rayon's pool.
@@ -38,3 +39,4 @@ pub mod sim;
 pub mod task_mode;
 pub mod twin;
 pub mod uncertainty;
+pub mod viewer;

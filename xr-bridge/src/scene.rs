@@ -6,8 +6,6 @@
 //! are built by the same core functions the authority node and the console use
 //! (`runtime::fixture_target`, `lie::covariance_glyph::estimate_glyphs`).
 
-use std::collections::VecDeque;
-
 use foxglove::messages::{CompressedImage, PointCloud as FoxgloveCloud};
 use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion};
 use spirit_core::authority::EstimateInput;
@@ -21,6 +19,7 @@ use spirit_core::runtime::fixture_target;
 use spirit_core::sim::{HapticSnapshot, RobotSnapshot, TaskTolerances};
 use spirit_core::task_mode::TaskMode;
 use spirit_core::twin::DigitalTwin;
+use spirit_core::viewer::SensorPoseHistory;
 
 use crate::protocol::{
     CameraFrame, CloudMessage, EllipsoidId, EllipsoidMessage, EventMessage, Mesh, PoseId,
@@ -81,7 +80,7 @@ pub struct BridgeScene {
     k_sigma: f64,
     twin_mesh: Mesh,
     robot: Option<RobotSnapshot>,
-    sensor_history: VecDeque<(i64, Isometry3<f64>)>,
+    sensor_history: SensorPoseHistory,
     hand: Option<HapticSnapshot>,
     estimate: Option<EstimateState>,
     authority: Option<v1::AuthorityState>,
@@ -107,7 +106,7 @@ impl BridgeScene {
             k_sigma,
             twin_mesh,
             robot: None,
-            sensor_history: VecDeque::with_capacity(SENSOR_HISTORY),
+            sensor_history: SensorPoseHistory::new(SENSOR_HISTORY),
             hand: None,
             estimate: None,
             authority: None,
@@ -154,11 +153,7 @@ impl BridgeScene {
                 check(v1::RobotState::SCHEMA_NAME)?;
                 let m: v1::RobotState = decode(payload).map_err(msg_err)?;
                 let r = robot_state_from_wire(&m).map_err(msg_err)?;
-                if self.sensor_history.len() == SENSOR_HISTORY {
-                    self.sensor_history.pop_front();
-                }
-                self.sensor_history
-                    .push_back((r.stamp_ns, r.world_from_sensor));
+                self.sensor_history.insert(r.stamp_ns, r.world_from_sensor);
                 let stamp = r.stamp_ns;
                 self.robot = Some(r);
                 Ok(vec![(stamp, self.poses())])
@@ -225,16 +220,9 @@ impl BridgeScene {
         }
     }
 
+    /// Core's [`SensorPoseHistory`], as the console's: nearest stamp, newest if unstamped.
     fn world_from_sensor_at(&self, stamp_ns: i64) -> Option<Isometry3<f64>> {
-        if stamp_ns == 0 {
-            // An unstamped sample: the newest pose is the best guess.
-            return self.sensor_history.back().map(|(_, w)| *w);
-        }
-        self.sensor_history
-            .iter()
-            .rev()
-            .min_by_key(|(t, _)| (t - stamp_ns).unsigned_abs())
-            .map(|(_, w)| *w)
+        self.sensor_history.world_from_sensor_at(stamp_ns)
     }
 
     /// `(world_from_partition, s_a)` of the latest estimate, if it and a robot state exist.

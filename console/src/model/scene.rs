@@ -15,8 +15,10 @@ use spirit_core::authority::{EstimateInput, GuidancePhase, PedalRequest};
 use spirit_core::cloud::PointCloud;
 use spirit_core::msg::convert::{guidance_phase_from_wire, stamp_ns, task_mode_from_wire};
 use spirit_core::msg::{MsgError, v1};
-use spirit_core::sim::{HapticSnapshot, RobotSnapshot, TaskTolerances, twin_goal};
+use spirit_core::runtime::fixture_target;
+use spirit_core::sim::{HapticSnapshot, RobotSnapshot, TaskTolerances};
 use spirit_core::task_mode::TaskMode;
+use spirit_core::viewer::SensorPoseHistory;
 
 use super::twin_view::TwinView;
 use spirit_core::lie::covariance_glyph::GlyphError;
@@ -190,7 +192,7 @@ pub struct SceneState {
     pub cloud_world_from_sensor: Option<Isometry3<f64>>,
     /// Latest robot state.
     pub robot: Option<RobotSnapshot>,
-    robot_history: VecDeque<(i64, Isometry3<f64>)>,
+    robot_history: SensorPoseHistory,
     /// Latest estimate.
     pub estimate: Option<EstimateView>,
     /// Latest authority state.
@@ -215,7 +217,7 @@ impl SceneState {
             registered_cloud: None,
             cloud_world_from_sensor: None,
             robot: None,
-            robot_history: VecDeque::new(),
+            robot_history: SensorPoseHistory::new(ROBOT_HISTORY),
             estimate: None,
             authority: None,
             haptic: None,
@@ -251,16 +253,7 @@ impl SceneState {
 
     /// A new robot state.
     pub fn set_robot(&mut self, r: RobotSnapshot) {
-        if self.robot_history.len() == ROBOT_HISTORY {
-            self.robot_history.pop_front();
-        }
-        // Kept in stamp order (a reordered state is slotted in after equal stamps), so the pose
-        // at a stamp is a binary search, not a scan per 1 kHz message.
-        let at = self
-            .robot_history
-            .partition_point(|&(t, _)| t <= r.stamp_ns);
-        self.robot_history
-            .insert(at, (r.stamp_ns, r.world_from_sensor));
+        self.robot_history.insert(r.stamp_ns, r.world_from_sensor);
         if self.cloud_world_from_sensor.is_none()
             && let Some(c) = &self.cloud
         {
@@ -282,9 +275,10 @@ impl SceneState {
         self.cloud_generation += 1;
     }
 
-    /// `world_from_sensor` of the robot state nearest to `stamp_ns`.
+    /// `world_from_sensor` of the robot state nearest to `stamp_ns` (the newest for an
+    /// unstamped sample: core's [`SensorPoseHistory`], the bridge's too).
     pub fn world_from_sensor_at(&self, stamp_ns: i64) -> Option<Isometry3<f64>> {
-        nearest_in_stamp_order(&self.robot_history, stamp_ns).map(|i| self.robot_history[i].1)
+        self.robot_history.world_from_sensor_at(stamp_ns)
     }
 
     /// The active mode: the estimate's, else the authority's, else the robot's.
@@ -307,11 +301,14 @@ impl SceneState {
     /// The perceived fixture target `s_a` (world), as the authority node builds it.
     pub fn fixture_target(&self) -> Option<Isometry3<f64>> {
         let e = self.estimate.as_ref()?;
-        let mode = e.input.mode;
-        let valve = self.robot.as_ref().map_or(0.0, |r| r.valve_angle_rad);
-        let goal = twin_goal(mode, valve, &TaskTolerances::default());
-        let partition_from_goal = self.twin.world_from_partition[mode.index()].inverse() * goal;
-        Some(self.perceived_world_from_partition()? * partition_from_goal)
+        // The authority's own formula (and the bridge's): what is drawn is what it applies.
+        Some(fixture_target(
+            &self.twin.world_from_partition,
+            &e.partition_from_sensor,
+            self.robot.as_ref()?,
+            e.input.mode,
+            &TaskTolerances::default(),
+        ))
     }
 
     /// Tool → fixture target: (translation m, rotation angle rad).
@@ -344,69 +341,5 @@ impl SceneState {
             c,
             self.twin.world_from_partition[e.input.mode.index()] * e.partition_from_sensor,
         ))
-    }
-}
-
-/// Index of the entry of `history` (sorted by stamp) nearest to `stamp_ns`; of equally near
-/// ones the oldest, as a scan would pick. O(log n).
-fn nearest_in_stamp_order<T>(history: &VecDeque<(i64, T)>, stamp_ns: i64) -> Option<usize> {
-    let first_at_or_after = history.partition_point(|(t, _)| *t < stamp_ns);
-    let before = first_at_or_after.checked_sub(1).map(|i| {
-        let t = history[i].0;
-        history.partition_point(|(u, _)| *u < t)
-    });
-    let after = (first_at_or_after < history.len()).then_some(first_at_or_after);
-    let distance = |i: usize| history[i].0.abs_diff(stamp_ns);
-    match (before, after) {
-        (Some(b), Some(a)) => Some(if distance(b) <= distance(a) { b } else { a }),
-        (b, a) => b.or(a),
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn nearest_stamp_matches_a_scan() {
-        // Seeded stamps with duplicates and reordering, inserted the way `set_robot` does.
-        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            state
-        };
-        let mut history: VecDeque<(i64, usize)> = VecDeque::new();
-        let mut arrivals: Vec<(i64, usize)> = Vec::new();
-        for id in 0..400 {
-            let stamp = (next() % 200) as i64 * 5;
-            let at = history.partition_point(|&(t, _)| t <= stamp);
-            history.insert(at, (stamp, id));
-            arrivals.push((stamp, id));
-            assert!(
-                history
-                    .iter()
-                    .zip(history.iter().skip(1))
-                    .all(|(a, b)| a.0 <= b.0)
-            );
-            for _ in 0..5 {
-                let query = (next() % 1100) as i64 - 50;
-                let got = nearest_in_stamp_order(&history, query).map(|i| history[i]);
-                // The scan the old code did, over arrival order: among equally near stamps the
-                // oldest stamp, and of equal stamps the one that arrived first.
-                let best = arrivals.iter().map(|a| a.0.abs_diff(query)).min();
-                let scan = arrivals
-                    .iter()
-                    .filter(|a| Some(a.0.abs_diff(query)) == best)
-                    .min_by_key(|a| (a.0, a.1))
-                    .copied();
-                assert_eq!(got, scan, "query {query}");
-            }
-        }
-        assert_eq!(
-            nearest_in_stamp_order(&VecDeque::<(i64, ())>::new(), 5),
-            None
-        );
     }
 }
