@@ -108,6 +108,16 @@ impl Mutator {
     }
 }
 
+/// Each target's time budget: `SPIRIT_FUZZ_SECS` (seconds, positive) if set, else `default`.
+/// The test command keeps the default; longer runs set the variable.
+pub fn budget_from_env(default: Duration) -> Duration {
+    std::env::var("SPIRIT_FUZZ_SECS")
+        .ok()
+        .and_then(|s| s.parse::<f64>().ok())
+        .filter(|s| s.is_finite() && *s > 0.0)
+        .map_or(default, Duration::from_secs_f64)
+}
+
 /// What one target's run did.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FuzzReport {

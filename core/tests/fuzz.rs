@@ -96,15 +96,6 @@ fn peak_of<T>(f: impl FnOnce() -> T) -> (T, usize) {
 
 const MEMORY_SLACK: usize = 8 << 20;
 
-fn budget() -> Duration {
-    let secs = std::env::var("SPIRIT_FUZZ_SECS")
-        .ok()
-        .and_then(|s| s.parse::<f64>().ok())
-        .filter(|s| s.is_finite() && *s > 0.0)
-        .unwrap_or(3.0);
-    Duration::from_secs_f64(secs)
-}
-
 /// One target: `decode` returns whether it accepted the input, or a broken invariant; the
 /// memory bound is checked around it.
 fn run(
@@ -119,7 +110,7 @@ fn run(
         name,
         corpus,
         seed,
-        budget(),
+        spirit_core::fuzz::budget_from_env(Duration::from_secs(3)),
         u64::MAX,
         Duration::from_secs(2),
         |case| {

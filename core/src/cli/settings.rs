@@ -98,17 +98,12 @@ mod tests {
     #[test]
     fn fuzz_settings_files_into_the_demo_arguments() {
         let shipped = include_str!("../../../config/demo-failures.toml");
-        let secs = std::env::var("SPIRIT_FUZZ_SECS")
-            .ok()
-            .and_then(|s| s.parse::<f64>().ok())
-            .filter(|s| s.is_finite() && *s > 0.0)
-            .unwrap_or(3.0);
         let path = Path::new("fuzz.toml");
         let report = spirit_core::fuzz::fuzz(
             "settings",
             &[shipped.as_bytes().to_vec()],
             7,
-            Duration::from_secs_f64(secs),
+            spirit_core::fuzz::budget_from_env(Duration::from_secs(3)),
             u64::MAX,
             Duration::from_secs(2),
             |bytes| {

@@ -215,18 +215,13 @@ impl Monitor {
                 .windows
                 .get(i + 1)
                 .map_or(i64::MAX, |n| n.onset_ns);
-            if self.recoveries[i].is_none()
+            let pending = self.recoveries[i].is_none()
                 && self.detections[i].is_some()
                 && t >= w.end_ns()
-                && t < next_onset
-                && alpha <= ALPHA_ASSIST
-            {
+                && t < next_onset;
+            if pending && alpha <= ALPHA_ASSIST {
                 self.recoveries[i] = Some(t - w.end_ns());
-            } else if self.recoveries[i].is_none()
-                && self.detections[i].is_some()
-                && t >= w.end_ns()
-                && t < next_onset
-            {
+            } else if pending {
                 // Not back yet: why. Dwelling and ramping are the rule's own time; anything else
                 // (a wrong registration Σ caught, a stale estimate, a task-mode change) is what
                 // made this recovery slower than dwell + ramp + one frame.
