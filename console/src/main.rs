@@ -428,6 +428,14 @@ fn main() -> anyhow::Result<()> {
                 .storage
                 .and_then(|s| eframe::get_value(s, spirit_console::app::SETTINGS_KEY))
             {
+                let (settings, changed): (spirit_console::ui::ViewSettings, _) =
+                    spirit_console::ui::ViewSettings::sanitized(settings);
+                if !changed.is_empty() {
+                    tracing::warn!(
+                        ?changed,
+                        "restored view settings were out of range; those values were reset"
+                    );
+                }
                 app.settings = settings;
             }
             cc.egui_ctx.set_theme(eframe::egui::Theme::Dark);

@@ -229,3 +229,32 @@ fn missing_corrupt_and_truncated_recordings() {
     let nothing = ReplayPlayer::from_bytes("head.mcap", &bytes[..40]);
     assert!(nothing.is_err());
 }
+
+/// A log time past `i64::MAX` ns was cast to a negative time: the message sorted first, the span
+/// covered all of i64 and the play head's `+=` could overflow. It is skipped and counted now.
+#[test]
+fn a_log_time_past_the_signed_range_is_skipped_not_wrapped() {
+    use spirit_core::msg::v1;
+    use spirit_core::record::{Recorder, RecorderOptions};
+    let mut rec = Recorder::new(std::io::Cursor::new(Vec::new()), RecorderOptions::default())
+        .expect("recorder");
+    let ch = rec
+        .spirit_channel::<v1::Estimate>("spirit/r1/perception/estimate")
+        .expect("channel");
+    rec.write_mcap_times(ch, 1_000_000_000, 1_000_000_000, b"")
+        .expect("write");
+    rec.write_mcap_times(ch, u64::MAX, u64::MAX, b"")
+        .expect("write");
+    let bytes = rec.finish().expect("finish").into_inner();
+    let mut p = ReplayPlayer::from_bytes("far.mcap", &bytes).expect("plays");
+    assert_eq!((p.len(), p.skipped), (1, 1));
+    assert_eq!(p.span_ns(), (1_000_000_000, 1_000_000_000));
+    let mut model = model_of(&[]);
+    p.speed = 4.0;
+    p.position_ns = i64::MAX - 10;
+    p.advance(1e9, &mut model);
+    assert_eq!(
+        p.position_ns, 1_000_000_000,
+        "clamped to the end, no overflow"
+    );
+}

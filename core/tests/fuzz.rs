@@ -1,6 +1,6 @@
 //! Bounded, seeded mutation fuzzing of every decoder that reads bytes from outside the process
 //! (issue #15, item 17): PLY, `.spds` datasets, MCAP recordings (the reader and `recover`),
-//! `sensor/points` clouds, and each protobuf message the authority node takes, decoded, converted and fed to the control
+//! `sensor/points` clouds, learned experts' model files, and each protobuf message the authority node takes, decoded, converted and fed to the control
 //! loop. Each target runs mutations of real, valid inputs for a time budget
 //! (`SPIRIT_FUZZ_SECS`, default 3 s per target) and fails on a panic, a case slower than 2 s
 //! (a hang), a broken invariant (the control loop: a finite, saturated wrench and α in [½, 1]),
@@ -128,6 +128,38 @@ fn run(
     .unwrap_or_else(|e| panic!("{e}"));
     assert!(report.cases > 0, "{name}: no case ran");
     (report, worst_peak)
+}
+
+/// GP training points kept in the fuzzed model file.
+const KEPT_ROWS: usize = 8;
+
+fn small_model_file() -> Vec<u8> {
+    use safetensors::tensor::{SafeTensors, TensorView};
+    let bytes = std::fs::read(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../assets/models/grasp_valve.safetensors"
+    ))
+    .expect("the shipped expert");
+    let st = SafeTensors::deserialize(&bytes).expect("safetensors");
+    let (_, meta) = SafeTensors::read_metadata(&bytes).expect("metadata");
+    let metadata = meta.metadata().clone();
+    let mut tensors: Vec<(String, TensorView<'_>)> = Vec::new();
+    for (name, view) in st.tensors() {
+        let view = if name == "gp.train_global" {
+            let cols = view.shape()[1];
+            let row_bytes = cols * 8;
+            TensorView::new(
+                view.dtype(),
+                vec![KEPT_ROWS, cols],
+                &view.data()[..KEPT_ROWS * row_bytes],
+            )
+            .expect("a smaller GP")
+        } else {
+            view
+        };
+        tensors.push((name, view));
+    }
+    safetensors::serialize(tensors, metadata).expect("serialize")
 }
 
 fn ply_corpus() -> Vec<Vec<u8>> {
@@ -352,6 +384,18 @@ fn fuzz_every_decoder_within_its_budget() {
             Ok(accepted)
         },
     ));
+
+    // A learned expert's model file (`--models`): the shipped grasp_valve expert with its GP
+    // cut to its first 8 training points, so that a case that decodes (rebuilding the GP
+    // posterior) takes milliseconds, not the full file's seconds in a debug build.
+    let models = vec![small_model_file()];
+    assert!(
+        spirit_core::learned::model_file::decode(&models[0]).is_ok(),
+        "the seed model file decodes"
+    );
+    table.push(run("model file", &models, 7, MEMORY_SLACK, |b| {
+        Ok(spirit_core::learned::model_file::decode(b).is_ok())
+    }));
 
     println!("| target | cases | accepted | slowest case (ms) | worst peak heap (KiB) |");
     for (r, peak) in &table {

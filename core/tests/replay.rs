@@ -102,3 +102,30 @@ fn a_replayed_recording_is_recorded_again_byte_for_byte_and_a_cut_file_replays_i
     assert!(replay(&player, b"not an mcap file", ReplayOptions { speed: 0.0 }).is_err());
     let _ = std::fs::remove_file(&out);
 }
+
+/// A silence in a recording longer than `MAX_REPLAY_GAP_SECS` is shortened to it and counted: a
+/// log time near `u64::MAX` after a normal one made the replay sleep for centuries (or, divided
+/// by a speed near 0, panic in `Duration::from_secs_f64`); such speeds are now refused by name.
+#[test]
+fn a_replay_shortens_long_silences_and_refuses_absurd_speeds() {
+    let mut rec = Recorder::new(std::io::Cursor::new(Vec::new()), RecorderOptions::default())
+        .expect("recorder");
+    let ch = rec
+        .spirit_channel::<v1::Estimate>("spirit/robotA/perception/estimate")
+        .expect("channel");
+    for t in [1_000_000_000u64, 1_001_000_000, u64::MAX - 5, u64::MAX - 4] {
+        rec.write_mcap_times(ch, t, t, b"").expect("write");
+    }
+    let file = rec.finish().expect("finish").into_inner();
+    let endpoint = format!("tcp/127.0.0.1:{}", free_loopback_port().expect("port"));
+    let player =
+        Node::open(&NetArgs::loopback(Some(endpoint), None), "robotB", "replay").expect("player");
+    // 1000×: the 10 s a silence is shortened to take 10 ms.
+    let stats = replay(&player, &file, ReplayOptions { speed: 1000.0 }).expect("replay");
+    assert_eq!((stats.messages, stats.gaps_shortened), (4, 1), "{stats:?}");
+    assert!(stats.wall_s < 5.0, "{stats:?}");
+    for speed in [1e-300, f64::NAN, f64::INFINITY, 1e6] {
+        let err = replay(&player, &file, ReplayOptions { speed }).expect_err("refused");
+        assert!(err.contains("speed"), "{err}");
+    }
+}

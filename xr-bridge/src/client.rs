@@ -43,10 +43,18 @@ pub enum ClientError {
     },
     /// A message did not decode.
     #[error("server message: {0}")]
-    Decode(#[from] DecodeError),
+    Decode(DecodeError),
     /// The socket failed.
     #[error("socket: {0}")]
     Socket(String),
+}
+
+// Not `#[from]`: that would also make the inner error the `source()`, and a chain printed with
+// `{:#}` would say its message twice.
+impl From<DecodeError> for ClientError {
+    fn from(e: DecodeError) -> Self {
+        Self::Decode(e)
+    }
 }
 
 /// Connects to the bridge at `addr` (TLS name `server_name`, trusting the PEM certificate

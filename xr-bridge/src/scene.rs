@@ -46,12 +46,12 @@ pub enum IngestError {
         expected: &'static str,
     },
     /// The bytes do not decode or hold invalid values.
-    #[error("{topic}: {source}")]
+    #[error("{topic}: {cause}")]
     Message {
         /// Topic suffix.
         topic: String,
         /// Why.
-        source: MsgError,
+        cause: MsgError,
     },
     /// Valid, but not usable yet or not representable (explained).
     #[error("{topic}: {why}")]
@@ -141,7 +141,7 @@ impl BridgeScene {
         };
         let msg_err = |source: MsgError| IngestError::Message {
             topic: suffix.to_string(),
-            source,
+            cause: source,
         };
         match suffix {
             "sensor/points" => {

@@ -13,12 +13,12 @@ use rustls_pki_types::{CertificateDer, PrivateKeyDer};
 #[derive(Debug, thiserror::Error)]
 pub enum TlsError {
     /// A file could not be read or written.
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Io {
         /// The file.
         path: PathBuf,
         /// The error.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// A file is not what it should be.
     #[error("{path}: {why}")]
@@ -36,7 +36,7 @@ pub enum TlsError {
 fn read(path: &Path) -> Result<Vec<u8>, TlsError> {
     std::fs::read(path).map_err(|source| TlsError::Io {
         path: path.to_path_buf(),
-        source,
+        cause: source,
     })
 }
 
@@ -86,14 +86,14 @@ pub fn load_or_generate(
     if created {
         std::fs::create_dir_all(state_dir).map_err(|source| TlsError::Io {
             path: state_dir.to_path_buf(),
-            source,
+            cause: source,
         })?;
         let generated = rcgen::generate_simple_self_signed(hosts.to_vec())
             .map_err(|e| TlsError::Generate(e.to_string()))?;
         write_private(&key, generated.signing_key.serialize_pem().as_bytes())?;
         std::fs::write(&cert, generated.cert.pem()).map_err(|source| TlsError::Io {
             path: cert.clone(),
-            source,
+            cause: source,
         })?;
     }
     Ok((load(&cert, &key)?, cert, created))
@@ -111,7 +111,7 @@ pub(crate) fn write_private(path: &Path, bytes: &[u8]) -> Result<(), TlsError> {
     }
     let io = |source| TlsError::Io {
         path: path.to_path_buf(),
-        source,
+        cause: source,
     };
     let mut f = options.open(path).map_err(io)?;
     f.write_all(bytes).map_err(io)

@@ -46,6 +46,16 @@ pub struct OrbitCamera {
     pub fov_y_rad: f64,
 }
 
+/// Zoom limits (m).
+const MIN_DISTANCE_M: f64 = 0.2;
+const MAX_DISTANCE_M: f64 = 50.0;
+/// How far from the world origin a restored camera target may be (m).
+const MAX_TARGET_COORDINATE_M: f64 = 1.0e4;
+/// Vertical fields of view a restored camera may have (rad): 10°–120°.
+const FOV_Y_RANGE_RAD: (f64, f64) = (
+    10.0 * std::f64::consts::PI / 180.0,
+    120.0 * std::f64::consts::PI / 180.0,
+);
 /// Elevation limit: the view never flips over the pole.
 const MAX_PITCH_RAD: f64 = 89.0 * std::f64::consts::PI / 180.0;
 
@@ -93,6 +103,60 @@ impl OrbitCamera {
         self.pitch_rad = (self.pitch_rad + d_pitch_rad).clamp(-MAX_PITCH_RAD, MAX_PITCH_RAD);
     }
 
+    /// This camera with every field brought into what the controls can produce (a persisted
+    /// camera may come from another version or a hand edit): a non-finite field takes `fallback`'s
+    /// value, a finite one is clamped. Returns the names of the fields changed.
+    #[must_use]
+    pub fn sanitized(mut self, fallback: &Self) -> (Self, Vec<&'static str>) {
+        let mut changed = Vec::new();
+        let mut fix = |name: &'static str, v: &mut f64, fallback: f64, lo: f64, hi: f64| {
+            let fixed = if v.is_finite() {
+                v.clamp(lo, hi)
+            } else {
+                fallback
+            };
+            if fixed.to_bits() != v.to_bits() {
+                *v = fixed;
+                changed.push(name);
+            }
+        };
+        let far = MAX_TARGET_COORDINATE_M;
+        for (i, name) in ["target x", "target y", "target z"].into_iter().enumerate() {
+            fix(
+                name,
+                &mut self.target_in_world[i],
+                fallback.target_in_world[i],
+                -far,
+                far,
+            );
+        }
+        fix(
+            "distance",
+            &mut self.distance_m,
+            fallback.distance_m,
+            MIN_DISTANCE_M,
+            MAX_DISTANCE_M,
+        );
+        let tau = std::f64::consts::TAU;
+        fix("yaw", &mut self.yaw_rad, fallback.yaw_rad, -tau, tau);
+        fix(
+            "pitch",
+            &mut self.pitch_rad,
+            fallback.pitch_rad,
+            -MAX_PITCH_RAD,
+            MAX_PITCH_RAD,
+        );
+        let (lo, hi) = FOV_Y_RANGE_RAD;
+        fix(
+            "field of view",
+            &mut self.fov_y_rad,
+            fallback.fov_y_rad,
+            lo,
+            hi,
+        );
+        (self, changed)
+    }
+
     /// Moves the target in the view plane by (right, up) metres.
     pub fn pan(&mut self, right_m: f64, up_m: f64) {
         let view_from_world = self.view_from_world();
@@ -106,7 +170,7 @@ impl OrbitCamera {
     /// Zooms by a factor (< 1 moves closer), bounded to 0.2–50 m.
     pub fn zoom(&mut self, factor: f64) {
         if factor.is_finite() && factor > 0.0 {
-            self.distance_m = (self.distance_m * factor).clamp(0.2, 50.0);
+            self.distance_m = (self.distance_m * factor).clamp(MIN_DISTANCE_M, MAX_DISTANCE_M);
         }
     }
 

@@ -12,12 +12,12 @@ use crate::model::ConsoleModel;
 #[derive(Debug, thiserror::Error)]
 pub enum ReplayError {
     /// The file cannot be read.
-    #[error("recording {path}: {source}")]
+    #[error("recording {path}: {cause}")]
     Read {
         /// The file.
         path: String,
         /// The error.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// Not MCAP, or nothing readable in it.
     #[error("recording {path}: {problem}")]
@@ -46,7 +46,7 @@ pub struct ReplayPlayer {
     pub speed: f64,
     /// A cut file's reason (the prefix before the damage is played).
     pub truncated: Option<String>,
-    /// Messages skipped (not spirit topics, no schema).
+    /// Messages skipped (not spirit topics, no schema, a log time past `i64::MAX` ns).
     pub skipped: u64,
 }
 
@@ -56,7 +56,7 @@ impl ReplayPlayer {
         let p = path.display().to_string();
         let bytes = std::fs::read(path).map_err(|source| ReplayError::Read {
             path: p.clone(),
-            source,
+            cause: source,
         })?;
         Self::from_bytes(&p, &bytes)
     }
@@ -85,6 +85,11 @@ impl ReplayPlayer {
                     break;
                 }
             };
+            // The model's clocks are i64 ns; a log time past 2262 is damage, not a moment.
+            let Ok(received_ns) = i64::try_from(m.log_time) else {
+                skipped += 1;
+                continue;
+            };
             let topic = &m.channel.topic;
             let r = topic
                 .strip_prefix("spirit/")
@@ -103,7 +108,7 @@ impl ReplayPlayer {
                 key: topic.clone(),
                 schema: Some(schema.name.clone()),
                 payload: m.data.into_owned(),
-                received_ns: m.log_time as i64,
+                received_ns,
             });
         }
         samples.sort_by_key(|s| s.received_ns);
@@ -154,7 +159,9 @@ impl ReplayPlayer {
     /// messages it passed.
     pub fn advance(&mut self, dt_secs: f64, model: &mut ConsoleModel) {
         if self.playing && dt_secs.is_finite() && dt_secs > 0.0 {
-            self.position_ns += (dt_secs * self.speed * 1e9) as i64;
+            self.position_ns = self
+                .position_ns
+                .saturating_add((dt_secs * self.speed * 1e9) as i64);
         }
         let end = self.span_ns().1;
         if self.position_ns >= end {

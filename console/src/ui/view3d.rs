@@ -260,7 +260,7 @@ impl View3d {
             let label = ui.label("k-σ:");
             ui.add(
                 egui::DragValue::new(&mut settings.sigma_k)
-                    .range(1.0..=3.0)
+                    .range(super::SIGMA_K_RANGE)
                     .speed(0.05),
             )
             .labelled_by(label.id);

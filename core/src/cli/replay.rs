@@ -11,7 +11,7 @@ use spirit_core::runtime::{ReplayOptions, replay};
 pub struct ReplayArgs {
     /// The MCAP recording.
     input: PathBuf,
-    /// Speed: 1 real time, 4 four times faster, 0 as fast as possible.
+    /// Speed: 1 real time, 4 four times faster, 0 as fast as possible (else 0.001–1000).
     #[arg(long, default_value_t = 1.0)]
     speed: f64,
     /// Publish under `spirit/<robot>/…` (whatever robot the file was recorded from).
@@ -25,11 +25,6 @@ pub struct ReplayArgs {
 }
 
 pub fn run(args: &ReplayArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(
-        args.speed.is_finite(),
-        "--speed must be a number, got {}",
-        args.speed
-    );
     let bytes =
         std::fs::read(&args.input).with_context(|| format!("reading {}", args.input.display()))?;
     let node = Node::open(&args.net, &args.robot, "replay")?;
@@ -42,6 +37,13 @@ pub fn run(args: &ReplayArgs) -> anyhow::Result<()> {
             "replayed {} messages ({:.1} s recorded in {:.1} s) as spirit/{}/…",
             stats.messages, stats.recorded_span_s, stats.wall_s, args.robot
         );
+        if stats.gaps_shortened > 0 {
+            println!(
+                "{} silences longer than {} s were shortened to it",
+                stats.gaps_shortened,
+                spirit_core::runtime::MAX_REPLAY_GAP_SECS
+            );
+        }
         if let Some(t) = &stats.truncated {
             println!("the file ends early ({t}); run `spirit recover` to repair it");
         }

@@ -18,12 +18,12 @@ use super::{CloudError, PointCloud};
 #[derive(Debug, thiserror::Error)]
 pub enum PlyError {
     /// The file could not be read or written.
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Io {
         /// The file.
         path: PathBuf,
         /// The OS error.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// The header is malformed.
     #[error("PLY header line {line}: {message}")]
@@ -515,7 +515,7 @@ pub fn to_ply_bytes(data: &PlyData, format: PlyFormat) -> Vec<u8> {
 pub fn read_ply(path: &Path) -> Result<PlyData, PlyError> {
     let bytes = std::fs::read(path).map_err(|source| PlyError::Io {
         path: path.to_path_buf(),
-        source,
+        cause: source,
     })?;
     parse_ply(&bytes)
 }
@@ -524,7 +524,7 @@ pub fn read_ply(path: &Path) -> Result<PlyData, PlyError> {
 pub fn write_ply(path: &Path, data: &PlyData, format: PlyFormat) -> Result<(), PlyError> {
     std::fs::write(path, to_ply_bytes(data, format)).map_err(|source| PlyError::Io {
         path: path.to_path_buf(),
-        source,
+        cause: source,
     })
 }
 

@@ -13,22 +13,22 @@ use crate::twin::{Bvh, DigitalTwin};
 #[derive(Debug, thiserror::Error)]
 pub enum ModelDirError {
     /// The file could not be read.
-    #[error("reading the {mode} expert {}: {source}", path.display())]
+    #[error("reading the {mode} expert {}: {cause}", path.display())]
     Io {
         /// Mode.
         mode: TaskMode,
         /// File.
         path: PathBuf,
         /// Cause.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// The file is not a usable expert.
-    #[error("decoding {}: {source}", path.display())]
+    #[error("decoding {}: {cause}", path.display())]
     Decode {
         /// File.
         path: PathBuf,
         /// Cause.
-        source: ModelFileError,
+        cause: ModelFileError,
     },
     /// The file holds another mode's expert.
     #[error("{} holds the {found} expert, expected {expected}", path.display())]
@@ -51,12 +51,12 @@ pub enum ModelDirError {
         dir: PathBuf,
     },
     /// The mixture could not be assembled.
-    #[error("assembling the experts of {}: {source}", dir.display())]
+    #[error("assembling the experts of {}: {cause}", dir.display())]
     Mixture {
         /// Folder.
         dir: PathBuf,
         /// Cause.
-        source: MixtureError,
+        cause: MixtureError,
     },
 }
 
@@ -66,11 +66,11 @@ pub fn read_expert(dir: &Path, mode: TaskMode) -> Result<Expert, ModelDirError> 
     let bytes = std::fs::read(&path).map_err(|source| ModelDirError::Io {
         mode,
         path: path.clone(),
-        source,
+        cause: source,
     })?;
     let expert = model_file::decode(&bytes).map_err(|source| ModelDirError::Decode {
         path: path.clone(),
-        source,
+        cause: source,
     })?;
     if expert.mode != mode {
         return Err(ModelDirError::WrongMode {
@@ -127,7 +127,7 @@ pub fn read_mixture(
         .and_then(|m| m.with_icp_refinement(icp_refine))
         .map_err(|source| ModelDirError::Mixture {
             dir: dir.to_path_buf(),
-            source,
+            cause: source,
         })?;
     Ok((mixture, beta))
 }

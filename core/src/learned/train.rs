@@ -71,7 +71,7 @@ pub enum TrainError {
     Data(String),
     /// candle reported an error.
     #[error("candle: {0}")]
-    Candle(#[from] candle_core::Error),
+    Candle(candle_core::Error),
     /// The loss became NaN or infinite.
     #[error("the training loss diverged at epoch {epoch} (got {loss})")]
     Diverged {
@@ -80,6 +80,14 @@ pub enum TrainError {
         /// Loss value.
         loss: f64,
     },
+}
+
+// Not `#[from]`: that would also make the inner error the `source()`, and a chain printed with
+// `{:#}` would say its message twice.
+impl From<candle_core::Error> for TrainError {
+    fn from(e: candle_core::Error) -> Self {
+        Self::Candle(e)
+    }
 }
 
 struct Layer {

@@ -136,7 +136,7 @@ impl Identity {
 
 /// A robot or user name becomes part of a key expression or an ACL id: letters, digits, `-`
 /// and `_` only, so no name can widen a rule (`*`, `**`, `/`, `$` are zenoh syntax).
-fn check_name(what: &str, name: &str) -> Result<(), String> {
+pub(crate) fn check_name(what: &str, name: &str) -> Result<(), String> {
     if name.is_empty() || name.len() > 64 {
         return Err(format!("{what} {name:?} must be 1–64 characters"));
     }

@@ -31,6 +31,9 @@ pub enum NetError {
     /// The zenoh configuration is invalid.
     #[error("zenoh configuration: {0}")]
     Config(String),
+    /// A robot or node name that cannot be part of a key expression.
+    #[error("{0}")]
+    Name(String),
     /// zenoh refused an operation.
     #[error("zenoh: {0}")]
     Zenoh(String),

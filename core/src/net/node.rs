@@ -34,6 +34,10 @@ pub struct Node {
 impl Node {
     /// Opens a session with `args` and declares `spirit/<robot>/alive/<name>`.
     pub fn open(args: &NetArgs, robot: &str, name: &str) -> Result<Self, NetError> {
+        // A name is spliced into key expressions: `--robot '*'` would subscribe to every robot
+        // and publish on a wildcard, so only the ACL's name characters are accepted.
+        super::acl::check_name("robot name", robot).map_err(NetError::Name)?;
+        super::acl::check_name("node name", name).map_err(NetError::Name)?;
         let session = zenoh::open(args.to_config()?).wait()?;
         let alive = session
             .liveliness()
@@ -333,4 +337,31 @@ pub struct RawSample {
 /// Keeps a [`Node::raw_subscriber`] alive.
 pub struct RawSubscriber {
     _subscriber: zenoh::pubsub::Subscriber<()>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A wildcard or a slash in `--robot` would widen every key expression the node uses
+    /// (`spirit/*/…` subscribes to every robot); it is refused before a session opens.
+    #[test]
+    fn names_that_are_not_plain_words_are_refused() {
+        let args = NetArgs::loopback(None, None);
+        for (robot, name) in [
+            ("*", "sim"),
+            ("**", "sim"),
+            ("a/b", "sim"),
+            ("", "sim"),
+            ("demo", "x*"),
+        ] {
+            let err = Node::open(&args, robot, name).err().map(|e| e.to_string());
+            assert!(
+                err.as_deref().is_some_and(
+                    |e| e.contains("name") && (e.contains("allowed") || e.contains("1–64"))
+                ),
+                "{robot:?}/{name:?}: {err:?}"
+            );
+        }
+    }
 }

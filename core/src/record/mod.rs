@@ -22,7 +22,7 @@ pub use recovery::{RecoveryReport, recover};
 pub enum RecordError {
     /// The MCAP library reported an error.
     #[error("MCAP: {0}")]
-    Mcap(#[from] mcap::McapError),
+    Mcap(mcap::McapError),
     /// A message was written to a channel this recorder did not create.
     #[error("unknown channel {0}")]
     UnknownChannel(u16),
@@ -32,6 +32,14 @@ pub enum RecordError {
     /// The input has no intact MCAP header.
     #[error("not an MCAP recording (no intact header): {0}")]
     NotMcap(String),
+}
+
+// Not `#[from]`: that would also make the inner error the `source()`, and a chain printed with
+// `{:#}` would say its message twice.
+impl From<mcap::McapError> for RecordError {
+    fn from(e: mcap::McapError) -> Self {
+        Self::Mcap(e)
+    }
 }
 
 #[cfg(test)]

@@ -97,12 +97,30 @@ impl<W: Write + Seek> Recorder<W> {
     }
 
     /// Appends one message (already-encoded protobuf bytes) at `log_time_ns` (receive time) and
-    /// `publish_time_ns` (the message's own stamp); flushes if the interval has passed.
+    /// `publish_time_ns` (the message's own stamp); flushes if the interval has passed. A
+    /// negative time (before 1970) is written as 0: MCAP times are unsigned.
     pub fn write(
         &mut self,
         channel: ChannelId,
         log_time_ns: i64,
         publish_time_ns: i64,
+        data: &[u8],
+    ) -> Result<(), RecordError> {
+        self.write_mcap_times(
+            channel,
+            u64::try_from(log_time_ns).unwrap_or(0),
+            u64::try_from(publish_time_ns).unwrap_or(0),
+            data,
+        )
+    }
+
+    /// [`Self::write`] with MCAP's own unsigned times, written unchanged (`spirit recover` copies
+    /// a file's times exactly, also those past `i64::MAX`).
+    pub fn write_mcap_times(
+        &mut self,
+        channel: ChannelId,
+        log_time_ns: u64,
+        publish_time_ns: u64,
         data: &[u8],
     ) -> Result<(), RecordError> {
         let sequence = self
@@ -113,18 +131,19 @@ impl<W: Write + Seek> Recorder<W> {
         let header = MessageHeader {
             channel_id: channel.0,
             sequence: *sequence,
-            log_time: log_time_ns.max(0) as u64,
-            publish_time: publish_time_ns.max(0) as u64,
+            log_time: log_time_ns,
+            publish_time: publish_time_ns,
         };
         self.writer.write_to_known_channel(&header, data)?;
         self.bytes_written += data.len() as u64;
-        self.maybe_flush(log_time_ns)
+        self.maybe_flush(i64::try_from(log_time_ns).unwrap_or(i64::MAX))
     }
 
     /// Flushes if `flush_interval_ns` has passed since the last flush (or none happened yet).
     pub fn maybe_flush(&mut self, now_ns: i64) -> Result<(), RecordError> {
         let start = *self.last_flush_ns.get_or_insert(now_ns);
-        if now_ns - start >= self.options.flush_interval_ns {
+        // Saturating: a recovered file's log times may jump anywhere in the i64 range.
+        if now_ns.saturating_sub(start) >= self.options.flush_interval_ns {
             self.writer.flush()?;
             self.last_flush_ns = Some(now_ns);
         }

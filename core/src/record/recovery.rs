@@ -61,12 +61,7 @@ pub fn recover(input: &[u8]) -> Result<(Vec<u8>, RecoveryReport), RecordError> {
             channel_map.insert(ch.id, id);
             id
         };
-        out.write(
-            id,
-            message.log_time as i64,
-            message.publish_time as i64,
-            &message.data,
-        )?;
+        out.write_mcap_times(id, message.log_time, message.publish_time, &message.data)?;
         report.messages += 1;
         report.last_log_time_ns = Some(message.log_time);
     }

@@ -164,6 +164,30 @@ fn a_recording_cut_short_recovers_every_message_up_to_the_last_flush() {
     ));
 }
 
+/// `spirit recover` copies MCAP's unsigned times exactly: a log time past `i64::MAX` was cast to a
+/// negative i64 and written as 0 (and a jump across the range overflowed the flush clock).
+#[test]
+fn recovery_keeps_log_times_past_the_signed_range() {
+    let mut rec =
+        Recorder::new(Cursor::new(Vec::new()), RecorderOptions::default()).expect("header");
+    let ch = rec
+        .spirit_channel::<v1::Estimate>("spirit/r1/perception/estimate")
+        .expect("channel");
+    let times = [5, u64::MAX - 1, 7, (1 << 63) + 3];
+    for (k, t) in times.iter().enumerate() {
+        rec.write_mcap_times(ch, *t, *t, &estimate_bytes(k as i64))
+            .expect("write");
+    }
+    let file = rec.finish().expect("finish").into_inner();
+    let (fixed, report) = recover(&file).expect("recovers");
+    assert_eq!(report.messages, 4);
+    let got: Vec<(u64, u64)> = MessageStream::new(&fixed)
+        .expect("complete file")
+        .map(|m| m.map(|m| (m.log_time, m.publish_time)).expect("message"))
+        .collect();
+    assert_eq!(got, times.map(|t| (t, t)).to_vec());
+}
+
 /// An uncompressed one-message MCAP whose message record inside the chunk claims `len` bytes.
 fn mcap_with_message_length(len: u64) -> Vec<u8> {
     let mut w = mcap::WriteOptions::new()

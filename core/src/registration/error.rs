@@ -40,12 +40,12 @@ pub enum RegistrationError {
         dropped: usize,
     },
     /// Processing a cloud failed.
-    #[error("{role}: {source}")]
+    #[error("{role}: {cause}")]
     Cloud {
         /// Which cloud.
         role: CloudRole,
         /// The cloud error.
-        source: CloudError,
+        cause: CloudError,
     },
     /// Not enough correspondences survived to estimate a pose.
     #[error("{stage}: only {found} correspondences, at least {needed} are needed")]

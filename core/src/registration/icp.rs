@@ -89,7 +89,7 @@ pub fn icp(
             if target_normals.is_none() {
                 return Err(RegistrationError::Cloud {
                     role: super::CloudRole::Target,
-                    source: crate::cloud::CloudError::MissingNormals,
+                    cause: crate::cloud::CloudError::MissingNormals,
                 });
             }
             ResidualKind::PointToPlane

@@ -181,7 +181,7 @@ impl PreparedCloud {
         with_features: bool,
         timings: &mut StageTimings,
     ) -> Result<Self, RegistrationError> {
-        let cloud_err = |source| RegistrationError::Cloud { role, source };
+        let cloud_err = |cause| RegistrationError::Cloud { role, cause };
         let too_few = |got: usize| RegistrationError::TooFewPoints {
             role,
             method: "registration",

@@ -42,7 +42,7 @@ pub use perceive::{
     perceive,
 };
 pub use recorder_node::{RECORDER_QUEUE, RecorderNode, RecorderNodeError, RecordingStats};
-pub use replay::{ReplayOptions, ReplayStats, replay};
+pub use replay::{MAX_REPLAY_GAP_SECS, REPLAY_SPEED_RANGE, ReplayOptions, ReplayStats, replay};
 pub use robot::{RobotParams, RobotSim, SensorSim, key_views, start_pose};
 pub use rule_args::{AuthorityRuleArgs, RuleName};
 pub use scenario::{

@@ -48,12 +48,12 @@ pub struct RecorderNode {
 #[derive(Debug, thiserror::Error)]
 pub enum RecorderNodeError {
     /// The file could not be created.
-    #[error("creating {path}: {source}")]
+    #[error("creating {path}: {cause}")]
     Create {
         /// The path.
         path: PathBuf,
         /// Why.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// MCAP header.
     #[error(transparent)]
@@ -75,7 +75,7 @@ impl RecorderNode {
     ) -> Result<Self, RecorderNodeError> {
         let file = File::create(path).map_err(|source| RecorderNodeError::Create {
             path: path.to_path_buf(),
-            source,
+            cause: source,
         })?;
         let recorder = Recorder::new(BufWriter::new(file), options)?;
         let (sender, receiver) = sync_channel::<RawSample>(RECORDER_QUEUE);

@@ -7,6 +7,16 @@ use std::time::{Duration, Instant};
 
 use crate::net::Node;
 
+/// The longest silence between two recorded messages a replay waits out (recorded seconds). A
+/// longer one — a paused session, a clock step on the recording host, a damaged log time — is
+/// shortened to this and counted in [`ReplayStats::gaps_shortened`], so a replay never sleeps
+/// for hours (or, for a log time near `u64::MAX`, centuries) between two messages.
+pub const MAX_REPLAY_GAP_SECS: f64 = 10.0;
+
+/// The speeds a replay accepts besides "as fast as possible" (0 or less): slower than 1/1000 or
+/// faster than 1000× real time is a typing error, and would overflow the pacing.
+pub const REPLAY_SPEED_RANGE: std::ops::RangeInclusive<f64> = 1e-3..=1e3;
+
 /// How to replay.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ReplayOptions {
@@ -29,6 +39,8 @@ pub struct ReplayStats {
     pub truncated: Option<String>,
     /// Messages skipped because their topic is not `spirit/<robot>/…` or they carry no schema.
     pub skipped: u64,
+    /// Silences longer than [`MAX_REPLAY_GAP_SECS`] that were shortened to it.
+    pub gaps_shortened: u64,
 }
 
 /// Replays `recording` (MCAP bytes) through `node`, remapping `spirit/<any>/x` to the node's
@@ -38,6 +50,16 @@ pub fn replay(
     recording: &[u8],
     options: ReplayOptions,
 ) -> Result<ReplayStats, String> {
+    if !(options.speed.is_finite()
+        && (options.speed <= 0.0 || REPLAY_SPEED_RANGE.contains(&options.speed)))
+    {
+        return Err(format!(
+            "speed {} must be 0 (as fast as possible) or within {}–{}",
+            options.speed,
+            REPLAY_SPEED_RANGE.start(),
+            REPLAY_SPEED_RANGE.end()
+        ));
+    }
     if !recording.starts_with(mcap::MAGIC) {
         return Err("not an MCAP file (no magic bytes at the start)".into());
     }
@@ -46,6 +68,9 @@ pub fn replay(
     let started = Instant::now();
     let mut first_log: Option<u64> = None;
     let mut last_log = 0;
+    let mut previous_log: Option<u64> = None;
+    let mut shortened_ns = 0u64;
+    let max_gap_ns = (MAX_REPLAY_GAP_SECS * 1e9) as u64;
     for message in stream {
         let message = match message {
             Ok(m) => m,
@@ -66,11 +91,21 @@ pub fn replay(
             continue;
         };
         let t0 = *first_log.get_or_insert(message.log_time);
+        let gap_ns = message.log_time.saturating_sub(previous_log.unwrap_or(t0));
+        if gap_ns > max_gap_ns {
+            shortened_ns = shortened_ns.saturating_add(gap_ns - max_gap_ns);
+            stats.gaps_shortened += 1;
+        }
+        previous_log = Some(message.log_time);
         last_log = message.log_time;
         if options.speed > 0.0 {
-            let due = Duration::from_secs_f64(
-                message.log_time.saturating_sub(t0) as f64 * 1e-9 / options.speed,
-            );
+            let recorded_ns = message
+                .log_time
+                .saturating_sub(t0)
+                .saturating_sub(shortened_ns);
+            // Bounded by the speed range and the gap rule; `try_` keeps a bug from panicking.
+            let due = Duration::try_from_secs_f64(recorded_ns as f64 * 1e-9 / options.speed)
+                .unwrap_or(Duration::MAX);
             if let Some(wait) = due.checked_sub(started.elapsed()) {
                 std::thread::sleep(wait);
             }

@@ -47,21 +47,35 @@ pub enum TwinError {
         /// Allowed range.
         reason: &'static str,
     },
+    /// A mode's reference cloud `Q_m` came out (nearly) empty: the key view sees too little of
+    /// the twin inside the crop box.
+    #[error(
+        "partition '{mode}': the key view and its ring see {points} twin points inside the crop \
+         box, at least {needed} are needed (check key_eye, key_target and the crop)"
+    )]
+    SparsePartition {
+        /// The task mode.
+        mode: crate::task_mode::TaskMode,
+        /// Points in the cropped render.
+        points: usize,
+        /// The least a partition needs ([`super::MIN_PARTITION_POINTS`]).
+        needed: usize,
+    },
     /// Reading or writing a file failed.
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Io {
         /// The file.
         path: PathBuf,
         /// The OS error.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// A mesh file could not be parsed.
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Ply {
         /// The file.
         path: PathBuf,
         /// The PLY error.
-        source: crate::cloud::ply::PlyError,
+        cause: crate::cloud::ply::PlyError,
     },
     /// The manifest is malformed.
     #[error("{path}: {message}")]

@@ -11,6 +11,10 @@
 //! ```
 //!
 //! All coordinates in the world frame (m, z up). Every task mode needs exactly one partition.
+//! A hand-written manifest is checked before anything is built from it: part names non-empty and
+//! distinct, mesh files plain names inside the directory, every coordinate finite and within
+//! [`MAX_COORDINATE_M`] of the origin, half extents positive, the yaw within ±2π, the key view's
+//! eye and target apart; each error names `twin.json` and the part or partition.
 
 use std::path::{Path, PathBuf};
 
@@ -18,12 +22,20 @@ use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
 use super::{DigitalTwin, Partition, TaskMode, TriangleMesh, TwinError, TwinPart};
 use crate::cloud::CropBox;
-use crate::cloud::ply::{PlyData, PlyFormat, read_ply, write_ply};
+use crate::cloud::ply::{PlyData, PlyFormat, parse_ply, write_ply};
 
 /// The manifest's current version.
 pub const MANIFEST_VERSION: u32 = 1;
 /// The manifest's file name inside a twin directory.
 pub const MANIFEST_FILE: &str = "twin.json";
+/// The largest `twin.json` read (bytes): a manifest is a few kB; a bigger file is not one.
+pub const MAX_MANIFEST_BYTES: u64 = 1 << 20;
+/// How far from the world origin a twin coordinate may lie (m). A plant is at most kilometres
+/// across; beyond this, f64 positions lose the sub-millimetre resolution registration works at
+/// far sooner than they overflow, so a larger value is a units or typing error.
+pub const MAX_COORDINATE_M: f64 = 1.0e4;
+/// The closest the key view's eye and target may be (m): the view direction is their difference.
+pub const MIN_KEY_VIEW_DISTANCE_M: f64 = 0.01;
 
 #[derive(serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -56,7 +68,7 @@ struct ManifestPartition {
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> TwinError + '_ {
     move |source| TwinError::Io {
         path: path.to_path_buf(),
-        source,
+        cause: source,
     }
 }
 
@@ -78,7 +90,7 @@ pub fn export_twin(twin: &DigitalTwin, dir: &Path) -> Result<Vec<PathBuf>, TwinE
         write_ply(&path, &data, PlyFormat::BinaryLittleEndian).map_err(|source| {
             TwinError::Ply {
                 path: path.clone(),
-                source,
+                cause: source,
             }
         })?;
         written.push(path);
@@ -122,11 +134,17 @@ pub fn export_twin(twin: &DigitalTwin, dir: &Path) -> Result<Vec<PathBuf>, TwinE
 /// Loads a twin written by [`export_twin`] (or by hand in the same layout).
 pub fn load_twin(dir: &Path) -> Result<DigitalTwin, TwinError> {
     let path = dir.join(MANIFEST_FILE);
-    let text = std::fs::read_to_string(&path).map_err(io_err(&path))?;
     let bad = |message: String| TwinError::Manifest {
         path: path.clone(),
         message,
     };
+    let size = std::fs::metadata(&path).map_err(io_err(&path))?.len();
+    if size > MAX_MANIFEST_BYTES {
+        return Err(bad(format!(
+            "{size} bytes is not a twin manifest (at most {MAX_MANIFEST_BYTES})"
+        )));
+    }
+    let text = std::fs::read_to_string(&path).map_err(io_err(&path))?;
     let manifest: Manifest = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
     if manifest.version != MANIFEST_VERSION {
         return Err(bad(format!(
@@ -138,7 +156,13 @@ pub fn load_twin(dir: &Path) -> Result<DigitalTwin, TwinError> {
         return Err(bad("no parts".into()));
     }
     let mut parts = Vec::new();
-    for p in &manifest.parts {
+    for (i, p) in manifest.parts.iter().enumerate() {
+        if p.name.trim().is_empty() {
+            return Err(bad(format!("part {i} has no name")));
+        }
+        if manifest.parts.iter().take(i).any(|q| q.name == p.name) {
+            return Err(bad(format!("two parts are named '{}'", p.name)));
+        }
         if p.file.contains("..") || Path::new(&p.file).is_absolute() {
             return Err(bad(format!(
                 "part '{}': file '{}' must be a plain name inside the twin directory",
@@ -146,9 +170,11 @@ pub fn load_twin(dir: &Path) -> Result<DigitalTwin, TwinError> {
             )));
         }
         let mesh_path = dir.join(&p.file);
-        let data = read_ply(&mesh_path).map_err(|source| TwinError::Ply {
+        // Read here, not by `read_ply`, so that an I/O error names the path once.
+        let bytes = std::fs::read(&mesh_path).map_err(io_err(&mesh_path))?;
+        let data = parse_ply(&bytes).map_err(|source| TwinError::Ply {
             path: mesh_path.clone(),
-            source,
+            cause: source,
         })?;
         if data.triangles.is_empty() {
             return Err(TwinError::ZeroArea {
@@ -174,23 +200,7 @@ pub fn load_twin(dir: &Path) -> Result<DigitalTwin, TwinError> {
                 matching.len()
             )));
         };
-        let finite = |v: &[f64; 3]| v.iter().all(|c| c.is_finite());
-        if ![
-            m.crop_center,
-            m.crop_half_extents,
-            m.partition_origin,
-            m.key_eye,
-            m.key_target,
-        ]
-        .iter()
-        .all(finite)
-            || !m.crop_yaw_rad.is_finite()
-            || m.crop_half_extents.iter().any(|h| *h <= 0.0)
-        {
-            return Err(bad(format!(
-                "partition '{mode}' has a non-finite value or a non-positive half extent"
-            )));
-        }
+        check_partition(m).map_err(|why| bad(format!("partition '{mode}': {why}")))?;
         partitions.push(Partition {
             mode,
             crop: CropBox {
@@ -210,4 +220,44 @@ pub fn load_twin(dir: &Path) -> Result<DigitalTwin, TwinError> {
         });
     }
     Ok(DigitalTwin { parts, partitions })
+}
+
+/// What is wrong with one partition's numbers, if anything.
+fn check_partition(m: &ManifestPartition) -> Result<(), String> {
+    let points = [
+        ("crop_center", m.crop_center),
+        ("crop_half_extents", m.crop_half_extents),
+        ("partition_origin", m.partition_origin),
+        ("key_eye", m.key_eye),
+        ("key_target", m.key_target),
+    ];
+    for (name, v) in points {
+        if let Some(c) = v
+            .iter()
+            .find(|c| !c.is_finite() || c.abs() > MAX_COORDINATE_M)
+        {
+            return Err(format!(
+                "{name} has {c:?}: every coordinate must be finite and within ±{MAX_COORDINATE_M} m"
+            ));
+        }
+    }
+    if let Some(h) = m.crop_half_extents.iter().find(|h| **h <= 0.0) {
+        return Err(format!(
+            "crop_half_extents has {h:?}: half extents must be positive"
+        ));
+    }
+    if !m.crop_yaw_rad.is_finite() || m.crop_yaw_rad.abs() > std::f64::consts::TAU + 1e-9 {
+        return Err(format!(
+            "crop_yaw_rad = {:?} must be within ±2π",
+            m.crop_yaw_rad
+        ));
+    }
+    let key_distance = (Vector3::from(m.key_target) - Vector3::from(m.key_eye)).norm();
+    if key_distance < MIN_KEY_VIEW_DISTANCE_M {
+        return Err(format!(
+            "key_eye and key_target are {key_distance} m apart: the key view needs a direction \
+             (at least {MIN_KEY_VIEW_DISTANCE_M} m)"
+        ));
+    }
+    Ok(())
 }

@@ -43,6 +43,11 @@ pub struct DigitalTwin {
     pub partitions: Vec<Partition>,
 }
 
+/// The fewest points a mode's reference cloud `Q_m` may have. Registration needs ten
+/// correspondences at the very least; a partition a hundred times sparser than the mock-up's
+/// (≈ 10⁴ points on a 1 cm grid) is a crop or key view that misses the object.
+pub const MIN_PARTITION_POINTS: usize = 100;
+
 /// Pipe radius (m), about a DN200 line.
 pub const PIPE_RADIUS_M: f64 = 0.1;
 
@@ -433,6 +438,14 @@ impl DigitalTwin {
             value: 0.01,
             reason: "must be positive",
         })?;
-        Ok(self.crop_to_partition(mode, &merged))
+        let partition = self.crop_to_partition(mode, &merged);
+        if partition.len() < MIN_PARTITION_POINTS {
+            return Err(TwinError::SparsePartition {
+                mode,
+                points: partition.len(),
+                needed: MIN_PARTITION_POINTS,
+            });
+        }
+        Ok(partition)
     }
 }

@@ -28,7 +28,7 @@ pub use depth_camera::{DepthCamera, DepthNoise, PinholeIntrinsics};
 pub use depth_image::depth_image;
 pub use error::TwinError;
 pub use mesh::TriangleMesh;
-pub use mockup::{DigitalTwin, Partition, TwinPart};
+pub use mockup::{DigitalTwin, MIN_PARTITION_POINTS, Partition, TwinPart};
 pub use views::{ViewSamplingParams, ViewSet, ViewSplit, look_at, sample_views};
 
 #[cfg(test)]

@@ -441,3 +441,103 @@ fn twin_roundtrips_through_files() {
     assert!(load_twin(&dir).is_err());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// One mistake made in a manifest by hand.
+type ManifestEdit = fn(&mut serde_json::Value);
+
+/// A hand-written `twin.json` with a plausible-looking mistake is refused at load, naming the
+/// manifest and the part or partition; a partition whose key view sees nothing inside its crop is
+/// refused when its reference cloud is made, naming the mode. Before these checks the huge and
+/// coincident values loaded silently, and an empty partition failed later as "target cloud has 0
+/// points" without saying which twin or mode.
+#[test]
+fn hand_written_manifest_mistakes_are_named() {
+    let twin = DigitalTwin::mockup().expect("builds");
+    let dir = std::env::temp_dir().join(format!("spirit-twin-bad-{}", std::process::id()));
+    export_twin(&twin, &dir).expect("writes");
+    let manifest = dir.join("twin.json");
+    let good: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&manifest).expect("reads")).expect("json");
+    let cases: [(&str, ManifestEdit, &str); 8] = [
+        (
+            "huge half extent",
+            |m| m["partitions"][0]["crop_half_extents"][0] = 1e300.into(),
+            "crop_half_extents has 1e300",
+        ),
+        (
+            "far origin",
+            |m| m["partitions"][1]["partition_origin"][2] = (-2e4).into(),
+            "partition_origin has -20000.0",
+        ),
+        (
+            "huge yaw",
+            |m| m["partitions"][0]["crop_yaw_rad"] = 1e9.into(),
+            "crop_yaw_rad",
+        ),
+        (
+            "key eye on target",
+            |m| m["partitions"][0]["key_target"] = m["partitions"][0]["key_eye"].clone(),
+            "key_eye and key_target are 0 m apart",
+        ),
+        (
+            "zero half extent",
+            |m| m["partitions"][0]["crop_half_extents"][1] = 0.0.into(),
+            "half extents must be positive",
+        ),
+        (
+            "duplicate part",
+            |m| {
+                let first = m["parts"][0].clone();
+                m["parts"].as_array_mut().expect("array").push(first);
+            },
+            "two parts are named 'floor'",
+        ),
+        (
+            "unnamed part",
+            |m| m["parts"][0]["name"] = " ".into(),
+            "part 0 has no name",
+        ),
+        (
+            "missing mode",
+            |m| {
+                m["partitions"].as_array_mut().expect("array").pop();
+            },
+            "needs exactly one partition for mode",
+        ),
+    ];
+    for (what, edit, expected) in cases {
+        let mut m = good.clone();
+        edit(&mut m);
+        std::fs::write(&manifest, m.to_string()).expect("writes");
+        let err = load_twin(&dir).expect_err(what).to_string();
+        assert!(
+            err.contains("twin.json") && err.contains(expected),
+            "{what}: {err}"
+        );
+    }
+    // A mesh file that is a directory: the I/O error names the path once, also in a chain.
+    let mut m = good.clone();
+    m["parts"][0]["file"] = ".".into();
+    std::fs::write(&manifest, m.to_string()).expect("writes");
+    let err = anyhow::Error::from(load_twin(&dir).expect_err("a directory"));
+    let chain = format!("{err:#}");
+    assert_eq!(
+        chain.matches(&*dir.display().to_string()).count(),
+        1,
+        "{chain}"
+    );
+    // A crop far from every surface loads (it is well-formed) but gives no reference cloud.
+    let mut m = good;
+    m["partitions"][0]["crop_center"] = serde_json::json!([100.0, 100.0, 100.0]);
+    std::fs::write(&manifest, m.to_string()).expect("writes");
+    let far = load_twin(&dir).expect("well-formed");
+    let mode = far.partitions[0].mode;
+    let bvh = far.bvh().expect("bvh");
+    let err = far.partition_cloud(mode, &bvh).expect_err("sees nothing");
+    assert!(
+        matches!(err, TwinError::SparsePartition { points: 0, .. })
+            && err.to_string().contains(&format!("partition '{mode}'")),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

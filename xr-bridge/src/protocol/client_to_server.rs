@@ -1,5 +1,7 @@
 //! Client → server messages: view and gesture state and acknowledgements only. There is no
 //! message that could command the robot, by design (issue #6): the bridge is read-only.
+//! Nothing read from a frame is indexed (clippy's `indexing_slicing` is denied here).
+#![deny(clippy::indexing_slicing)]
 
 use nalgebra::{Isometry3, Point3};
 

@@ -415,6 +415,7 @@ fn invalid(field: &'static str, why: impl Into<String>) -> DecodeError {
 }
 
 /// Decodes a server message (the Rust reference client, tests, the fuzz target).
+#[deny(clippy::indexing_slicing)]
 pub fn decode_server(bytes: &[u8]) -> Result<(Header, ServerMessage), DecodeError> {
     let mut r = Reader::new(bytes);
     let header = Header::read(&mut r)?;
@@ -493,19 +494,18 @@ pub fn decode_server(bytes: &[u8]) -> Result<(Header, ServerMessage), DecodeErro
                 ));
             }
             let raw = r.bytes(count * 6, "cloud.positions")?;
-            let u16_at = |b: &[u8], i: usize| u16::from_le_bytes([b[2 * i], b[2 * i + 1]]);
-            let positions = (0..count)
-                .map(|i| {
-                    [
-                        u16_at(raw, 3 * i),
-                        u16_at(raw, 3 * i + 1),
-                        u16_at(raw, 3 * i + 2),
-                    ]
-                })
+            // `chunks_exact` gives whole chunks only, so the conversions cannot fail.
+            let u16s = |b: &[u8]| -> Vec<u16> {
+                b.chunks_exact(2)
+                    .map(|p| p.try_into().map_or(0, u16::from_le_bytes))
+                    .collect()
+            };
+            let positions = u16s(raw)
+                .chunks_exact(3)
+                .map(|p| p.try_into().unwrap_or([0; 3]))
                 .collect();
             let colours = if flags == 1 {
-                let raw = r.bytes(count * 2, "cloud.colours")?;
-                Some((0..count).map(|i| u16_at(raw, i)).collect())
+                Some(u16s(r.bytes(count * 2, "cloud.colours")?))
             } else {
                 None
             };

@@ -1,5 +1,7 @@
 //! Little-endian byte writer and a bounds-checked reader for the XR protocol. Every read names
 //! the field it was reading, so a malformed client frame is refused with a reason.
+//! Nothing read from a frame is indexed (clippy's `indexing_slicing` is denied here).
+#![deny(clippy::indexing_slicing)]
 
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
 
@@ -114,7 +116,8 @@ impl Writer {
             end -= 1;
         }
         self.u16(end as u16);
-        self.buf.extend_from_slice(&s.as_bytes()[..end]);
+        self.buf
+            .extend_from_slice(s.as_bytes().get(..end).unwrap_or_default());
     }
 
     /// Three f32.
