@@ -23,6 +23,10 @@ unset DISPLAY WAYLAND_DISPLAY
 echo "== cargo fmt --check"
 cargo fmt --all -- --check
 echo "== cargo clippy (all targets, warnings are errors)"
+# The viewers alone first: built on their own, cargo gives spirit-core only the `clap` feature
+# (no `cli`, no `train`), so this proves they compile without candle and the binary's crates,
+# which the workspace build (features unified with spirit-tests') would not show.
+cargo clippy -p spirit-console -p spirit-xr-bridge --all-targets --locked -- -D warnings
 cargo clippy --workspace --all-targets --locked -- -D warnings
 echo "== cargo test"
 log=$(mktemp)

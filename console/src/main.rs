@@ -20,7 +20,7 @@ use spirit_console::source::{
 };
 use spirit_core::authority::{PedalConfig, PedalMode};
 use spirit_core::net::NetArgs;
-use spirit_core::runtime::{AuthorityRuleArgs, DEMO_ROBOT, Scenario};
+use spirit_core::runtime::{AuthorityRuleArgs, DEMO_ROBOT, PerceptionSource, Scenario};
 
 /// spirit console: shows the robot, perception, its uncertainty and the authority state.
 // Command-line switches are independent booleans by nature.
@@ -41,21 +41,9 @@ struct Args {
     /// Seed of the embedded demo.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// β calibration for the embedded demo.
-    #[arg(
-        long,
-        value_name = "FILE",
-        default_value = "assets/authority/beta.json"
-    )]
-    beta: PathBuf,
-    /// Embedded demo with the learned perception: the experts in this folder (`assets/models`,
-    /// GP Σ, their own β) instead of partitioned RANSAC+ICP.
-    #[arg(long, value_name = "DIR")]
-    models: Option<PathBuf>,
-    /// With `--models`: refine the regressed pose by point-to-plane ICP (the experts' calibrated
-    /// Σ = a Σ_GP + b Σ_ICP and its β).
-    #[arg(long, requires = "models")]
-    icp_refine: bool,
+    /// The embedded demo's perception (`--beta`, or the learned `--models` [`--icp-refine`]).
+    #[command(flatten)]
+    perception: PerceptionSource,
     /// Play a recording (MCAP) on a timeline instead of a live link.
     #[arg(long, value_name = "FILE.mcap")]
     replay: Option<PathBuf>,
@@ -312,12 +300,16 @@ fn main() -> anyhow::Result<()> {
         Feed::Replay(player)
     } else if args.demo {
         let options = DemoOptions {
-            models: args.models.clone(),
-            icp_refine: args.icp_refine,
+            perception: args.perception.clone(),
             realtime: true,
             extra_listen: args.net.listen.clone(),
             rule,
-            ..DemoOptions::new(args.scenario, args.duration, args.seed, &args.beta)
+            ..DemoOptions::new(
+                args.scenario,
+                args.duration,
+                args.seed,
+                &args.perception.beta,
+            )
         };
         // Its own process: the robot stack keeps its priority when the console lowers its own.
         let program = std::env::current_exe().context("finding the console's executable")?;

@@ -1,26 +1,35 @@
 //! # spirit-core
 //!
 //! The library behind spirit, the perceptive shared-autonomy console: geometry on SE(3), point
-//! clouds, features, classical registration with geometric covariances, and the digital twin
-//! with its synthetic depth sensor.
+//! clouds, features, registration with covariances, the learned experts and their uncertainty,
+//! the authority logic, the digital twin with its synthetic depth sensor, the simulator, the
+//! wire messages, MCAP recording, the zenoh link and the runners of the whole system.
 //!
-//! Layers (DESIGN §1), each using only those above it in this list:
-//! 1. [`lie`] — SO(3)/SE(3), pose-error coordinates, [`lie::Covariance6`]; [`task_mode`].
+//! Layers (DESIGN §1), each using only those above it in this list
+//! (`ARCHITECTURE.md` states the rules; `tests/tests/architecture.rs` checks the ones that matter):
+//! 1. [`lie`] — SO(3)/SE(3), pose-error coordinates, [`lie::Covariance6`]; [`task_mode`];
+//!    [`seed`] — derived seeds.
 //! 2. [`cloud`] — point clouds, voxel grids, the k-d tree, normals, PLY; [`authority`] — who
 //!    commands the robot (α) and the blended wrench.
 //! 3. [`features`], [`twin`] — FPFH and correspondences; the mock-up, its sensor and views.
-//! 4. [`registration`] — Procrustes, ICP, RANSAC, FGR, pipelines; [`eval`] scores them on the twin;
-//!    [`sim`] — the simulator's pure parts (delay, floating base, end effector, operator).
-//!    [`dataset`] — the learned registration's data (views, clouds, ground truth) and its format;
-//!    [`uncertainty`] — GP posteriors, aleatoric fit, conformal, metrics (pure numerics).
-//! 5. [`learned`] — the regressor, its NTK Jacobians, candle training, experts and the gate.
+//! 4. [`registration`] — Procrustes, ICP, RANSAC, FGR, pipelines; [`sim`] — the simulator's
+//!    pure parts; [`dataset`] — the learned registration's data and its format;
+//!    [`uncertainty`] — GP posteriors, aleatoric fit, conformal, metrics.
+//! 5. [`learned`] — the regressor, its NTK Jacobians, experts and the gate (candle training
+//!    behind the `train` feature); [`eval`] scores registration and uncertainty on the twin.
+//! 6. [`msg`] — the wire types (protobuf) and their conversions; [`viewer`] — what every viewer
+//!    derives from them (the sensor-pose history so far).
+//! 7. [`record`] — MCAP files; [`net`] — zenoh sessions, the router, its ACL and certificates.
+//! 8. [`runtime`] — the nodes' logic and the runners that wire them (threads, clocks, zenoh).
 //!
-//! Layer 6, [`msg`], holds the wire types (protobuf) and their conversions, and [`viewer`] what
-//! every viewer derives from them (the sensor-pose history so far); layer 7, [`record`], writes
-//! them to MCAP and [`net`] carries them over zenoh. [`fuzz`] is the decoders' shared mutator.
+//! Layers 1–6 are pure: no I/O beyond the explicit byte readers and the file helpers of
+//! [`cloud::ply`], [`twin::mesh_io`] and `learned::model_dir`, no clocks, no threads other than
+//! rayon's pool. Layers 7 and 8 are the edges: files, sockets, threads and clocks. [`fuzz`] is the
+//! decoders' shared mutator (tests only use it).
 //!
-//! Everything here is pure: no I/O beyond the explicit file readers and writers in
-//! [`cloud::ply`] and [`twin::mesh_io`], no clocks, no threads other than rayon's pool.
+//! Features: `cli` (the `spirit` binary's flags, progress, plots and logs; default), `train`
+//! (candle training; default), `clap` (clap derives on the shared flag groups and algorithm
+//! choices). The console and the XR bridge use `clap` only: no candle, plotters or indicatif.
 
 pub mod authority;
 pub mod cloud;
@@ -35,6 +44,7 @@ pub mod net;
 pub mod record;
 pub mod registration;
 pub mod runtime;
+pub mod seed;
 pub mod sim;
 pub mod task_mode;
 pub mod twin;

@@ -4,18 +4,9 @@
 /// The four manipulation regimes of the demonstration scenario (paper §III and §V-A). Each has
 /// its own partition `Q_m` of the twin, key view, expert and threshold β.
 #[derive(
-    Debug,
-    Clone,
-    Copy,
-    PartialEq,
-    Eq,
-    Hash,
-    PartialOrd,
-    Ord,
-    serde::Serialize,
-    serde::Deserialize,
-    clap::ValueEnum,
+    Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
 )]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "snake_case")]
 pub enum TaskMode {
     /// Grasp the handwheel of the flange valve.

@@ -10,7 +10,7 @@
 //! and prints its summary as one JSON line on standard output.
 
 use std::io::{BufRead as _, Read as _, Write as _};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, ChildStdin, Command, Stdio};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -18,9 +18,8 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use spirit_core::authority::AuthorityRule;
-use spirit_core::learned::model_dir;
 use spirit_core::runtime::{
-    BetaCalibration, DemoSetup, DemoSummary, LiveOptions, PoseEstimator, Scenario, ScenarioConfig,
+    DemoSetup, DemoSummary, LiveOptions, PerceptionSource, PoseEstimator, Scenario, ScenarioConfig,
     free_loopback_port, run_zenoh,
 };
 use spirit_core::twin::DigitalTwin;
@@ -38,12 +37,8 @@ pub struct DemoOptions {
     pub duration_s: f64,
     /// Seed.
     pub seed: u64,
-    /// β calibration of the classical perception (`assets/authority/beta.json`).
-    pub beta_path: PathBuf,
-    /// The learned experts' folder instead of the classical perception (their own β).
-    pub models: Option<PathBuf>,
-    /// With `models`: the ICP refinement (its calibrated Σ and β).
-    pub icp_refine: bool,
+    /// The estimator and its β (`--beta`, `--models`, `--icp-refine`).
+    pub perception: PerceptionSource,
     /// SCHED_FIFO for the 1 kHz loops where permitted.
     pub realtime: bool,
     /// Endpoints the demo listens on besides the console's own (the console's `--listen`).
@@ -59,9 +54,10 @@ impl DemoOptions {
             scenario,
             duration_s,
             seed,
-            beta_path: beta_path.to_path_buf(),
-            models: None,
-            icp_refine: false,
+            perception: PerceptionSource {
+                beta: beta_path.to_path_buf(),
+                ..PerceptionSource::default()
+            },
             realtime: false,
             extra_listen: Vec::new(),
             rule: AuthorityRule::default(),
@@ -69,36 +65,14 @@ impl DemoOptions {
     }
 }
 
-/// Reads β per mode from a calibration file (`assets/authority/beta.json`).
-pub fn load_beta(path: &Path) -> Result<[f64; 4], String> {
-    let text = std::fs::read_to_string(path).map_err(|e| {
-        format!(
-            "reading β calibration {}: {e} (make it with `spirit calibrate`)",
-            path.display()
-        )
-    })?;
-    let cal: BetaCalibration = serde_json::from_str(&text)
-        .map_err(|e| format!("{} is not a β calibration: {e}", path.display()))?;
-    cal.betas().map_err(|e| format!("{}: {e}", path.display()))
-}
-
 /// Everything a run needs, checked before anything starts (a bad file is an error at once, in
 /// the console's own terminal, not a dead child later).
 fn prepare(options: &DemoOptions) -> Result<(DemoSetup, Box<dyn PoseEstimator>), String> {
     let twin = DigitalTwin::mockup().map_err(|e| format!("twin: {e}"))?;
-    let (mut setup, estimator): (DemoSetup, Box<dyn PoseEstimator>) =
-        if let Some(dir) = &options.models {
-            let bvh = twin.bvh().map_err(|e| format!("twin: {e}"))?;
-            let (mixture, beta) = model_dir::read_mixture(dir, &twin, &bvh, options.icp_refine)
-                .map_err(|e| e.to_string())?;
-            let setup = DemoSetup::new(twin, beta).map_err(|e| format!("demo setup: {e}"))?;
-            (setup, Box::new(mixture))
-        } else {
-            let beta = load_beta(&options.beta_path)?;
-            let setup = DemoSetup::new(twin, beta).map_err(|e| format!("demo setup: {e}"))?;
-            let estimator = setup.estimator().map_err(|e| format!("estimator: {e}"))?;
-            (setup, Box::new(estimator))
-        };
+    let (mut setup, estimator) = options
+        .perception
+        .prepare(twin)
+        .map_err(|e| e.to_string())?;
     setup.control.authority.rule = options.rule;
     setup
         .control
@@ -111,19 +85,7 @@ fn prepare(options: &DemoOptions) -> Result<(DemoSetup, Box<dyn PoseEstimator>),
 /// The files and settings the system will need, checked without building it (the child builds
 /// the twin and the estimator itself; doing it twice would double the start-up).
 fn check(options: &DemoOptions) -> Result<(), String> {
-    if let Some(dir) = &options.models {
-        for mode in spirit_core::task_mode::TaskMode::ALL {
-            let expert = model_dir::read_expert(dir, mode).map_err(|e| e.to_string())?;
-            if options.icp_refine && expert.icp.is_none() {
-                return Err(format!(
-                    "{}: the {mode} expert has no ICP-refinement calibration (run `spirit calibrate --models`)",
-                    dir.display()
-                ));
-            }
-        }
-    } else {
-        load_beta(&options.beta_path)?;
-    }
+    options.perception.betas().map_err(|e| e.to_string())?;
     if let AuthorityRule::Smooth(s) = &options.rule {
         s.validate().map_err(|e| format!("authority rule: {e}"))?;
     }

@@ -2,10 +2,9 @@
 
 use std::path::PathBuf;
 
-use anyhow::Context as _;
 use spirit_core::runtime::{
-    BetaCalibration, DemoSetup, DemoSummary, LiveOptions, Scenario, ScenarioConfig, Variant,
-    run_lockstep, run_zenoh,
+    DemoSummary, LiveOptions, PerceptionSource, Scenario, ScenarioConfig, Variant, run_lockstep,
+    run_zenoh,
 };
 
 use super::TwinSource;
@@ -35,22 +34,8 @@ pub struct DemoArgs {
     /// Communication delay T between haptic device and robot (ms).
     #[arg(long, default_value_t = 0.0)]
     delay_ms: f64,
-    /// β calibration file (from `spirit calibrate`).
-    #[arg(
-        long,
-        value_name = "FILE",
-        default_value = "assets/authority/beta.json"
-    )]
-    beta: PathBuf,
-    /// Learned perception: the experts in this folder (`assets/models`) with their GP Σ and
-    /// their own β (then `--beta` is not used) instead of partitioned RANSAC+ICP.
-    #[arg(long, value_name = "DIR")]
-    models: Option<PathBuf>,
-    /// With `--models`: refine the regressed pose by point-to-plane ICP against the partition
-    /// (paper §IV-A, "optionally"); Σ becomes a Σ_GP + b Σ_ICP with its own β, both calibrated
-    /// by `spirit calibrate --models`.
-    #[arg(long, requires = "models")]
-    icp_refine: bool,
+    #[command(flatten)]
+    perception: PerceptionSource,
     /// Step every node in one thread on a simulated clock (deterministic, faster than real time)
     /// instead of running them as zenoh nodes on loopback.
     #[arg(long)]
@@ -78,38 +63,6 @@ pub struct DemoArgs {
     twin: TwinSource,
 }
 
-/// The setup and the estimator: the classical pipeline with β from `beta`, or the learned
-/// mixture in `models` with the experts' β.
-pub fn demo_perception(
-    twin: &TwinSource,
-    beta: &std::path::Path,
-    models: Option<&std::path::Path>,
-    icp_refine: bool,
-) -> anyhow::Result<(DemoSetup, Box<dyn spirit_core::runtime::PoseEstimator>)> {
-    let twin = twin.load()?;
-    if let Some(dir) = models {
-        let bvh = twin.bvh()?;
-        let (mixture, beta) = super::models::load_mixture(dir, &twin, &bvh, icp_refine)?;
-        return Ok((DemoSetup::new(twin, beta)?, Box::new(mixture)));
-    }
-    let setup = DemoSetup::new(twin, load_beta(beta)?)?;
-    let estimator = setup.estimator()?;
-    Ok((setup, Box::new(estimator)))
-}
-
-pub fn load_beta(path: &std::path::Path) -> anyhow::Result<[f64; 4]> {
-    let text = std::fs::read_to_string(path).with_context(|| {
-        format!(
-            "reading β calibration {} (make it with `spirit calibrate`)",
-            path.display()
-        )
-    })?;
-    let cal: BetaCalibration = serde_json::from_str(&text)
-        .with_context(|| format!("{} is not a β calibration", path.display()))?;
-    cal.betas()
-        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
-}
-
 pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     anyhow::ensure!(
         args.duration.is_finite() && args.duration > 0.0,
@@ -131,12 +84,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         "--record records zenoh traffic; a --lockstep run has none"
     );
     let rule = args.rule.rule().map_err(anyhow::Error::msg)?;
-    let (mut setup, mut estimator) = demo_perception(
-        &args.twin,
-        &args.beta,
-        args.models.as_deref(),
-        args.icp_refine,
-    )?;
+    let (mut setup, mut estimator) = args.perception.prepare(args.twin.load()?)?;
     setup.control.authority.rule = rule;
     let config = |variant, seed| {
         let mut c = ScenarioConfig::new(args.scenario, (args.duration * 1e9) as i64, seed);

@@ -1,19 +1,17 @@
 //! `spirit sim | haptic | perceive | authority`: one node per process, over zenoh (DESIGN §6).
 //! The same loops the embedded demo runs as threads.
 
-use std::path::PathBuf;
 use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use spirit_core::net::{NetArgs, Node, wall_clock_ns};
 use spirit_core::runtime::{
-    AuthorityHooks, DemoSetup, LoopContext, RunNodes, Scenario, ScenarioConfig, authority_loop,
-    haptic_loop, perceive_loop, sensor_loop, sim_loop, status_line,
+    AuthorityHooks, DemoSetup, LoopContext, PerceptionSource, RunNodes, Scenario, ScenarioConfig,
+    authority_loop, haptic_loop, perceive_loop, sensor_loop, sim_loop, status_line,
 };
 
 use super::TwinSource;
-use super::demo::load_beta;
 
 /// Flags every node process takes.
 #[derive(Debug, clap::Args)]
@@ -37,21 +35,9 @@ pub struct NodeArgs {
     /// Communication delay T (ms; authority).
     #[arg(long, default_value_t = 0.0)]
     delay_ms: f64,
-    /// β calibration (authority).
-    #[arg(
-        long,
-        value_name = "FILE",
-        default_value = "assets/authority/beta.json"
-    )]
-    beta: PathBuf,
-    /// Learned perception (perceive: the experts in this folder; authority: their β instead of
-    /// `--beta`).
-    #[arg(long, value_name = "DIR")]
-    models: Option<PathBuf>,
-    /// With `--models`: perceive refines the regressed pose by point-to-plane ICP (Σ = a Σ_GP +
-    /// b Σ_ICP), and authority uses the refined estimate's β; give it to both.
-    #[arg(long, requires = "models")]
-    icp_refine: bool,
+    /// perceive: the estimator; authority: the β (`--models`: the experts'); others ignore it.
+    #[command(flatten)]
+    perception: PerceptionSource,
     /// Do not ask for SCHED_FIFO priority for 1 kHz loops.
     #[arg(long)]
     no_realtime: bool,
@@ -97,10 +83,7 @@ pub fn run(role: Role, args: &NodeArgs) -> anyhow::Result<()> {
         args.delay_ms
     );
     let beta = if role == Role::Authority {
-        match &args.models {
-            Some(dir) => super::models::load_learned_beta(dir, args.icp_refine)?,
-            None => load_beta(&args.beta)?,
-        }
+        args.perception.betas()?
     } else {
         [1.0; 4]
     };
@@ -112,15 +95,13 @@ pub fn run(role: Role, args: &NodeArgs) -> anyhow::Result<()> {
     config.sensor_hz = args.sensor_hz;
     config.delay_ns = (args.delay_ms * 1e6) as i64;
     let start_ns = wall_clock_ns();
-    let schedule = Arc::new(config.schedule.clone());
     let RunNodes {
         mut robot,
         mut sensor,
         mut haptic,
         mut control,
-    } = setup
-        .nodes(&config, &schedule, start_ns)
-        .map_err(anyhow::Error::msg)?;
+        schedule: _,
+    } = setup.nodes(&config, start_ns).map_err(anyhow::Error::msg)?;
     let name = match role {
         Role::Sim => "sim",
         Role::Haptic => "haptic",
@@ -183,12 +164,7 @@ pub fn run(role: Role, args: &NodeArgs) -> anyhow::Result<()> {
         }
         Role::Haptic => haptic_loop(&node, &mut haptic, &ctx)?,
         Role::Perceive => {
-            let mut estimator: Box<dyn spirit_core::runtime::PoseEstimator> = match &args.models {
-                Some(dir) => Box::new(
-                    super::models::load_mixture(dir, &setup.twin, &setup.bvh, args.icp_refine)?.0,
-                ),
-                None => Box::new(setup.estimator()?),
-            };
+            let mut estimator = args.perception.estimator(&setup)?;
             let workers = rayon::ThreadPoolBuilder::new()
                 .num_threads(1)
                 .thread_name(|i| format!("perception-{i}"))

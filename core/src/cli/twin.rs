@@ -211,7 +211,7 @@ fn sample(
             set.views.len()
         );
     };
-    let seed = views.seed ^ (view as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    let seed = spirit_core::seed::for_index(views.seed, view as u64);
     let bvh = twin.bvh()?;
     let mut source = camera.capture(&bvh, &world_from_sensor, seed)?;
     if ood {

@@ -71,7 +71,8 @@ pub enum PlyError {
 }
 
 /// The body encoding to write.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum PlyFormat {
     /// Human-readable text.
     Ascii,

@@ -77,7 +77,7 @@ pub fn build_mode(
         .par_iter()
         .enumerate()
         .map(|(i, world_from_sensor)| {
-            let seed = params.views.seed ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+            let seed = crate::seed::for_index(params.views.seed, i as u64);
             let cloud = params.camera.capture(bvh, world_from_sensor, seed)?;
             if cloud.is_empty() {
                 return Ok(None);

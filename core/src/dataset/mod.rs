@@ -5,7 +5,7 @@
 //! - [`build`]: draws the views and renders the clouds (pure: the twin in, samples out).
 //! - [`format`](mod@format): the versioned on-disk format, as bytes (the CLI does the file I/O).
 //!
-//! Status: the data only — the regressor, the GP and the ablation that consume it are not built.
+//! [`crate::learned`] trains and calibrates the experts on it; [`crate::eval`] runs the ablation.
 
 pub mod build;
 pub mod format;

@@ -12,11 +12,11 @@ use nalgebra::{DMatrix, DVector, Isometry3, Matrix6, Point3, Vector6};
 
 use crate::cloud::PointCloud;
 use crate::dataset::{ModeDataset, Split};
-use crate::learned::fit::{sample_cloud, view_inputs};
 use crate::learned::inlier::{InlierHead, InlierParams, InlierView, inlier_labels};
 use crate::learned::input::{correspondences_prepared, prepare_source};
 use crate::learned::network::OUTPUT_DIM;
 use crate::learned::refinement::refine_with_icp;
+use crate::learned::views::{sample_cloud, view_inputs};
 use crate::learned::{Expert, UncertaintyKind};
 use crate::lie::{Covariance6, pose_error};
 use crate::registration::CloudRole;

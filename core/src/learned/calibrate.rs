@@ -7,9 +7,9 @@ use rayon::prelude::*;
 
 use super::LearnedError;
 use super::expert::{Expert, UncertaintyKind};
-use super::fit::{STRESS_SEED, sample_cloud, view_inputs};
 use super::input::{correspondences_prepared, prepare_source};
 use super::refinement::{IcpCombination, RefinedSample, fit_combination, refine_with_icp};
+use super::views::{STRESS_SEED, sample_cloud, view_inputs};
 use crate::dataset::{ModeDataset, Split};
 use crate::lie::pose_error;
 use crate::registration::pipeline::PreparedCloud;

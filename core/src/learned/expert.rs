@@ -4,12 +4,12 @@
 use nalgebra::{DMatrix, DVector, Isometry3, Matrix6, Vector6};
 use rayon::prelude::*;
 
+use super::examples::Examples;
 use super::input::{InputNormalizer, InputParams};
 use super::model_file::{ExpertHeader, MODEL_FORMAT, MODEL_VERSION, TrainingRecord};
 use super::network::{HeadActivations, OUTPUT_DIM, Regressor};
 use super::ntk::{BayesianLayers, LayerWeights, TangentSummary, ntk_kernel, tangent_features};
 use super::refinement::IcpCombination;
-use super::train::Examples;
 use super::{LearnedError, OutputCoding};
 use crate::lie::pose_error;
 use crate::task_mode::TaskMode;

@@ -8,7 +8,10 @@
 //! - [`network`]: the network as `f64` matrices (online forward pass).
 //! - [`ntk`]: closed-form Jacobians of the head (tangent features of the GP).
 //! - [`coding`](mod@coding): pose ↔ standardised outputs, output variances → DESIGN §2 Σ.
-//! - [`train`]: candle training (deterministic for a seed).
+//! - [`examples`]: training's hyper-parameters, examples and figures as plain data;
+//!   [`views`]: dataset views → network inputs.
+//! - `train` (feature `train`): candle training (deterministic for a seed); `fit` (feature
+//!   `train`): dataset → trained, calibrated expert.
 //! - [`expert`]: network + GP + calibrated noise of one mode; [`mixture`]: the gate.
 //! - [`refinement`]: the optional ICP refinement of the regressed pose and its calibrated Σ.
 //! - [`model_file`]: the versioned safetensors file of an expert; [`model_dir`]: reading a folder
@@ -16,7 +19,9 @@
 
 pub mod calibrate;
 pub mod coding;
+pub mod examples;
 pub mod expert;
+#[cfg(feature = "train")]
 pub mod fit;
 pub mod inlier;
 pub mod input;
@@ -26,7 +31,9 @@ pub mod model_file;
 pub mod network;
 pub mod ntk;
 pub mod refinement;
+#[cfg(feature = "train")]
 pub mod train;
+pub mod views;
 
 pub use coding::OutputCoding;
 pub use expert::{Calibration, EncoderFeatures, Expert, GpConfig, Prediction, UncertaintyKind};
@@ -66,5 +73,6 @@ pub enum LearnedError {
     NoExpert(crate::task_mode::TaskMode),
 }
 
-#[cfg(test)]
+// The tests train small experts: they need the training backend.
+#[cfg(all(test, feature = "train"))]
 mod tests;

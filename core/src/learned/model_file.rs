@@ -20,7 +20,7 @@ use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use super::expert::{Calibration, Expert, GpConfig};
 use super::input::{InputNormalizer, InputParams};
 use super::network::{Dense, GLOBAL_DIM, Regressor, ShapeError, layer_shapes};
-use super::{OutputCoding, train::TrainParams};
+use super::{OutputCoding, examples::TrainParams};
 use crate::task_mode::TaskMode;
 
 /// The `format` field of every expert file.

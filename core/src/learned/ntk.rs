@@ -25,9 +25,8 @@ use nalgebra::DVector;
 use super::network::{HeadActivations, OUTPUT_DIM, Regressor};
 
 /// Which of the head's layers are treated as Bayesian (the rest is a fixed feature extractor).
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize, clap::ValueEnum,
-)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum BayesianLayers {
     /// H3 only: 6 × 16 + 6 = 102 parameters (weight-space posterior with the paper's data sizes).

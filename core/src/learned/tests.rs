@@ -278,10 +278,11 @@ mod expert_on_the_twin {
     use safetensors::tensor::TensorView;
 
     use super::super::expert::{Expert, GpConfig, UncertaintyKind};
-    use super::super::fit::{fit_expert, sample_cloud};
+    use super::super::fit::fit_expert;
     use super::super::input::{InputParams, correspondences, prepare_target};
     use super::super::model_file::{self, ModelFileError};
     use super::super::train::TrainParams;
+    use super::super::views::sample_cloud;
     use super::super::{BayesianLayers, LayerWeights, LearnedError};
     use crate::cloud::{PointCloud, SpatialIndex};
     use crate::dataset::{DatasetParams, ModeDataset, Split, build_mode};

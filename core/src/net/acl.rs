@@ -13,7 +13,8 @@ use serde_json::{Value, json};
 use super::Topic;
 
 /// What an identity does in a deployment (DESIGN §4).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum Role {
     /// The robot's own nodes: sensor, robot state, task mode, camera, perception.
     Robot,

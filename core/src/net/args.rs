@@ -5,7 +5,8 @@ use std::path::PathBuf;
 use super::NetError;
 
 /// zenoh session mode.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum ZenohMode {
     /// Talks to other peers directly (the embedded demo on loopback).
     Peer,
@@ -14,50 +15,55 @@ pub enum ZenohMode {
 }
 
 /// Connection flags, flattened into every binary's arguments.
-#[derive(Debug, Clone, Default, clap::Args)]
+#[derive(Debug, Clone, Default)]
+#[cfg_attr(feature = "clap", derive(clap::Args))]
 pub struct NetArgs {
     /// Session mode [default: client, or the --zenoh-config file's]. A client reaches others
     /// only through a router (which enforces the ACL); peer mode talks to peers directly and is
     /// for loopback systems and labs without a router: ask for it explicitly.
-    #[arg(long, value_enum)]
+    #[cfg_attr(feature = "clap", arg(long, value_enum))]
     pub mode: Option<ZenohMode>,
     /// Endpoints to connect to, e.g. tcp/127.0.0.1:7447 (repeatable).
-    #[arg(long, value_name = "ENDPOINT")]
+    #[cfg_attr(feature = "clap", arg(long, value_name = "ENDPOINT"))]
     pub connect: Vec<String>,
     /// Endpoints to listen on, e.g. tcp/127.0.0.1:7447 (repeatable).
-    #[arg(long, value_name = "ENDPOINT")]
+    #[cfg_attr(feature = "clap", arg(long, value_name = "ENDPOINT"))]
     pub listen: Vec<String>,
     /// Disable multicast scouting (tests and loopback demos always do).
-    #[arg(long)]
+    #[cfg_attr(feature = "clap", arg(long))]
     pub no_multicast_scouting: bool,
     /// A zenoh JSON5 configuration file; the flags above override it.
-    #[arg(long, value_name = "FILE")]
+    #[cfg_attr(feature = "clap", arg(long, value_name = "FILE"))]
     pub zenoh_config: Option<PathBuf>,
     /// User name to authenticate to a router with (the role: robot, authority, operator,
     /// supervisor, xr); needs --password-file.
-    #[arg(long, requires = "password_file")]
+    #[cfg_attr(feature = "clap", arg(long, requires = "password_file"))]
     pub user: Option<String>,
     /// File whose first line is the password for --user (kept off the command line).
-    #[arg(long, value_name = "FILE", requires = "user")]
+    #[cfg_attr(feature = "clap", arg(long, value_name = "FILE", requires = "user"))]
     pub password_file: Option<PathBuf>,
     /// TLS to the router (`tls/HOST:PORT` endpoints).
-    #[command(flatten)]
+    #[cfg_attr(feature = "clap", command(flatten))]
     pub tls: TlsArgs,
 }
 
 /// TLS flags for a client of a TLS router (zenoh's `transport.link.tls`; `spirit certs` makes
 /// the files).
-#[derive(Debug, Clone, Default, clap::Args)]
+#[derive(Debug, Clone, Default)]
+#[cfg_attr(feature = "clap", derive(clap::Args))]
 pub struct TlsArgs {
     /// The deployment's CA certificate (PEM) the router's certificate must chain to.
-    #[arg(long, value_name = "FILE")]
+    #[cfg_attr(feature = "clap", arg(long, value_name = "FILE"))]
     pub tls_ca: Option<PathBuf>,
     /// This identity's client certificate (PEM; its common name is the identity the router's
     /// ACL knows): mutual TLS. Needs --tls-key and --tls-ca.
-    #[arg(long, value_name = "FILE", requires_all = ["tls_key", "tls_ca"])]
+    #[cfg_attr(feature = "clap", arg(long, value_name = "FILE", requires_all = ["tls_key", "tls_ca"]))]
     pub tls_cert: Option<PathBuf>,
     /// The client certificate's private key (PEM).
-    #[arg(long, value_name = "FILE", requires = "tls_cert")]
+    #[cfg_attr(
+        feature = "clap",
+        arg(long, value_name = "FILE", requires = "tls_cert")
+    )]
     pub tls_key: Option<PathBuf>,
 }
 

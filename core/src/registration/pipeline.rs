@@ -20,30 +20,31 @@ use crate::features::{Fpfh, FpfhParams, compute_fpfh, match_features};
 use crate::lie::{rotation_angle_between, translation_between};
 
 /// A registration method of `spirit register` (and the paper's ablation names).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, clap::ValueEnum, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum Method {
     /// Point-to-point ICP from the initial pose.
-    #[value(name = "icp-point")]
+    #[cfg_attr(feature = "clap", value(name = "icp-point"))]
     #[serde(rename = "icp-point")]
     IcpPoint,
     /// Point-to-plane ICP from the initial pose.
-    #[value(name = "icp-plane")]
+    #[cfg_attr(feature = "clap", value(name = "icp-plane"))]
     #[serde(rename = "icp-plane")]
     IcpPlane,
     /// RANSAC over FPFH correspondences (RG; RP on a partition).
-    #[value(name = "ransac")]
+    #[cfg_attr(feature = "clap", value(name = "ransac"))]
     #[serde(rename = "ransac")]
     Ransac,
     /// Fast Global Registration (FG; FP on a partition).
-    #[value(name = "fgr")]
+    #[cfg_attr(feature = "clap", value(name = "fgr"))]
     #[serde(rename = "fgr")]
     Fgr,
     /// RANSAC, then point-to-plane ICP.
-    #[value(name = "ransac+icp")]
+    #[cfg_attr(feature = "clap", value(name = "ransac+icp"))]
     #[serde(rename = "ransac+icp")]
     RansacIcp,
     /// FGR, then point-to-plane ICP.
-    #[value(name = "fgr+icp")]
+    #[cfg_attr(feature = "clap", value(name = "fgr+icp"))]
     #[serde(rename = "fgr+icp")]
     FgrIcp,
 }

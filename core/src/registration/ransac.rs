@@ -159,8 +159,7 @@ pub fn ransac(
 
     let keep = params.alternatives + 1;
     let run_task = |task: u64, samples: usize| -> Vec<Hypothesis> {
-        let mut rng =
-            ChaCha8Rng::seed_from_u64(params.seed ^ task.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        let mut rng = ChaCha8Rng::seed_from_u64(crate::seed::for_index(params.seed, task));
         let mut best: Vec<Hypothesis> = Vec::new();
         for _ in 0..samples {
             let i = rng.random_range(0..n);

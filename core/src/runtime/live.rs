@@ -167,13 +167,13 @@ pub fn run_zenoh(
         ..LoopContext::default()
     };
     let start_ns = wall_clock_ns();
-    let schedule = Arc::new(config.schedule.clone());
     let RunNodes {
         mut robot,
         mut sensor,
         mut haptic,
         mut control,
-    } = setup.nodes(config, &schedule, start_ns)?;
+        schedule,
+    } = setup.nodes(config, start_ns)?;
     let shared = Arc::new(Shared {
         camera: Mutex::new(robot.world_from_sensor()),
         truth: Mutex::new(VecDeque::new()),

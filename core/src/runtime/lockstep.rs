@@ -94,13 +94,13 @@ pub fn run_lockstep(
     estimator: &mut dyn PoseEstimator,
     start_ns: i64,
 ) -> Result<DemoSummary, String> {
-    let schedule = Arc::new(config.schedule.clone());
     let RunNodes {
         mut robot,
         mut sensor,
         mut haptic,
         mut control,
-    } = setup.nodes(config, &schedule, start_ns)?;
+        schedule,
+    } = setup.nodes(config, start_ns)?;
     let period = config.sensor_period_ns();
     let mut monitor = Monitor::new(start_ns, Arc::clone(&schedule), period + 200_000_000);
     let mut pending: VecDeque<(i64, PerceptionOutput, Option<bool>)> = VecDeque::new();

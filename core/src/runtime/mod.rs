@@ -14,6 +14,7 @@ mod live;
 mod lockstep;
 mod nodes;
 mod perceive;
+mod perception_source;
 mod recorder_node;
 mod replay;
 mod robot;
@@ -40,6 +41,9 @@ pub use nodes::{
 pub use perceive::{
     ClassicalEstimator, PerceptionOutput, PerceptionSetupError, PoseEstimator, PoseWithCovariance,
     perceive,
+};
+pub use perception_source::{
+    DEFAULT_BETA_PATH, PerceptionSource, PerceptionSourceError, load_beta,
 };
 pub use recorder_node::{RECORDER_QUEUE, RecorderNode, RecorderNodeError, RecordingStats};
 pub use replay::{MAX_REPLAY_GAP_SECS, REPLAY_SPEED_RANGE, ReplayOptions, ReplayStats, replay};

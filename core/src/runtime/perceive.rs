@@ -23,8 +23,9 @@ pub struct PoseWithCovariance {
 }
 
 /// Anything that turns a sensor cloud into a pose of the mode's partition with a covariance:
-/// the classical pipeline with its geometric covariance now, the learned regressor with the GP
-/// (issue #5) later. Implementations are pure computation (no I/O).
+/// the classical pipeline with its geometric covariance ([`ClassicalEstimator`]) or the learned
+/// mixture of experts with its GP Σ (`learned::Mixture`, optionally refined by ICP).
+/// Implementations are pure computation (no I/O).
 pub trait PoseEstimator: Send {
     /// Label published in `Estimate.method`.
     fn method(&self) -> &'static str;

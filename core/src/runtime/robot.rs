@@ -208,10 +208,7 @@ impl SensorSim {
         world_from_sensor: &Isometry3<f64>,
     ) -> Result<Option<PointCloud>, TwinError> {
         self.frames += 1;
-        let frame_seed = self
-            .seed
-            .wrapping_mul(0x9E37_79B9_7F4A_7C15)
-            .wrapping_add(self.frames);
+        let frame_seed = crate::seed::for_frame(self.seed, self.frames);
         let failure = self.schedule.active(now_ns - self.start_ns).map(|w| w.kind);
         if failure == Some(FailureKind::DeadSensor) {
             return Ok(None);

@@ -4,7 +4,8 @@
 use crate::authority::{AuthorityRule, MAX_DWELL_OR_RAMP_NS, SmoothGuidance};
 
 /// Which return-of-guidance rule.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum RuleName {
     /// Dwell, then ramp α from 1 to ½ (no flicker; beyond the paper).
     #[default]
@@ -14,22 +15,29 @@ pub enum RuleName {
 }
 
 /// The authority rule's flags, flattened into a command's arguments.
-#[derive(Debug, Clone, clap::Args)]
+#[derive(Debug, Clone)]
+#[cfg_attr(feature = "clap", derive(clap::Args))]
 pub struct AuthorityRuleArgs {
     /// How guidance comes back after it went off: `smooth` (dwell, then ramp) or `paper`
     /// (memoryless). Guidance always goes off at once.
-    #[arg(long, value_enum, default_value_t = RuleName::Smooth)]
+    #[cfg_attr(feature = "clap", arg(long, value_enum, default_value_t = RuleName::Smooth))]
     pub authority_rule: RuleName,
     /// Smooth rule: the least time (ms) the estimate must be trusted continuously before
     /// guidance returns.
-    #[arg(long, default_value_t = 250.0, value_name = "MS")]
+    #[cfg_attr(
+        feature = "clap",
+        arg(long, default_value_t = 250.0, value_name = "MS")
+    )]
     pub dwell_ms: f64,
     /// Smooth rule: distinct fresh estimates that must be trusted in a row before guidance
     /// returns (the first counts).
-    #[arg(long, default_value_t = 2, value_name = "N")]
+    #[cfg_attr(feature = "clap", arg(long, default_value_t = 2, value_name = "N"))]
     pub dwell_estimates: u32,
     /// Smooth rule: time (ms) over which α ramps from 1 to ½ once the dwell is over (0: a step).
-    #[arg(long, default_value_t = 200.0, value_name = "MS")]
+    #[cfg_attr(
+        feature = "clap",
+        arg(long, default_value_t = 200.0, value_name = "MS")
+    )]
     pub ramp_ms: f64,
 }
 

@@ -11,9 +11,8 @@ use crate::sim::TaskResult;
 use crate::task_mode::TaskMode;
 
 /// The demo's scenarios.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum,
-)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "snake_case")]
 pub enum Scenario {
     /// No failures: the four tasks under shared autonomy.

@@ -72,25 +72,23 @@ impl DemoSetup {
         c
     }
 
-    /// The nodes of one run starting at `start_ns`, as both runners step them.
-    pub fn nodes(
-        &self,
-        config: &ScenarioConfig,
-        schedule: &Arc<FailureSchedule>,
-        start_ns: i64,
-    ) -> Result<RunNodes, String> {
+    /// The nodes of one run starting at `start_ns`, as every runner (lockstep, the zenoh demo,
+    /// the node processes) steps them, with the run's failure schedule they share.
+    pub fn nodes(&self, config: &ScenarioConfig, start_ns: i64) -> Result<RunNodes, String> {
+        let schedule = Arc::new(config.schedule.clone());
         Ok(RunNodes {
             robot: RobotSim::new(self.robot.clone(), &self.twin, start_ns)
                 .map_err(|e| e.to_string())?,
             sensor: SensorSim::new(
                 self.camera,
                 Arc::clone(&self.bvh),
-                Arc::clone(schedule),
+                Arc::clone(&schedule),
                 start_ns,
                 config.seed,
             ),
             haptic: HapticSim::new(self.operator_for(config), start_pose(), start_ns),
             control: ControlLoop::new(self.control_for(config), self.world_from_partition)?,
+            schedule,
         })
     }
 
@@ -113,4 +111,6 @@ pub struct RunNodes {
     pub haptic: HapticSim,
     /// The authority node's loop.
     pub control: ControlLoop,
+    /// The injected failures (the sensor's, the runner's monitor and fixture disturbance).
+    pub schedule: Arc<FailureSchedule>,
 }

@@ -1,5 +1,5 @@
 //! The simulator's pure parts (issue #3, DESIGN §1 layer 4): what `spirit sim` and the embedded
-//! demo will step at 1 kHz. No clocks, no threads: every step takes `dt_secs` or a time stamp.
+//! demo step at 1 kHz. No clocks, no threads: every step takes `dt_secs` or a time stamp.
 //!
 //! - [`DelayLine`]: the communication delay T of paper eq. 2, `s̄_r(t) = s_h(t − T)`.
 //! - [`FloatingBase`]: the cable-suspended platform, a damped spring that sways under the arm's
