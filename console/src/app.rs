@@ -1,6 +1,6 @@
 //! [`ConsoleApp`]: the console application — where its data comes from ([`Feed`]), what the
 //! user chose to see ([`ViewSettings`]), the pedal, and the frame: `logic` (feeds, pedal,
-//! commands) then `ui` (panels that only read the model and push [`Command`]s).
+//! commands) then `ui` (panels that only read the model and push [`Command`]s, `crate::command`).
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -11,6 +11,7 @@ use eframe::egui;
 use spirit_core::authority::{PedalConfig, PedalMode};
 use spirit_core::net::wall_clock_ns;
 
+use crate::command::{Command, PedalView, TimelineView};
 use crate::model::{ConsoleModel, EventKind, Plots};
 use crate::pacing::FramePacer;
 use crate::pedal::{PedalController, PedalStatus};
@@ -21,43 +22,6 @@ use crate::ui::{
     ViewSettings, authority_panel, events_panel, link_panel, plots, recording_panel, theme,
     timeline,
 };
-
-/// What UI code asks the app to do.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Command {
-    /// Freeze or resume the plots.
-    SetPlotsPaused(bool),
-    /// Switch the pedal between hold and toggle.
-    TogglePedalMode,
-    /// Start recording to a new file in the recording folder.
-    StartRecording,
-    /// Stop recording.
-    StopRecording,
-    /// Replay: play or pause.
-    SetPlaying(bool),
-    /// Replay: speed factor.
-    SetSpeed(f64),
-    /// Replay: move the head (ns, log time).
-    Seek(i64),
-}
-
-/// The pedal as the authority panel shows it.
-#[derive(Debug, Clone, PartialEq)]
-pub enum PedalView {
-    /// Supervisor: no pedal, nothing published.
-    ReadOnly,
-    /// Replay: nothing is live, so there is nothing to override.
-    Replay,
-    /// Operator without a pedal input (a configuration problem, shown as one).
-    NoInput,
-    /// Operator: what the pedal is doing.
-    Operator {
-        /// Level, request, input, error.
-        status: PedalStatus,
-        /// `hold` or `toggle`.
-        mode_label: &'static str,
-    },
-}
 
 /// Where the data comes from.
 // One Feed per console, never moved in a hot path: boxing the live variant would buy nothing.
@@ -533,7 +497,7 @@ impl ConsoleApp {
             });
             self.device_line(ui);
             if let Feed::Replay(player) = &self.feed {
-                timeline::show(ui, player, &mut commands);
+                timeline::show(ui, &timeline_view(player), &mut commands);
             }
         });
         egui::Panel::bottom("events")
@@ -617,5 +581,19 @@ impl eframe::App for ConsoleApp {
         if let Err(e) = std::fs::write(&path, text) {
             tracing::error!("writing the report {}: {e}", path.display());
         }
+    }
+}
+
+/// What the timeline shows of `player`.
+fn timeline_view(player: &ReplayPlayer) -> TimelineView<'_> {
+    TimelineView {
+        name: &player.name,
+        playing: player.playing,
+        speed: player.speed,
+        span_ns: player.span_ns(),
+        position_ns: player.position_ns,
+        applied: player.applied(),
+        len: player.len(),
+        truncated: player.truncated.as_deref(),
     }
 }

@@ -6,7 +6,8 @@
 //! - [`source`]: where messages come from — a live zenoh link, an embedded demo, a replay.
 //! - [`cue`]: the audible cue on every authority change (`audio` feature).
 //! - [`pedal`]: the pedal override input (keyboard key, Linux evdev, a fake for tests).
-//! - [`ui`]: panels and the 3D view's scene building; UI code sends [`app::Command`]s.
+//! - [`ui`]: panels and the 3D view's scene building; UI code sends [`command::Command`]s.
+//! - [`command`]: the commands panels send and the views of app state they read.
 //! - [`app`]: the console application (state, commands, eframe glue).
 //! - [`headless`]: offscreen frames to PNG without a window.
 //! - [`pacing`]: the frame pacer that keeps the console within its CPU budget.
@@ -14,6 +15,7 @@
 //! - [`synthetic`]: deterministic sessions for tests, benchmarks and screenshots.
 
 pub mod app;
+pub mod command;
 pub mod cue;
 pub mod headless;
 pub mod model;

@@ -7,6 +7,7 @@ use nalgebra::{Isometry3, Matrix6, Point3, Vector3};
 use spirit_console::model::{EstimateView, SceneState};
 use spirit_core::authority::EstimateInput;
 use spirit_core::cloud::PointCloud;
+use spirit_core::msg::convert::ReceivedEstimate;
 use spirit_core::task_mode::TaskMode;
 
 fn cloud(stamp_ns: i64, x: f64) -> PointCloud {
@@ -14,17 +15,17 @@ fn cloud(stamp_ns: i64, x: f64) -> PointCloud {
 }
 
 fn estimate(stamp_ns: i64, error: Option<&str>) -> EstimateView {
-    EstimateView::new(
-        EstimateInput {
+    EstimateView::new(ReceivedEstimate {
+        input: EstimateInput {
             stamp_ns,
             mode: TaskMode::GraspValve,
             covariance: Matrix6::identity() * 1e-6,
             perception_error: error.map(str::to_string),
         },
-        Isometry3::translation(0.1, 0.0, 0.0),
-        "ransac+icp".into(),
-        30_000_000,
-    )
+        partition_from_sensor: Isometry3::translation(0.1, 0.0, 0.0),
+        method: "ransac+icp".into(),
+        latency_ns: 30_000_000,
+    })
 }
 
 #[test]

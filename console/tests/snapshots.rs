@@ -4,8 +4,8 @@
 
 mod support;
 
-use spirit_console::app::PedalView;
-use spirit_console::app::{Command, Feed};
+use spirit_console::app::Feed;
+use spirit_console::command::{Command, PedalView};
 use spirit_console::model::{ConsoleModel, EventKind};
 use spirit_console::pedal::PedalStatus;
 use spirit_console::source::{ReplayPlayer, Role};

@@ -54,10 +54,10 @@ fn main() {
         let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         let expert = model_file::decode(&bytes).expect("expert");
         let variant = |gp: GpConfig| {
-            let mut header = expert.header();
-            header.gp = gp;
-            Expert::from_header(
-                header,
+            let mut config = expert.config();
+            config.gp = gp;
+            Expert::from_config(
+                config,
                 expert.net.clone(),
                 expert.gp_train_global().to_vec(),
             )

@@ -74,7 +74,7 @@ fn every_node_talks_over_zenoh_and_an_outside_session_can_watch() {
         "{:#?}",
         summary.false_teleop_details
     );
-    assert_eq!(summary.transport, "zenoh");
+    assert_eq!(summary.run.transport, "zenoh");
     // Issue #15: stale-estimate switches count as "explained", so the assertion above cannot
     // see perception overrunning its period. On loopback they must stay rare even on a loaded
     // 2-core CI machine (the window-starved console of issue #14 made 138 a minute).
@@ -82,7 +82,7 @@ fn every_node_talks_over_zenoh_and_an_outside_session_can_watch() {
         summary.stale_estimate_failsafes <= 12,
         "{} stale-estimate fail-safes in 60 s: perception overruns its period ({:?})",
         summary.stale_estimate_failsafes,
-        summary.perception
+        summary.run.perception
     );
     for key in [
         "robot/state",
@@ -94,13 +94,13 @@ fn every_node_talks_over_zenoh_and_an_outside_session_can_watch() {
         "cmd/wrench",
         "haptic/feedback",
     ] {
-        let n = summary.messages_published[&format!("spirit/demo/{key}")];
+        let n = summary.run.messages_published[&format!("spirit/demo/{key}")];
         assert!(n > 0, "{key}: {n}");
     }
-    let perception = summary.perception.expect("perception figures");
+    let perception = summary.run.perception.expect("perception figures");
     assert!(perception.frames > 100, "{perception:?}");
     // The recording holds every published topic with its schema, readable by the mcap crate.
-    let stats = summary.recording.as_ref().expect("recording stats");
+    let stats = summary.run.recording.as_ref().expect("recording stats");
     assert_eq!(stats.dropped_queue_full, 0);
     assert!(stats.skipped_unknown_schema.is_empty(), "{stats:?}");
     let bytes = std::fs::read(&recording).expect("recording exists");
@@ -118,7 +118,7 @@ fn every_node_talks_over_zenoh_and_an_outside_session_can_watch() {
         "cmd/wrench",
     ] {
         let recorded = per_topic[&format!("spirit/demo/{key}")];
-        let published = summary.messages_published[&format!("spirit/demo/{key}")];
+        let published = summary.run.messages_published[&format!("spirit/demo/{key}")];
         // Latest-wins topics may drop under load; events and commands may not, and clouds at
         // 10 Hz should not.
         assert!(
@@ -128,7 +128,7 @@ fn every_node_talks_over_zenoh_and_an_outside_session_can_watch() {
     }
     assert_eq!(
         per_topic["spirit/demo/authority/events"],
-        summary.messages_published["spirit/demo/authority/events"]
+        summary.run.messages_published["spirit/demo/authority/events"]
     );
     assert_eq!(stats.messages, per_topic.values().sum::<u64>());
     let _ = std::fs::remove_file(&recording);

@@ -28,15 +28,13 @@ use spirit_core::dataset::{DatasetParams, build_mode, format};
 use spirit_core::fuzz::{FuzzReport, fuzz};
 use spirit_core::msg::cloud::{cloud_from_foxglove, cloud_to_foxglove};
 use spirit_core::msg::convert::{
-    EstimateFields, estimate_from_wire, estimate_to_wire, haptic_state_from_wire,
+    EstimateFields, ReceivedEstimate, estimate_from_wire, estimate_to_wire, haptic_state_from_wire,
     haptic_state_to_wire, pedal_from_wire, pedal_to_wire, robot_state_from_wire,
     robot_state_to_wire,
 };
 use spirit_core::msg::v1;
 use spirit_core::record::{Recorder, RecorderOptions, read_messages, recover};
-use spirit_core::runtime::{
-    BetaCalibration, ControlInputs, ControlLoop, DemoSetup, ReceivedEstimate,
-};
+use spirit_core::runtime::{BetaCalibration, ControlInputs, ControlLoop, DemoSetup};
 use spirit_core::sim::{HapticSnapshot, RobotSnapshot};
 use spirit_core::task_mode::TaskMode;
 use spirit_core::twin::DigitalTwin;
@@ -338,12 +336,7 @@ fn fuzz_every_decoder_within_its_budget() {
                 0 => v1::Estimate::decode(body)
                     .ok()
                     .and_then(|m| estimate_from_wire(&m).ok())
-                    .map(|(input, pose)| {
-                        held_estimate = Some(ReceivedEstimate {
-                            input,
-                            partition_from_sensor: pose,
-                        });
-                    })
+                    .map(|received| held_estimate = Some(received))
                     .is_some(),
                 1 => v1::RobotState::decode(body)
                     .ok()

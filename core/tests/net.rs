@@ -66,7 +66,7 @@ fn estimates_arrive_decoded_and_bad_messages_are_counted_by_cause() {
         latest.get()
     })
     .expect("an estimate arrives within 10 s");
-    let (input, _) = estimate_from_wire(&got.0).expect("valid");
+    let input = estimate_from_wire(&got.0).expect("valid").input;
     assert_eq!((input.stamp_ns, input.mode), (42, TaskMode::PickCage));
 
     // Garbage with the right encoding, and a valid message with another schema.
@@ -105,7 +105,7 @@ fn estimates_arrive_decoded_and_bad_messages_are_counted_by_cause() {
     assert_eq!(
         estimate_from_wire(&latest.get().expect("kept").0)
             .expect("valid")
-            .0
+            .input
             .stamp_ns,
         42
     );
@@ -156,7 +156,7 @@ fn a_late_sample_stamped_before_the_held_one_does_not_replace_it() {
     let stamp_of = |l: &spirit_core::net::Latest<v1::Estimate>| {
         l.get()
             .and_then(|(m, _)| estimate_from_wire(&m).ok())
-            .map(|(i, _)| i.stamp_ns)
+            .map(|e| e.input.stamp_ns)
     };
     let now = spirit_core::net::wall_clock_ns();
     wait_for(Duration::from_secs(10), || {

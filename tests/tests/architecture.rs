@@ -5,7 +5,7 @@
 //! - spirit-core depends on no GUI crate;
 //! - the console and the XR bridge build without candle, plotters or indicatif (the `spirit`
 //!   binary's and training's dependencies);
-//! - the XR bridge uses nothing of `runtime` but the fixture target (which is to move out of it).
+//! - the XR bridge uses nothing of `runtime`.
 
 use std::path::{Path, PathBuf};
 
@@ -117,18 +117,31 @@ fn viewers_build_without_training_plots_or_progress_bars_and_core_without_a_gui(
     assert!(gui.is_empty(), "spirit-core depends on {gui:?}");
 }
 
-#[test]
-fn the_bridge_uses_nothing_of_the_runtime_but_the_fixture_target() {
+/// Lines of the Rust files under `dir` (relative to the workspace) that name spirit-core's
+/// `runtime`, in any `use` form.
+fn runtime_uses(dir: &str) -> Vec<String> {
     let mut files = Vec::new();
-    rust_files(&root().join("xr-bridge/src"), &mut files);
+    rust_files(&root().join(dir), &mut files);
+    assert!(!files.is_empty(), "no sources under {dir}");
     let mut offenders = Vec::new();
     for file in &files {
         let text = std::fs::read_to_string(file).expect("readable source");
-        for line in text.lines().filter(|l| l.contains("spirit_core::runtime")) {
-            if line.trim() != "use spirit_core::runtime::fixture_target;" {
-                offenders.push(format!("{}: {}", file.display(), line.trim()));
-            }
+        for line in text.lines().filter(|l| {
+            let code = l.split("//").next().unwrap_or("");
+            code.contains("spirit_core::runtime")
+                || (code.contains("spirit_core::{") && code.contains("runtime"))
+        }) {
+            offenders.push(format!("{}: {}", file.display(), line.trim()));
         }
     }
+    offenders
+}
+
+#[test]
+fn the_bridge_uses_nothing_of_the_runtime() {
+    // What the bridge draws comes from `viewer`, `lie`, `msg` and `sim`, never from the module
+    // that runs the nodes. (The console's model still takes `key_views` and the flicker window
+    // from it, until the simulator models and the scoring leave `runtime`.)
+    let offenders = runtime_uses("xr-bridge/src");
     assert!(offenders.is_empty(), "{offenders:#?}");
 }

@@ -4,22 +4,21 @@
 //! Frames (DESIGN §2): the cloud arrives in the sensor frame and is placed with the
 //! `world_from_sensor` of the robot state nearest its stamp; the fixture target and the glyphs
 //! are built by the same core functions the authority node and the console use
-//! (`runtime::fixture_target`, `lie::covariance_glyph::estimate_glyphs`).
+//! (`viewer::Perceived`, `lie::covariance_glyph::estimate_glyphs`).
 
 use foxglove::messages::{CompressedImage, PointCloud as FoxgloveCloud};
 use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion};
-use spirit_core::authority::EstimateInput;
 use spirit_core::lie::covariance_glyph::{Ellipsoid, estimate_glyphs};
+use spirit_core::msg::convert::task_mode_to_wire;
 use spirit_core::msg::convert::{
-    estimate_from_wire, haptic_state_from_wire, robot_state_from_wire, stamp_ns,
+    ReceivedEstimate, estimate_from_wire, haptic_state_from_wire, robot_state_from_wire, stamp_ns,
 };
 use spirit_core::msg::schema::{WireMessage, decode};
 use spirit_core::msg::{MsgError, v1};
-use spirit_core::runtime::fixture_target;
 use spirit_core::sim::{HapticSnapshot, RobotSnapshot, TaskTolerances};
 use spirit_core::task_mode::TaskMode;
 use spirit_core::twin::DigitalTwin;
-use spirit_core::viewer::SensorPoseHistory;
+use spirit_core::viewer::{AuthorityView, Perceived, SensorPoseHistory, SourceView};
 
 use crate::protocol::{
     CameraFrame, CloudMessage, EllipsoidId, EllipsoidMessage, EventMessage, Mesh, PoseId,
@@ -63,15 +62,6 @@ pub enum IngestError {
     },
 }
 
-/// The latest estimate as the bridge shows it.
-#[derive(Debug, Clone)]
-struct EstimateState {
-    input: EstimateInput,
-    partition_from_sensor: Isometry3<f64>,
-    method: String,
-    latency_ms: f64,
-}
-
 /// The scene the bridge serves.
 #[derive(Debug)]
 pub struct BridgeScene {
@@ -82,8 +72,8 @@ pub struct BridgeScene {
     robot: Option<RobotSnapshot>,
     sensor_history: SensorPoseHistory,
     hand: Option<HapticSnapshot>,
-    estimate: Option<EstimateState>,
-    authority: Option<v1::AuthorityState>,
+    estimate: Option<ReceivedEstimate>,
+    authority: Option<AuthorityView>,
 }
 
 impl BridgeScene {
@@ -169,14 +159,9 @@ impl BridgeScene {
             "perception/estimate" => {
                 check(v1::Estimate::SCHEMA_NAME)?;
                 let m: v1::Estimate = decode(payload).map_err(msg_err)?;
-                let (input, partition_from_sensor) = estimate_from_wire(&m).map_err(msg_err)?;
-                let stamp = input.stamp_ns;
-                self.estimate = Some(EstimateState {
-                    input,
-                    partition_from_sensor,
-                    method: m.method.clone(),
-                    latency_ms: m.latency_ns as f64 * 1e-6,
-                });
+                let received = estimate_from_wire(&m).map_err(msg_err)?;
+                let stamp = received.input.stamp_ns;
+                self.estimate = Some(received);
                 let mut out = vec![(stamp, self.poses()), (stamp, self.ellipsoids())];
                 out.extend(self.telemetry());
                 Ok(out)
@@ -184,14 +169,7 @@ impl BridgeScene {
             "authority/state" => {
                 check(v1::AuthorityState::SCHEMA_NAME)?;
                 let m: v1::AuthorityState = decode(payload).map_err(msg_err)?;
-                if !m.alpha.is_finite() || !(0.0..=1.0).contains(&m.alpha) {
-                    return Err(IngestError::Unusable {
-                        topic,
-                        why: format!("α = {} is not in [0, 1]", m.alpha),
-                    });
-                }
-                stamp_ns(m.timestamp.as_ref(), "spirit.v1.AuthorityState").map_err(msg_err)?;
-                self.authority = Some(m);
+                self.authority = Some(AuthorityView::from_wire(&m).map_err(msg_err)?);
                 Ok(self.telemetry().into_iter().collect())
             }
             "authority/events" => {
@@ -225,26 +203,20 @@ impl BridgeScene {
         self.sensor_history.world_from_sensor_at(stamp_ns)
     }
 
-    /// `(world_from_partition, s_a)` of the latest estimate, if it and a robot state exist.
+    /// `(world_from_partition, s_a)` of the latest estimate, if it and a robot state exist
+    /// (core's [`Perceived`], the console's too).
     fn perceived(&self) -> Option<(Isometry3<f64>, Isometry3<f64>)> {
         let e = self.estimate.as_ref()?;
-        let robot = self.robot.as_ref()?;
-        let world_from_sensor = self.world_from_sensor_at(e.input.stamp_ns)?;
-        let placed = RobotSnapshot {
-            world_from_sensor,
-            ..robot.clone()
-        };
-        let target = fixture_target(
+        let p = Perceived::of(
             &self.world_from_partition,
-            &e.partition_from_sensor,
-            &placed,
-            e.input.mode,
             &self.tolerances,
-        );
-        Some((
-            world_from_sensor * e.partition_from_sensor.inverse(),
-            target,
-        ))
+            &e.partition_from_sensor,
+            e.input.mode,
+            e.input.stamp_ns,
+            &self.sensor_history,
+            self.robot.as_ref()?,
+        )?;
+        Some((p.world_from_partition, p.fixture_target))
     }
 
     fn poses(&self) -> ServerMessage {
@@ -307,16 +279,16 @@ impl BridgeScene {
     /// it to the published state), once an authority state arrived.
     fn telemetry(&self) -> Option<(i64, ServerMessage)> {
         let a = self.authority.clone()?;
-        let stamp = stamp_ns(a.timestamp.as_ref(), "spirit.v1.AuthorityState").ok()?;
+        let stamp = a.stamp_ns;
         let e = self.estimate.as_ref();
         let t = ServerMessage::Telemetry(Telemetry {
             alpha: a.alpha as f32,
             metric: a.metric as f32,
             beta: a.beta as f32,
             estimate_trace: e.map_or(-1.0, |e| e.input.covariance.trace() as f32),
-            estimate_latency_ms: e.map_or(-1.0, |e| e.latency_ms as f32),
-            source: source_byte(a.source),
-            mode: u8::try_from(a.mode).unwrap_or(0).min(4),
+            estimate_latency_ms: e.map_or(-1.0, |e| e.latency_ms() as f32),
+            source: source_view_byte(a.source),
+            mode: a.mode.map_or(0, |m| task_mode_to_wire(m) as u8),
             estimate_valid: e.is_some_and(|e| {
                 e.input.perception_error.is_none()
                     && e.input.covariance.iter().all(|v| v.is_finite())
@@ -394,6 +366,16 @@ fn foxglove_stamp_ns(t: Option<&foxglove::messages::Timestamp>) -> i64 {
 
 fn finite_or(v: f64, fallback: f32) -> f32 {
     if v.is_finite() { v as f32 } else { fallback }
+}
+
+/// PROTOCOL.md's source byte: 0 unspecified, 1 uncertainty, 2 pedal, 3 fail-safe.
+fn source_view_byte(source: SourceView) -> u8 {
+    match source {
+        SourceView::Unknown => 0,
+        SourceView::Uncertainty => 1,
+        SourceView::Pedal => 2,
+        SourceView::Failsafe => 3,
+    }
 }
 
 fn source_byte(source: i32) -> u8 {

@@ -14,12 +14,13 @@ mod twin_view;
 
 pub use events::{Event, EventKind, EventLog};
 pub use link::{LinkHealth, TopicHealth};
-pub use scene::{AuthorityView, EstimateView, SceneState, SourceView};
+pub use scene::{EstimateView, SceneState};
 pub use series::TimeSeries;
 pub use spirit_core::lie::covariance_glyph::{
     Ellipsoid, GlyphError, axis_tip_covariance, estimate_glyphs, ring, rotation_ellipses,
     translation_ellipsoid,
 };
+pub use spirit_core::viewer::{AuthorityView, SourceView};
 pub use switches::GuidanceSwitches;
 pub use twin_view::TwinView;
 
@@ -277,10 +278,10 @@ impl ConsoleModel {
             }
             Topic::PerceptionEstimate => {
                 let m: v1::Estimate = typed(sample)?;
-                let (input, pose) = estimate_from_wire(&m).map_err(Problem::invalid)?;
-                let stamp = input.stamp_ns;
+                let received = estimate_from_wire(&m).map_err(Problem::invalid)?;
+                let stamp = received.input.stamp_ns;
                 self.t_secs(stamp);
-                let view = EstimateView::new(input, pose, m.method.clone(), m.latency_ns);
+                let view = EstimateView::new(received);
                 // A failed registration is published with a NaN Σ on purpose: say that it
                 // failed (and why), not that its Σ cannot be drawn.
                 if let Some(e) = &view.input.perception_error {

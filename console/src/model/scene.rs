@@ -5,20 +5,19 @@
 //! `world_from_sensor`; the estimate is `partition_from_sensor` (`target_from_sensor` on the
 //! wire). The perceived partition is `world_from_sensor · partition_from_sensor⁻¹` and the
 //! perceived fixture target `s_a = world_from_sensor · partition_from_sensor⁻¹ ·
-//! partition_from_goal`, exactly as the authority node builds it (runtime/control.rs).
+//! partition_from_goal`, exactly as the authority node builds it (`sim::fixture_target`, through
+//! core's `viewer::Perceived`, as the bridge does).
 
 use std::collections::VecDeque;
 use std::sync::Arc;
 
 use nalgebra::{Isometry3, Matrix3};
-use spirit_core::authority::{EstimateInput, GuidancePhase, PedalRequest};
+use spirit_core::authority::{EstimateInput, PedalRequest};
 use spirit_core::cloud::PointCloud;
-use spirit_core::msg::convert::{guidance_phase_from_wire, stamp_ns, task_mode_from_wire};
-use spirit_core::msg::{MsgError, v1};
-use spirit_core::runtime::fixture_target;
+use spirit_core::msg::convert::ReceivedEstimate;
 use spirit_core::sim::{HapticSnapshot, RobotSnapshot, TaskTolerances};
 use spirit_core::task_mode::TaskMode;
-use spirit_core::viewer::SensorPoseHistory;
+use spirit_core::viewer::{AuthorityView, Perceived, SensorPoseHistory};
 
 use super::twin_view::TwinView;
 use spirit_core::lie::covariance_glyph::GlyphError;
@@ -42,12 +41,13 @@ pub struct EstimateView {
 
 impl EstimateView {
     /// Wraps a decoded estimate and checks its Σ.
-    pub fn new(
-        input: EstimateInput,
-        partition_from_sensor: Isometry3<f64>,
-        method: String,
-        latency_ns: u64,
-    ) -> Self {
+    pub fn new(estimate: ReceivedEstimate) -> Self {
+        let ReceivedEstimate {
+            input,
+            partition_from_sensor,
+            method,
+            latency_ns,
+        } = estimate;
         let s = &input.covariance;
         let glyph_error = if s.iter().any(|v| !v.is_finite()) {
             Some(GlyphError::NonFinite)
@@ -77,98 +77,6 @@ impl EstimateView {
     /// Σ_ωω (rotation block).
     pub fn sigma_ww(&self) -> Matrix3<f64> {
         self.input.covariance.fixed_view::<3, 3>(3, 3).into_owned()
-    }
-}
-
-/// Where α comes from, as shown.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum SourceView {
-    /// tr Σ against β.
-    Uncertainty,
-    /// The operator's pedal.
-    Pedal,
-    /// A fail-safe rule.
-    Failsafe,
-    /// Not set on the wire.
-    Unknown,
-}
-
-impl SourceView {
-    /// From the wire's `AuthoritySource`.
-    pub fn from_wire(source: i32) -> Self {
-        match v1::AuthoritySource::try_from(source) {
-            Ok(v1::AuthoritySource::Uncertainty) => Self::Uncertainty,
-            Ok(v1::AuthoritySource::Pedal) => Self::Pedal,
-            Ok(v1::AuthoritySource::Failsafe) => Self::Failsafe,
-            _ => Self::Unknown,
-        }
-    }
-
-    /// Label.
-    pub fn label(self) -> &'static str {
-        match self {
-            Self::Uncertainty => "uncertainty",
-            Self::Pedal => "pedal",
-            Self::Failsafe => "fail-safe",
-            Self::Unknown => "unknown",
-        }
-    }
-}
-
-/// The authority node's latest state.
-#[derive(Debug, Clone, PartialEq)]
-pub struct AuthorityView {
-    /// Stamp (ns).
-    pub stamp_ns: i64,
-    /// α (½ assist, 1 teleop).
-    pub alpha: f64,
-    /// Its source.
-    pub source: SourceView,
-    /// Machine-readable reason.
-    pub reason: String,
-    /// Human-readable reason.
-    pub reason_detail: String,
-    /// ‖Σ‖ (NaN without a valid estimate).
-    pub metric: f64,
-    /// β of the mode (NaN when unknown).
-    pub beta: f64,
-    /// Active task mode.
-    pub mode: Option<TaskMode>,
-    /// Non-empty: a force-assist request is being refused, and why.
-    pub refused: String,
-    /// Where guidance is on its way back (`None` from a publisher older than the field).
-    pub phase: Option<GuidancePhase>,
-}
-
-impl AuthorityView {
-    /// From the wire; α must be finite and in [0, 1].
-    pub fn from_wire(m: &v1::AuthorityState) -> Result<Self, MsgError> {
-        const MSG: &str = "spirit.v1.AuthorityState";
-        if !(m.alpha.is_finite() && (0.0..=1.0).contains(&m.alpha)) {
-            return Err(MsgError::Invalid {
-                message: MSG,
-                field: "alpha",
-                problem: format!("{} is not in [0, 1]", m.alpha),
-            });
-        }
-        let source = SourceView::from_wire(m.source);
-        Ok(Self {
-            stamp_ns: stamp_ns(m.timestamp.as_ref(), MSG)?,
-            alpha: m.alpha,
-            source,
-            reason: m.reason.clone(),
-            reason_detail: m.reason_detail.clone(),
-            metric: m.metric,
-            beta: m.beta,
-            mode: task_mode_from_wire(m.mode, MSG).ok(),
-            refused: m.refused.clone(),
-            phase: guidance_phase_from_wire(m.guidance),
-        })
-    }
-
-    /// Whether guidance is off (α = 1).
-    pub fn is_teleop(&self) -> bool {
-        self.alpha >= 1.0
     }
 }
 
@@ -290,25 +198,30 @@ impl SceneState {
             .or_else(|| self.estimate.as_ref().map(|e| e.input.mode))
     }
 
+    /// The perceived partition and fixture target of the latest estimate (core's
+    /// [`Perceived`], the bridge's too).
+    pub fn perceived(&self) -> Option<Perceived> {
+        let e = self.estimate.as_ref()?;
+        Perceived::of(
+            &self.twin.world_from_partition,
+            &TaskTolerances::default(),
+            &e.partition_from_sensor,
+            e.input.mode,
+            e.input.stamp_ns,
+            &self.robot_history,
+            self.robot.as_ref()?,
+        )
+    }
+
     /// The perceived partition `world_from_partition` of the latest estimate, placed with the
     /// camera pose of the estimate's cloud.
     pub fn perceived_world_from_partition(&self) -> Option<Isometry3<f64>> {
-        let e = self.estimate.as_ref()?;
-        let world_from_sensor = self.world_from_sensor_at(e.input.stamp_ns)?;
-        Some(world_from_sensor * e.partition_from_sensor.inverse())
+        self.perceived().map(|p| p.world_from_partition)
     }
 
-    /// The perceived fixture target `s_a` (world), as the authority node builds it.
+    /// The perceived fixture target `s_a` (world), as the authority node applies it.
     pub fn fixture_target(&self) -> Option<Isometry3<f64>> {
-        let e = self.estimate.as_ref()?;
-        // The authority's own formula (and the bridge's): what is drawn is what it applies.
-        Some(fixture_target(
-            &self.twin.world_from_partition,
-            &e.partition_from_sensor,
-            self.robot.as_ref()?,
-            e.input.mode,
-            &TaskTolerances::default(),
-        ))
+        self.perceived().map(|p| p.fixture_target)
     }
 
     /// Tool → fixture target: (translation m, rotation angle rad).

@@ -4,7 +4,7 @@
 use eframe::egui::{self, Color32, RichText, Sense, Stroke, vec2};
 
 use super::theme;
-use crate::app::{Command, PedalView};
+use crate::command::{Command, PedalView};
 use crate::model::ConsoleModel;
 use spirit_core::authority::GuidancePhase;
 

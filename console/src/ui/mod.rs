@@ -1,7 +1,7 @@
 //! Panels and the 3D view's scene building. Panels read the model and push [`Command`]s; the
 //! app applies them (STYLE: UI code sends commands instead of mutating app state).
 //!
-//! [`Command`]: crate::app::Command
+//! [`Command`]: crate::command::Command
 
 pub mod authority_panel;
 pub mod events_panel;

@@ -4,7 +4,7 @@
 use eframe::egui;
 use egui_plot::{Legend, Line, Plot, PlotPoints};
 
-use crate::app::Command;
+use crate::command::Command;
 use crate::model::{ConsoleModel, TimeSeries};
 
 /// Horizontal pixels per display bucket. Each bucket draws its minimum and maximum, so a noisy

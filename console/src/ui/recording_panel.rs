@@ -5,7 +5,7 @@ use std::path::Path;
 use eframe::egui::{self, RichText};
 
 use super::theme;
-use crate::app::Command;
+use crate::command::Command;
 
 /// Draws the control; `recording` is the file being written, if any.
 pub fn show(ui: &mut egui::Ui, recording: Option<&Path>, commands: &mut Vec<Command>) {

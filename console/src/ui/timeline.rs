@@ -3,12 +3,11 @@
 use eframe::egui::{self, RichText};
 
 use super::theme;
-use crate::app::Command;
-use crate::source::ReplayPlayer;
+use crate::command::{Command, TimelineView};
 
-/// Draws the timeline of `player`.
-pub fn show(ui: &mut egui::Ui, player: &ReplayPlayer, commands: &mut Vec<Command>) {
-    let (start, end) = player.span_ns();
+/// Draws the timeline of the replay `player` shows.
+pub fn show(ui: &mut egui::Ui, player: &TimelineView<'_>, commands: &mut Vec<Command>) {
+    let (start, end) = player.span_ns;
     ui.horizontal(|ui| {
         ui.label(RichText::new(format!("replay: {}", player.name)).strong());
         if ui
@@ -34,11 +33,11 @@ pub fn show(ui: &mut egui::Ui, player: &ReplayPlayer, commands: &mut Vec<Command
             commands.push(Command::Seek(start + (t * 1e9) as i64));
         }
         ui.label(
-            RichText::new(format!("{} / {} messages", player.applied(), player.len()))
+            RichText::new(format!("{} / {} messages", player.applied, player.len))
                 .color(theme::MUTED),
         );
     });
-    if let Some(t) = &player.truncated {
+    if let Some(t) = player.truncated {
         ui.label(
             RichText::new(format!(
                 "the recording is cut short ({t}): playing what precedes the damage"

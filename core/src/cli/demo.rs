@@ -146,7 +146,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
 fn print_summary(s: &DemoSummary) {
     println!(
         "scenario {:?} ({:?}), {:.1} s, transport {}",
-        s.scenario, s.variant, s.duration_s, s.transport
+        s.scenario, s.variant, s.duration_s, s.run.transport
     );
     for t in &s.tasks {
         println!(
@@ -162,7 +162,7 @@ fn print_summary(s: &DemoSummary) {
         s.failures_detected,
         s.detection_latency_ms.p50,
         s.detection_latency_ms.max,
-        s.detection_bound_ms
+        s.run.detection_bound_ms
     );
     println!(
         "false teleop switches {}, α switches {}, assist {:.0} % of ticks, peak force {:.1} N",
@@ -171,7 +171,7 @@ fn print_summary(s: &DemoSummary) {
         100.0 * s.assist_fraction,
         s.peak_force_n
     );
-    if let Some(r) = &s.recording {
+    if let Some(r) = &s.run.recording {
         println!(
             "recorded {} messages ({:.1} MB payload, {} dropped) to {}",
             r.messages,
@@ -198,7 +198,9 @@ fn print_summary(s: &DemoSummary) {
         s.unexplained_flicker,
         s.stale_estimate_failsafes
     );
-    if let (Some(hz), Some(age), Some(p)) = (s.sensor_rate_hz, &s.estimate_age_ms, &s.perception) {
+    if let (Some(hz), Some(age), Some(p)) =
+        (s.sensor_rate_hz, &s.run.estimate_age_ms, &s.run.perception)
+    {
         println!(
             "sensor {hz:.1} Hz; ms p50/p99: capture {:.0}/{:.0}, cloud → perception {:.0}/{:.0}, compute {:.0}/{:.0}, estimate age {:.0}/{:.0} (max {:.0})",
             p.capture_ms.p50,
@@ -212,7 +214,7 @@ fn print_summary(s: &DemoSummary) {
             age.max
         );
     }
-    if let Some(p) = &s.perception {
+    if let Some(p) = &s.run.perception {
         println!(
             "perception {} frames ({} failed), {:.1} ms p50; tr Σ nominal p50 {:.2e} max {:.2e}, in failures p50 {:.2e} min-side n/a",
             p.frames,

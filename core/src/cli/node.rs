@@ -8,7 +8,8 @@ use std::time::Duration;
 use spirit_core::net::{NetArgs, Node, wall_clock_ns};
 use spirit_core::runtime::{
     AuthorityHooks, DemoSetup, LoopContext, PerceptionSource, RunNodes, Scenario, ScenarioConfig,
-    authority_loop, haptic_loop, perceive_loop, sensor_loop, sim_loop, status_line,
+    authority_loop, haptic_loop, perceive_loop, perception_workers, sensor_loop, sensor_workers,
+    sim_loop, status_line,
 };
 
 use super::TwinSource;
@@ -127,10 +128,7 @@ pub fn run(role: Role, args: &NodeArgs) -> anyhow::Result<()> {
     match role {
         Role::Sim => {
             let camera = Mutex::new(robot.world_from_sensor());
-            let workers = rayon::ThreadPoolBuilder::new()
-                .num_threads(1)
-                .thread_name(|i| format!("sensor-{i}"))
-                .build()?;
+            let workers = sensor_workers()?;
             std::thread::scope(|scope| -> anyhow::Result<()> {
                 let sensor_thread = std::thread::Builder::new()
                     .name("sensor".into())
@@ -165,10 +163,7 @@ pub fn run(role: Role, args: &NodeArgs) -> anyhow::Result<()> {
         Role::Haptic => haptic_loop(&node, &mut haptic, &ctx)?,
         Role::Perceive => {
             let mut estimator = args.perception.estimator(&setup)?;
-            let workers = rayon::ThreadPoolBuilder::new()
-                .num_threads(1)
-                .thread_name(|i| format!("perception-{i}"))
-                .build()?;
+            let workers = perception_workers(1)?;
             perceive_loop(&node, estimator.as_mut(), &workers, &ctx, &mut |_, _| {})?;
         }
         Role::Authority => {

@@ -4,9 +4,8 @@
 use nalgebra::{DMatrix, DVector, Isometry3, Matrix6, Vector6};
 use rayon::prelude::*;
 
-use super::examples::Examples;
+use super::examples::{Examples, TrainParams};
 use super::input::{InputNormalizer, InputParams};
-use super::model_file::{ExpertHeader, MODEL_FORMAT, MODEL_VERSION, TrainingRecord};
 use super::network::{HeadActivations, OUTPUT_DIM, Regressor};
 use super::ntk::{BayesianLayers, LayerWeights, TangentSummary, ntk_kernel, tangent_features};
 use super::refinement::IcpCombination;
@@ -108,6 +107,50 @@ pub struct EncoderFeatures {
     pub local: DMatrix<f64>,
     /// The pooled global feature (352).
     pub global: DVector<f64>,
+}
+
+/// How an expert was trained (kept in its file so a result can be traced to its command).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TrainingRecord {
+    /// Optimiser settings.
+    pub params: TrainParams,
+    /// The command line that produced the file.
+    pub command: String,
+    /// Training views.
+    pub train_views: usize,
+    /// Validation (calibration) views.
+    pub validation_views: usize,
+    /// Training loss of the last epoch.
+    pub final_train_loss: f64,
+    /// Validation loss after the last epoch.
+    pub final_validation_loss: f64,
+}
+
+/// Everything that describes an expert but its weights and the GP's training features: what
+/// [`Expert::from_config`] rebuilds the GP posterior from, and what a model file's JSON header
+/// stores (`model_file::ExpertHeader` flattens it beside the format and version).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ExpertConfig {
+    /// The expert's task mode.
+    pub mode: TaskMode,
+    /// Correspondence construction.
+    pub input: InputParams,
+    /// Input standardisation.
+    pub normalizer: InputNormalizer,
+    /// Output coding.
+    pub coding: OutputCoding,
+    /// GP configuration.
+    pub gp: GpConfig,
+    /// Calibrated noise and baselines.
+    pub calibration: Calibration,
+    /// β for tr Σ (m² + rad²), when calibrated.
+    pub beta: Option<f64>,
+    /// Σ weights and β of the ICP-refined estimate, when calibrated (absent in files written
+    /// before the refinement existed: they read as uncalibrated).
+    #[serde(default)]
+    pub icp: Option<IcpCombination>,
+    /// Provenance.
+    pub training: TrainingRecord,
 }
 
 /// An expert: network, coding, GP and calibration of one mode.
@@ -763,44 +806,42 @@ impl Expert {
         Ok(expert)
     }
 
-    /// Reassembles an expert read from a file (rebuilds the GP posterior).
-    pub fn from_header(
-        header: ExpertHeader,
+    /// Reassembles an expert from its description, network and the GP's training features
+    /// (rebuilds the GP posterior; a model file is read this way).
+    pub fn from_config(
+        config: ExpertConfig,
         net: Regressor,
         train_global: Vec<DVector<f64>>,
     ) -> Result<Self, LearnedError> {
-        checked_layer_weights(header.calibration.layer_weights)?;
+        checked_layer_weights(config.calibration.layer_weights)?;
         let gp_state = build_gp(
             &net,
-            &header.gp,
-            header.calibration.layer_weights,
+            &config.gp,
+            config.calibration.layer_weights,
             &train_global,
-            &header.calibration.training_noise,
-            &header.calibration.prior_variance,
+            &config.calibration.training_noise,
+            &config.calibration.prior_variance,
         )?;
         Ok(Self {
-            mode: header.mode,
-            input: header.input,
-            normalizer: header.normalizer,
-            coding: header.coding,
+            mode: config.mode,
+            input: config.input,
+            normalizer: config.normalizer,
+            coding: config.coding,
             net,
-            gp: header.gp,
-            calibration: header.calibration,
-            beta: header.beta,
-            icp: header.icp,
-            training: header.training,
+            gp: config.gp,
+            calibration: config.calibration,
+            beta: config.beta,
+            icp: config.icp,
+            training: config.training,
             train_global,
             gp_state,
         })
     }
 
-    /// The header written to the file.
-    pub fn header(&self) -> ExpertHeader {
-        ExpertHeader {
-            format: MODEL_FORMAT.to_string(),
-            version: MODEL_VERSION,
+    /// The description [`Expert::from_config`] takes back.
+    pub fn config(&self) -> ExpertConfig {
+        ExpertConfig {
             mode: self.mode,
-            mode_count: TaskMode::ALL.len(),
             input: self.input,
             normalizer: self.normalizer.clone(),
             coding: self.coding.clone(),

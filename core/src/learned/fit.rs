@@ -4,9 +4,9 @@
 use nalgebra::Isometry3;
 
 use super::examples::{EpochReport, Examples, TrainParams};
+use super::expert::TrainingRecord;
 use super::expert::{Expert, GpConfig};
 use super::input::{InputNormalizer, InputParams};
-use super::model_file::TrainingRecord;
 use super::train::train;
 use super::views::{STRESS_SEED, ViewInput, view_inputs};
 use super::{LearnedError, OutputCoding};

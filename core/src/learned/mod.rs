@@ -36,7 +36,10 @@ pub mod train;
 pub mod views;
 
 pub use coding::OutputCoding;
-pub use expert::{Calibration, EncoderFeatures, Expert, GpConfig, Prediction, UncertaintyKind};
+pub use expert::{
+    Calibration, EncoderFeatures, Expert, ExpertConfig, GpConfig, Prediction, TrainingRecord,
+    UncertaintyKind,
+};
 pub use input::{InputNormalizer, InputParams};
 pub use mixture::Mixture;
 pub use ntk::{BayesianLayers, LayerWeights};

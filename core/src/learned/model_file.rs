@@ -17,10 +17,8 @@ use std::collections::HashMap;
 use nalgebra::{DMatrix, DVector};
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 
-use super::expert::{Calibration, Expert, GpConfig};
-use super::input::{InputNormalizer, InputParams};
+use super::expert::{Expert, ExpertConfig};
 use super::network::{Dense, GLOBAL_DIM, Regressor, ShapeError, layer_shapes};
-use super::{OutputCoding, examples::TrainParams};
 use crate::task_mode::TaskMode;
 
 /// The `format` field of every expert file.
@@ -29,52 +27,31 @@ pub const MODEL_FORMAT: &str = "spirit-regressor";
 pub const MODEL_VERSION: u32 = 1;
 const METADATA_KEY: &str = "spirit";
 
-/// How an expert was trained (kept in the file so a result can be traced to its command).
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct TrainingRecord {
-    /// Optimiser settings.
-    pub params: TrainParams,
-    /// The command line that produced the file.
-    pub command: String,
-    /// Training views.
-    pub train_views: usize,
-    /// Validation (calibration) views.
-    pub validation_views: usize,
-    /// Training loss of the last epoch.
-    pub final_train_loss: f64,
-    /// Validation loss after the last epoch.
-    pub final_validation_loss: f64,
-}
-
-/// The JSON header of an expert file.
+/// The JSON header of an expert file: the format, its version and the mixture's size beside
+/// the expert's description (flattened: one JSON object, as files have always been written).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ExpertHeader {
     /// Always [`MODEL_FORMAT`].
     pub format: String,
     /// [`MODEL_VERSION`] when written.
     pub version: u32,
-    /// The expert's task mode.
-    pub mode: TaskMode,
     /// Number of modes of the mixture the expert belongs to ([`TaskMode::ALL`]`.len()`).
     pub mode_count: usize,
-    /// Correspondence construction.
-    pub input: InputParams,
-    /// Input standardisation.
-    pub normalizer: InputNormalizer,
-    /// Output coding.
-    pub coding: OutputCoding,
-    /// GP configuration.
-    pub gp: GpConfig,
-    /// Calibrated noise and baselines.
-    pub calibration: Calibration,
-    /// β for tr Σ (m² + rad²), when calibrated.
-    pub beta: Option<f64>,
-    /// Σ weights and β of the ICP-refined estimate, when calibrated (absent in files written
-    /// before the refinement existed: they read as uncalibrated).
-    #[serde(default)]
-    pub icp: Option<super::refinement::IcpCombination>,
-    /// Provenance.
-    pub training: TrainingRecord,
+    /// Everything else the header says about the expert.
+    #[serde(flatten)]
+    pub expert: ExpertConfig,
+}
+
+impl ExpertHeader {
+    /// The header written for `expert`.
+    pub fn of(expert: &Expert) -> Self {
+        Self {
+            format: MODEL_FORMAT.to_string(),
+            version: MODEL_VERSION,
+            mode_count: TaskMode::ALL.len(),
+            expert: expert.config(),
+        }
+    }
 }
 
 /// Why an expert file could not be read.
@@ -139,7 +116,7 @@ fn f32_bytes(values: impl Iterator<Item = f64>) -> Vec<u8> {
 
 /// Serialises `expert` (with its provenance header fields) to safetensors bytes.
 pub fn encode(expert: &Expert) -> Result<Vec<u8>, ModelFileError> {
-    let header = expert.header();
+    let header = ExpertHeader::of(expert);
     let json = serde_json::to_string(&header).map_err(|e| ModelFileError::Header(e.to_string()))?;
     let mut buffers: Vec<(String, Dtype, Vec<usize>, Vec<u8>)> = Vec::new();
     for ((name, _, _), layer) in layer_shapes().into_iter().zip(expert.net.layers()) {
@@ -300,5 +277,6 @@ pub fn decode(bytes: &[u8]) -> Result<Expert, ModelFileError> {
         .chunks_exact(GLOBAL_DIM)
         .map(DVector::from_column_slice)
         .collect();
-    Expert::from_header(header, net, globals).map_err(|e| ModelFileError::Assemble(e.to_string()))
+    Expert::from_config(header.expert, net, globals)
+        .map_err(|e| ModelFileError::Assemble(e.to_string()))
 }

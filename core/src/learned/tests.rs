@@ -375,7 +375,7 @@ mod expert_on_the_twin {
     #[test]
     fn weight_and_function_space_experts_agree() {
         let f = fixture();
-        let header = f.expert.header();
+        let config = f.expert.config();
         // The last two layers with unequal prior variances: P = 2166 > N, both forms forced.
         for (layers, weights) in [
             (BayesianLayers::Last, LayerWeights::UNIT),
@@ -383,14 +383,14 @@ mod expert_on_the_twin {
         ] {
             let mut variances = Vec::new();
             for form in [PosteriorForm::WeightSpace, PosteriorForm::FunctionSpace] {
-                let mut h = header.clone();
+                let mut h = config.clone();
                 h.gp = GpConfig {
                     layers,
                     form,
                     ..h.gp
                 };
                 h.calibration.layer_weights = weights;
-                let e = Expert::from_header(
+                let e = Expert::from_config(
                     h,
                     f.expert.net.clone(),
                     f.expert.gp_train_global().to_vec(),

@@ -189,10 +189,32 @@ pub fn estimate_to_wire(e: &EstimateFields<'_>) -> v1::Estimate {
     }
 }
 
-/// Wire → the authority's view of an estimate, plus the pose. Structural problems (missing
-/// fields, a covariance that is not 36 numbers, an unknown mode) are errors; a NaN or indefinite
-/// covariance is passed on for the authority to reject with its reason.
-pub fn estimate_from_wire(m: &v1::Estimate) -> Result<(EstimateInput, Isometry3<f64>), MsgError> {
+/// A perception estimate as every receiver keeps it — the authority node, the console, the XR
+/// bridge: the one estimate type past the wire (issue #16; it had five names).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReceivedEstimate {
+    /// Stamp, mode, Σ and perception's error flag: what the authority rule reads.
+    pub input: EstimateInput,
+    /// `partition_from_sensor` (`target_from_sensor` on the wire); the identity when a flagged
+    /// estimate carried no usable pose.
+    pub partition_from_sensor: Isometry3<f64>,
+    /// Method label (`ransac+icp`, `rt+gp`, …).
+    pub method: String,
+    /// Cloud stamp → estimate published (ns), as perception reported it.
+    pub latency_ns: u64,
+}
+
+impl ReceivedEstimate {
+    /// Cloud stamp → estimate published (ms).
+    pub fn latency_ms(&self) -> f64 {
+        self.latency_ns as f64 * 1e-6
+    }
+}
+
+/// Wire → [`ReceivedEstimate`]. Structural problems (missing fields, a covariance that is not 36
+/// numbers, an unknown mode) are errors; a NaN or indefinite covariance is passed on for the
+/// authority to reject with its reason.
+pub fn estimate_from_wire(m: &v1::Estimate) -> Result<ReceivedEstimate, MsgError> {
     const MSG: &str = "spirit.v1.Estimate";
     let stamp_ns = stamp_ns(m.timestamp.as_ref(), MSG)?;
     let mode = task_mode_from_wire(m.mode, MSG)?;
@@ -212,15 +234,17 @@ pub fn estimate_from_wire(m: &v1::Estimate) -> Result<(EstimateInput, Isometry3<
         (Err(_), false) => (Isometry3::identity(), Some(m.error.clone())),
         (Err(e), true) => return Err(e),
     };
-    Ok((
-        EstimateInput {
+    Ok(ReceivedEstimate {
+        input: EstimateInput {
             stamp_ns,
             mode,
             covariance,
             perception_error,
         },
-        pose,
-    ))
+        partition_from_sensor: pose,
+        method: m.method.clone(),
+        latency_ns: m.latency_ns,
+    })
 }
 
 fn source_to_wire(s: Source) -> v1::AuthoritySource {

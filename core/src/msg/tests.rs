@@ -35,12 +35,17 @@ fn estimate_roundtrips_through_bytes() {
     let f = fields(&cov);
     let bytes = estimate_to_wire(&f).encode_to_vec();
     let back: v1::Estimate = decode(&bytes).expect("decodes");
-    let (input, pose) = estimate_from_wire(&back).expect("valid");
+    let received = estimate_from_wire(&back).expect("valid");
+    let (input, pose) = (&received.input, received.partition_from_sensor);
     assert_eq!(input.stamp_ns, f.stamp_ns);
     assert_eq!(input.mode, f.mode);
     assert_eq!(input.covariance, cov, "row-major order preserved");
     assert!((pose.translation.vector - f.target_from_sensor.translation.vector).norm() < 1e-15);
     assert!(input.perception_error.is_none());
+    assert_eq!(
+        (received.method.as_str(), received.latency_ns),
+        (f.method, f.latency_ns)
+    );
 }
 
 #[test]
@@ -89,13 +94,13 @@ fn malformed_estimates_name_the_field() {
     // NaN covariances pass through for the authority to reject with its reason.
     let mut nan = good.clone();
     nan.covariance[7] = f64::NAN;
-    let (input, _) = estimate_from_wire(&nan).expect("structurally valid");
+    let input = estimate_from_wire(&nan).expect("structurally valid").input;
     assert!(input.covariance[(1, 1)].is_nan());
     // A flagged estimate without a pose keeps its flag.
     let mut flagged = good;
     flagged.target_from_sensor = None;
     flagged.error = "zero correspondences".into();
-    let (input, _) = estimate_from_wire(&flagged).expect("flag survives");
+    let input = estimate_from_wire(&flagged).expect("flag survives").input;
     assert_eq!(
         input.perception_error.as_deref(),
         Some("zero correspondences")

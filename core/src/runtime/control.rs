@@ -9,7 +9,8 @@ use crate::authority::{
     ImpedanceGains, PedalRequest, Reason, Twist6, WrenchLimits, blend_wrench, impedance_wrench,
     saturate,
 };
-use crate::sim::{DelayLine, HapticSnapshot, RobotSnapshot, TaskTolerances, twin_goal};
+use crate::msg::convert::ReceivedEstimate;
+use crate::sim::{DelayLine, HapticSnapshot, RobotSnapshot, TaskTolerances, fixture_target};
 use crate::task_mode::TaskMode;
 
 /// Settings of the control loop.
@@ -91,15 +92,6 @@ pub enum StampRefused {
         /// How far behind (ns).
         behind_ns: i64,
     },
-}
-
-/// The newest perception estimate as the control loop keeps it.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ReceivedEstimate {
-    /// What the authority rule needs.
-    pub input: EstimateInput,
-    /// `partition_from_sensor`.
-    pub partition_from_sensor: Isometry3<f64>,
 }
 
 /// Everything one tick reads.
@@ -358,20 +350,4 @@ impl ControlLoop {
             braking,
         }
     }
-}
-
-/// The virtual fixture's target in the world: the twin's goal for `mode`, moved by where
-/// perception says the partition is relative to the camera,
-/// `s_a = world_from_sensor · (partition_from_sensor)⁻¹ · partition_from_goal`.
-/// The authority node steers toward it; the console and the XR bridge draw the same pose.
-pub fn fixture_target(
-    world_from_partition: &[Isometry3<f64>; 4],
-    partition_from_sensor: &Isometry3<f64>,
-    robot: &RobotSnapshot,
-    mode: TaskMode,
-    tolerances: &TaskTolerances,
-) -> Isometry3<f64> {
-    let goal = twin_goal(mode, robot.valve_angle_rad, tolerances);
-    let partition_from_goal = world_from_partition[mode.index()].inverse() * goal;
-    robot.world_from_sensor * partition_from_sensor.inverse() * partition_from_goal
 }

@@ -23,6 +23,7 @@ use super::perceive::PoseEstimator;
 use super::recorder_node::RecorderNode;
 use super::scenario::{DemoSummary, Monitor, Quantiles, RunFigures, ScenarioConfig};
 use super::setup::{DemoSetup, RunNodes};
+use super::workers::{perception_workers, sensor_workers};
 use crate::net::{NetArgs, Node, wall_clock_ns};
 use crate::record::RecorderOptions;
 
@@ -147,20 +148,8 @@ pub fn run_zenoh(
     else {
         return Err("opening nodes".into());
     };
-    // Perception and the simulated sensor's ray casting each get workers of their own: on a
-    // shared one every cloud waited for the previous estimate and every estimate for the next
-    // ray cast (≈ 40 % of that worker's time; BENCHMARKS.md, issue #14). Not rayon's default
-    // pool, so the 1 kHz loops keep a core on a 2-core machine (with the default pool their p99
-    // lateness was 3 ms).
-    let sensor_workers = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .thread_name(|i| format!("sensor-{i}"))
-        .build()
-        .map_err(|e| format!("sensor worker pool: {e}"))?;
-    let workers = rayon::ThreadPoolBuilder::new()
-        .num_threads(options.perception_threads.max(1))
-        .thread_name(|i| format!("perception-{i}"))
-        .build()
+    let sensor_pool = sensor_workers().map_err(|e| format!("sensor worker pool: {e}"))?;
+    let perception_pool = perception_workers(options.perception_threads)
         .map_err(|e| format!("perception worker pool: {e}"))?;
     let ctx = LoopContext {
         realtime: options.realtime,
@@ -205,7 +194,7 @@ pub fn run_zenoh(
                 &mut sensor,
                 &sh.camera,
                 period,
-                &sensor_workers,
+                &sensor_pool,
                 Some(&sh.truth),
                 &c,
             )
@@ -225,7 +214,7 @@ pub fn run_zenoh(
             perceive_loop(
                 &perceive_node,
                 estimator.as_mut(),
-                &workers,
+                &perception_pool,
                 &c,
                 &mut |out, queued_ms| {
                     let noisy = sc.active(out.stamp_ns - start_ns).map(|w| w.kind)
@@ -308,7 +297,6 @@ pub fn run_zenoh(
     };
     let figures = RunFigures {
         recording,
-        tasks,
         detection_bound_ms: (period + TICK_NS) as f64 * 1e-6 + log.compute_max_ms(),
         detection_bound_dead_sensor_ms: (staleness_ns + TICK_NS) as f64 * 1e-6,
         perception: Some(log.figures()),
@@ -318,5 +306,5 @@ pub fn run_zenoh(
         messages_published: ctx.counters.snapshot(),
         transport: "zenoh",
     };
-    Ok(monitor.finish(config, end_ns, figures))
+    Ok(monitor.finish(config, end_ns, &tasks, figures))
 }

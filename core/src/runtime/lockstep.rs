@@ -7,13 +7,14 @@
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::Arc;
 
-use super::control::{ControlInputs, ReceivedEstimate};
+use super::control::ControlInputs;
 use super::failure::FailureKind;
 use super::perceive::{PerceptionOutput, PoseEstimator, perceive};
 use super::scenario::{
     DemoSummary, Monitor, PerceptionFigures, Quantiles, RunFigures, ScenarioConfig,
 };
 use super::setup::{DemoSetup, RunNodes};
+use crate::msg::convert::ReceivedEstimate;
 use crate::msg::convert::estimate_from_wire;
 use crate::net::Topic;
 
@@ -147,11 +148,8 @@ pub fn run_lockstep(
                 published.add(Topic::PerceptionEstimate, 1);
                 let wire = out.to_wire(estimator.method(), now);
                 // The same validation the authority node applies to what arrives over zenoh.
-                if let Ok((input, pose)) = estimate_from_wire(&wire) {
-                    estimate = Some(ReceivedEstimate {
-                        input,
-                        partition_from_sensor: pose,
-                    });
+                if let Ok(received) = estimate_from_wire(&wire) {
+                    estimate = Some(received);
                 }
             }
         }
@@ -181,7 +179,6 @@ pub fn run_lockstep(
         now += TICK_NS;
     }
     let figures = RunFigures {
-        tasks: robot.task().results().to_vec(),
         detection_bound_ms: (period + config.perception_latency_ns + TICK_NS) as f64 * 1e-6,
         detection_bound_dead_sensor_ms: (control.params().authority.staleness_ns + TICK_NS) as f64
             * 1e-6,
@@ -193,5 +190,5 @@ pub fn run_lockstep(
         transport: "lockstep",
         recording: None,
     };
-    Ok(monitor.finish(config, now, figures))
+    Ok(monitor.finish(config, now, robot.task().results(), figures))
 }

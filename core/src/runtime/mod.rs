@@ -21,12 +21,10 @@ mod robot;
 mod rule_args;
 mod scenario;
 mod setup;
+mod workers;
 
 pub use calibrate::{BetaCalibration, CalibrationParams, ModeCalibration, calibrate_beta};
-pub use control::{
-    ControlInputs, ControlLoop, ControlOutput, ControlParams, ReceivedEstimate, StampRefused,
-    fixture_target,
-};
+pub use control::{ControlInputs, ControlLoop, ControlOutput, ControlParams, StampRefused};
 pub use failure::{
     FailureKind, FailureSchedule, FailureWindow, FixtureDisturbance, NoiseParams, add_noise,
 };
@@ -54,6 +52,7 @@ pub use scenario::{
     RunFigures, Scenario, ScenarioConfig, TaskOutcome, Variant,
 };
 pub use setup::{DEMO_VOXEL_M, DemoSetup, RunNodes};
+pub use workers::{perception_workers, sensor_workers};
 
 #[cfg(test)]
 mod tests;

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 
 use nalgebra::{Isometry3, Vector3};
 
-use super::control::{ControlInputs, ControlLoop, ControlOutput, ReceivedEstimate};
+use super::control::{ControlInputs, ControlLoop, ControlOutput};
 use super::haptic::HapticSim;
 use super::lockstep::TICK_NS;
 use super::perceive::{PerceptionOutput, PoseEstimator, perceive};
@@ -18,6 +18,7 @@ use super::robot::{RobotSim, SensorSim};
 use super::scenario::Quantiles;
 use crate::authority::EstimateInput;
 use crate::msg::cloud::{cloud_from_foxglove, cloud_to_foxglove};
+use crate::msg::convert::ReceivedEstimate;
 use crate::msg::convert::{
     authority_event_to_wire, authority_state_to_wire, estimate_from_wire, haptic_state_from_wire,
     haptic_state_to_wire, pedal_from_wire, robot_state_from_wire, robot_state_to_wire,
@@ -455,24 +456,22 @@ pub fn authority_loop(
         let mut published_ns = None;
         if let Some((m, received)) = estimate_sub.newer_than(last_est) {
             last_est = received;
-            if let Ok((input, pose)) = estimate_from_wire(&m) {
+            if let Ok(received) = estimate_from_wire(&m) {
+                let input = &received.input;
                 published_ns = Some(
                     input
                         .stamp_ns
-                        .saturating_add(i64::try_from(m.latency_ns).unwrap_or(i64::MAX)),
+                        .saturating_add(i64::try_from(received.latency_ns).unwrap_or(i64::MAX)),
                 );
                 figures
                     .estimate_age_ms
                     .push(now.saturating_sub(input.stamp_ns) as f64 * 1e-6);
                 estimate_correct = if input.perception_error.is_none() {
-                    (hooks.judge)(&input, &pose)
+                    (hooks.judge)(input, &received.partition_from_sensor)
                 } else {
                     None
                 };
-                estimate = Some(ReceivedEstimate {
-                    input,
-                    partition_from_sensor: pose,
-                });
+                estimate = Some(received);
             }
         }
         if let Some((m, received)) = hand_sub.newer_than(last_hand) {

@@ -354,9 +354,14 @@ impl Monitor {
     }
 
     /// The summary, given the task results and what else the runner measured.
-    pub fn finish(&self, config: &ScenarioConfig, end_ns: i64, extra: RunFigures) -> DemoSummary {
-        let tasks = extra
-            .tasks
+    pub fn finish(
+        &self,
+        config: &ScenarioConfig,
+        end_ns: i64,
+        task_results: &[TaskResult],
+        run: RunFigures,
+    ) -> DemoSummary {
+        let tasks = task_results
             .iter()
             .map(|r| TaskOutcome::from_result(r, end_ns))
             .collect::<Vec<_>>();
@@ -400,7 +405,7 @@ impl Monitor {
                 .collect(),
         );
         let duration_s = (end_ns - self.start_ns) as f64 * 1e-9;
-        let sensor_frames = extra
+        let sensor_frames = run
             .messages_published
             .iter()
             .find(|(k, _)| k.ends_with("/sensor/points"))
@@ -415,8 +420,6 @@ impl Monitor {
             failures_injected: injected,
             failures_detected: latencies.len(),
             detection_latency_ms: Quantiles::of(&latencies),
-            detection_bound_ms: extra.detection_bound_ms,
-            detection_bound_dead_sensor_ms: extra.detection_bound_dead_sensor_ms,
             detections,
             false_teleop_switches: self.false_switches.len(),
             false_teleop_details: self.false_switches.clone(),
@@ -437,7 +440,6 @@ impl Monitor {
             stale_estimate_failsafes: self.stale_outside_failures,
             recovery_ms,
             sensor_rate_hz: sensor_frames.map(|n| n as f64 / duration_s.max(1e-9)),
-            estimate_age_ms: extra.estimate_age_ms,
             assist_fraction: self.assist_ticks as f64 / self.ticks.max(1) as f64,
             braking_ticks: self.braking_ticks,
             wrong_estimate_ticks: self.wrong_estimate_ticks,
@@ -445,12 +447,7 @@ impl Monitor {
             peak_force_n: self.peak_force_n,
             mean_force_n: self.force_sum / self.ticks.max(1) as f64,
             peak_torque_nm: self.peak_torque_nm,
-            perception: extra.perception,
-            loop_jitter_us: extra.loop_jitter_us,
-            estimate_to_state_ms: extra.estimate_to_state_ms,
-            messages_published: extra.messages_published,
-            transport: extra.transport,
-            recording: extra.recording,
+            run,
         }
     }
 }
@@ -561,28 +558,28 @@ pub struct PerceptionFigures {
     pub trace_failure: Quantiles,
 }
 
-/// What the runner measured besides the control ticks.
-#[derive(Debug, Clone, Default)]
+/// What the runner measured besides the control ticks: the part of [`DemoSummary`] that is the
+/// runner's, flattened into it (the JSON keeps one level).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct RunFigures {
-    /// Task results.
-    pub tasks: Vec<TaskResult>,
-    /// Detection bound of a corrupted cloud: sensor period + perception latency + one tick (ms).
+    /// The bound a noise-burst detection must meet (ms): one sensor period + the perception
+    /// latency + one control tick.
     pub detection_bound_ms: f64,
-    /// Detection bound of a dead sensor: the staleness limit + one tick (ms).
+    /// The bound a dead-sensor detection must meet (ms): staleness limit + one tick.
     pub detection_bound_dead_sensor_ms: f64,
     /// Perception figures.
     pub perception: Option<PerceptionFigures>,
-    /// 1 kHz loop wake-up lateness (µs), over zenoh only.
+    /// 1 kHz loop wake-up lateness (µs), zenoh runs only.
     pub loop_jitter_us: Option<Quantiles>,
-    /// Estimate published → authority state reflecting it (ms), over zenoh only.
+    /// Estimate published → authority state reflecting it (ms), zenoh runs only.
     pub estimate_to_state_ms: Option<Quantiles>,
-    /// Cloud capture → its estimate at the authority node (ms), over zenoh only.
+    /// Cloud capture → its estimate at the authority node (ms), zenoh runs only.
     pub estimate_age_ms: Option<Quantiles>,
-    /// Messages per key expression.
+    /// Messages published per key expression.
     pub messages_published: BTreeMap<String, u64>,
     /// "lockstep" (one thread, sim clock) or "zenoh" (every node a session, wall clock).
     pub transport: &'static str,
-    /// The recording, if one was made.
+    /// What was recorded (`--record`).
     pub recording: Option<super::recorder_node::RecordingStats>,
 }
 
@@ -607,11 +604,6 @@ pub struct DemoSummary {
     pub failures_detected: usize,
     /// Onset → α = 1 (ms).
     pub detection_latency_ms: Quantiles,
-    /// The bound a noise-burst detection must meet (ms): one sensor period + the perception
-    /// latency + one control tick.
-    pub detection_bound_ms: f64,
-    /// The bound a dead-sensor detection must meet (ms): staleness limit + one tick.
-    pub detection_bound_dead_sensor_ms: f64,
     /// Every injected failure and when it was detected.
     pub detections: Vec<Detection>,
     /// Switches to teleoperation by the uncertainty rule or a fail-safe that no injected failure,
@@ -641,8 +633,6 @@ pub struct DemoSummary {
     pub recovery_ms: Quantiles,
     /// Clouds published per second, zenoh runs (`sensor/points`).
     pub sensor_rate_hz: Option<f64>,
-    /// Cloud capture → its estimate at the authority node (ms), zenoh runs.
-    pub estimate_age_ms: Option<Quantiles>,
     /// Fraction of ticks with guidance on.
     pub assist_fraction: f64,
     /// Ticks the robot was braked for lack of input.
@@ -657,18 +647,9 @@ pub struct DemoSummary {
     pub mean_force_n: f64,
     /// Largest commanded torque (N·m).
     pub peak_torque_nm: f64,
-    /// Perception figures.
-    pub perception: Option<PerceptionFigures>,
-    /// Loop jitter (µs), zenoh runs.
-    pub loop_jitter_us: Option<Quantiles>,
-    /// Estimate → authority state latency (ms), zenoh runs.
-    pub estimate_to_state_ms: Option<Quantiles>,
-    /// Messages published per key expression.
-    pub messages_published: BTreeMap<String, u64>,
-    /// How the nodes were connected.
-    pub transport: &'static str,
-    /// What was recorded (`--record`).
-    pub recording: Option<super::recorder_node::RecordingStats>,
+    /// What the runner measured.
+    #[serde(flatten)]
+    pub run: RunFigures,
 }
 
 #[cfg(test)]

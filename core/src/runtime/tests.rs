@@ -12,6 +12,7 @@ use nalgebra::{Isometry3, Matrix6, Point3, Translation3, UnitQuaternion, Vector3
 use super::*;
 use crate::authority::{ALPHA_ASSIST, ALPHA_TELEOP, EstimateInput, PedalRequest, Reason, Twist6};
 use crate::cloud::PointCloud;
+use crate::msg::convert::ReceivedEstimate;
 use crate::sim::{HapticSnapshot, RobotSnapshot, TaskTolerances, twin_goal};
 use crate::task_mode::TaskMode;
 use crate::twin::DigitalTwin;
@@ -138,6 +139,8 @@ fn estimate_for(r: &RobotSnapshot, mode: TaskMode, cov: &Matrix6<f64>) -> Receiv
             perception_error: None,
         },
         partition_from_sensor: s.world_from_partition[mode.index()].inverse() * r.world_from_sensor,
+        method: "test".into(),
+        latency_ns: 0,
     }
 }
 
@@ -344,7 +347,7 @@ fn nominal_run_completes_every_task_with_no_false_teleop_switch_and_repeats_exac
     );
     assert_eq!(a.stale_estimate_failsafes, 0);
     assert_eq!(
-        a.messages_published["spirit/demo/cmd/wrench"] as f64,
+        a.run.messages_published["spirit/demo/cmd/wrench"] as f64,
         (a.duration_s * 1000.0).round() + 1.0
     );
     let b = run(Scenario::Nominal, 0);
@@ -366,8 +369,8 @@ fn every_injected_failure_is_detected_within_its_bound() {
     );
     for d in &s.detections {
         let bound = match d.kind {
-            FailureKind::NoiseBurst => s.detection_bound_ms,
-            FailureKind::DeadSensor => s.detection_bound_dead_sensor_ms,
+            FailureKind::NoiseBurst => s.run.detection_bound_ms,
+            FailureKind::DeadSensor => s.run.detection_bound_dead_sensor_ms,
         };
         let latency = d.latency_ms.expect("detected");
         assert!(latency <= bound, "{d:?} exceeds {bound} ms");

@@ -25,7 +25,8 @@ pub use floating_base::{FloatingBase, FloatingBaseParams};
 pub use operator::{OperatorParams, ScriptedOperator};
 pub use snapshot::{HapticSnapshot, RobotSnapshot};
 pub use task::{
-    TaskResult, TaskSequence, TaskTolerances, cage_handle_pose, twin_goal, valve_knob_pose,
+    TaskResult, TaskSequence, TaskTolerances, cage_handle_pose, fixture_target, twin_goal,
+    valve_knob_pose,
 };
 
 #[cfg(test)]

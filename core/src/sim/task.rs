@@ -4,6 +4,7 @@
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
+use super::RobotSnapshot;
 use crate::lie::{rotation_angle_between, translation_between};
 use crate::task_mode::TaskMode;
 use crate::twin::mockup::{CAGE_PLACE_X_M, CAGE_X_M, HANDWHEEL_Z_M, PIPES, VALVE_X_M};
@@ -100,6 +101,22 @@ pub fn twin_goal(
         TaskMode::GraspValve => valve_knob_pose(valve_angle_rad),
         TaskMode::TurnValve => valve_knob_pose(tolerances.valve_turn_rad),
     }
+}
+
+/// The virtual fixture's target in the world: the twin's goal for `mode`, moved by where
+/// perception says the partition is relative to the camera,
+/// `s_a = world_from_sensor · (partition_from_sensor)⁻¹ · partition_from_goal`.
+/// The authority node steers toward it; the console and the XR bridge draw the same pose.
+pub fn fixture_target(
+    world_from_partition: &[Isometry3<f64>; 4],
+    partition_from_sensor: &Isometry3<f64>,
+    robot: &RobotSnapshot,
+    mode: TaskMode,
+    tolerances: &TaskTolerances,
+) -> Isometry3<f64> {
+    let goal = twin_goal(mode, robot.valve_angle_rad, tolerances);
+    let partition_from_goal = world_from_partition[mode.index()].inverse() * goal;
+    robot.world_from_sensor * partition_from_sensor.inverse() * partition_from_goal
 }
 
 impl TaskSequence {
