@@ -8,8 +8,9 @@ use std::time::{Duration, Instant};
 
 use nalgebra::Point3;
 use spirit_core::cloud::PointCloud;
+use spirit_core::msg::Topic;
 use spirit_core::msg::cloud::cloud_to_foxglove;
-use spirit_core::net::{NetArgs, Node, Topic};
+use spirit_core::net::{NetArgs, Node};
 use spirit_core::runtime::{free_loopback_port, lateness_probe};
 
 fn main() {

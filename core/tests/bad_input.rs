@@ -8,11 +8,12 @@ use std::time::{Duration, Instant};
 use nalgebra::{Isometry3, Matrix6, Vector3};
 use prost::Message as _;
 use spirit_core::authority::{ALPHA_ASSIST, ALPHA_TELEOP, AuthorityRule, Twist6};
+use spirit_core::msg::Topic;
 use spirit_core::msg::convert::{
     EstimateFields, estimate_to_wire, haptic_state_to_wire, reason_text, robot_state_to_wire,
 };
 use spirit_core::msg::v1;
-use spirit_core::net::{NetArgs, Node, Topic, wall_clock_ns};
+use spirit_core::net::{NetArgs, Node, wall_clock_ns};
 use spirit_core::runtime::{
     AuthorityHooks, BetaCalibration, DemoSetup, LoopContext, authority_loop, free_loopback_port,
 };

@@ -3,9 +3,10 @@
 use std::time::{Duration, Instant};
 
 use nalgebra::{Isometry3, Matrix6};
+use spirit_core::msg::Topic;
 use spirit_core::msg::convert::{EstimateFields, estimate_from_wire, estimate_to_wire};
 use spirit_core::msg::v1;
-use spirit_core::net::{NetArgs, Node, Topic};
+use spirit_core::net::{NetArgs, Node};
 use spirit_core::task_mode::TaskMode;
 use zenoh::bytes::Encoding;
 

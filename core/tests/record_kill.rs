@@ -4,8 +4,9 @@
 use std::process::Command;
 use std::time::{Duration, Instant};
 
+use spirit_core::msg::Topic;
 use spirit_core::msg::v1;
-use spirit_core::net::{NetArgs, Node, Topic};
+use spirit_core::net::{NetArgs, Node};
 use spirit_core::runtime::free_loopback_port;
 
 #[test]

@@ -12,9 +12,9 @@ use std::time::{Duration, Instant};
 
 use spirit_core::authority::PedalRequest;
 use spirit_core::msg::convert::pedal_to_wire;
-use spirit_core::msg::v1;
+use spirit_core::msg::{Topic, v1};
 use spirit_core::net::{
-    AccessControl, Certificates, Identify, NetArgs, Node, TlsArgs, Topic, ZenohMode, open_router,
+    AccessControl, Certificates, Identify, NetArgs, Node, TlsArgs, ZenohMode, open_router,
 };
 use spirit_core::runtime::free_loopback_port;
 

@@ -14,7 +14,7 @@ use spirit_core::msg::convert::{
     ReceivedEstimate, estimate_from_wire, haptic_state_from_wire, robot_state_from_wire, stamp_ns,
 };
 use spirit_core::msg::schema::{WireMessage, decode};
-use spirit_core::msg::{MsgError, v1};
+use spirit_core::msg::{MsgError, Topic, v1};
 use spirit_core::sim::{HapticSnapshot, RobotSnapshot, TaskTolerances};
 use spirit_core::task_mode::TaskMode;
 use spirit_core::twin::DigitalTwin;
@@ -133,13 +133,13 @@ impl BridgeScene {
             topic: suffix.to_string(),
             cause: source,
         };
-        match suffix {
-            "sensor/points" => {
+        match Topic::from_suffix(suffix) {
+            Some(Topic::SensorPoints) => {
                 check(FoxgloveCloud::SCHEMA_NAME)?;
                 let m: FoxgloveCloud = decode(payload).map_err(msg_err)?;
                 self.cloud(suffix, &m).map(|c| vec![c])
             }
-            "robot/state" => {
+            Some(Topic::RobotState) => {
                 check(v1::RobotState::SCHEMA_NAME)?;
                 let m: v1::RobotState = decode(payload).map_err(msg_err)?;
                 let r = robot_state_from_wire(&m).map_err(msg_err)?;
@@ -148,7 +148,7 @@ impl BridgeScene {
                 self.robot = Some(r);
                 Ok(vec![(stamp, self.poses())])
             }
-            "haptic/state" => {
+            Some(Topic::HapticState) => {
                 check(v1::HapticState::SCHEMA_NAME)?;
                 let m: v1::HapticState = decode(payload).map_err(msg_err)?;
                 let h = haptic_state_from_wire(&m).map_err(msg_err)?;
@@ -156,7 +156,7 @@ impl BridgeScene {
                 self.hand = Some(h);
                 Ok(vec![(stamp, self.poses())])
             }
-            "perception/estimate" => {
+            Some(Topic::PerceptionEstimate) => {
                 check(v1::Estimate::SCHEMA_NAME)?;
                 let m: v1::Estimate = decode(payload).map_err(msg_err)?;
                 let received = estimate_from_wire(&m).map_err(msg_err)?;
@@ -166,13 +166,13 @@ impl BridgeScene {
                 out.extend(self.telemetry());
                 Ok(out)
             }
-            "authority/state" => {
+            Some(Topic::AuthorityState) => {
                 check(v1::AuthorityState::SCHEMA_NAME)?;
                 let m: v1::AuthorityState = decode(payload).map_err(msg_err)?;
                 self.authority = Some(AuthorityView::from_wire(&m).map_err(msg_err)?);
                 Ok(self.telemetry().into_iter().collect())
             }
-            "authority/events" => {
+            Some(Topic::AuthorityEvents) => {
                 check(v1::AuthorityEvent::SCHEMA_NAME)?;
                 let m: v1::AuthorityEvent = decode(payload).map_err(msg_err)?;
                 let stamp =
@@ -189,7 +189,8 @@ impl BridgeScene {
                     }),
                 )])
             }
-            s if s.starts_with("camera/") => {
+            // The depth camera, or another camera a deployment adds under `camera/`.
+            Some(Topic::CameraDepth) | None if suffix.starts_with("camera/") => {
                 check(CompressedImage::SCHEMA_NAME)?;
                 let m: CompressedImage = decode(payload).map_err(msg_err)?;
                 Self::camera(suffix, &m).map(|c| vec![c])

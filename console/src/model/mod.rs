@@ -27,6 +27,7 @@ pub use twin_view::TwinView;
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
 
+use spirit_core::msg::Topic;
 use spirit_core::msg::cloud::cloud_from_foxglove;
 use spirit_core::msg::convert::{
     estimate_from_wire, haptic_state_from_wire, pedal_from_wire, robot_state_from_wire, stamp_ns,
@@ -35,7 +36,6 @@ use spirit_core::msg::convert::{
 use spirit_core::msg::schema::{WireMessage, decode};
 use spirit_core::msg::v1;
 use spirit_core::net::RawSample;
-use spirit_core::net::Topic;
 
 /// Seconds of history the plots keep.
 pub const PLOT_WINDOW_SECS: f64 = 60.0;
@@ -208,21 +208,8 @@ impl ConsoleModel {
         suffix: &str,
         sample: &RawSample,
     ) -> Result<(Changed, Option<i64>), Problem> {
-        let topic = [
-            Topic::SensorPoints,
-            Topic::RobotState,
-            Topic::HapticState,
-            Topic::HapticFeedback,
-            Topic::PerceptionEstimate,
-            Topic::AuthorityState,
-            Topic::AuthorityEvents,
-            Topic::CmdWrench,
-            Topic::CmdPedal,
-        ]
-        .into_iter()
-        .find(|t| t.suffix() == suffix);
-        let Some(topic) = topic else {
-            // Topics the console does not show (task/mode, scene, cameras) are only counted.
+        let Some(topic) = Topic::from_suffix(suffix) else {
+            // Keys that are not spirit topics are only counted.
             return Ok((Changed::Nothing, None));
         };
         match topic {
@@ -369,7 +356,8 @@ impl ConsoleModel {
                 self.scene.pedal_seen = Some((request, m.pressed, stamp));
                 Ok((Changed::Nothing, Some(stamp)))
             }
-            _ => Ok((Changed::Nothing, None)),
+            // Topics the console does not show (task/mode, scene, the camera) are only counted.
+            Topic::TaskMode | Topic::Scene | Topic::CameraDepth => Ok((Changed::Nothing, None)),
         }
     }
 }

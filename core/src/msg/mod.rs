@@ -13,10 +13,12 @@ pub mod convert;
 mod decode_stats;
 pub mod image;
 pub mod schema;
+mod topic;
 #[path = "generated.rs"]
 pub mod v1;
 
 pub use decode_stats::DecodeStats;
+pub use topic::Topic;
 
 /// Why a message could not be turned into a domain value. Each variant names the field.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -10,7 +10,7 @@
 
 use serde_json::{Value, json};
 
-use super::Topic;
+use crate::msg::Topic;
 
 /// What an identity does in a deployment (DESIGN §4).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

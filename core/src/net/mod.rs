@@ -16,14 +16,12 @@ mod args;
 mod certs;
 mod node;
 mod router;
-mod topic;
 
 pub use acl::{AccessControl, Identify, Identity, Role};
 pub use args::{NetArgs, TlsArgs, ZenohMode};
 pub use certs::{Certificates, IssuedCert};
 pub use node::{AliveNodes, Latest, Node, RawSample, RawSubscriber, TypedPublisher, wall_clock_ns};
 pub use router::open_router;
-pub use topic::Topic;
 
 /// What went wrong opening a session or declaring an entity.
 #[derive(Debug, thiserror::Error)]
@@ -37,6 +35,16 @@ pub enum NetError {
     /// zenoh refused an operation.
     #[error("zenoh: {0}")]
     Zenoh(String),
+    /// A typed publisher or subscriber declared with a message its topic does not carry.
+    #[error("{topic} carries {expected}, not {got}")]
+    Schema {
+        /// The topic's key below `spirit/<robot>/`.
+        topic: &'static str,
+        /// What it carries (`Topic::schema`).
+        expected: &'static str,
+        /// What was asked for.
+        got: &'static str,
+    },
 }
 
 impl From<zenoh::Error> for NetError {

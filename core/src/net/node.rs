@@ -9,8 +9,9 @@ use zenoh::bytes::Encoding;
 use zenoh::qos::CongestionControl;
 use zenoh::sample::{Sample, SampleKind};
 
-use super::{NetArgs, NetError, Topic};
+use super::{NetArgs, NetError};
 use crate::msg::DecodeStats;
+use crate::msg::Topic;
 use crate::msg::schema::{WireMessage, decode};
 
 /// Wall-clock ns since the epoch: the receive stamp of network edges (never used by pure logic).
@@ -63,6 +64,7 @@ impl Node {
 
     /// A publisher of `M` on `topic`.
     pub fn publisher<M: WireMessage>(&self, topic: Topic) -> Result<TypedPublisher<M>, NetError> {
+        check_topic_schema::<M>(topic)?;
         let congestion = if topic.is_reliable() {
             CongestionControl::Block
         } else {
@@ -114,6 +116,7 @@ impl Node {
         &self,
         topic: Topic,
     ) -> Result<Latest<M>, NetError> {
+        check_topic_schema::<M>(topic)?;
         let state: Arc<Mutex<LatestState<M>>> = Arc::new(Mutex::new(LatestState {
             value: None,
             stats: DecodeStats::default(),
@@ -334,6 +337,19 @@ pub struct RawSample {
     pub received_ns: i64,
 }
 
+/// A typed entity on `topic` must use the message the topic carries ([`Topic::schema`]): a
+/// mismatch would publish bytes every receiver refuses, or subscribe to a type never sent.
+fn check_topic_schema<M: WireMessage>(topic: Topic) -> Result<(), NetError> {
+    match topic.schema() {
+        Some(expected) if expected == M::SCHEMA_NAME => Ok(()),
+        expected => Err(NetError::Schema {
+            topic: topic.suffix(),
+            expected: expected.unwrap_or("no message of its own"),
+            got: M::SCHEMA_NAME,
+        }),
+    }
+}
+
 /// Keeps a [`Node::raw_subscriber`] alive.
 pub struct RawSubscriber {
     _subscriber: zenoh::pubsub::Subscriber<()>,
@@ -363,5 +379,22 @@ mod tests {
                 "{robot:?}/{name:?}: {err:?}"
             );
         }
+    }
+
+    /// A typed publisher or subscriber with another message than its topic carries is refused
+    /// when declared (the pure check: no session needed).
+    #[test]
+    fn a_typed_entity_must_use_its_topics_message() {
+        use crate::msg::v1;
+        assert!(check_topic_schema::<v1::Estimate>(Topic::PerceptionEstimate).is_ok());
+        assert!(check_topic_schema::<v1::Wrench>(Topic::HapticFeedback).is_ok());
+        let err = check_topic_schema::<v1::RobotState>(Topic::PerceptionEstimate)
+            .expect_err("wrong message")
+            .to_string();
+        assert_eq!(
+            err,
+            "perception/estimate carries spirit.v1.Estimate, not spirit.v1.RobotState"
+        );
+        assert!(check_topic_schema::<v1::RobotState>(Topic::TaskMode).is_err());
     }
 }

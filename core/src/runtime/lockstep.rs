@@ -14,9 +14,9 @@ use super::scenario::{
     DemoSummary, Monitor, PerceptionFigures, Quantiles, RunFigures, ScenarioConfig,
 };
 use super::setup::{DemoSetup, RunNodes};
+use crate::msg::Topic;
 use crate::msg::convert::ReceivedEstimate;
 use crate::msg::convert::estimate_from_wire;
-use crate::net::Topic;
 
 /// Control period (ns): 1 kHz.
 pub const TICK_NS: i64 = 1_000_000;

@@ -17,6 +17,7 @@ use super::perceive::{PerceptionOutput, PoseEstimator, perceive};
 use super::robot::{RobotSim, SensorSim};
 use super::scenario::Quantiles;
 use crate::authority::EstimateInput;
+use crate::msg::Topic;
 use crate::msg::cloud::{cloud_from_foxglove, cloud_to_foxglove};
 use crate::msg::convert::ReceivedEstimate;
 use crate::msg::convert::{
@@ -27,7 +28,7 @@ use crate::msg::convert::{
 use crate::msg::image::gray_to_jpeg;
 use crate::msg::schema::WireMessage;
 use crate::msg::v1;
-use crate::net::{NetError, Node, Topic, TypedPublisher, wall_clock_ns};
+use crate::net::{NetError, Node, TypedPublisher, wall_clock_ns};
 use crate::twin::depth_image;
 
 /// The last frames' capture stamps with the true camera pose (`world_from_sensor`), for scoring.
