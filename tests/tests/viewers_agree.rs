@@ -1,6 +1,6 @@
 //! Both viewers — the console's model and the XR bridge's scene — fed the same samples place the
 //! cloud, the perceived partition and the fixture target identically (issue #16: they had
-//! drifted twice). The camera moves between the cloud's capture and the latest robot state, so
+//! drifted three times). The camera moves between the cloud's capture and the latest robot state, so
 //! a viewer that placed with the wrong robot state would be caught by the comparison.
 
 use std::sync::Arc;
@@ -10,7 +10,7 @@ use prost::Message as _;
 use spirit_console::model::{ConsoleModel, TwinView};
 use spirit_core::msg::convert::{EstimateFields, estimate_to_wire, robot_state_to_wire};
 use spirit_core::msg::schema::WireMessage as _;
-use spirit_core::msg::v1;
+use spirit_core::msg::{Topic, v1};
 use spirit_core::net::RawSample;
 use spirit_core::task_mode::TaskMode;
 use spirit_core::twin::DigitalTwin;
@@ -183,4 +183,25 @@ fn both_viewers_place_the_same_samples_in_the_same_places() {
         console_cloud,
         world_from_sensor(39),
     );
+
+    // A cloud already in world coordinates stays where it is in both.
+    let mut in_world = synthetic::cloud(300, capture_ns, 3);
+    in_world.frame_id = "world".into();
+    v.feed(&RawSample {
+        key: "spirit/demo/sensor/points".into(),
+        schema: Topic::SensorPoints.schema().map(str::to_string),
+        payload: in_world.encode_to_vec(),
+        received_ns: capture_ns,
+    });
+    let (_, console_cloud) = v
+        .console
+        .scene
+        .sensor_placement()
+        .expect("console placed it");
+    assert_same(
+        "world cloud",
+        console_cloud,
+        v.bridge_cloud.expect("bridge"),
+    );
+    assert_same("world cloud", console_cloud, Isometry3::identity());
 }

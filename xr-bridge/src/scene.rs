@@ -199,11 +199,6 @@ impl BridgeScene {
         }
     }
 
-    /// Core's [`SensorPoseHistory`], as the console's: nearest stamp, newest if unstamped.
-    fn world_from_sensor_at(&self, stamp_ns: i64) -> Option<Isometry3<f64>> {
-        self.sensor_history.world_from_sensor_at(stamp_ns)
-    }
-
     /// `(world_from_partition, s_a)` of the latest estimate, if it and a robot state exist
     /// (core's [`Perceived`], the console's too).
     fn perceived(&self) -> Option<(Isometry3<f64>, Isometry3<f64>)> {
@@ -309,12 +304,12 @@ impl BridgeScene {
         };
         let (points, rgb) = cloud_points(m).map_err(unusable)?;
         let stamp = foxglove_stamp_ns(m.timestamp.as_ref());
-        let world_from_cloud = match (&m.pose, m.frame_id.as_str()) {
-            (_, "world") => Isometry3::identity(),
-            _ => self.world_from_sensor_at(stamp).ok_or_else(|| {
+        let world_from_cloud = self
+            .sensor_history
+            .world_from_cloud(&m.frame_id, stamp)
+            .ok_or_else(|| {
                 unusable("no robot state yet to place the sensor cloud in the world".into())
-            })?,
-        };
+            })?;
         let cloud = QuantisedCloud::quantise(&points, rgb.as_deref());
         Ok((
             stamp,

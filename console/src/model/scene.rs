@@ -96,7 +96,8 @@ pub struct SceneState {
     /// cloud never arrived or has been dropped from the history: then nothing is drawn
     /// registered rather than a newer cloud with an older estimate.
     pub registered_cloud: Option<Arc<PointCloud>>,
-    /// `world_from_sensor` at the cloud's stamp (nearest robot state).
+    /// Where the cloud sits: `world_from_sensor` at its stamp (nearest robot state), or the
+    /// identity for a cloud already in `world` (core's `SensorPoseHistory::world_from_cloud`).
     pub cloud_world_from_sensor: Option<Isometry3<f64>>,
     /// Latest robot state.
     pub robot: Option<RobotSnapshot>,
@@ -142,7 +143,9 @@ impl SceneState {
 
     /// A new cloud.
     pub fn set_cloud(&mut self, cloud: PointCloud) {
-        self.cloud_world_from_sensor = self.world_from_sensor_at(cloud.stamp_ns());
+        self.cloud_world_from_sensor = self
+            .robot_history
+            .world_from_cloud(cloud.frame_id(), cloud.stamp_ns());
         let cloud = Arc::new(cloud);
         if self.recent_clouds.len() == CLOUD_HISTORY {
             self.recent_clouds.pop_front();
@@ -165,7 +168,9 @@ impl SceneState {
         if self.cloud_world_from_sensor.is_none()
             && let Some(c) = &self.cloud
         {
-            self.cloud_world_from_sensor = self.world_from_sensor_at(c.stamp_ns());
+            self.cloud_world_from_sensor = self
+                .robot_history
+                .world_from_cloud(c.frame_id(), c.stamp_ns());
             self.cloud_generation += 1;
         }
         self.robot = Some(r);

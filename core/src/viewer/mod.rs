@@ -9,4 +9,4 @@ mod pose_history;
 
 pub use authority::{AuthorityView, SourceView};
 pub use perceived::Perceived;
-pub use pose_history::SensorPoseHistory;
+pub use pose_history::{SensorPoseHistory, WORLD_FRAME};

@@ -5,6 +5,9 @@ use std::collections::VecDeque;
 
 use nalgebra::Isometry3;
 
+/// The frame id of a cloud that is already in world coordinates (DESIGN §2).
+pub const WORLD_FRAME: &str = "world";
+
 /// Recent `(stamp_ns, world_from_sensor)` of the robot states, in stamp order (a reordered
 /// state is slotted in, after equal stamps), at most `capacity` of them (the oldest stamp goes
 /// first).
@@ -42,6 +45,17 @@ impl SensorPoseHistory {
         nearest_in_stamp_order(&self.entries, stamp_ns)
             .and_then(|i| self.entries.get(i))
             .map(|(_, w)| *w)
+    }
+
+    /// Where a cloud in frame `frame_id` stamped `stamp_ns` sits: a cloud already in `world`
+    /// at the identity, any other (the sensor's) with [`Self::world_from_sensor_at`] its stamp.
+    /// `None` for a sensor cloud before any robot state.
+    pub fn world_from_cloud(&self, frame_id: &str, stamp_ns: i64) -> Option<Isometry3<f64>> {
+        if frame_id == WORLD_FRAME {
+            Some(Isometry3::identity())
+        } else {
+            self.world_from_sensor_at(stamp_ns)
+        }
     }
 
     /// How many poses are held.
@@ -140,6 +154,23 @@ mod tests {
             h.world_from_sensor_at(5),
             Some(pose(2.0)),
             "10 was dropped first"
+        );
+    }
+
+    #[test]
+    fn a_world_cloud_is_placed_at_the_identity_and_a_sensor_cloud_by_its_stamp() {
+        let mut h = SensorPoseHistory::new(4);
+        assert_eq!(h.world_from_cloud("sensor", 5), None);
+        assert_eq!(
+            h.world_from_cloud(WORLD_FRAME, 5),
+            Some(Isometry3::identity())
+        );
+        let camera = Isometry3::translation(1.0, 2.0, 3.0);
+        h.insert(5, camera);
+        assert_eq!(h.world_from_cloud("sensor", 6), Some(camera));
+        assert_eq!(
+            h.world_from_cloud(WORLD_FRAME, 6),
+            Some(Isometry3::identity())
         );
     }
 }
