@@ -97,6 +97,20 @@ impl Viewers {
         }
     }
 
+    /// Where both placed the latest cloud, after checking they agree.
+    fn placed_cloud(&self, what: &str) -> Isometry3<f64> {
+        let (_, console) = self
+            .console
+            .scene
+            .sensor_placement()
+            .unwrap_or_else(|| panic!("{what}: the console did not place it"));
+        let bridge = self
+            .bridge_cloud
+            .unwrap_or_else(|| panic!("{what}: the bridge did not place it"));
+        assert_same(what, console, bridge);
+        console
+    }
+
     fn bridge_pose(&self, id: PoseId) -> Isometry3<f64> {
         self.bridge_poses
             .iter()
@@ -126,14 +140,11 @@ fn both_viewers_place_the_same_samples_in_the_same_places() {
     // A cloud captured between states 12 and 13 (nearer 12), fed after state 19.
     let capture_ns = T0_NS + 12 * MS + 400_000;
     v.feed(&synthetic::cloud_sample("demo", 500, capture_ns, 1));
-    let (_, console_cloud) = v
-        .console
-        .scene
-        .sensor_placement()
-        .expect("console placed the cloud");
-    let bridge_cloud = v.bridge_cloud.expect("bridge placed the cloud");
-    assert_same("cloud", console_cloud, bridge_cloud);
-    assert_same("cloud at its capture", console_cloud, world_from_sensor(12));
+    assert_same(
+        "cloud, camera at its capture",
+        v.placed_cloud("cloud"),
+        world_from_sensor(12),
+    );
     // The estimate of that cloud, then the camera moves on.
     v.feed(&estimate(capture_ns));
     for k in 20..40 {
@@ -168,19 +179,9 @@ fn both_viewers_place_the_same_samples_in_the_same_places() {
 
     // An unstamped cloud goes with the newest camera in both.
     v.feed(&synthetic::cloud_sample("demo", 500, 0, 2));
-    let (_, console_cloud) = v
-        .console
-        .scene
-        .sensor_placement()
-        .expect("console placed it");
     assert_same(
-        "unstamped cloud",
-        console_cloud,
-        v.bridge_cloud.expect("bridge"),
-    );
-    assert_same(
-        "unstamped cloud newest",
-        console_cloud,
+        "unstamped cloud, newest camera",
+        v.placed_cloud("unstamped cloud"),
         world_from_sensor(39),
     );
 
@@ -193,15 +194,9 @@ fn both_viewers_place_the_same_samples_in_the_same_places() {
         payload: in_world.encode_to_vec(),
         received_ns: capture_ns,
     });
-    let (_, console_cloud) = v
-        .console
-        .scene
-        .sensor_placement()
-        .expect("console placed it");
     assert_same(
-        "world cloud",
-        console_cloud,
-        v.bridge_cloud.expect("bridge"),
+        "world cloud, identity",
+        v.placed_cloud("world cloud"),
+        Isometry3::identity(),
     );
-    assert_same("world cloud", console_cloud, Isometry3::identity());
 }
