@@ -57,12 +57,20 @@ fn every_node_talks_over_zenoh_and_an_outside_session_can_watch() {
                 .latest::<v1::AuthorityState>(Topic::AuthorityState)
                 .expect("subscribe");
             let alive = node.alive_nodes().expect("liveliness");
+            // Liveliness tokens arrive independently of the data: wait (bounded) until every
+            // node's token is seen, not only until the first authority state (a race that
+            // once reported `perceive` missing).
+            let expected = ["sim", "sensor", "haptic", "perceive", "authority"];
             let mut seen = None;
             for _ in 0..500 {
                 std::thread::sleep(Duration::from_millis(10));
                 if let Some((s, _)) = state.get() {
-                    seen = Some((s.alpha, alive.names()));
-                    break;
+                    let names = alive.names();
+                    let all = expected.iter().all(|n| names.iter().any(|m| m == n));
+                    seen = Some((s.alpha, names));
+                    if all {
+                        break;
+                    }
                 }
             }
             seen
