@@ -20,7 +20,8 @@ use spirit_console::source::{
 };
 use spirit_core::authority::{PedalConfig, PedalMode};
 use spirit_core::net::NetArgs;
-use spirit_core::runtime::{AuthorityRuleArgs, DEMO_ROBOT, PerceptionSource, Scenario};
+use spirit_core::runtime::{AuthorityRuleArgs, DEMO_ROBOT, PerceptionSource};
+use spirit_core::sim::Scenario;
 
 /// spirit console: shows the robot, perception, its uncertainty and the authority state.
 // Command-line switches are independent booleans by nature.

@@ -13,13 +13,13 @@ use spirit_core::authority::{
     Authority, AuthorityConfig, AuthorityInput, EstimateInput, PedalRequest,
 };
 use spirit_core::cloud::PointCloud;
+use spirit_core::msg::RawSample;
 use spirit_core::msg::cloud::cloud_to_foxglove;
 use spirit_core::msg::convert::{
     EstimateFields, authority_event_to_wire, authority_state_to_wire, estimate_to_wire,
     robot_state_to_wire, wrench_to_wire,
 };
 use spirit_core::msg::schema::WireMessage;
-use spirit_core::net::RawSample;
 use spirit_core::sim::RobotSnapshot;
 use spirit_core::task_mode::TaskMode;
 
@@ -99,7 +99,7 @@ impl SyntheticSession {
         let mut authority = Authority::new(AuthorityConfig {
             beta,
             rule: spirit_core::authority::AuthorityRule::Paper,
-            ..spirit_core::runtime::ControlParams::default().authority
+            ..spirit_core::control::ControlParams::default().authority
         })?;
         let m = self.mode.index();
         let world_from_sensor = twin.key_views[m];

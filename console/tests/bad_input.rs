@@ -9,9 +9,9 @@ use spirit_console::model::EventKind;
 use spirit_console::source::ReplayPlayer;
 use spirit_console::synthetic::{SyntheticSession, to_mcap};
 use spirit_core::cloud::PointCloud;
+use spirit_core::msg::RawSample;
 use spirit_core::msg::cloud::cloud_to_foxglove;
 use spirit_core::msg::convert::{EstimateFields, estimate_to_wire};
-use spirit_core::net::RawSample;
 use spirit_core::task_mode::TaskMode;
 use support::{messages, model_of};
 

@@ -23,7 +23,7 @@ fn harness(app: ConsoleApp) -> Harness<'static, ConsoleApp> {
         )
 }
 
-fn session() -> Vec<spirit_core::net::RawSample> {
+fn session() -> Vec<spirit_core::msg::RawSample> {
     messages(&SyntheticSession {
         duration_s: 2.0,
         ..SyntheticSession::default()

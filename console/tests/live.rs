@@ -12,7 +12,7 @@ use spirit_console::model::ConsoleModel;
 use spirit_console::source::{DemoOptions, EmbeddedDemo, LiveLink, ReplayPlayer, Role, lock};
 use spirit_core::authority::PedalRequest;
 use spirit_core::net::NetArgs;
-use spirit_core::runtime::Scenario;
+use spirit_core::sim::Scenario;
 
 fn wait_until(what: &str, timeout: Duration, mut ok: impl FnMut() -> bool) {
     let start = Instant::now();

@@ -12,7 +12,7 @@ use spirit_console::source::{ReplayPlayer, Role};
 use spirit_console::synthetic::{SyntheticSession, to_mcap};
 use spirit_console::ui::authority_panel;
 use spirit_core::authority::PedalRequest;
-use spirit_core::net::RawSample;
+use spirit_core::msg::RawSample;
 use support::{app_of, harness, harness_ui, messages, model_of, twin, ui_snapshot, view_snapshot};
 
 const FULL: [f32; 2] = [1280.0, 720.0];

@@ -20,7 +20,7 @@ use spirit_core::registration::pipeline::{
     Method, PipelineParams, PreparedCloud, StageTimings, register_prepared,
 };
 use spirit_core::registration::{CloudRole, IcpParams, IcpVariant, icp};
-use spirit_core::runtime::{NoiseParams, add_noise};
+use spirit_core::sim::{NoiseParams, add_noise};
 use spirit_core::twin::{DepthCamera, DigitalTwin, PinholeIntrinsics};
 
 fn pool(threads: usize) -> rayon::ThreadPool {

@@ -12,19 +12,22 @@
 //! 2. [`cloud`] — point clouds, voxel grids, the k-d tree, normals, PLY; [`authority`] — who
 //!    commands the robot (α) and the blended wrench.
 //! 3. [`features`], [`twin`] — FPFH and correspondences; the mock-up, its sensor and views.
-//! 4. [`registration`] — Procrustes, ICP, RANSAC, FGR, pipelines; [`sim`] — the simulator's
-//!    pure parts; [`dataset`] — the learned registration's data and its format;
-//!    [`uncertainty`] — GP posteriors, aleatoric fit, conformal, metrics.
-//! 5. [`learned`] — the regressor, its NTK Jacobians, experts and the gate (candle training
-//!    behind the `train` feature); [`eval`] scores registration and uncertainty on the twin.
+//! 4. [`registration`] — Procrustes, ICP, RANSAC, FGR, pipelines; [`sim`] — the simulator: its
+//!    parts, the robot, sensor and haptic models, failures and scenarios; [`dataset`] — the
+//!    learned registration's data and its format; [`uncertainty`] — GP posteriors, aleatoric
+//!    fit, conformal, metrics.
+//! 5. [`perception`] — the estimator interface and the classical estimator; [`learned`] — the
+//!    regressor, its NTK Jacobians, experts and the gate, an estimator too (candle training
+//!    behind the `train` feature).
 //! 6. [`msg`] — the wire types (protobuf) and their conversions; [`viewer`] — what every viewer
-//!    derives from them (the sensor-pose history so far).
-//! 7. [`record`] — MCAP files; [`net`] — zenoh sessions, the router, its ACL and certificates.
-//! 8. [`runtime`] — the nodes' logic and the runners that wire them (threads, clocks, zenoh).
+//!    derives from them; [`control`] — the authority node's tick on received samples.
+//! 7. [`eval`] — scoring: registration and the ablation, a run's summary, β calibration.
+//! 8. [`record`] — MCAP files; [`net`] — zenoh sessions, the router, its ACL and certificates.
+//! 9. [`runtime`] — the loops and the runners that wire the nodes (threads, clocks, zenoh).
 //!
-//! Layers 1–6 are pure: no I/O beyond the explicit byte readers and the file helpers of
+//! Layers 1–7 are pure: no I/O beyond the explicit byte readers and the file helpers of
 //! [`cloud::ply`], [`twin::mesh_io`] and `learned::model_dir`, no clocks, no threads other than
-//! rayon's pool. Layers 7 and 8 are the edges: files, sockets, threads and clocks. [`fuzz`] is the
+//! rayon's pool. Layers 8 and 9 are the edges: files, sockets, threads and clocks. [`fuzz`] is the
 //! decoders' shared mutator (tests only use it).
 //!
 //! Features: `cli` (the `spirit` binary's flags, progress, plots and logs; default), `train`
@@ -33,6 +36,7 @@
 
 pub mod authority;
 pub mod cloud;
+pub mod control;
 pub mod dataset;
 pub mod eval;
 pub mod features;
@@ -41,6 +45,7 @@ pub mod learned;
 pub mod lie;
 pub mod msg;
 pub mod net;
+pub mod perception;
 pub mod record;
 pub mod registration;
 pub mod runtime;

@@ -8,6 +8,7 @@ use std::time::{Duration, Instant};
 use nalgebra::{Isometry3, Matrix6, Vector3};
 use prost::Message as _;
 use spirit_core::authority::{ALPHA_ASSIST, ALPHA_TELEOP, AuthorityRule, Twist6};
+use spirit_core::eval::BetaCalibration;
 use spirit_core::msg::Topic;
 use spirit_core::msg::convert::{
     EstimateFields, estimate_to_wire, haptic_state_to_wire, reason_text, robot_state_to_wire,
@@ -15,7 +16,7 @@ use spirit_core::msg::convert::{
 use spirit_core::msg::v1;
 use spirit_core::net::{NetArgs, Node, wall_clock_ns};
 use spirit_core::runtime::{
-    AuthorityHooks, BetaCalibration, DemoSetup, LoopContext, authority_loop, free_loopback_port,
+    AuthorityHooks, DemoSetup, LoopContext, authority_loop, free_loopback_port,
 };
 use spirit_core::sim::{HapticSnapshot, RobotSnapshot};
 use spirit_core::task_mode::TaskMode;
@@ -54,7 +55,7 @@ fn bad_input_on_every_control_topic_falls_back_to_teleop_and_recovers() {
     let mut params = setup.control.clone();
     params.authority.rule = AuthorityRule::Paper;
     let mut control =
-        spirit_core::runtime::ControlLoop::new(params, setup.world_from_partition).expect("loop");
+        spirit_core::control::ControlLoop::new(params, setup.world_from_partition).expect("loop");
     let endpoint = format!("tcp/127.0.0.1:{}", free_loopback_port().expect("port"));
     let authority = Node::open(
         &NetArgs::loopback(Some(endpoint.clone()), None),

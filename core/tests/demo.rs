@@ -4,13 +4,12 @@
 use std::time::Duration;
 
 use spirit_core::authority::AuthorityRule;
+use spirit_core::eval::BetaCalibration;
 use spirit_core::msg::Topic;
 use spirit_core::msg::v1;
 use spirit_core::net::{NetArgs, Node};
-use spirit_core::runtime::{
-    BetaCalibration, DEMO_ROBOT, DemoSetup, LiveOptions, Scenario, ScenarioConfig,
-    free_loopback_port, run_zenoh,
-};
+use spirit_core::runtime::{DEMO_ROBOT, DemoSetup, LiveOptions, free_loopback_port, run_zenoh};
+use spirit_core::sim::{Scenario, ScenarioConfig};
 use spirit_core::twin::DigitalTwin;
 
 #[test]

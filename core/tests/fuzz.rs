@@ -24,7 +24,9 @@ use nalgebra::{Isometry3, Matrix6, Vector3};
 use prost::Message as _;
 use spirit_core::authority::{ALPHA_ASSIST, ALPHA_TELEOP, PedalRequest, Twist6};
 use spirit_core::cloud::ply::{PlyData, PlyFormat, parse_ply, to_ply_bytes};
+use spirit_core::control::{ControlInputs, ControlLoop};
 use spirit_core::dataset::{DatasetParams, build_mode, format};
+use spirit_core::eval::BetaCalibration;
 use spirit_core::fuzz::{FuzzReport, fuzz};
 use spirit_core::msg::cloud::{cloud_from_foxglove, cloud_to_foxglove};
 use spirit_core::msg::convert::{
@@ -34,7 +36,7 @@ use spirit_core::msg::convert::{
 };
 use spirit_core::msg::v1;
 use spirit_core::record::{Recorder, RecorderOptions, read_messages, recover};
-use spirit_core::runtime::{BetaCalibration, ControlInputs, ControlLoop, DemoSetup};
+use spirit_core::runtime::DemoSetup;
 use spirit_core::sim::{HapticSnapshot, RobotSnapshot};
 use spirit_core::task_mode::TaskMode;
 use spirit_core::twin::DigitalTwin;

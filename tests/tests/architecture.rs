@@ -5,7 +5,8 @@
 //! - spirit-core depends on no GUI crate;
 //! - the console and the XR bridge build without candle, plotters or indicatif (the `spirit`
 //!   binary's and training's dependencies);
-//! - the XR bridge uses nothing of `runtime`.
+//! - the XR bridge and the console's model and rendering use nothing of `runtime` (only the
+//!   console's sources that start or record a system do).
 
 use std::path::{Path, PathBuf};
 
@@ -138,10 +139,12 @@ fn runtime_uses(dir: &str) -> Vec<String> {
 }
 
 #[test]
-fn the_bridge_uses_nothing_of_the_runtime() {
-    // What the bridge draws comes from `viewer`, `lie`, `msg` and `sim`, never from the module
-    // that runs the nodes. (The console's model still takes `key_views` and the flicker window
-    // from it, until the simulator models and the scoring leave `runtime`.)
-    let offenders = runtime_uses("xr-bridge/src");
+fn the_viewers_draw_without_the_runtime() {
+    // What the bridge and the console's model draw comes from `viewer`, `lie`, `msg`, `sim` and
+    // `eval`, never from the module that runs the nodes.
+    let mut offenders = runtime_uses("xr-bridge/src");
+    for dir in ["console/src/model", "console/src/render", "console/src/ui"] {
+        offenders.extend(runtime_uses(dir));
+    }
     assert!(offenders.is_empty(), "{offenders:#?}");
 }

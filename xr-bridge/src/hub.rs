@@ -13,7 +13,8 @@ use std::time::Duration;
 use axum::body::Bytes;
 use nalgebra::Isometry3;
 use spirit_core::msg::DecodeStats;
-use spirit_core::net::{NetArgs, Node, RawSample, RawSubscriber, wall_clock_ns};
+use spirit_core::msg::RawSample;
+use spirit_core::net::{NetArgs, Node, RawSubscriber, wall_clock_ns};
 use tokio::sync::{broadcast, watch};
 
 use crate::foxglove_endpoint::FoxgloveEndpoint;

@@ -9,16 +9,14 @@
 use foxglove::messages::{CompressedImage, PointCloud as FoxgloveCloud};
 use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion};
 use spirit_core::lie::covariance_glyph::{Ellipsoid, estimate_glyphs};
-use spirit_core::msg::convert::task_mode_to_wire;
-use spirit_core::msg::convert::{
-    ReceivedEstimate, estimate_from_wire, haptic_state_from_wire, robot_state_from_wire, stamp_ns,
-};
-use spirit_core::msg::schema::{WireMessage, decode};
-use spirit_core::msg::{MsgError, Topic, v1};
+use spirit_core::msg::Topic;
+use spirit_core::msg::convert::{ReceivedEstimate, task_mode_to_wire};
 use spirit_core::sim::{HapticSnapshot, RobotSnapshot, TaskTolerances};
 use spirit_core::task_mode::TaskMode;
 use spirit_core::twin::DigitalTwin;
-use spirit_core::viewer::{AuthorityView, Perceived, SensorPoseHistory, SourceView};
+use spirit_core::viewer::{
+    AuthorityView, DecodeError, Decoded, Perceived, SensorPoseHistory, SourceView, decode,
+};
 
 use crate::protocol::{
     CameraFrame, CloudMessage, EllipsoidId, EllipsoidMessage, EventMessage, Mesh, PoseId,
@@ -34,24 +32,10 @@ pub const GLYPH_AXIS_M: f64 = 0.15;
 /// Why a sample was not turned into messages.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum IngestError {
-    /// The encoding names another schema than the topic carries.
-    #[error("{topic}: schema {got:?}, expected {expected}")]
-    Schema {
-        /// Topic suffix.
-        topic: String,
-        /// Received schema (None: not protobuf).
-        got: Option<String>,
-        /// Expected schema.
-        expected: &'static str,
-    },
-    /// The bytes do not decode or hold invalid values.
-    #[error("{topic}: {cause}")]
-    Message {
-        /// Topic suffix.
-        topic: String,
-        /// Why.
-        cause: MsgError,
-    },
+    /// Another schema than the topic carries, bytes that do not decode, or invalid values
+    /// (core's `viewer::decode`, as the console refuses them).
+    #[error(transparent)]
+    Decode(#[from] DecodeError),
     /// Valid, but not usable yet or not representable (explained).
     #[error("{topic}: {why}")]
     Unusable {
@@ -117,85 +101,53 @@ impl BridgeScene {
         schema: Option<&str>,
         payload: &[u8],
     ) -> Result<Vec<(i64, ServerMessage)>, IngestError> {
-        let topic = suffix.to_string();
-        let check = |expected: &'static str| {
-            if schema == Some(expected) {
-                Ok(())
-            } else {
-                Err(IngestError::Schema {
-                    topic: topic.clone(),
-                    got: schema.map(str::to_string),
-                    expected,
-                })
-            }
+        // Another camera a deployment adds under `camera/` is decoded as the depth camera is.
+        let topic = match Topic::from_suffix(suffix) {
+            Some(topic) => topic,
+            None if suffix.starts_with("camera/") => Topic::CameraDepth,
+            None => return Ok(Vec::new()),
         };
-        let msg_err = |source: MsgError| IngestError::Message {
-            topic: suffix.to_string(),
-            cause: source,
-        };
-        match Topic::from_suffix(suffix) {
-            Some(Topic::SensorPoints) => {
-                check(FoxgloveCloud::SCHEMA_NAME)?;
-                let m: FoxgloveCloud = decode(payload).map_err(msg_err)?;
-                self.cloud(suffix, &m).map(|c| vec![c])
-            }
-            Some(Topic::RobotState) => {
-                check(v1::RobotState::SCHEMA_NAME)?;
-                let m: v1::RobotState = decode(payload).map_err(msg_err)?;
-                let r = robot_state_from_wire(&m).map_err(msg_err)?;
+        match decode(topic, schema, payload)? {
+            Decoded::Cloud(m) => self.cloud(suffix, &m).map(|c| vec![c]),
+            Decoded::Robot(r) => {
                 self.sensor_history.insert(r.stamp_ns, r.world_from_sensor);
                 let stamp = r.stamp_ns;
                 self.robot = Some(r);
                 Ok(vec![(stamp, self.poses())])
             }
-            Some(Topic::HapticState) => {
-                check(v1::HapticState::SCHEMA_NAME)?;
-                let m: v1::HapticState = decode(payload).map_err(msg_err)?;
-                let h = haptic_state_from_wire(&m).map_err(msg_err)?;
+            Decoded::Haptic(h) => {
                 let stamp = h.stamp_ns;
                 self.hand = Some(h);
                 Ok(vec![(stamp, self.poses())])
             }
-            Some(Topic::PerceptionEstimate) => {
-                check(v1::Estimate::SCHEMA_NAME)?;
-                let m: v1::Estimate = decode(payload).map_err(msg_err)?;
-                let received = estimate_from_wire(&m).map_err(msg_err)?;
+            Decoded::Estimate(received) => {
                 let stamp = received.input.stamp_ns;
                 self.estimate = Some(received);
                 let mut out = vec![(stamp, self.poses()), (stamp, self.ellipsoids())];
                 out.extend(self.telemetry());
                 Ok(out)
             }
-            Some(Topic::AuthorityState) => {
-                check(v1::AuthorityState::SCHEMA_NAME)?;
-                let m: v1::AuthorityState = decode(payload).map_err(msg_err)?;
-                self.authority = Some(AuthorityView::from_wire(&m).map_err(msg_err)?);
+            Decoded::Authority(a) => {
+                self.authority = Some(a);
                 Ok(self.telemetry().into_iter().collect())
             }
-            Some(Topic::AuthorityEvents) => {
-                check(v1::AuthorityEvent::SCHEMA_NAME)?;
-                let m: v1::AuthorityEvent = decode(payload).map_err(msg_err)?;
-                let stamp =
-                    stamp_ns(m.timestamp.as_ref(), "spirit.v1.AuthorityEvent").map_err(msg_err)?;
-                Ok(vec![(
-                    stamp,
-                    ServerMessage::Event(EventMessage {
-                        old_alpha: finite_or(m.old_alpha, 1.0),
-                        new_alpha: finite_or(m.new_alpha, 1.0),
-                        source: source_byte(m.source),
-                        refusal: m.refusal,
-                        reason: m.reason,
-                        reason_detail: m.reason_detail,
-                    }),
-                )])
-            }
-            // The depth camera, or another camera a deployment adds under `camera/`.
-            Some(Topic::CameraDepth) | None if suffix.starts_with("camera/") => {
-                check(CompressedImage::SCHEMA_NAME)?;
-                let m: CompressedImage = decode(payload).map_err(msg_err)?;
-                Self::camera(suffix, &m).map(|c| vec![c])
-            }
-            _ => Ok(Vec::new()),
+            Decoded::AuthorityEvent { stamp_ns, event: m } => Ok(vec![(
+                stamp_ns,
+                ServerMessage::Event(EventMessage {
+                    old_alpha: finite_or(m.old_alpha, 1.0),
+                    new_alpha: finite_or(m.new_alpha, 1.0),
+                    source: source_byte(m.source),
+                    refusal: m.refusal,
+                    reason: m.reason,
+                    reason_detail: m.reason_detail,
+                }),
+            )]),
+            Decoded::Image(m) => Self::camera(suffix, &m).map(|c| vec![c]),
+            // Commands and feedback are not drawn in XR.
+            Decoded::HapticFeedback { .. }
+            | Decoded::Wrench { .. }
+            | Decoded::Pedal { .. }
+            | Decoded::NoMessage => Ok(Vec::new()),
         }
     }
 

@@ -9,10 +9,10 @@ use prost::Message;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use spirit_core::authority::Twist6;
+use spirit_core::msg::RawSample;
 use spirit_core::msg::convert::{robot_state_to_wire, timestamp};
 use spirit_core::msg::schema::WireMessage;
 use spirit_core::msg::v1;
-use spirit_core::net::RawSample;
 use spirit_core::sim::RobotSnapshot;
 use spirit_core::task_mode::TaskMode;
 

@@ -11,14 +11,13 @@ use std::time::{Duration, Instant};
 
 use foxglove::messages::PointCloud as FoxgloveCloud;
 use prost::Message as _;
+use spirit_core::eval::BetaCalibration;
 use spirit_core::msg::cloud::cloud_from_foxglove;
 use spirit_core::msg::convert::stamp_ns;
 use spirit_core::msg::v1;
 use spirit_core::net::{NetArgs, Node};
-use spirit_core::runtime::{
-    BetaCalibration, DemoSetup, LiveOptions, Scenario, ScenarioConfig, free_loopback_port,
-    run_zenoh,
-};
+use spirit_core::runtime::{DemoSetup, LiveOptions, free_loopback_port, run_zenoh};
+use spirit_core::sim::{Scenario, ScenarioConfig};
 use spirit_core::twin::DigitalTwin;
 use spirit_xr_bridge::client;
 use spirit_xr_bridge::hub::open_node;

@@ -27,15 +27,9 @@ pub use twin_view::TwinView;
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
 
-use spirit_core::msg::Topic;
 use spirit_core::msg::cloud::cloud_from_foxglove;
-use spirit_core::msg::convert::{
-    estimate_from_wire, haptic_state_from_wire, pedal_from_wire, robot_state_from_wire, stamp_ns,
-    wrench_from_wire,
-};
-use spirit_core::msg::schema::{WireMessage, decode};
-use spirit_core::msg::v1;
-use spirit_core::net::RawSample;
+use spirit_core::msg::{RawSample, Topic};
+use spirit_core::viewer::{DecodeError, Decoded, decode};
 
 /// Seconds of history the plots keep.
 pub const PLOT_WINDOW_SECS: f64 = 60.0;
@@ -179,8 +173,7 @@ impl ConsoleModel {
     /// Takes one sample off the link (live or replayed). Returns what changed, so a caller can
     /// repaint at once for an estimate or an authority change.
     pub fn ingest(&mut self, sample: &RawSample) -> Changed {
-        let prefix = format!("spirit/{}/", self.robot);
-        let Some(suffix) = sample.key.strip_prefix(&prefix) else {
+        let Some(suffix) = sample.suffix(&self.robot) else {
             return Changed::Nothing;
         };
         let suffix = suffix.to_string();
@@ -212,9 +205,8 @@ impl ConsoleModel {
             // Keys that are not spirit topics are only counted.
             return Ok((Changed::Nothing, None));
         };
-        match topic {
-            Topic::SensorPoints => {
-                let m: foxglove::messages::PointCloud = typed(sample)?;
+        match decode(topic, sample.schema.as_deref(), &sample.payload)? {
+            Decoded::Cloud(m) => {
                 let cloud = cloud_from_foxglove(&m).map_err(Problem::invalid)?;
                 let stamp = cloud.stamp_ns();
                 if cloud.non_finite_dropped() > 0 {
@@ -240,9 +232,7 @@ impl ConsoleModel {
                 self.scene.set_cloud(cloud);
                 Ok((Changed::Cloud, Some(stamp)))
             }
-            Topic::RobotState => {
-                let m: v1::RobotState = typed(sample)?;
-                let r = robot_state_from_wire(&m).map_err(Problem::invalid)?;
+            Decoded::Robot(r) => {
                 let stamp = r.stamp_ns;
                 let t = self.t_secs(stamp);
                 self.scene.set_robot(r);
@@ -252,20 +242,12 @@ impl ConsoleModel {
                 }
                 Ok((Changed::Robot, Some(stamp)))
             }
-            Topic::HapticState => {
-                let m: v1::HapticState = typed(sample)?;
-                let h = haptic_state_from_wire(&m).map_err(Problem::invalid)?;
+            Decoded::Haptic(h) => {
                 self.scene.haptic = Some(h);
                 Ok((Changed::Robot, Some(h.stamp_ns)))
             }
-            Topic::HapticFeedback => {
-                let m: v1::Wrench = typed(sample)?;
-                let (stamp, _) = wrench_from_wire(&m).map_err(Problem::invalid)?;
-                Ok((Changed::Nothing, Some(stamp)))
-            }
-            Topic::PerceptionEstimate => {
-                let m: v1::Estimate = typed(sample)?;
-                let received = estimate_from_wire(&m).map_err(Problem::invalid)?;
+            Decoded::HapticFeedback { stamp_ns, .. } => Ok((Changed::Nothing, Some(stamp_ns))),
+            Decoded::Estimate(received) => {
                 let stamp = received.input.stamp_ns;
                 self.t_secs(stamp);
                 let view = EstimateView::new(received);
@@ -289,9 +271,7 @@ impl ConsoleModel {
                 self.scene.set_estimate(view);
                 Ok((Changed::Estimate, Some(stamp)))
             }
-            Topic::AuthorityState => {
-                let m: v1::AuthorityState = typed(sample)?;
-                let a = AuthorityView::from_wire(&m).map_err(Problem::invalid)?;
+            Decoded::Authority(a) => {
                 let t = self.t_secs(a.stamp_ns);
                 self.plots.alpha.push(t, a.alpha);
                 self.plots.metric.push(t, a.metric);
@@ -308,10 +288,10 @@ impl ConsoleModel {
                 self.scene.authority = Some(a);
                 Ok((changed, Some(stamp)))
             }
-            Topic::AuthorityEvents => {
-                let m: v1::AuthorityEvent = typed(sample)?;
-                let stamp = stamp_ns(m.timestamp.as_ref(), "spirit.v1.AuthorityEvent")
-                    .map_err(Problem::invalid)?;
+            Decoded::AuthorityEvent {
+                stamp_ns: stamp,
+                event: m,
+            } => {
                 let source = SourceView::from_wire(m.source).label();
                 if m.refusal {
                     self.events.push(
@@ -341,23 +321,23 @@ impl ConsoleModel {
                 }
                 Ok((Changed::Authority, Some(stamp)))
             }
-            Topic::CmdWrench => {
-                let m: v1::Wrench = typed(sample)?;
-                let (stamp, w) = wrench_from_wire(&m).map_err(Problem::invalid)?;
-                let t = self.t_secs(stamp);
-                let force = w.fixed_rows::<3>(0).norm();
+            Decoded::Wrench { stamp_ns, wrench } => {
+                let t = self.t_secs(stamp_ns);
+                let force = wrench.fixed_rows::<3>(0).norm();
                 self.plots.wrench_n.push(t, force);
                 self.scene.wrench_n = Some(force);
-                Ok((Changed::Nothing, Some(stamp)))
+                Ok((Changed::Nothing, Some(stamp_ns)))
             }
-            Topic::CmdPedal => {
-                let m: v1::Pedal = typed(sample)?;
-                let (stamp, request) = pedal_from_wire(&m).map_err(Problem::invalid)?;
-                self.scene.pedal_seen = Some((request, m.pressed, stamp));
-                Ok((Changed::Nothing, Some(stamp)))
+            Decoded::Pedal {
+                stamp_ns,
+                request,
+                pressed,
+            } => {
+                self.scene.pedal_seen = Some((request, pressed, stamp_ns));
+                Ok((Changed::Nothing, Some(stamp_ns)))
             }
-            // Topics the console does not show (task/mode, scene, the camera) are only counted.
-            Topic::TaskMode | Topic::Scene | Topic::CameraDepth => Ok((Changed::Nothing, None)),
+            // What the console does not show (the camera, task/mode, scene) is only counted.
+            Decoded::Image(_) | Decoded::NoMessage => Ok((Changed::Nothing, None)),
         }
     }
 }
@@ -393,21 +373,11 @@ impl Problem {
     }
 }
 
-/// Decodes a sample as `M`, refusing another schema before looking at the bytes.
-fn typed<M: WireMessage>(sample: &RawSample) -> Result<M, Problem> {
-    if let Some(schema) = &sample.schema
-        && schema != M::SCHEMA_NAME
-    {
-        return Err(Problem {
-            cause: "unknown schema",
-            detail: format!(
-                "schema {schema} is not one this console knows (expected {})",
-                M::SCHEMA_NAME
-            ),
-        });
+impl From<DecodeError> for Problem {
+    fn from(e: DecodeError) -> Self {
+        Self {
+            cause: e.cause(),
+            detail: e.detail(),
+        }
     }
-    decode::<M>(&sample.payload).map_err(|e| Problem {
-        cause: "garbage bytes",
-        detail: e.to_string(),
-    })
 }

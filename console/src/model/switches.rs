@@ -1,11 +1,11 @@
 //! [`GuidanceSwitches`]: how often guidance switched on and off, as the operator feels it —
 //! switches per minute and flicker (a switch less than a second after the previous one), counted
-//! from the authority events. The same definitions as the demo summary's (`runtime::Monitor`).
+//! from the authority events. The same definitions as the demo summary's (`eval::Monitor`).
 
 use std::collections::{BTreeMap, VecDeque};
 
 use spirit_core::authority::ALPHA_TELEOP;
-use spirit_core::runtime::FLICKER_WINDOW_NS;
+use spirit_core::eval::FLICKER_WINDOW_NS;
 
 /// Switches kept for the per-minute rate (ns).
 const MINUTE_NS: i64 = 60_000_000_000;

@@ -66,7 +66,7 @@ impl TwinView {
             )
         };
         let key_views =
-            spirit_core::runtime::key_views(twin).map_err(|e| format!("twin key views: {e}"))?;
+            spirit_core::sim::key_views(twin).map_err(|e| format!("twin key views: {e}"))?;
         Ok(Self {
             key_views,
             task_center_in_world,

@@ -154,7 +154,7 @@ impl Channel {
 }
 
 /// Re-publish the current request this often (ns) even without a change: the authority node
-/// lets a force-assist request lapse after 1 s without news (runtime/control.rs).
+/// lets a force-assist request lapse after 1 s without news (core/src/control.rs).
 pub const REPUBLISH_NS: i64 = 200_000_000;
 
 impl PedalController {

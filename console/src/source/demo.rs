@@ -18,10 +18,12 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use spirit_core::authority::AuthorityRule;
+use spirit_core::eval::DemoSummary;
+use spirit_core::perception::PoseEstimator;
 use spirit_core::runtime::{
-    DemoSetup, DemoSummary, LiveOptions, PerceptionSource, PoseEstimator, Scenario, ScenarioConfig,
-    free_loopback_port, run_zenoh,
+    DemoSetup, LiveOptions, PerceptionSource, free_loopback_port, run_zenoh,
 };
+use spirit_core::sim::{Scenario, ScenarioConfig};
 use spirit_core::twin::DigitalTwin;
 
 /// The flag that makes `spirit-console` run the embedded system instead of a window (hidden:

@@ -11,13 +11,15 @@ use std::time::Duration;
 
 use eframe::egui;
 use spirit_core::authority::PedalRequest;
+use spirit_core::eval::RecordingStats;
+use spirit_core::msg::RawSample;
 use spirit_core::msg::Topic;
 use spirit_core::msg::convert::pedal_to_wire;
 use spirit_core::msg::v1;
 use spirit_core::net::wall_clock_ns;
-use spirit_core::net::{AliveNodes, NetArgs, Node, RawSample, RawSubscriber, TypedPublisher};
+use spirit_core::net::{AliveNodes, NetArgs, Node, RawSubscriber, TypedPublisher};
 use spirit_core::record::RecorderOptions;
-use spirit_core::runtime::{RecorderNode, RecordingStats};
+use spirit_core::runtime::RecorderNode;
 
 use crate::model::{Changed, ConsoleModel, EventKind};
 

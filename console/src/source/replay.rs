@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use spirit_core::net::RawSample;
+use spirit_core::msg::RawSample;
 
 use crate::model::ConsoleModel;
 

@@ -13,7 +13,7 @@ use spirit_console::pedal::{KeyPedal, PedalController};
 use spirit_console::source::Role;
 use spirit_console::synthetic::SyntheticSession;
 use spirit_core::authority::PedalConfig;
-use spirit_core::net::RawSample;
+use spirit_core::msg::RawSample;
 
 /// The mock-up twin, built once.
 pub fn twin() -> Arc<TwinView> {

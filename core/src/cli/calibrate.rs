@@ -3,7 +3,8 @@
 use std::path::PathBuf;
 
 use anyhow::Context as _;
-use spirit_core::runtime::{CalibrationParams, DEMO_VOXEL_M, DemoSetup, calibrate_beta};
+use spirit_core::eval::{CalibrationParams, calibrate_beta};
+use spirit_core::runtime::{DEMO_VOXEL_M, DemoSetup};
 
 use super::TwinSource;
 
@@ -98,7 +99,7 @@ fn run_learned(
     models: &std::path::Path,
     data: &std::path::Path,
 ) -> anyhow::Result<()> {
-    use spirit_core::learned::calibrate::{BetaParams, calibrate_expert, calibrate_icp};
+    use spirit_core::eval::learned_beta::{BetaParams, calibrate_expert, calibrate_icp};
     use spirit_core::learned::input::prepare_target;
     use spirit_core::learned::model_file;
     use spirit_core::twin::TaskMode;

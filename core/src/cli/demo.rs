@@ -2,10 +2,9 @@
 
 use std::path::PathBuf;
 
-use spirit_core::runtime::{
-    DemoSummary, LiveOptions, PerceptionSource, Scenario, ScenarioConfig, Variant, run_lockstep,
-    run_zenoh,
-};
+use spirit_core::eval::DemoSummary;
+use spirit_core::runtime::{LiveOptions, PerceptionSource, run_lockstep, run_zenoh};
+use spirit_core::sim::{Scenario, ScenarioConfig, Variant};
 
 use super::TwinSource;
 

@@ -7,10 +7,11 @@ use std::time::Duration;
 
 use spirit_core::net::{NetArgs, Node, wall_clock_ns};
 use spirit_core::runtime::{
-    AuthorityHooks, DemoSetup, LoopContext, PerceptionSource, RunNodes, Scenario, ScenarioConfig,
-    authority_loop, haptic_loop, perceive_loop, perception_workers, sensor_loop, sensor_workers,
-    sim_loop, status_line,
+    AuthorityHooks, DemoSetup, LoopContext, PerceptionSource, RunNodes, authority_loop,
+    haptic_loop, perceive_loop, perception_workers, sensor_loop, sensor_workers, sim_loop,
+    status_line,
 };
+use spirit_core::sim::{Scenario, ScenarioConfig};
 
 use super::TwinSource;
 

@@ -6,6 +6,7 @@ use nalgebra::Isometry3;
 
 use crate::cloud::PointCloud;
 use crate::lie::Covariance6;
+use crate::perception::{PoseEstimator, PoseWithCovariance};
 use crate::registration::pipeline::PreparedCloud;
 use crate::task_mode::TaskMode;
 use crate::twin::{Bvh, DigitalTwin};
@@ -116,6 +117,29 @@ impl Mixture {
             LearnedError::Calibration(format!("the estimate's covariance was rejected: {e}"))
         })?;
         Ok((pose, sigma))
+    }
+}
+
+/// The mixture as the authority's estimator: the gated expert's pose and GP Σ.
+impl PoseEstimator for Mixture {
+    fn method(&self) -> &'static str {
+        if self.icp_refinement() {
+            "rt+icp+gp"
+        } else {
+            "rt+gp"
+        }
+    }
+
+    fn estimate(
+        &mut self,
+        mode: TaskMode,
+        cloud: &PointCloud,
+    ) -> Result<PoseWithCovariance, String> {
+        let (pose, sigma) = Mixture::estimate(self, mode, cloud).map_err(|e| e.to_string())?;
+        Ok(PoseWithCovariance {
+            partition_from_sensor: pose,
+            covariance: *sigma.matrix(),
+        })
     }
 }
 

@@ -17,7 +17,6 @@
 //! - [`model_file`]: the versioned safetensors file of an expert; [`model_dir`]: reading a folder
 //!   of them (the module's one file-touching part).
 
-pub mod calibrate;
 pub mod coding;
 pub mod examples;
 pub mod expert;

@@ -4,6 +4,8 @@
 //! - [`schema`]: schema names and descriptor sets for MCAP channels and WebSocket adverts.
 //! - [`convert`]: domain ↔ wire, validating everything that comes in.
 //! - [`cloud`]: [`crate::cloud::PointCloud`] ↔ `foxglove.PointCloud`.
+//! - [`Topic`]: every key of DESIGN §4 with its schema and delivery; [`RawSample`]: one sample
+//!   before decoding (`viewer::decode` turns it into values).
 //! - [`DecodeStats`]: per-topic decode counters with rate-limited logging.
 //!
 //! Algorithm modules never import this one; nodes convert at the edge.
@@ -12,12 +14,14 @@ pub mod cloud;
 pub mod convert;
 mod decode_stats;
 pub mod image;
+mod sample;
 pub mod schema;
 mod topic;
 #[path = "generated.rs"]
 pub mod v1;
 
 pub use decode_stats::DecodeStats;
+pub use sample::RawSample;
 pub use topic::Topic;
 
 /// Why a message could not be turned into a domain value. Each variant names the field.

@@ -1,8 +1,8 @@
-//! The zenoh layer (DESIGN §4, layer 7): typed publishers and latest-value subscribers over the
+//! The zenoh layer (DESIGN §4, layer 8): typed publishers and latest-value subscribers over the
 //! key expressions `spirit/<robot>/…`, liveliness per node, one shared argument struct.
 //!
 //! - [`NetArgs`]: `--mode`, `--connect`, `--listen`, `--no-multicast-scouting`, `--zenoh-config`.
-//! - [`Topic`]: every key expression of DESIGN §4 with its delivery (latest-wins or reliable).
+//! - [`crate::msg::Topic`] (in `msg`): every key expression of DESIGN §4 with its delivery.
 //! - [`Node`]: a zenoh session with a liveliness token `spirit/<robot>/alive/<node>`.
 //! - [`TypedPublisher`], [`Latest`]: protobuf on the wire, encoding `application/protobuf;<schema>`;
 //!   subscribers never block the publisher and count what they reject, by cause.
@@ -20,7 +20,7 @@ mod router;
 pub use acl::{AccessControl, Identify, Identity, Role};
 pub use args::{NetArgs, TlsArgs, ZenohMode};
 pub use certs::{Certificates, IssuedCert};
-pub use node::{AliveNodes, Latest, Node, RawSample, RawSubscriber, TypedPublisher, wall_clock_ns};
+pub use node::{AliveNodes, Latest, Node, RawSubscriber, TypedPublisher, wall_clock_ns};
 pub use router::open_router;
 
 /// What went wrong opening a session or declaring an entity.

@@ -11,6 +11,7 @@ use zenoh::sample::{Sample, SampleKind};
 
 use super::{NetArgs, NetError};
 use crate::msg::DecodeStats;
+use crate::msg::RawSample;
 use crate::msg::Topic;
 use crate::msg::schema::{WireMessage, decode};
 
@@ -110,7 +111,7 @@ impl Node {
 
     /// Keeps the newest valid `M` received on `topic`: newest by its own stamp, so a sample
     /// delivered late (stamped before the one held) is rejected rather than replacing it, for up
-    /// to [`OUT_OF_ORDER_HOLD_NS`] after the held one arrived. Decoding happens in zenoh's
+    /// to `OUT_OF_ORDER_HOLD_NS` after the held one arrived. Decoding happens in zenoh's
     /// callback; the caller only ever takes a lock for a copy, so it never waits on the network.
     pub fn latest<M: WireMessage + Clone + Send + 'static>(
         &self,
@@ -322,19 +323,6 @@ impl AliveNodes {
             .cloned()
             .collect()
     }
-}
-
-/// One sample as it arrived.
-#[derive(Debug, Clone)]
-pub struct RawSample {
-    /// Full key expression.
-    pub key: String,
-    /// The protobuf schema from the encoding `application/protobuf;<schema>`, if it is one.
-    pub schema: Option<String>,
-    /// The bytes.
-    pub payload: Vec<u8>,
-    /// Receive time (ns, wall clock).
-    pub received_ns: i64,
 }
 
 /// A typed entity on `topic` must use the message the topic carries ([`Topic::schema`]): a

@@ -1,4 +1,4 @@
-//! MCAP recording (DESIGN §5, layer 7): protobuf schemas registered once per channel, chunked
+//! MCAP recording (DESIGN §5, layer 8): protobuf schemas registered once per channel, chunked
 //! and zstd-compressed, flushed on a timer so a crash loses at most one flush interval, and a
 //! recovery that rewrites a truncated file.
 //!

@@ -24,11 +24,11 @@ pub const MAX_RECORD_BYTES: usize = 64 << 20;
 ///   the record holds it: a mutated topic or chunk-index length reserved 4 GiB from a 20 KB file.
 ///   Here only schema, channel and message records are parsed (nothing else is needed for the
 ///   messages), each after its length prefixes are checked against the record
-///   ([`check_nested_lengths`]).
+///   (`check_nested_lengths`).
 /// - The linear reader subtracts a record's length from what is left of an uncompressed chunk
 ///   without checking it (`sans_io/linear_reader.rs`): a record claiming more than its chunk
 ///   holds underflows — a panic where overflow checks are on. Uncompressed chunks are checked
-///   first ([`first_overrunning_chunk`]) and the reader stops before such a chunk, which is then
+///   first (`first_overrunning_chunk`) and the reader stops before such a chunk, which is then
 ///   the stream's error; a panic that still escapes the reader is caught and reported, so
 ///   hostile input never takes the process down (to be fixed upstream).
 pub fn read_messages(

@@ -1,7 +1,7 @@
 //! [`run_zenoh`]: every node a zenoh session of its own in one process, on loopback, on the wall
 //! clock — the embedded demo. Nodes: `sim` (robot physics at 1 kHz), `sensor` (depth frames),
 //! `haptic` (device + scripted operator at 1 kHz), `perceive` (one estimate per cloud),
-//! `authority` (the 1 kHz control loop); their loops are in `nodes.rs`. Peer links form a full
+//! `authority` (the 1 kHz control loop); their loops are in `loops.rs`. Peer links form a full
 //! mesh on `tcp/127.0.0.1`; there is no router, so no ACL applies here (DESIGN §4) — deployments
 //! use `spirit router`.
 
@@ -13,19 +13,21 @@ use std::time::{Duration, Instant};
 
 use nalgebra::Isometry3;
 
-use super::failure::FailureKind;
+use super::lock;
 use super::lockstep::{PerceptionLog, TICK_NS, is_correct};
-use super::nodes::{
-    AuthorityHooks, FrameTruth, LoopContext, authority_loop, haptic_loop, lock, perceive_loop,
+use super::loops::{
+    AuthorityHooks, FrameTruth, LoopContext, authority_loop, haptic_loop, perceive_loop,
     sensor_loop, sim_loop, status_line,
 };
-use super::perceive::PoseEstimator;
 use super::recorder_node::RecorderNode;
-use super::scenario::{DemoSummary, Monitor, Quantiles, RunFigures, ScenarioConfig};
 use super::setup::{DemoSetup, RunNodes};
 use super::workers::{perception_workers, sensor_workers};
+use crate::eval::{DemoSummary, Monitor, Quantiles, RunFigures};
 use crate::net::{NetArgs, Node, wall_clock_ns};
+use crate::perception::PoseEstimator;
 use crate::record::RecorderOptions;
+use crate::sim::FailureKind;
+use crate::sim::ScenarioConfig;
 
 /// The robot name in key expressions of the demo: `spirit/demo/…`.
 pub const DEMO_ROBOT: &str = "demo";

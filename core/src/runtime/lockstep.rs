@@ -7,16 +7,15 @@
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::Arc;
 
-use super::control::ControlInputs;
-use super::failure::FailureKind;
-use super::perceive::{PerceptionOutput, PoseEstimator, perceive};
-use super::scenario::{
-    DemoSummary, Monitor, PerceptionFigures, Quantiles, RunFigures, ScenarioConfig,
-};
+use super::perceive::{PerceptionOutput, perceive};
 use super::setup::{DemoSetup, RunNodes};
+use crate::control::ControlInputs;
+use crate::eval::{DemoSummary, Monitor, PerceptionFigures, Quantiles, RunFigures};
 use crate::msg::Topic;
 use crate::msg::convert::ReceivedEstimate;
 use crate::msg::convert::estimate_from_wire;
+use crate::perception::PoseEstimator;
+use crate::sim::{FailureKind, ScenarioConfig};
 
 /// Control period (ns): 1 kHz.
 pub const TICK_NS: i64 = 1_000_000;

@@ -1,58 +1,53 @@
-//! The running system (DESIGN §1 layer 8): the nodes' logic — simulated robot and sensor, haptic
-//! device with a scripted operator, perception, the authority loop — and the runners that wire
-//! them: [`run_lockstep`] in one thread on a sim clock, and the zenoh demo (every node its own
-//! session on loopback, wall clock).
+//! The running system (DESIGN §1 layer 9): the loops, runners and timing, nothing else. The
+//! nodes' logic is pure and lives below — the simulated robot, sensor and haptic device in
+//! [`crate::sim`], the estimators in [`crate::perception`] and [`crate::learned`], the
+//! authority's tick in [`crate::control`], the scoring in [`crate::eval`] — stepped here with
+//! explicit times.
 //!
-//! Each node is a plain struct stepped with explicit times (`RobotSim::step`,
-//! `ControlLoop::tick`, …); the runners own clocks, threads and transport.
+//! - [`run_lockstep`]: every node in one thread on a sim clock (bit-identical for a seed).
+//! - [`run_zenoh`]: every node its own zenoh session on loopback, wall clock; the loops
+//!   ([`sim_loop`], [`sensor_loop`], [`haptic_loop`], [`perceive_loop`], [`authority_loop`]) are
+//!   what the node binaries run one each.
+//! - [`RecorderNode`], [`replay`]: MCAP from and back onto zenoh.
+//! - [`DemoSetup`], [`PerceptionSource`]: one set-up for every runner; [`Counters`],
+//!   [`Histogram`], [`realtime_priority`]: what the loops count and how they keep time.
 
-mod calibrate;
-mod control;
-mod failure;
-mod haptic;
+mod counted;
 mod live;
 mod lockstep;
-mod nodes;
+mod loops;
 mod perceive;
 mod perception_source;
 mod recorder_node;
 mod replay;
-mod robot;
 mod rule_args;
-mod scenario;
 mod setup;
+mod timing;
 mod workers;
 
-pub use calibrate::{BetaCalibration, CalibrationParams, ModeCalibration, calibrate_beta};
-pub use control::{ControlInputs, ControlLoop, ControlOutput, ControlParams, StampRefused};
-pub use failure::{
-    FailureKind, FailureSchedule, FailureWindow, FixtureDisturbance, NoiseParams, add_noise,
-};
-pub use haptic::HapticSim;
+pub use counted::{Counted, Counters};
 pub use live::{DEMO_ROBOT, LiveOptions, free_loopback_port, run_zenoh};
 pub use lockstep::{TICK_NS, run_lockstep};
-pub use nodes::{
-    AuthorityFigures, AuthorityHooks, Counted, Counters, FrameTruth, Histogram, LoopContext,
-    authority_loop, haptic_loop, lateness_probe, perceive_loop, realtime_priority, sensor_loop,
-    sim_loop, status_line,
+pub use loops::{
+    AuthorityFigures, AuthorityHooks, FrameTruth, LoopContext, authority_loop, haptic_loop,
+    perceive_loop, sensor_loop, sim_loop, status_line,
 };
-pub use perceive::{
-    ClassicalEstimator, PerceptionOutput, PerceptionSetupError, PoseEstimator, PoseWithCovariance,
-    perceive,
-};
+pub use perceive::{PerceptionOutput, perceive};
 pub use perception_source::{
     DEFAULT_BETA_PATH, PerceptionSource, PerceptionSourceError, load_beta,
 };
-pub use recorder_node::{RECORDER_QUEUE, RecorderNode, RecorderNodeError, RecordingStats};
+pub use recorder_node::{RECORDER_QUEUE, RecorderNode, RecorderNodeError};
 pub use replay::{MAX_REPLAY_GAP_SECS, REPLAY_SPEED_RANGE, ReplayOptions, ReplayStats, replay};
-pub use robot::{RobotParams, RobotSim, SensorSim, key_views, start_pose};
 pub use rule_args::{AuthorityRuleArgs, RuleName};
-pub use scenario::{
-    DemoSummary, Detection, FLICKER_WINDOW_NS, FalseSwitch, Monitor, PerceptionFigures, Quantiles,
-    RunFigures, Scenario, ScenarioConfig, TaskOutcome, Variant,
-};
 pub use setup::{DEMO_VOXEL_M, DemoSetup, RunNodes};
+pub use timing::{Histogram, lateness_probe, realtime_priority};
 pub use workers::{perception_workers, sensor_workers};
+
+/// Locks `m`, taking the data of a poisoned mutex: a loop that panicked has already ended the
+/// run (its thread's error is reported); the others still read consistent plain data.
+pub(crate) fn lock<T>(m: &std::sync::Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
 
 #[cfg(test)]
 mod tests;

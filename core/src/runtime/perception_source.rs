@@ -4,8 +4,10 @@
 
 use std::path::{Path, PathBuf};
 
-use super::{BetaCalibration, DemoSetup, PoseEstimator};
+use super::DemoSetup;
+use crate::eval::BetaCalibration;
 use crate::learned::model_dir::{self, ModelDirError};
+use crate::perception::PoseEstimator;
 use crate::twin::DigitalTwin;
 
 /// The β calibration the classical perception ships with.

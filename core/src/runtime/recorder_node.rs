@@ -14,27 +14,14 @@ use std::sync::{Arc, Mutex, PoisonError};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
+use crate::eval::RecordingStats;
+use crate::msg::RawSample;
 use crate::msg::schema::descriptor_for;
-use crate::net::{NetError, Node, RawSample, RawSubscriber, wall_clock_ns};
+use crate::net::{NetError, Node, RawSubscriber, wall_clock_ns};
 use crate::record::{ChannelId, RecordError, Recorder, RecorderOptions};
 
 /// Samples queued between zenoh's callback and the writer.
 pub const RECORDER_QUEUE: usize = 8192;
-
-/// What a recording holds when it stops.
-#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
-pub struct RecordingStats {
-    /// The file.
-    pub path: PathBuf,
-    /// Messages written.
-    pub messages: u64,
-    /// Payload bytes written.
-    pub bytes: u64,
-    /// Samples dropped because the queue was full (the writer fell behind).
-    pub dropped_queue_full: u64,
-    /// Samples skipped because their encoding named no schema spirit knows, by key.
-    pub skipped_unknown_schema: BTreeMap<String, u64>,
-}
 
 /// A running recording.
 pub struct RecorderNode {

@@ -4,14 +4,12 @@ use std::sync::Arc;
 
 use nalgebra::Isometry3;
 
-use super::control::{ControlLoop, ControlParams};
-use super::failure::FailureSchedule;
-use super::haptic::HapticSim;
-use super::perceive::{ClassicalEstimator, PerceptionSetupError};
-use super::robot::RobotParams;
-use super::robot::{RobotSim, SensorSim, start_pose};
-use super::scenario::{ScenarioConfig, Variant};
-use crate::sim::OperatorParams;
+use crate::control::{ControlLoop, ControlParams};
+use crate::perception::{ClassicalEstimator, PerceptionSetupError};
+use crate::sim::{
+    FailureSchedule, HapticSim, OperatorParams, RobotParams, RobotSim, ScenarioConfig, SensorSim,
+    Variant, start_pose,
+};
 use crate::task_mode::TaskMode;
 use crate::twin::{Bvh, DepthCamera, DigitalTwin};
 

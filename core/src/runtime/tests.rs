@@ -1,4 +1,5 @@
-//! Tests of the runtime: failure schedules, the control loop's rules, and whole lockstep runs.
+//! Tests of the runtime as it wires the nodes: the control loop on the demo set-up, and whole
+//! lockstep runs.
 
 #![allow(
     clippy::float_cmp,
@@ -7,12 +8,14 @@
 
 use std::sync::OnceLock;
 
-use nalgebra::{Isometry3, Matrix6, Point3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Matrix6, Translation3, UnitQuaternion, Vector3};
 
 use super::*;
 use crate::authority::{ALPHA_ASSIST, ALPHA_TELEOP, EstimateInput, PedalRequest, Reason, Twist6};
-use crate::cloud::PointCloud;
+use crate::control::{ControlInputs, ControlLoop, ControlParams, StampRefused};
+use crate::eval::{BetaCalibration, DemoSummary};
 use crate::msg::convert::ReceivedEstimate;
+use crate::sim::{FailureKind, Scenario, ScenarioConfig};
 use crate::sim::{HapticSnapshot, RobotSnapshot, TaskTolerances, twin_goal};
 use crate::task_mode::TaskMode;
 use crate::twin::DigitalTwin;
@@ -35,81 +38,6 @@ fn setup() -> &'static DemoSetup {
         )
         .expect("setup")
     })
-}
-
-#[test]
-fn periodic_and_random_schedules_are_disjoint_sorted_and_seeded() {
-    let p = FailureSchedule::periodic(1_000, 10_000, 3_000, 50_000, FailureKind::NoiseBurst);
-    assert_eq!(p.windows.len(), 5);
-    assert!(p.active(999).is_none());
-    assert_eq!(p.active(1_000).map(|w| w.onset_ns), Some(1_000));
-    assert!(p.active(4_000).is_none(), "end is exclusive");
-    let a = FailureSchedule::random(3, 2_000_000_000, 1_000_000_000, 60_000_000_000);
-    let b = FailureSchedule::random(3, 2_000_000_000, 1_000_000_000, 60_000_000_000);
-    assert_eq!(a, b);
-    assert_ne!(
-        a,
-        FailureSchedule::random(4, 2_000_000_000, 1_000_000_000, 60_000_000_000)
-    );
-    for pair in a.windows.windows(2) {
-        assert!(pair[0].end_ns() <= pair[1].onset_ns, "{pair:?}");
-    }
-    assert!(a.windows.iter().any(|w| w.kind == FailureKind::DeadSensor));
-}
-
-#[test]
-fn fixture_disturbance_is_the_user_study_sinusoid_only_inside_failures() {
-    let mut s =
-        FailureSchedule::periodic(0, 10_000_000_000, 1_000_000_000, 0, FailureKind::NoiseBurst);
-    assert_eq!(
-        s.fixture_offset_m(25_000_000),
-        Vector3::zeros(),
-        "no emulation configured"
-    );
-    s.fixture = Some(FixtureDisturbance::USER_STUDY);
-    // A quarter period of 10 Hz (25 ms) is the crest: 0.1 m.
-    assert!((s.fixture_offset_m(25_000_000).norm() - 0.1).abs() < 1e-12);
-    assert!(s.fixture_offset_m(50_000_000).norm() < 1e-12);
-    assert_eq!(
-        s.fixture_offset_m(1_500_000_000),
-        Vector3::zeros(),
-        "after the window"
-    );
-}
-
-#[test]
-fn noise_moves_exactly_the_requested_fraction_of_points() {
-    let points: Vec<Point3<f64>> = (0..1000)
-        .map(|i| Point3::new(f64::from(i), 0.0, 1.0))
-        .collect();
-    let cloud = PointCloud::new("sensor", points).with_stamp_ns(42);
-    let noisy = add_noise(
-        &cloud,
-        &NoiseParams {
-            fraction: 0.3,
-            std_m: 0.1,
-        },
-        9,
-    );
-    let moved = cloud
-        .points()
-        .iter()
-        .zip(noisy.points())
-        .filter(|(a, b)| (*a - *b).norm() > 0.0)
-        .count();
-    assert_eq!(moved, 300);
-    assert_eq!(noisy.stamp_ns(), 42);
-    assert_eq!(
-        noisy,
-        add_noise(
-            &cloud,
-            &NoiseParams {
-                fraction: 0.3,
-                std_m: 0.1
-            },
-            9
-        )
-    );
 }
 
 fn robot(now_ns: i64, mode: TaskMode) -> RobotSnapshot {

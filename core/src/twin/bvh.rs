@@ -41,7 +41,7 @@ struct Tri {
     index: u32,
 }
 
-/// A BVH over a mesh's triangles (binned SAH, leaves of at most [`MAX_LEAF`] triangles).
+/// A BVH over a mesh's triangles (binned SAH, leaves of at most `MAX_LEAF` triangles).
 #[derive(Debug, Clone)]
 pub struct Bvh {
     /// In leaf order.

@@ -1,12 +1,15 @@
 //! What every viewer of a robot (the console's model, the XR bridge's scene) derives from the
-//! same samples, kept once so the viewers cannot drift (issue #16): so far the sensor-pose
-//! history that places clouds and estimates, the perceived partition and fixture target, and
-//! the authority state as shown; the rest of the viewer state is to follow. Pure: no I/O.
+//! same samples, kept once so the viewers cannot drift (issue #16), the way one entity store
+//! feeds rerun's native and web viewers: [`decode`] (a sample → [`Decoded`], schema checked and
+//! validated), the sensor-pose history that places clouds and estimates, the perceived partition
+//! and fixture target, and the authority state as shown. Pure: no I/O.
 
 mod authority;
+mod decode;
 mod perceived;
 mod pose_history;
 
 pub use authority::{AuthorityView, SourceView};
+pub use decode::{DecodeError, Decoded, decode};
 pub use perceived::Perceived;
 pub use pose_history::{SensorPoseHistory, WORLD_FRAME};

@@ -1,112 +1,16 @@
-//! [`Scenario`], [`ScenarioConfig`]: what a demo run does; [`Monitor`] and [`DemoSummary`]: what
-//! it measured (the `spirit demo` summary and its `--json` object).
+//! [`Monitor`] and [`DemoSummary`]: what a demo run measured (the `spirit demo` summary and its
+//! `--json` object) — tasks, false switches to teleoperation, detection of injected failures,
+//! flicker, latencies.
 
 use std::collections::BTreeMap;
+use std::path::PathBuf;
 use std::sync::Arc;
 
-use super::control::ControlOutput;
-use super::failure::{FailureKind, FailureSchedule, FixtureDisturbance};
 use crate::authority::{ALPHA_ASSIST, ALPHA_TELEOP, Reason, Source};
+use crate::control::ControlOutput;
 use crate::sim::TaskResult;
+use crate::sim::{FailureKind, FailureSchedule, Scenario, ScenarioConfig, Variant};
 use crate::task_mode::TaskMode;
-
-/// The demo's scenarios.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
-#[serde(rename_all = "snake_case")]
-pub enum Scenario {
-    /// No failures: the four tasks under shared autonomy.
-    Nominal,
-    /// Perception failures (noise bursts, a dead sensor) injected on a schedule.
-    Failures,
-    /// The user study's second set: vanilla-VF vs SPIRIT under persistent perception failures.
-    Set2,
-}
-
-/// Shared control with uncertainty (SPIRIT) or the baseline without it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Variant {
-    /// α from tr Σ vs β (paper eq. 4).
-    Spirit,
-    /// α fixed at ½ whenever an estimate exists; Σ ignored (paper's vanilla-VF).
-    VanillaVf,
-}
-
-/// One run's settings.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
-pub struct ScenarioConfig {
-    /// Which scenario.
-    pub scenario: Scenario,
-    /// SPIRIT or vanilla-VF.
-    pub variant: Variant,
-    /// Longest run (ns); the run also ends when all four tasks are done.
-    pub duration_ns: i64,
-    /// Seed of the operator's tremor, the sensor noise and random schedules.
-    pub seed: u64,
-    /// Depth sensor rate (Hz, 10–30).
-    pub sensor_hz: f64,
-    /// Communication delay T (ns).
-    pub delay_ns: i64,
-    /// The failures.
-    pub schedule: FailureSchedule,
-    /// Lockstep only: cloud capture → estimate at the authority, on the sim clock (ns).
-    pub perception_latency_ns: i64,
-}
-
-impl ScenarioConfig {
-    /// The default settings of `scenario`: nominal has no failures; failures alternates noise
-    /// bursts and a dead sensor (1.5 s every 6 s from 4 s, the dead sensor every fourth);
-    /// set2 fails perception from a seeded onset to the end, with the user study's fixture
-    /// disturbance.
-    pub fn new(scenario: Scenario, duration_ns: i64, seed: u64) -> Self {
-        let schedule = match scenario {
-            Scenario::Nominal => FailureSchedule::none(),
-            Scenario::Failures => {
-                let mut s = FailureSchedule::periodic(
-                    4_000_000_000,
-                    6_000_000_000,
-                    1_500_000_000,
-                    // A run without an end (a node process) still gets a finite schedule: a day.
-                    duration_ns.min(86_400_000_000_000) - 2_000_000_000,
-                    FailureKind::NoiseBurst,
-                );
-                for (i, w) in s.windows.iter_mut().enumerate() {
-                    if i % 4 == 3 {
-                        w.kind = FailureKind::DeadSensor;
-                    }
-                }
-                s
-            }
-            Scenario::Set2 => FailureSchedule {
-                windows: vec![super::failure::FailureWindow {
-                    // Onset 2–9 s into the run (by seed), then failed until the end, as the
-                    // study perturbed perception for the rest of the trial.
-                    onset_ns: 2_000_000_000 + (seed % 8) as i64 * 1_000_000_000,
-                    duration_ns,
-                    kind: FailureKind::NoiseBurst,
-                }],
-                fixture: Some(FixtureDisturbance::USER_STUDY),
-                ..FailureSchedule::default()
-            },
-        };
-        Self {
-            scenario,
-            variant: Variant::Spirit,
-            duration_ns,
-            seed,
-            sensor_hz: 10.0,
-            delay_ns: 0,
-            schedule,
-            perception_latency_ns: 30_000_000,
-        }
-    }
-
-    /// Sensor period (ns).
-    pub fn sensor_period_ns(&self) -> i64 {
-        (1e9 / self.sensor_hz.clamp(1.0, 100.0)) as i64
-    }
-}
 
 /// A switch to teleoperation nobody asked for and no failure explains.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -580,7 +484,22 @@ pub struct RunFigures {
     /// "lockstep" (one thread, sim clock) or "zenoh" (every node a session, wall clock).
     pub transport: &'static str,
     /// What was recorded (`--record`).
-    pub recording: Option<super::recorder_node::RecordingStats>,
+    pub recording: Option<RecordingStats>,
+}
+
+/// What a recording holds when it stops (`runtime::RecorderNode::stop`; part of [`RunFigures`]).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct RecordingStats {
+    /// The file.
+    pub path: PathBuf,
+    /// Messages written.
+    pub messages: u64,
+    /// Payload bytes written.
+    pub bytes: u64,
+    /// Samples dropped because the queue was full (the writer fell behind).
+    pub dropped_queue_full: u64,
+    /// Samples skipped because their encoding named no schema spirit knows, by key.
+    pub skipped_unknown_schema: BTreeMap<String, u64>,
 }
 
 /// The result of one demo run (`spirit demo --json`).

@@ -2,21 +2,21 @@
 //! until `stop` is set. The embedded demo runs them as threads of one process; `spirit sim`,
 //! `spirit haptic`, `spirit perceive` and `spirit authority` run one each (DESIGN §6).
 
-use std::collections::{BTreeMap, VecDeque};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
+use std::collections::VecDeque;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 use std::thread;
 use std::time::{Duration, Instant};
 
 use nalgebra::{Isometry3, Vector3};
 
-use super::control::{ControlInputs, ControlLoop, ControlOutput};
-use super::haptic::HapticSim;
+use super::counted::Counters;
+use super::lock;
 use super::lockstep::TICK_NS;
-use super::perceive::{PerceptionOutput, PoseEstimator, perceive};
-use super::robot::{RobotSim, SensorSim};
-use super::scenario::Quantiles;
+use super::perceive::{PerceptionOutput, perceive};
+use super::timing::{Histogram, realtime_priority, sleep_until};
 use crate::authority::EstimateInput;
+use crate::control::{ControlInputs, ControlLoop, ControlOutput};
 use crate::msg::Topic;
 use crate::msg::cloud::{cloud_from_foxglove, cloud_to_foxglove};
 use crate::msg::convert::ReceivedEstimate;
@@ -26,65 +26,14 @@ use crate::msg::convert::{
     wrench_from_wire, wrench_to_wire,
 };
 use crate::msg::image::gray_to_jpeg;
-use crate::msg::schema::WireMessage;
 use crate::msg::v1;
-use crate::net::{NetError, Node, TypedPublisher, wall_clock_ns};
+use crate::net::{NetError, Node, wall_clock_ns};
+use crate::perception::PoseEstimator;
+use crate::sim::{HapticSim, RobotSim, SensorSim};
 use crate::twin::depth_image;
 
 /// The last frames' capture stamps with the true camera pose (`world_from_sensor`), for scoring.
 pub type FrameTruth = Mutex<VecDeque<(i64, Isometry3<f64>)>>;
-
-pub(crate) fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(PoisonError::into_inner)
-}
-
-/// A publisher that counts what it sent; a failed put is logged, never fatal to a loop.
-pub struct Counted<M> {
-    publisher: TypedPublisher<M>,
-    key: String,
-    sent: Arc<AtomicU64>,
-}
-
-impl<M: WireMessage> Counted<M> {
-    /// Publishes one message.
-    pub fn put(&self, m: &M) {
-        match self.publisher.put(m) {
-            Ok(()) => {
-                self.sent.fetch_add(1, Ordering::Relaxed);
-            }
-            Err(e) => tracing::warn!(key = %self.key, error = %e, "publish failed"),
-        }
-    }
-}
-
-/// Per-key publication counters shared by the nodes of a process.
-#[derive(Default, Clone)]
-pub struct Counters(Arc<Mutex<BTreeMap<String, Arc<AtomicU64>>>>);
-
-impl Counters {
-    /// A counted publisher of `M` on `topic`.
-    pub fn publisher<M: WireMessage>(
-        &self,
-        node: &Node,
-        topic: Topic,
-    ) -> Result<Counted<M>, NetError> {
-        let key = topic.key(node.robot());
-        let sent = Arc::clone(lock(&self.0).entry(key.clone()).or_default());
-        Ok(Counted {
-            publisher: node.publisher::<M>(topic)?,
-            key,
-            sent,
-        })
-    }
-
-    /// Messages sent per key so far.
-    pub fn snapshot(&self) -> BTreeMap<String, u64> {
-        lock(&self.0)
-            .iter()
-            .map(|(k, v)| (k.clone(), v.load(Ordering::Relaxed)))
-            .collect()
-    }
-}
 
 /// What every loop shares: when to stop, the counters, whether to ask for real-time priority.
 #[derive(Clone, Default)]
@@ -100,118 +49,6 @@ pub struct LoopContext {
 impl LoopContext {
     fn running(&self) -> bool {
         !self.stop.load(Ordering::Relaxed)
-    }
-}
-
-/// Sleeps until `deadline` and returns how late it woke (µs).
-fn sleep_until(deadline: Instant) -> f64 {
-    let now = Instant::now();
-    if deadline > now {
-        thread::sleep(deadline - now);
-    }
-    Instant::now()
-        .saturating_duration_since(deadline)
-        .as_secs_f64()
-        * 1e6
-}
-
-/// A 1 kHz loop that only measures its own wake-up lateness (µs) until `stop`, at normal
-/// priority or (`fifo`) with SCHED_FIFO as the demo's loops ask for: the benchmarks' probe of
-/// whether other work disturbs a control loop.
-pub fn lateness_probe(
-    stop: Arc<AtomicBool>,
-    fifo: bool,
-) -> std::io::Result<thread::JoinHandle<Histogram>> {
-    thread::Builder::new()
-        .name("loop-1khz".into())
-        .spawn(move || {
-            if fifo {
-                realtime_priority("lateness probe");
-            }
-            let mut h = Histogram::default();
-            let t0 = Instant::now();
-            let mut k = 0u64;
-            while !stop.load(Ordering::Relaxed) {
-                k += 1;
-                h.add(sleep_until(t0 + Duration::from_millis(k)));
-            }
-            h
-        })
-}
-
-/// Asks for real-time (SCHED_FIFO) scheduling of the calling 1 kHz loop thread. Needs
-/// CAP_SYS_NICE or root; without it the loop runs at normal priority and this is logged once.
-pub fn realtime_priority(loop_name: &str) {
-    use thread_priority::{
-        RealtimeThreadSchedulePolicy, ThreadPriority, ThreadSchedulePolicy,
-        set_thread_priority_and_policy, thread_native_id,
-    };
-    let priority = ThreadPriority::Crossplatform(80u8.try_into().unwrap_or_default());
-    let policy = ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo);
-    if let Err(e) = set_thread_priority_and_policy(thread_native_id(), priority, policy) {
-        tracing::warn!(
-            loop_name,
-            error = ?e,
-            "no real-time priority for the control loop; jitter will be higher"
-        );
-    }
-}
-
-/// A fixed-size histogram of microseconds (1 µs bins up to 50 ms, one overflow bin): quantiles
-/// of a 10-minute run without a growing buffer.
-pub struct Histogram {
-    bins: Vec<u64>,
-    max: f64,
-}
-
-impl Default for Histogram {
-    fn default() -> Self {
-        Self {
-            bins: vec![0; 50_001],
-            max: 0.0,
-        }
-    }
-}
-
-impl Histogram {
-    /// Adds one value (µs).
-    pub fn add(&mut self, us: f64) {
-        let us = us.max(0.0);
-        self.max = self.max.max(us);
-        let i = (us as usize).min(self.bins.len() - 1);
-        self.bins[i] += 1;
-    }
-
-    /// Adds every value of `other`.
-    pub fn merge(&mut self, other: &Self) {
-        for (a, b) in self.bins.iter_mut().zip(&other.bins) {
-            *a += b;
-        }
-        self.max = self.max.max(other.max);
-    }
-
-    /// p50, p99 (to the µs bin) and the exact maximum.
-    pub fn quantiles(&self) -> Quantiles {
-        let n: u64 = self.bins.iter().sum();
-        let at = |f: f64| {
-            if n == 0 {
-                return f64::NAN;
-            }
-            let target = ((n - 1) as f64 * f).round() as u64;
-            let mut seen = 0;
-            for (i, c) in self.bins.iter().enumerate() {
-                seen += c;
-                if seen > target {
-                    return i as f64;
-                }
-            }
-            self.max
-        };
-        Quantiles {
-            p50: at(0.5),
-            p99: at(0.99),
-            max: self.max,
-        }
     }
 }
 

@@ -10,8 +10,8 @@ use crate::twin::{
     Bvh, DepthCamera, DigitalTwin, TwinError, ViewSamplingParams, ViewSplit, sample_views,
 };
 
-use super::perceive::PoseEstimator;
-use super::scenario::Quantiles;
+use super::run::Quantiles;
+use crate::perception::PoseEstimator;
 
 /// How β is derived.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]

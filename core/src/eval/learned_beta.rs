@@ -5,12 +5,12 @@
 
 use rayon::prelude::*;
 
-use super::LearnedError;
-use super::expert::{Expert, UncertaintyKind};
-use super::input::{correspondences_prepared, prepare_source};
-use super::refinement::{IcpCombination, RefinedSample, fit_combination, refine_with_icp};
-use super::views::{STRESS_SEED, sample_cloud, view_inputs};
 use crate::dataset::{ModeDataset, Split};
+use crate::learned::LearnedError;
+use crate::learned::expert::{Expert, UncertaintyKind};
+use crate::learned::input::{correspondences_prepared, prepare_source};
+use crate::learned::refinement::{IcpCombination, RefinedSample, fit_combination, refine_with_icp};
+use crate::learned::views::{STRESS_SEED, sample_cloud, view_inputs};
 use crate::lie::pose_error;
 use crate::registration::pipeline::PreparedCloud;
 use crate::task_mode::TaskMode;
@@ -126,7 +126,7 @@ fn refined_samples(
         .collect()
 }
 
-/// Calibrates the ICP-refined estimate of `expert` ([`super::refinement`]): (a, b) by NLL on the
+/// Calibrates the ICP-refined estimate of `expert` ([`crate::learned::refinement`]): (a, b) by NLL on the
 /// validation views clean and corrupted with the training's stress seed, then β as
 /// [`calibrate_expert`] does, on the refined Σ.
 pub fn calibrate_icp(

@@ -1,6 +1,12 @@
-//! [`ControlLoop`]: one tick of the authority node (what `spirit authority` runs at 1 kHz):
-//! α from the estimate's covariance (paper eq. 4, DESIGN §3.3), the human command through the
-//! delay T (eq. 2), the virtual fixture toward the perceived target (eq. 3), their blend (eq. 1).
+//! The control loop (DESIGN §1 layer 6): [`ControlLoop`] is one tick of the authority node (what
+//! `spirit authority` runs at 1 kHz): α from the estimate's covariance (paper eq. 4, DESIGN
+//! §3.3), the human command through the delay T (eq. 2), the virtual fixture toward the
+//! perceived target (eq. 3), their blend (eq. 1). Pure: the runtime's loops give it the samples
+//! and the time.
+//!
+//! It is not in [`crate::authority`] because it consumes the received estimate
+//! ([`crate::msg::convert::ReceivedEstimate`]) and the simulator's snapshots and delay line,
+//! while `sim` itself uses `authority`'s wrench types: here, above both, there is no cycle.
 
 use nalgebra::{Isometry3, Translation3, Vector3};
 

@@ -1,0 +1,25 @@
+//! [`RawSample`]: one sample as it arrived (from zenoh, a recording or a test), before decoding.
+
+/// One sample as it arrived: the key, the schema its encoding names, the bytes.
+#[derive(Debug, Clone)]
+pub struct RawSample {
+    /// Full key expression.
+    pub key: String,
+    /// The protobuf schema from the encoding `application/protobuf;<schema>`, if it is one.
+    pub schema: Option<String>,
+    /// The bytes.
+    pub payload: Vec<u8>,
+    /// Receive time (ns, wall clock).
+    pub received_ns: i64,
+}
+
+impl RawSample {
+    /// The topic suffix of this sample's key under `spirit/<robot>/` (DESIGN §4), or None for a
+    /// key of another robot or outside spirit's key space.
+    pub fn suffix(&self, robot: &str) -> Option<&str> {
+        self.key
+            .strip_prefix("spirit/")?
+            .strip_prefix(robot)?
+            .strip_prefix('/')
+    }
+}
