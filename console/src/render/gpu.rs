@@ -1,37 +1,30 @@
-//! [`Renderer3d`]: pipelines and per-view GPU state. One offscreen colour + depth target per view
-//! (egui's pass has no depth buffer, TOOLCHAIN.md), drawn in `prepare` and composited in `paint`.
+//! [`Renderer3d`]: the per-view GPU state and the drawing of a frame. One offscreen colour + depth
+//! target per view (egui's pass has no depth buffer, TOOLCHAIN.md), drawn in `prepare` and
+//! composited in `paint`; the pipelines are built in `pipelines/`, one file per primitive.
 
 use std::collections::HashMap;
 
 use eframe::egui_wgpu::wgpu;
 
 use super::adapter::PointPath;
-use super::draw_data::{
-    FrameUniform, LineVertex, MeshVertex, PointVertex, SceneDrawData, ViewFrame,
-};
-use super::shaders;
-
-// points.wgsl reads `PointVertex` as four 32-bit words.
-const _: () = assert!(size_of::<PointVertex>() == 16);
-
-/// Colour format of the offscreen targets. Colours are written in gamma space, like egui's, so
-/// a plain (non-sRGB) format keeps them unchanged through the composite.
-pub const OFFSCREEN_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
-const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+use super::draw_data::{FrameUniform, SceneDrawData, ViewFrame};
+use super::pipelines::compositor::Compositor;
+use super::pipelines::lines::lines_pipeline;
+use super::pipelines::meshes::mesh_pipeline;
+use super::pipelines::points::PointsPipeline;
+use super::pipelines::{DEPTH_FORMAT, OFFSCREEN_FORMAT, frame_layout};
 
 /// Pipelines shared by all views and the GPU state of each view, keyed by a view id.
 pub struct Renderer3d {
     points: wgpu::RenderPipeline,
     lines: wgpu::RenderPipeline,
     mesh: wgpu::RenderPipeline,
-    composite: wgpu::RenderPipeline,
+    compositor: Compositor,
     frame_layout: wgpu::BindGroupLayout,
     /// The storage path's bind group layout; `None` on the instance path (creating it is what
     /// fails on adapters without vertex-stage storage buffers).
     points_layout: Option<wgpu::BindGroupLayout>,
     point_path: PointPath,
-    composite_layout: wgpu::BindGroupLayout,
-    sampler: wgpu::Sampler,
     views: HashMap<u64, ViewGpu>,
 }
 
@@ -147,214 +140,16 @@ impl Renderer3d {
         composite_format: wgpu::TextureFormat,
         point_path: PointPath,
     ) -> Self {
-        let frame_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("view3d frame"),
-            entries: &[wgpu::BindGroupLayoutEntry {
-                binding: 0,
-                visibility: wgpu::ShaderStages::VERTEX | wgpu::ShaderStages::FRAGMENT,
-                ty: wgpu::BindingType::Buffer {
-                    ty: wgpu::BufferBindingType::Uniform,
-                    has_dynamic_offset: false,
-                    min_binding_size: None,
-                },
-                count: None,
-            }],
-        });
-        let points_layout = (point_path == PointPath::StorageBuffer).then(|| {
-            device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-                label: Some("view3d points"),
-                entries: &[wgpu::BindGroupLayoutEntry {
-                    binding: 0,
-                    visibility: wgpu::ShaderStages::VERTEX,
-                    ty: wgpu::BindingType::Buffer {
-                        ty: wgpu::BufferBindingType::Storage { read_only: true },
-                        has_dynamic_offset: false,
-                        min_binding_size: None,
-                    },
-                    count: None,
-                }],
-            })
-        });
-        let composite_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("view3d composite"),
-            entries: &[
-                wgpu::BindGroupLayoutEntry {
-                    binding: 0,
-                    visibility: wgpu::ShaderStages::FRAGMENT,
-                    ty: wgpu::BindingType::Texture {
-                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
-                        view_dimension: wgpu::TextureViewDimension::D2,
-                        multisampled: false,
-                    },
-                    count: None,
-                },
-                wgpu::BindGroupLayoutEntry {
-                    binding: 1,
-                    visibility: wgpu::ShaderStages::FRAGMENT,
-                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
-                    count: None,
-                },
-            ],
-        });
-        let layout = |groups: &[Option<&wgpu::BindGroupLayout>]| {
-            device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                label: Some("view3d"),
-                bind_group_layouts: groups,
-                immediate_size: 0,
-            })
-        };
-        let scene_layout = layout(&[Some(&frame_layout)]);
-        let points_pipeline_layout = points_layout
-            .as_ref()
-            .map(|points| layout(&[Some(&frame_layout), Some(points)]));
-        let depth = wgpu::DepthStencilState {
-            format: DEPTH_FORMAT,
-            depth_write_enabled: Some(true),
-            depth_compare: Some(wgpu::CompareFunction::Less),
-            stencil: wgpu::StencilState::default(),
-            bias: wgpu::DepthBiasState::default(),
-        };
-        // Everything in the 3D view is opaque: no blending (it costs a read-modify-write per
-        // fragment, 25 % of the frame on a software rasteriser).
-        let color_target = |format| {
-            [Some(wgpu::ColorTargetState {
-                format,
-                blend: None,
-                write_mask: wgpu::ColorWrites::ALL,
-            })]
-        };
-        let module = |label: &str, source: &str| {
-            device.create_shader_module(wgpu::ShaderModuleDescriptor {
-                label: Some(label),
-                source: wgpu::ShaderSource::Wgsl(source.into()),
-            })
-        };
-        let position_color = wgpu::vertex_attr_array![0 => Float32x3, 1 => Unorm8x4];
-        let mesh_attributes =
-            wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Unorm8x4];
-
-        let scene_pipeline = |label: &str,
-                              source: &str,
-                              buffer: Option<wgpu::VertexBufferLayout<'_>>,
-                              topology: wgpu::PrimitiveTopology| {
-            let m = module(label, source);
-            let targets = color_target(OFFSCREEN_FORMAT);
-            let buffers = [buffer];
-            let (pipeline_layout, buffers): (_, &[Option<wgpu::VertexBufferLayout<'_>>]) =
-                match (&buffers[0], &points_pipeline_layout) {
-                    (None, Some(points)) => (points, &[]),
-                    _ => (&scene_layout, &buffers),
-                };
-            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some(label),
-                layout: Some(pipeline_layout),
-                vertex: wgpu::VertexState {
-                    module: &m,
-                    entry_point: Some("vs_main"),
-                    compilation_options: wgpu::PipelineCompilationOptions::default(),
-                    buffers,
-                },
-                primitive: wgpu::PrimitiveState {
-                    topology,
-                    ..wgpu::PrimitiveState::default()
-                },
-                depth_stencil: Some(depth.clone()),
-                multisample: wgpu::MultisampleState::default(),
-                fragment: Some(wgpu::FragmentState {
-                    module: &m,
-                    entry_point: Some("fs_main"),
-                    compilation_options: wgpu::PipelineCompilationOptions::default(),
-                    targets: &targets,
-                }),
-                multiview_mask: None,
-                cache: None,
-            })
-        };
-        let points = match point_path {
-            // Points are read from a storage buffer (see points.wgsl), so no vertex buffer.
-            PointPath::StorageBuffer => scene_pipeline(
-                "view3d points",
-                shaders::POINTS,
-                None,
-                wgpu::PrimitiveTopology::TriangleList,
-            ),
-            PointPath::InstanceBuffer => scene_pipeline(
-                "view3d points (instanced)",
-                shaders::POINTS_INSTANCED,
-                Some(wgpu::VertexBufferLayout {
-                    array_stride: size_of::<PointVertex>() as u64,
-                    step_mode: wgpu::VertexStepMode::Instance,
-                    attributes: &position_color,
-                }),
-                wgpu::PrimitiveTopology::TriangleList,
-            ),
-        };
-        let lines = scene_pipeline(
-            "view3d lines",
-            shaders::LINES,
-            Some(wgpu::VertexBufferLayout {
-                array_stride: size_of::<LineVertex>() as u64,
-                step_mode: wgpu::VertexStepMode::Vertex,
-                attributes: &position_color,
-            }),
-            wgpu::PrimitiveTopology::LineList,
-        );
-        let mesh = scene_pipeline(
-            "view3d mesh",
-            shaders::MESH,
-            Some(wgpu::VertexBufferLayout {
-                array_stride: size_of::<MeshVertex>() as u64,
-                step_mode: wgpu::VertexStepMode::Vertex,
-                attributes: &mesh_attributes,
-            }),
-            wgpu::PrimitiveTopology::TriangleList,
-        );
-        let composite_pipeline_layout = layout(&[Some(&composite_layout)]);
-        let cm = module("view3d composite", shaders::COMPOSITE);
-        let composite_targets = [Some(wgpu::ColorTargetState {
-            format: composite_format,
-            blend: None,
-            write_mask: wgpu::ColorWrites::ALL,
-        })];
-        let composite = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("view3d composite"),
-            layout: Some(&composite_pipeline_layout),
-            vertex: wgpu::VertexState {
-                module: &cm,
-                entry_point: Some("vs_main"),
-                compilation_options: wgpu::PipelineCompilationOptions::default(),
-                buffers: &[],
-            },
-            primitive: wgpu::PrimitiveState::default(),
-            depth_stencil: None,
-            multisample: wgpu::MultisampleState::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &cm,
-                entry_point: Some("fs_main"),
-                compilation_options: wgpu::PipelineCompilationOptions::default(),
-                targets: &composite_targets,
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
-        let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
-            label: Some("view3d composite"),
-            // Linear: a view rendered below its size (the pacer's resolution scale) is
-            // stretched smoothly; at full size texel and pixel centres coincide, so it is exact.
-            mag_filter: wgpu::FilterMode::Linear,
-            min_filter: wgpu::FilterMode::Linear,
-            ..wgpu::SamplerDescriptor::default()
-        });
+        let frame_layout = frame_layout(device);
+        let points = PointsPipeline::new(device, point_path, &frame_layout);
         Self {
-            points,
-            lines,
-            mesh,
-            composite,
+            points: points.pipeline,
+            lines: lines_pipeline(device, &frame_layout),
+            mesh: mesh_pipeline(device, &frame_layout),
+            compositor: Compositor::new(device, composite_format),
             frame_layout,
-            points_layout,
+            points_layout: points.points_layout,
             point_path,
-            composite_layout,
-            sampler,
             views: HashMap::new(),
         }
     }
@@ -456,8 +251,8 @@ impl Renderer3d {
         if view.target.as_ref().is_none_or(|t| t.size_px != size_px) {
             view.target = Some(make_target(
                 device,
-                &self.composite_layout,
-                &self.sampler,
+                &self.compositor.layout,
+                &self.compositor.sampler,
                 size_px,
             ));
         }
@@ -526,7 +321,7 @@ impl Renderer3d {
         let Some(target) = self.views.get(&view_id).and_then(|v| v.target.as_ref()) else {
             return;
         };
-        pass.set_pipeline(&self.composite);
+        pass.set_pipeline(&self.compositor.pipeline);
         pass.set_bind_group(0, &target.composite_group, &[]);
         pass.draw(0..3, 0..1);
     }

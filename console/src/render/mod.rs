@@ -11,13 +11,15 @@ mod camera;
 mod draw_data;
 mod egui_callback;
 mod gpu;
+mod pipelines;
 mod readback;
 
 pub use adapter::{BackendChoice, GpuErrors, PointPath, install_error_handler};
 pub use camera::{CameraPreset, OrbitCamera, perspective_zero_to_one};
 pub use draw_data::{LineVertex, MeshVertex, PointVertex, SceneDrawData, ViewFrame};
 pub use egui_callback::{View3dCallback, install, install_with};
-pub use gpu::{OFFSCREEN_FORMAT, Renderer3d};
+pub use gpu::Renderer3d;
+pub use pipelines::OFFSCREEN_FORMAT;
 pub use readback::{ReadbackError, texture_to_image};
 
 /// The WGSL sources, for the CPU-only validation test and for pipeline creation.

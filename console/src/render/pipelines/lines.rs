@@ -1,0 +1,28 @@
+//! Line lists (`lines.wgsl`): the grid, poses, glyphs, one colour per vertex.
+
+use eframe::egui_wgpu::wgpu;
+
+use super::{pipeline_layout, scene_pipeline};
+use crate::render::draw_data::LineVertex;
+use crate::render::shaders;
+
+/// The line pipeline; `frame_layout` is group 0.
+pub fn lines_pipeline(
+    device: &wgpu::Device,
+    frame_layout: &wgpu::BindGroupLayout,
+) -> wgpu::RenderPipeline {
+    let layout = pipeline_layout(device, &[Some(frame_layout)]);
+    let attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Unorm8x4];
+    scene_pipeline(
+        device,
+        "view3d lines",
+        shaders::LINES,
+        &layout,
+        &[Some(wgpu::VertexBufferLayout {
+            array_stride: size_of::<LineVertex>() as u64,
+            step_mode: wgpu::VertexStepMode::Vertex,
+            attributes: &attributes,
+        })],
+        wgpu::PrimitiveTopology::LineList,
+    )
+}
