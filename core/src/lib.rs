@@ -19,8 +19,9 @@
 //! 5. [`perception`] — the estimator interface and the classical estimator; [`learned`] — the
 //!    regressor, its NTK Jacobians, experts and the gate, an estimator too (candle training
 //!    behind the `train` feature).
-//! 6. [`msg`] — the wire types (protobuf) and their conversions; [`viewer`] — what every viewer
-//!    derives from them; [`control`] — the authority node's tick on received samples.
+//! 6. [`msg`] — the wire types (protobuf) and their conversions; [`ros2`] — rmw_zenoh's keys,
+//!    tokens, attachments, CDR messages and TF; [`viewer`] — what every viewer derives from the
+//!    samples; [`control`] — the authority node's tick on received samples.
 //! 7. [`eval`] — scoring: registration and the ablation, a run's summary, β calibration.
 //! 8. [`record`] — MCAP files; [`net`] — zenoh sessions, the router, its ACL and certificates.
 //! 9. [`runtime`] — the loops and the runners that wire the nodes (threads, clocks, zenoh).
@@ -48,6 +49,7 @@ pub mod net;
 pub mod perception;
 pub mod record;
 pub mod registration;
+pub mod ros2;
 pub mod runtime;
 pub mod seed;
 pub mod sim;

@@ -1,6 +1,7 @@
 //! Bounded, seeded mutation fuzzing of every decoder that reads bytes from outside the process
 //! (issue #15, item 17): PLY, `.spds` datasets, MCAP recordings (the reader and `recover`),
-//! `sensor/points` clouds, learned experts' model files, and each protobuf message the authority node takes, decoded, converted and fed to the control
+//! `sensor/points` clouds, learned experts' model files, ROS 2 CDR messages (PointCloud2, TFMessage,
+//! poses), and each protobuf message the authority node takes, decoded, converted and fed to the control
 //! loop. Each target runs mutations of real, valid inputs for a time budget
 //! (`SPIRIT_FUZZ_SECS`, default 3 s per target) and fails on a panic, a case slower than 2 s
 //! (a hang), a broken invariant (the control loop: a finite, saturated wrench and α in [½, 1]),
@@ -36,6 +37,7 @@ use spirit_core::msg::convert::{
 };
 use spirit_core::msg::v1;
 use spirit_core::record::{Recorder, RecorderOptions, read_messages, recover};
+use spirit_core::ros2::msgs as ros2_msgs;
 use spirit_core::runtime::DemoSetup;
 use spirit_core::sim::{HapticSnapshot, RobotSnapshot};
 use spirit_core::task_mode::TaskMode;
@@ -390,6 +392,58 @@ fn fuzz_every_decoder_within_its_budget() {
     );
     table.push(run("model file", &models, 7, MEMORY_SLACK, |b| {
         Ok(spirit_core::learned::model_file::decode(b).is_ok())
+    }));
+
+    // ROS 2 in (issue #17): PointCloud2, TFMessage, PoseWithCovarianceStamped and PoseStamped
+    // CDR, tagged like the authority's corpus.
+    let header = ros2_msgs::Header {
+        stamp_ns: 1_765_000_000_000_000_000,
+        frame_id: "camera_link".into(),
+    };
+    let pose = Isometry3::translation(0.5, -1.5, 2.0);
+    let mut ros2 = Vec::new();
+    for (tag, bytes) in [
+        (0u8, ros2_msgs::encode_point_cloud2(&header, cloud.points())),
+        (
+            1,
+            ros2_msgs::encode_tf_message(&[ros2_msgs::TransformStamped {
+                header: header.clone(),
+                child_frame_id: "tool0".into(),
+                parent_from_child: pose,
+            }]),
+        ),
+        (
+            2,
+            ros2_msgs::PoseWithCovarianceStamped {
+                header: header.clone(),
+                pose,
+                covariance: Matrix6::identity() * 1e-4,
+            }
+            .encode(),
+        ),
+        (
+            3,
+            ros2_msgs::PoseStamped {
+                header: header.clone(),
+                pose,
+            }
+            .encode(),
+        ),
+    ] {
+        let mut v = vec![tag];
+        v.extend(bytes);
+        ros2.push(v);
+    }
+    table.push(run("ROS 2 CDR", &ros2, 8, MEMORY_SLACK, |case| {
+        let Some((&tag, body)) = case.split_first() else {
+            return Ok(false);
+        };
+        Ok(match tag % 4 {
+            0 => ros2_msgs::decode_point_cloud2(body).is_ok(),
+            1 => ros2_msgs::decode_tf_message(body).is_ok(),
+            2 => ros2_msgs::PoseWithCovarianceStamped::decode(body).is_ok(),
+            _ => ros2_msgs::PoseStamped::decode(body).is_ok(),
+        })
     }));
 
     println!("| target | cases | accepted | slowest case (ms) | worst peak heap (KiB) |");

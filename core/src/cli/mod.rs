@@ -14,6 +14,7 @@ mod record;
 mod recover;
 mod register;
 mod replay;
+mod ros2;
 mod router;
 pub mod settings;
 mod train;
@@ -61,6 +62,8 @@ enum Command {
     Authority(node::NodeArgs),
     /// Record every topic of a robot to MCAP.
     Record(record::RecordArgs),
+    /// Show a robot's estimate, authority state and wrenches to a ROS 2 graph (rmw_zenoh).
+    Ros2(ros2::Ros2Args),
     /// Publish a recording back onto zenoh.
     Replay(replay::ReplayArgs),
     /// Run the deployment zenoh router (user/password or mTLS identities, default-deny ACL).
@@ -102,6 +105,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Router(a) => router::run(&a),
         Command::Certs(a) => certs::run(&a),
         Command::Record(a) => record::run(&a),
+        Command::Ros2(a) => ros2::run(&a),
         Command::Sim(a) => node::run(node::Role::Sim, &a),
         Command::Haptic(a) => node::run(node::Role::Haptic, &a),
         Command::Perceive(a) => node::run(node::Role::Perceive, &a),

@@ -53,6 +53,17 @@ impl Node {
         })
     }
 
+    /// A ROS 2 node `name` in `namespace` of ROS domain `domain` on this session (rmw_zenoh's
+    /// wire format, [`super::ros2`]).
+    pub fn ros2_node(
+        &self,
+        domain: u32,
+        namespace: &str,
+        name: &str,
+    ) -> Result<super::ros2::Ros2Node, NetError> {
+        super::ros2::Ros2Node::new(&self.session, domain, namespace, name)
+    }
+
     /// The node's name.
     pub fn name(&self) -> &str {
         &self.name

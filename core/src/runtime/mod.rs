@@ -8,7 +8,8 @@
 //! - [`run_zenoh`]: every node its own zenoh session on loopback, wall clock; the loops
 //!   ([`sim_loop`], [`sensor_loop`], [`haptic_loop`], [`perceive_loop`], [`authority_loop`]) are
 //!   what the node binaries run one each.
-//! - [`RecorderNode`], [`replay`]: MCAP from and back onto zenoh.
+//! - [`RecorderNode`], [`replay`]: MCAP from and back onto zenoh; [`Ros2Link`]: spirit's
+//!   streams shown to a ROS 2 graph (rmw_zenoh keys) on the same network.
 //! - [`DemoSetup`], [`PerceptionSource`]: one set-up for every runner; [`Counters`],
 //!   [`Histogram`], [`realtime_priority`]: what the loops count and how they keep time.
 
@@ -20,6 +21,7 @@ mod perceive;
 mod perception_source;
 mod recorder_node;
 mod replay;
+mod ros2_link;
 mod rule_args;
 mod setup;
 mod timing;
@@ -38,6 +40,7 @@ pub use perception_source::{
 };
 pub use recorder_node::{RECORDER_QUEUE, RecorderNode, RecorderNodeError};
 pub use replay::{MAX_REPLAY_GAP_SECS, REPLAY_SPEED_RANGE, ReplayOptions, ReplayStats, replay};
+pub use ros2_link::{Ros2Link, Ros2LinkStats};
 pub use rule_args::{AuthorityRuleArgs, RuleName};
 pub use setup::{DEMO_VOXEL_M, DemoSetup, RunNodes};
 pub use timing::{Histogram, lateness_probe, realtime_priority};

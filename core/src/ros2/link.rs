@@ -1,0 +1,245 @@
+//! What spirit shows a ROS 2 graph (issue #17, "Out"): its config ([`Ros2Config`], read from TOML
+//! by `spirit ros2 --config`) and the pure conversion of each spirit sample into the ROS message
+//! that carries it ([`to_ros`]): the estimate as `geometry_msgs/PoseWithCovarianceStamped`, the
+//! authority state as `diagnostic_msgs/DiagnosticArray` (α, tr Σ, β, source, reason — every ROS 2
+//! install decodes it), the commanded wrench and the fixture feedback as
+//! `geometry_msgs/WrenchStamped`.
+
+use super::key::{NameError, Qos, check_name};
+use super::msgs::{
+    DIAGNOSTIC_ARRAY, DiagnosticStatus, Header, POSE_WITH_COVARIANCE_STAMPED,
+    PoseWithCovarianceStamped, WRENCH_STAMPED, WrenchStamped, encode_diagnostic_array,
+};
+use crate::viewer::{Decoded, SourceView};
+
+/// The ROS 2 side of `spirit ros2`: the node and the topics spirit publishes.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Ros2Config {
+    /// ROS domain id (`ROS_DOMAIN_ID`).
+    #[serde(default)]
+    pub domain: u32,
+    /// The node's namespace.
+    #[serde(default = "default_namespace")]
+    pub namespace: String,
+    /// The node's name.
+    #[serde(default = "default_node")]
+    pub node: String,
+    /// The frame of the world in which wrenches are expressed (`cmd/wrench`, `haptic/feedback`).
+    #[serde(default = "default_world_frame")]
+    pub world_frame: String,
+    /// The topics spirit publishes.
+    #[serde(default)]
+    pub publish: PublishTopics,
+}
+
+/// ROS topics for what spirit publishes; an empty string leaves one out.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct PublishTopics {
+    /// `perception/estimate` → PoseWithCovarianceStamped (frame: the task mode's partition).
+    #[serde(default = "default_estimate")]
+    pub estimate: String,
+    /// `authority/state` → DiagnosticArray.
+    #[serde(default = "default_authority")]
+    pub authority: String,
+    /// `cmd/wrench` → WrenchStamped.
+    #[serde(default = "default_wrench")]
+    pub wrench: String,
+    /// `haptic/feedback` → WrenchStamped.
+    #[serde(default = "default_feedback")]
+    pub feedback: String,
+}
+
+fn default_namespace() -> String {
+    "/".into()
+}
+fn default_node() -> String {
+    "spirit".into()
+}
+fn default_world_frame() -> String {
+    "world".into()
+}
+fn default_estimate() -> String {
+    "/spirit/estimate".into()
+}
+fn default_authority() -> String {
+    "/spirit/authority".into()
+}
+fn default_wrench() -> String {
+    "/spirit/cmd_wrench".into()
+}
+fn default_feedback() -> String {
+    "/spirit/haptic_feedback".into()
+}
+
+impl Default for PublishTopics {
+    fn default() -> Self {
+        Self {
+            estimate: default_estimate(),
+            authority: default_authority(),
+            wrench: default_wrench(),
+            feedback: default_feedback(),
+        }
+    }
+}
+
+impl Default for Ros2Config {
+    fn default() -> Self {
+        Self {
+            domain: 0,
+            namespace: default_namespace(),
+            node: default_node(),
+            world_frame: default_world_frame(),
+            publish: PublishTopics::default(),
+        }
+    }
+}
+
+/// Which spirit stream a ROS topic carries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Outlet {
+    /// The estimate.
+    Estimate,
+    /// The authority state.
+    Authority,
+    /// The commanded wrench.
+    Wrench,
+    /// The haptic feedback.
+    Feedback,
+}
+
+impl Ros2Config {
+    /// Checks every name (REP 144) and the domain (0–232, as ROS 2 allows).
+    pub fn validate(&self) -> Result<(), NameError> {
+        if self.domain > 232 {
+            return Err(NameError::Invalid {
+                what: "domain",
+                name: self.domain.to_string(),
+            });
+        }
+        check_name("namespace", &self.namespace)?;
+        check_name("node name", &self.node)?;
+        check_name("world frame", &self.world_frame)?;
+        for (_, topic, _, _) in self.outlets() {
+            check_name("topic", topic)?;
+        }
+        Ok(())
+    }
+
+    /// The topics to publish: (outlet, ROS topic, type, QoS), the empty ones left out.
+    pub fn outlets(&self) -> Vec<(Outlet, &str, &'static str, Qos)> {
+        [
+            (
+                Outlet::Estimate,
+                &self.publish.estimate,
+                POSE_WITH_COVARIANCE_STAMPED,
+            ),
+            (Outlet::Authority, &self.publish.authority, DIAGNOSTIC_ARRAY),
+            (Outlet::Wrench, &self.publish.wrench, WRENCH_STAMPED),
+            (Outlet::Feedback, &self.publish.feedback, WRENCH_STAMPED),
+        ]
+        .into_iter()
+        .filter(|(_, t, _)| !t.is_empty())
+        .map(|(o, t, ty)| (o, t.as_str(), ty, Qos::DEFAULT))
+        .collect()
+    }
+}
+
+/// The ROS message (outlet and CDR bytes) a decoded spirit sample becomes, if any. A failed
+/// registration publishes no pose (its Σ is NaN on purpose): the authority state says why α = 1.
+pub fn to_ros(config: &Ros2Config, robot: &str, sample: &Decoded) -> Option<(Outlet, Vec<u8>)> {
+    let wrench = |stamp_ns, w: &crate::authority::Twist6| WrenchStamped {
+        header: Header {
+            stamp_ns,
+            frame_id: config.world_frame.clone(),
+        },
+        force: w.fixed_rows::<3>(0).into_owned(),
+        torque: w.fixed_rows::<3>(3).into_owned(),
+    };
+    match sample {
+        Decoded::Estimate(e) if e.input.perception_error.is_none() => Some((
+            Outlet::Estimate,
+            PoseWithCovarianceStamped {
+                header: Header {
+                    stamp_ns: e.input.stamp_ns,
+                    frame_id: e.input.mode.name().into(),
+                },
+                pose: e.partition_from_sensor,
+                covariance: e.input.covariance,
+            }
+            .encode(),
+        )),
+        Decoded::Authority(a) => {
+            // OK: guidance on; WARN: guidance off by Σ or the pedal; ERROR: a fail-safe.
+            let level = match (a.is_teleop(), a.source) {
+                (false, _) => 0,
+                (true, SourceView::Failsafe | SourceView::Unknown) => 2,
+                (true, _) => 1,
+            };
+            let status = DiagnosticStatus {
+                level,
+                name: format!("spirit/{robot}/authority"),
+                message: if a.is_teleop() {
+                    format!("guidance off ({}: {})", a.source.label(), a.reason)
+                } else {
+                    format!("guidance on, alpha {:.2}", a.alpha)
+                },
+                hardware_id: robot.to_string(),
+                values: vec![
+                    ("alpha".into(), format!("{}", a.alpha)),
+                    ("trace_sigma".into(), format!("{}", a.metric)),
+                    ("beta".into(), format!("{}", a.beta)),
+                    ("source".into(), a.source.label().into()),
+                    ("reason".into(), a.reason.clone()),
+                    ("reason_detail".into(), a.reason_detail.clone()),
+                    (
+                        "mode".into(),
+                        a.mode.map_or_else(String::new, |m| m.name().into()),
+                    ),
+                ],
+            };
+            let header = Header {
+                stamp_ns: a.stamp_ns,
+                frame_id: String::new(),
+            };
+            Some((
+                Outlet::Authority,
+                encode_diagnostic_array(&header, &[status]),
+            ))
+        }
+        Decoded::Wrench {
+            stamp_ns,
+            wrench: w,
+        } => Some((Outlet::Wrench, wrench(*stamp_ns, w).encode())),
+        Decoded::HapticFeedback {
+            stamp_ns,
+            wrench: w,
+        } => Some((Outlet::Feedback, wrench(*stamp_ns, w).encode())),
+        _ => None,
+    }
+}
+
+#[cfg(all(test, feature = "cli"))]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_example_config_reads_and_bad_names_are_refused() {
+        let text = include_str!("../../../config/ros2/example.toml");
+        let config: Ros2Config = toml::from_str(text).expect("the example parses");
+        assert!(config.validate().is_ok());
+        assert_eq!(config.outlets().len(), 4);
+        let mut bad = config.clone();
+        bad.publish.estimate = "/spirit/estimate/".into();
+        assert!(bad.validate().is_err());
+        bad = config.clone();
+        bad.domain = 300;
+        assert!(bad.validate().is_err());
+        bad = config;
+        bad.publish.wrench = String::new();
+        assert_eq!(bad.outlets().len(), 3);
+        let typo: Result<Ros2Config, _> = toml::from_str("nodee = \"x\"");
+        assert!(typo.is_err(), "unknown keys are refused");
+    }
+}

@@ -1,0 +1,501 @@
+//! spirit's ROS 2 wire format checked by code spirit did not write (issue #17): Python's
+//! `rosbags` (ROS 2 type store, RIHS01, CDR) and `eclipse-zenoh`, in a venv this test makes from
+//! `scripts/interop/requirements-ros2.txt` (pip reaches PyPI in CI). A real Jazzy/Kilted robot is
+//! out of reach here; README lists the manual check.
+//!
+//! - Rust → Python: spirit publishes a PoseWithCovarianceStamped and a PointCloud2 on rmw_zenoh
+//!   keys; rosbags' RIHS01 must be the key's hash, the attachment must unpack, rosbags must
+//!   decode the values spirit sent (and re-encode the same bytes), and `@ros2_lv/**` must hold
+//!   spirit's node and publisher tokens.
+//! - Python → Rust: rosbags serialises a twin view as a padded float64 PointCloud2 with NaN
+//!   pixels, and world → base_link (/tf) and base_link → camera_link (/tf_static); spirit decodes
+//!   them, resolves world_from_sensor at the cloud's stamp and registers the cloud.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use nalgebra::{Isometry3, Matrix6, Translation3, UnitQuaternion};
+use spirit_core::eval::BetaCalibration;
+use spirit_core::eval::registration::{SUCCESS_ROTATION_DEG, SUCCESS_TRANSLATION_M};
+use spirit_core::lie::{rotation_angle_between, translation_between};
+use spirit_core::net::{NetArgs, Node, wall_clock_ns};
+use spirit_core::perception::PoseEstimator;
+use spirit_core::ros2::key::Qos;
+use spirit_core::ros2::msgs::{
+    self, Header, POINT_CLOUD2, POSE_WITH_COVARIANCE_STAMPED, PoseWithCovarianceStamped, TF_MESSAGE,
+};
+use spirit_core::ros2::tf::TfBuffer;
+use spirit_core::runtime::{DemoSetup, free_loopback_port};
+use spirit_core::sim::key_views;
+use spirit_core::task_mode::TaskMode;
+use spirit_core::twin::DigitalTwin;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// The venv with rosbags and eclipse-zenoh, made once per target folder.
+fn python() -> PathBuf {
+    let venv = root().join("target/ros2-interop-venv");
+    let python = venv.join("bin/python");
+    let requirements = root().join("scripts/interop/requirements-ros2.txt");
+    let marker = venv.join("installed.txt");
+    let wanted = std::fs::read_to_string(&requirements).expect("requirements");
+    if std::fs::read_to_string(&marker).ok().as_deref() != Some(wanted.as_str()) {
+        let status = Command::new("python3")
+            .args(["-m", "venv"])
+            .arg(&venv)
+            .status()
+            .expect("python3 is installed (3.10+)");
+        assert!(status.success(), "python3 -m venv {}", venv.display());
+        let status = Command::new(&python)
+            .args(["-m", "pip", "install", "--quiet", "-r"])
+            .arg(&requirements)
+            .status()
+            .expect("pip runs");
+        assert!(
+            status.success(),
+            "pip install -r {}",
+            requirements.display()
+        );
+        std::fs::write(&marker, wanted).expect("marker");
+    }
+    python
+}
+
+fn script() -> PathBuf {
+    root().join("scripts/interop/ros2_check.py")
+}
+
+fn setup() -> DemoSetup {
+    let cal: BetaCalibration =
+        serde_json::from_str(include_str!("../../assets/authority/beta.json")).expect("beta");
+    DemoSetup::new(
+        DigitalTwin::mockup().expect("twin"),
+        cal.betas().expect("betas"),
+    )
+    .expect("setup")
+}
+
+fn xyz_qxyzw(p: &Isometry3<f64>) -> [f64; 7] {
+    let t = p.translation.vector;
+    let q = p.rotation.quaternion();
+    [t.x, t.y, t.z, q.i, q.j, q.k, q.w]
+}
+
+#[test]
+fn rosbags_and_python_zenoh_read_what_spirit_publishes() {
+    let python = python();
+    let port = free_loopback_port().expect("port");
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let node = Node::open(
+        &NetArgs::loopback(Some(endpoint.clone()), None),
+        "demo",
+        "ros2",
+    )
+    .expect("node");
+    let ros = node.ros2_node(0, "/", "spirit_test").expect("ros node");
+    let estimate_pub = ros
+        .publisher(
+            "/spirit/estimate",
+            POSE_WITH_COVARIANCE_STAMPED,
+            Qos::DEFAULT,
+        )
+        .expect("publisher");
+    let cloud_pub = ros
+        .publisher("/spirit/points", POINT_CLOUD2, Qos::SENSOR_DATA)
+        .expect("publisher");
+
+    // An asymmetric Σ, so a transposed or column-major matrix would not pass.
+    let covariance =
+        Matrix6::from_fn(|i, j| (10 * i + j) as f64 * 1e-4 + if i == j { 1.0 } else { 0.0 });
+    let pose = Isometry3::from_parts(
+        Translation3::new(0.5, -1.25, 2.0),
+        UnitQuaternion::from_euler_angles(0.1, -0.2, 0.3),
+    );
+    let stamp_ns = 1_766_000_000_123_456_789;
+    let estimate = PoseWithCovarianceStamped {
+        header: Header {
+            stamp_ns,
+            frame_id: "grasp_valve".into(),
+        },
+        pose,
+        covariance,
+    };
+    let points: Vec<nalgebra::Point3<f64>> = (0..500)
+        .map(|i| {
+            let f = f64::from(i);
+            nalgebra::Point3::new(f * 0.01, (f * 0.37).sin(), 1.0 + f * 1e-3)
+        })
+        .collect();
+    let cloud_header = Header {
+        stamp_ns,
+        frame_id: "camera_link".into(),
+    };
+    let expected = serde_json::json!({
+        "node": "spirit_test",
+        "topics": [
+            {
+                "topic": "/spirit/estimate",
+                "type": POSE_WITH_COVARIANCE_STAMPED,
+                "values": {
+                    "frame_id": "grasp_valve",
+                    "stamp_ns": stamp_ns,
+                    "pose_xyz_qxyzw": xyz_qxyzw(&pose),
+                    "covariance_row_major": (0..36).map(|k| covariance[(k / 6, k % 6)]).collect::<Vec<_>>(),
+                }
+            },
+            {
+                "topic": "/spirit/points",
+                "type": POINT_CLOUD2,
+                "values": {
+                    "frame_id": "camera_link",
+                    "points": points.iter().map(|p| [p.x, p.y, p.z].map(|v| f64::from(v as f32))).collect::<Vec<_>>(),
+                }
+            }
+        ]
+    });
+    let dir = std::env::temp_dir().join(format!("spirit-ros2-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let expected_path = dir.join("expected.json");
+    std::fs::write(&expected_path, expected.to_string()).expect("expected");
+
+    let stop = Arc::new(AtomicBool::new(false));
+    let publisher = {
+        let stop = Arc::clone(&stop);
+        let (estimate_bytes, cloud_bytes) = (
+            estimate.encode(),
+            msgs::encode_point_cloud2(&cloud_header, &points),
+        );
+        std::thread::Builder::new()
+            .name("ros2 publisher".into())
+            .spawn(move || {
+                while !stop.load(Ordering::Relaxed) {
+                    estimate_pub.put(estimate_bytes.clone()).expect("put");
+                    cloud_pub.put(cloud_bytes.clone()).expect("put");
+                    std::thread::sleep(Duration::from_millis(50));
+                }
+            })
+            .expect("thread")
+    };
+    let out = Command::new(&python)
+        .arg(script())
+        .args(["listen", endpoint.as_str()])
+        .arg(&expected_path)
+        .output()
+        .expect("python runs");
+    stop.store(true, Ordering::Relaxed);
+    publisher.join().expect("publisher");
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    println!("{text}");
+    assert!(
+        out.status.success(),
+        "the Python ROS 2 checks failed:\n{text}"
+    );
+    assert!(
+        text.contains("ok /spirit/estimate") && text.contains("ok /spirit/points"),
+        "{text}"
+    );
+}
+
+/// Kills the child when the test ends, however it ends.
+struct Child(std::process::Child);
+
+impl Drop for Child {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+#[test]
+fn a_ros_robots_cloud_and_tf_from_rosbags_register_in_spirit() {
+    let python = python();
+    let setup = setup();
+    let mode = TaskMode::GraspValve;
+    let world_from_sensor = key_views(&setup.twin).expect("key views")[mode.index()];
+    let cloud = setup
+        .camera
+        .capture(&setup.bvh, &world_from_sensor, 7)
+        .expect("view");
+    // The robot's TF: world → base_link moves, base_link → camera_link is static.
+    let base_from_camera = Isometry3::from_parts(
+        Translation3::new(0.1, 0.0, 0.3),
+        UnitQuaternion::from_euler_angles(0.0, 0.2, 0.0),
+    );
+    let world_from_base = world_from_sensor * base_from_camera.inverse();
+    let stamp_ns = wall_clock_ns();
+    let scene = serde_json::json!({
+        "points": cloud.points().iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>(),
+        "stamp_ns": stamp_ns,
+        "world_from_base": xyz_qxyzw(&world_from_base),
+        "base_from_camera": xyz_qxyzw(&base_from_camera),
+    });
+    let dir = std::env::temp_dir().join(format!("spirit-ros2-in-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let scene_path = dir.join("scene.json");
+    std::fs::write(&scene_path, scene.to_string()).expect("scene");
+
+    let port = free_loopback_port().expect("port");
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let node = Node::open(
+        &NetArgs::loopback(Some(endpoint.clone()), None),
+        "demo",
+        "ros2",
+    )
+    .expect("node");
+    let ros = node
+        .ros2_node(0, "/", "spirit_perception")
+        .expect("ros node");
+    let clouds: Arc<Mutex<Vec<Vec<u8>>>> = Arc::default();
+    let tf = Arc::new(Mutex::new(TfBuffer::new(100_000_000)));
+    let refused: Arc<Mutex<Vec<String>>> = Arc::default();
+    let _cloud_sub = {
+        let (clouds, refused) = (Arc::clone(&clouds), Arc::clone(&refused));
+        ros.subscriber(
+            "/camera/depth/points",
+            POINT_CLOUD2,
+            Qos::SENSOR_DATA,
+            move |s| match s.attachment {
+                Ok(_) => clouds.lock().expect("lock").push(s.payload),
+                Err(e) => refused.lock().expect("lock").push(e.to_string()),
+            },
+        )
+        .expect("subscriber")
+    };
+    let subs: Vec<_> =
+        [("/tf", false), ("/tf_static", true)]
+            .into_iter()
+            .map(|(topic, is_static)| {
+                let (tf, refused) = (Arc::clone(&tf), Arc::clone(&refused));
+                ros.subscriber(topic, TF_MESSAGE, Qos::DEFAULT, move |s| {
+                    match msgs::decode_tf_message(&s.payload) {
+                        Ok(t) => tf.lock().expect("lock").insert(&t, is_static),
+                        Err(e) => refused.lock().expect("lock").push(e.to_string()),
+                    }
+                })
+                .expect("subscriber")
+            })
+            .collect();
+    let _robot = Child(
+        Command::new(&python)
+            .arg(script())
+            .args(["publish", endpoint.as_str()])
+            .arg(&scene_path)
+            .stdout(Stdio::null())
+            .spawn()
+            .expect("python runs"),
+    );
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let (payload, resolved) = loop {
+        let payload = clouds.lock().expect("lock").first().cloned();
+        let resolved = tf
+            .lock()
+            .expect("lock")
+            .lookup("world", "camera_link", stamp_ns);
+        if let (Some(p), Ok(r)) = (payload, &resolved) {
+            break (p, *r);
+        }
+        assert!(
+            Instant::now() < deadline,
+            "no cloud and TF from the ROS robot in 30 s (TF: {resolved:?}; refused: {:?})",
+            refused.lock().expect("lock")
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    drop(subs);
+    assert!(
+        refused.lock().expect("lock").is_empty(),
+        "{:?}",
+        refused.lock().expect("lock")
+    );
+    let (received, counts) = msgs::decode_point_cloud2(&payload).expect("PointCloud2 decodes");
+    let sent = cloud.len() / 2 * 2;
+    assert_eq!(counts.points, sent, "every pixel of both rows read");
+    assert_eq!(
+        counts.non_finite, 2,
+        "the two NaN pixels dropped and counted"
+    );
+    assert_eq!(received.len(), sent - 2);
+    assert_eq!(received.frame_id(), "camera_link");
+    assert_eq!(received.stamp_ns(), stamp_ns);
+    // float64 on the wire: the points are the ones rendered, exactly (pixel 0 was NaN).
+    assert_eq!(received.points().first(), cloud.points().get(1));
+    assert!(
+        translation_between(&resolved, &world_from_sensor) < 1e-9
+            && rotation_angle_between(&resolved, &world_from_sensor) < 1e-9,
+        "TF chain resolved to {resolved:?}, expected {world_from_sensor:?}"
+    );
+    let mut estimator = setup.estimator().expect("estimator");
+    let estimate = estimator.estimate(mode, &received).expect("registers");
+    let truth = setup.world_from_partition[mode.index()].inverse() * resolved;
+    let (dt, dr) = (
+        translation_between(&estimate.partition_from_sensor, &truth),
+        rotation_angle_between(&estimate.partition_from_sensor, &truth).to_degrees(),
+    );
+    assert!(
+        dt < SUCCESS_TRANSLATION_M && dr < SUCCESS_ROTATION_DEG,
+        "registration of the ROS cloud off by {dt} m, {dr}°"
+    );
+}
+
+#[test]
+fn spirit_ros2_shows_the_estimate_authority_and_wrench_to_ros_tools() {
+    use spirit_core::authority::{Decision, GuidancePhase, Reason, Source, Twist6};
+    use spirit_core::msg::Topic;
+    use spirit_core::msg::convert::{
+        EstimateFields, authority_state_to_wire, estimate_to_wire, wrench_to_wire,
+    };
+    use spirit_core::msg::v1;
+    use spirit_core::ros2::link::Ros2Config;
+    use spirit_core::runtime::Ros2Link;
+
+    let python = python();
+    let port = free_loopback_port().expect("port");
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let link_node = Node::open(
+        &NetArgs::loopback(Some(endpoint.clone()), None),
+        "demo",
+        "ros2",
+    )
+    .expect("node");
+    let link = Ros2Link::start(&link_node, &Ros2Config::default()).expect("link");
+    let feeder = Node::open(
+        &NetArgs::loopback(None, Some(endpoint.clone())),
+        "demo",
+        "feeder",
+    )
+    .expect("feeder");
+    let estimates = feeder
+        .publisher::<v1::Estimate>(Topic::PerceptionEstimate)
+        .expect("pub");
+    let states = feeder
+        .publisher::<v1::AuthorityState>(Topic::AuthorityState)
+        .expect("pub");
+    let wrenches = feeder
+        .publisher::<v1::Wrench>(Topic::CmdWrench)
+        .expect("pub");
+    let covariance = Matrix6::from_fn(|i, j| if i == j { 1e-4 * (i + 1) as f64 } else { 0.0 });
+    let pose = Isometry3::translation(0.2, -0.1, 1.4);
+    let wrench = Twist6::new(1.0, -2.0, 3.0, 0.1, 0.2, 0.3);
+    let stop = Arc::new(AtomicBool::new(false));
+    let feeding = {
+        let stop = Arc::clone(&stop);
+        std::thread::Builder::new()
+            .name("spirit feeder".into())
+            .spawn(move || {
+                let mut k = 0u32;
+                while !stop.load(Ordering::Relaxed) {
+                    k += 1;
+                    let now = wall_clock_ns();
+                    // Every fourth estimate is a failed registration: it must not reach ROS as
+                    // a pose.
+                    let failed = k.is_multiple_of(4);
+                    estimates
+                        .put(&estimate_to_wire(&EstimateFields {
+                            stamp_ns: now,
+                            frame_id: "grasp_valve",
+                            mode: TaskMode::GraspValve,
+                            target_from_sensor: pose,
+                            covariance: if failed {
+                                Matrix6::from_element(f64::NAN)
+                            } else {
+                                covariance
+                            },
+                            method: "ransac+icp",
+                            latency_ns: 20_000_000,
+                            error: failed.then_some("too few inliers"),
+                        }))
+                        .expect("put");
+                    let decision = Decision {
+                        alpha: 0.5,
+                        phase: GuidancePhase::On,
+                        source: Source::Uncertainty,
+                        reason: Reason::BelowThreshold {
+                            metric: covariance.trace(),
+                            beta: 0.05,
+                        },
+                        metric: Some(covariance.trace()),
+                        beta: Some(0.05),
+                        refused: None,
+                    };
+                    states
+                        .put(&authority_state_to_wire(
+                            now,
+                            &decision,
+                            Some(TaskMode::GraspValve),
+                        ))
+                        .expect("put");
+                    wrenches
+                        .put(&wrench_to_wire(now, "world", &wrench))
+                        .expect("put");
+                    std::thread::sleep(Duration::from_millis(50));
+                }
+            })
+            .expect("thread")
+    };
+    let out = Command::new(&python)
+        .arg(script())
+        .args(["watch", endpoint.as_str(), "4"])
+        .output()
+        .expect("python runs");
+    stop.store(true, Ordering::Relaxed);
+    feeding.join().expect("feeder");
+    let stats = link.stop();
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let seen: serde_json::Value =
+        serde_json::from_str(text.lines().last().unwrap_or("{}")).expect("the watcher's JSON");
+    let topic = |name: &str| seen["topics"][name].clone();
+    for name in [
+        "/spirit/estimate",
+        "/spirit/authority",
+        "/spirit/cmd_wrench",
+    ] {
+        let t = topic(name);
+        assert!(
+            t["count"].as_u64().unwrap_or(0) >= 10,
+            "{name}: {t}\n{stats:?}"
+        );
+        assert_eq!(t["problems"], serde_json::json!([]), "{name}: {t}");
+    }
+    let e = topic("/spirit/estimate")["last"].clone();
+    assert_eq!(e["frame_id"], "grasp_valve");
+    let row_major: Vec<f64> = (0..36).map(|k| covariance[(k / 6, k % 6)]).collect();
+    assert_eq!(e["covariance_row_major"], serde_json::json!(row_major));
+    assert_eq!(e["pose_xyz_qxyzw"], serde_json::json!(xyz_qxyzw(&pose)));
+    // Failed registrations publish no pose: about three of four estimates reach ROS.
+    let (poses, sent) = (
+        stats.published["/spirit/estimate"],
+        stats.published["/spirit/authority"],
+    );
+    assert!(
+        poses * 4 <= sent * 3 + 4 && poses * 4 + 8 >= sent * 3,
+        "{stats:?}"
+    );
+    let a = topic("/spirit/authority")["last"][0].clone();
+    assert_eq!(a["values"]["alpha"], "0.5", "{a}");
+    assert_eq!(a["values"]["source"], "uncertainty", "{a}");
+    assert_eq!(a["level"], 0, "guidance on is OK: {a}");
+    let w = topic("/spirit/cmd_wrench")["last"].clone();
+    assert_eq!(w["force"], serde_json::json!([1.0, -2.0, 3.0]));
+    assert_eq!(w["frame_id"], "world");
+    let tokens = seen["tokens"].as_array().cloned().unwrap_or_default();
+    assert!(
+        tokens
+            .iter()
+            .any(|t| t.as_str().is_some_and(|t| t.ends_with("/NN/%/%/spirit"))),
+        "{tokens:?}"
+    );
+}
