@@ -13,7 +13,7 @@ use super::msgs::{
 use crate::viewer::{Decoded, SourceView};
 
 /// The ROS 2 side of `spirit ros2`: the node and the topics spirit publishes.
-#[derive(Debug, Clone, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Ros2Config {
     /// ROS domain id (`ROS_DOMAIN_ID`).
@@ -34,7 +34,7 @@ pub struct Ros2Config {
 }
 
 /// ROS topics for what spirit publishes; an empty string leaves one out.
-#[derive(Debug, Clone, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct PublishTopics {
     /// `perception/estimate` → PoseWithCovarianceStamped (frame: the task mode's partition).
@@ -43,6 +43,10 @@ pub struct PublishTopics {
     /// `authority/state` → DiagnosticArray.
     #[serde(default = "default_authority")]
     pub authority: String,
+    /// The most DiagnosticArrays per second (the authority runs at 1 kHz; ROS tools want less):
+    /// a change of α or of its source is published at once whatever the rate. 0: every state.
+    #[serde(default = "default_authority_rate_hz")]
+    pub authority_rate_hz: f64,
     /// `cmd/wrench` → WrenchStamped.
     #[serde(default = "default_wrench")]
     pub wrench: String,
@@ -66,6 +70,9 @@ fn default_estimate() -> String {
 fn default_authority() -> String {
     "/spirit/authority".into()
 }
+fn default_authority_rate_hz() -> f64 {
+    50.0
+}
 fn default_wrench() -> String {
     "/spirit/cmd_wrench".into()
 }
@@ -78,6 +85,7 @@ impl Default for PublishTopics {
         Self {
             estimate: default_estimate(),
             authority: default_authority(),
+            authority_rate_hz: default_authority_rate_hz(),
             wrench: default_wrench(),
             feedback: default_feedback(),
         }
@@ -121,6 +129,13 @@ impl Ros2Config {
         check_name("namespace", &self.namespace)?;
         check_name("node name", &self.node)?;
         check_name("world frame", &self.world_frame)?;
+        let rate = self.publish.authority_rate_hz;
+        if !(rate.is_finite() && (0.0..=10_000.0).contains(&rate)) {
+            return Err(NameError::Invalid {
+                what: "publish.authority_rate_hz (0 to 10000)",
+                name: rate.to_string(),
+            });
+        }
         for (_, topic, _, _) in self.outlets() {
             check_name("topic", topic)?;
         }
@@ -143,6 +158,46 @@ impl Ros2Config {
         .filter(|(_, t, _)| !t.is_empty())
         .map(|(o, t, ty)| (o, t.as_str(), ty, Qos::DEFAULT))
         .collect()
+    }
+}
+
+/// Thins the authority's 1 kHz states to `rate_hz` for ROS, letting every change of α or of its
+/// source through at once (so no switch is ever hidden from a ROS tool).
+#[derive(Debug, Clone)]
+pub struct AuthorityGate {
+    min_interval_ns: i64,
+    last: Option<(i64, f64, SourceView)>,
+}
+
+impl AuthorityGate {
+    /// A gate for `rate_hz` (0: every state passes).
+    pub fn new(rate_hz: f64) -> Self {
+        let min_interval_ns = if rate_hz > 0.0 {
+            (1e9 / rate_hz) as i64
+        } else {
+            0
+        };
+        Self {
+            min_interval_ns,
+            last: None,
+        }
+    }
+
+    /// Whether to publish `a`.
+    pub fn admit(&mut self, a: &crate::viewer::AuthorityView) -> bool {
+        let pass = match self.last {
+            None => true,
+            Some((stamp, alpha, source)) => {
+                alpha.to_bits() != a.alpha.to_bits()
+                    || source != a.source
+                    || a.stamp_ns.saturating_sub(stamp) >= self.min_interval_ns
+                    || a.stamp_ns < stamp
+            }
+        };
+        if pass {
+            self.last = Some((a.stamp_ns, a.alpha, a.source));
+        }
+        pass
     }
 }
 
@@ -236,10 +291,39 @@ mod tests {
         bad = config.clone();
         bad.domain = 300;
         assert!(bad.validate().is_err());
+        bad = config.clone();
+        bad.publish.authority_rate_hz = f64::NAN;
+        assert!(bad.validate().is_err());
         bad = config;
         bad.publish.wrench = String::new();
         assert_eq!(bad.outlets().len(), 3);
         let typo: Result<Ros2Config, _> = toml::from_str("nodee = \"x\"");
         assert!(typo.is_err(), "unknown keys are refused");
+    }
+
+    #[test]
+    fn the_gate_thins_steady_states_and_lets_every_change_through() {
+        use crate::viewer::AuthorityView;
+        let state = |stamp_ns: i64, alpha: f64| AuthorityView {
+            stamp_ns,
+            alpha,
+            source: SourceView::Uncertainty,
+            reason: String::new(),
+            reason_detail: String::new(),
+            metric: 0.0,
+            beta: 1.0,
+            mode: None,
+            refused: String::new(),
+            phase: None,
+        };
+        let mut gate = AuthorityGate::new(50.0);
+        let ms = 1_000_000;
+        let passed: Vec<i64> = (0..100)
+            .filter(|&k| gate.admit(&state(k * ms, if k == 33 { 1.0 } else { 0.5 })))
+            .collect();
+        // Every 20 ms, and the switch to α = 1 at 33 ms and back at 34 ms.
+        assert_eq!(passed, [0, 20, 33, 34, 54, 74, 94]);
+        let mut every = AuthorityGate::new(0.0);
+        assert!((0..10).all(|k| every.admit(&state(k, 0.5))));
     }
 }

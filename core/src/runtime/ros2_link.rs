@@ -2,7 +2,8 @@
 //! "Out"; what `spirit ros2` runs): a raw subscription to `spirit/<robot>/**` feeds a bounded
 //! queue (full: dropped and counted, zenoh is never blocked), and one thread decodes each
 //! sample (`viewer::decode`), converts it (`ros2::link::to_ros`) and publishes it on the ROS
-//! topic of the config, as rmw_zenoh would.
+//! topic of the config, as rmw_zenoh would; the 1 kHz authority state is thinned to the config's
+//! rate, every switch passing at once (`ros2::link::AuthorityGate`).
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -14,8 +15,8 @@ use std::time::Duration;
 use super::lock;
 use crate::msg::{RawSample, Topic};
 use crate::net::{NetError, Node, Ros2Node, Ros2Publisher};
-use crate::ros2::link::{Outlet, Ros2Config, to_ros};
-use crate::viewer::decode;
+use crate::ros2::link::{AuthorityGate, Outlet, Ros2Config, to_ros};
+use crate::viewer::{Decoded, decode};
 
 /// Samples queued between zenoh's callback and the link's thread.
 const QUEUE: usize = 1024;
@@ -70,6 +71,7 @@ impl Ros2Link {
             std::thread::Builder::new()
                 .name("ros2 link".into())
                 .spawn(move || {
+                    let mut gate = AuthorityGate::new(config.publish.authority_rate_hz);
                     while !stop.load(Ordering::Relaxed) {
                         let sample = match rx.recv_timeout(Duration::from_millis(100)) {
                             Ok(s) => s,
@@ -92,6 +94,11 @@ impl Ros2Link {
                                     continue;
                                 }
                             };
+                        if let Decoded::Authority(a) = &decoded
+                            && !gate.admit(a)
+                        {
+                            continue;
+                        }
                         let Some((outlet, bytes)) = to_ros(&config, &robot, &decoded) else {
                             continue;
                         };
