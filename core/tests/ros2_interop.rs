@@ -37,8 +37,14 @@ fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
-/// The venv with rosbags and eclipse-zenoh, made once per target folder.
+/// The venv with rosbags and eclipse-zenoh, made once per target folder (once per process: the
+/// tests run in parallel and must not build it side by side).
 fn python() -> PathBuf {
+    static PYTHON: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    PYTHON.get_or_init(make_venv).clone()
+}
+
+fn make_venv() -> PathBuf {
     let venv = root().join("target/ros2-interop-venv");
     let python = venv.join("bin/python");
     let requirements = root().join("scripts/interop/requirements-ros2.txt");
