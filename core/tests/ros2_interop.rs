@@ -505,3 +505,132 @@ fn spirit_ros2_shows_the_estimate_authority_and_wrench_to_ros_tools() {
         "{tokens:?}"
     );
 }
+
+#[test]
+fn an_exported_bag_opens_in_rosbags_and_the_official_mcap_ros2_decoder() {
+    use prost::Message as _;
+    use spirit_core::authority::{Decision, GuidancePhase, Reason, Source, Twist6};
+    use spirit_core::cloud::PointCloud;
+    use spirit_core::msg::cloud::cloud_to_foxglove;
+    use spirit_core::msg::convert::{
+        EstimateFields, authority_state_to_wire, estimate_to_wire, wrench_to_wire,
+    };
+    use spirit_core::msg::v1;
+    use spirit_core::record::{Recorder, RecorderOptions, export_ros2};
+    use spirit_core::ros2::link::Ros2Config;
+
+    let python = python();
+    let mut rec = Recorder::new(std::io::Cursor::new(Vec::new()), RecorderOptions::default())
+        .expect("recorder");
+    let est = rec
+        .spirit_channel::<v1::Estimate>("spirit/demo/perception/estimate")
+        .expect("channel");
+    let auth = rec
+        .spirit_channel::<v1::AuthorityState>("spirit/demo/authority/state")
+        .expect("channel");
+    let wr = rec
+        .spirit_channel::<v1::Wrench>("spirit/demo/cmd/wrench")
+        .expect("channel");
+    let pts = rec
+        .spirit_channel::<foxglove::messages::PointCloud>("spirit/demo/sensor/points")
+        .expect("channel");
+    let pedal = rec
+        .spirit_channel::<v1::Pedal>("spirit/demo/cmd/pedal")
+        .expect("channel");
+    let t0 = 1_766_000_000_000_000_000_i64;
+    for k in 0..50 {
+        let now = t0 + k * 10_000_000;
+        let e = estimate_to_wire(&EstimateFields {
+            stamp_ns: now,
+            frame_id: "turn_valve",
+            mode: TaskMode::TurnValve,
+            target_from_sensor: Isometry3::translation(0.1, 0.2, 1.0),
+            covariance: Matrix6::identity() * 1e-4,
+            method: "ransac+icp",
+            latency_ns: 0,
+            error: None,
+        });
+        rec.write(est, now, now, &e.encode_to_vec()).expect("write");
+        let d = Decision {
+            alpha: 1.0,
+            phase: GuidancePhase::Off,
+            source: Source::Failsafe,
+            reason: Reason::NoEstimate,
+            metric: None,
+            beta: None,
+            refused: None,
+        };
+        rec.write(
+            auth,
+            now,
+            now,
+            &authority_state_to_wire(now, &d, None).encode_to_vec(),
+        )
+        .expect("write");
+        let w = wrench_to_wire(now, "world", &Twist6::new(1.0, 0.0, 0.0, 0.0, 0.0, 0.0));
+        rec.write(wr, now, now, &w.encode_to_vec()).expect("write");
+        if k % 10 == 0 {
+            let cloud = PointCloud::new(
+                "sensor",
+                (0..300)
+                    .map(|i| nalgebra::Point3::new(f64::from(i) * 0.01, 0.0, 1.0))
+                    .collect(),
+            )
+            .with_stamp_ns(now);
+            rec.write(pts, now, now, &cloud_to_foxglove(&cloud).encode_to_vec())
+                .expect("write");
+        }
+        let p = v1::Pedal {
+            timestamp: None,
+            ..v1::Pedal::default()
+        };
+        rec.write(pedal, now, now, &p.encode_to_vec())
+            .expect("write");
+    }
+    let input = rec.finish().expect("finish").into_inner();
+    let bag = export_ros2(&input, &Ros2Config::default(), "run_0.mcap").expect("export");
+    assert_eq!(bag.input_error, None);
+    assert_eq!(bag.written["/spirit/estimate"], 50);
+    assert_eq!(
+        bag.written["/spirit/authority"], 50,
+        "every state kept in a bag"
+    );
+    assert_eq!(bag.written["/spirit/cmd_wrench"], 50);
+    assert_eq!(bag.written["/spirit/points"], 5);
+    assert_eq!(
+        bag.skipped["cmd/pedal"], 50,
+        "no ROS counterpart: left out, counted"
+    );
+    let dir = std::env::temp_dir().join(format!("spirit-bag-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let bag_dir = dir.join("run");
+    std::fs::create_dir_all(&bag_dir).expect("dir");
+    std::fs::write(bag_dir.join("run_0.mcap"), &bag.mcap).expect("mcap");
+    std::fs::write(bag_dir.join("metadata.yaml"), &bag.metadata_yaml).expect("yaml");
+    let out = Command::new(&python)
+        .arg(script())
+        .arg("bag")
+        .arg(&bag_dir)
+        .output()
+        .expect("python runs");
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(
+        out.status.success(),
+        "{text}{}\n{}",
+        String::from_utf8_lossy(&out.stderr),
+        bag.metadata_yaml
+    );
+    let seen: serde_json::Value =
+        serde_json::from_str(text.lines().last().unwrap_or("{}")).expect("JSON");
+    assert_eq!(seen["profile"], "ros2");
+    assert_eq!(seen["problems"], serde_json::json!([]), "{seen}");
+    for reader in ["rosbags", "mcap"] {
+        for (topic, n) in &bag.written {
+            assert_eq!(
+                seen[reader][topic],
+                serde_json::json!(n),
+                "{reader} {topic}: {seen}"
+            );
+        }
+    }
+}

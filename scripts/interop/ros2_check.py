@@ -10,6 +10,10 @@ core/tests/ros2_interop.rs in a venv made from requirements-ros2.txt.
         Listens to 0/spirit/** for SECONDS as a ROS 2 tool would and prints, per topic, the
         count, whether the hash is rosbags' RIHS01 of the type in the key and the attachment
         unpacks, and the last message decoded by rosbags (JSON on the last line).
+    ros2_check.py bag DIR
+        Opens a bag spirit exported with rosbags' rosbag2 reader and with the official mcap
+        reader + mcap-ros2-support, decodes every message with both, prints counts per topic
+        (JSON).
     ros2_check.py publish ENDPOINT SCENE.json
         Publishes, as a ROS 2 robot would, the PointCloud2 of SCENE.json's points (float64
         x/y/z, a float32 intensity, padded points, padded rows, two rows, NaN points) on
@@ -281,7 +285,37 @@ def watch(endpoint, seconds):
     return 0
 
 
+def bag(path):
+    from pathlib import Path
+
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from rosbags.rosbag2 import Reader
+
+    out = {"rosbags": {}, "mcap": {}, "profile": None, "problems": []}
+    with Reader(Path(path)) as reader:
+        for conn, _, raw in reader.messages():
+            TS.deserialize_cdr(raw, conn.msgtype)
+            out["rosbags"][conn.topic] = out["rosbags"].get(conn.topic, 0) + 1
+            if conn.digest and conn.digest != TS.hash_rihs01(conn.msgtype):
+                out["problems"].append(f"{conn.topic}: hash {conn.digest}")
+    mcaps = sorted(Path(path).glob("*.mcap"))
+    with open(mcaps[0], "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        out["profile"] = reader.get_header().profile
+        for schema, channel, message, decoded in reader.iter_decoded_messages():
+            if schema.encoding != "ros2msg" or channel.message_encoding != "cdr":
+                out["problems"].append(f"{channel.topic}: {schema.encoding}/{channel.message_encoding}")
+            if "topic_type_hash" not in channel.metadata or "offered_qos_profiles" not in channel.metadata:
+                out["problems"].append(f"{channel.topic}: metadata {channel.metadata}")
+            out["mcap"][channel.topic] = out["mcap"].get(channel.topic, 0) + 1
+    print(json.dumps(out))
+    return 0
+
+
 if __name__ == "__main__":
+    if len(sys.argv) == 3 and sys.argv[1] == "bag":
+        sys.exit(bag(sys.argv[2]))
     if len(sys.argv) == 4 and sys.argv[1] == "watch":
         sys.exit(watch(sys.argv[2], float(sys.argv[3])))
     if len(sys.argv) == 4 and sys.argv[1] == "listen":

@@ -7,6 +7,7 @@ mod certs;
 mod dataset;
 mod demo;
 mod eval;
+mod export;
 mod matrix_file;
 mod models;
 mod node;
@@ -64,6 +65,8 @@ enum Command {
     Record(record::RecordArgs),
     /// Show a robot's estimate, authority state and wrenches to a ROS 2 graph (rmw_zenoh).
     Ros2(ros2::Ros2Args),
+    /// Convert a recording for other tools (`--ros2`: a rosbag2 bag).
+    Export(export::ExportArgs),
     /// Publish a recording back onto zenoh.
     Replay(replay::ReplayArgs),
     /// Run the deployment zenoh router (user/password or mTLS identities, default-deny ACL).
@@ -106,6 +109,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Certs(a) => certs::run(&a),
         Command::Record(a) => record::run(&a),
         Command::Ros2(a) => ros2::run(&a),
+        Command::Export(a) => export::run(&a),
         Command::Sim(a) => node::run(node::Role::Sim, &a),
         Command::Haptic(a) => node::run(node::Role::Haptic, &a),
         Command::Perceive(a) => node::run(node::Role::Perceive, &a),

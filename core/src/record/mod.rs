@@ -12,10 +12,12 @@
 mod read;
 mod recorder;
 mod recovery;
+mod ros2_export;
 
 pub use read::{MAX_RECORD_BYTES, read_messages};
 pub use recorder::{ChannelId, Recorder, RecorderOptions};
 pub use recovery::{RecoveryReport, recover};
+pub use ros2_export::{Ros2Bag, export_ros2};
 
 /// What went wrong writing or reading a recording.
 #[derive(Debug, thiserror::Error)]

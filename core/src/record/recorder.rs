@@ -47,11 +47,20 @@ pub struct Recorder<W: Write + Seek> {
 impl<W: Write + Seek> Recorder<W> {
     /// Starts a recording (writes the header) with profile `spirit`.
     pub fn new(writer: W, options: RecorderOptions) -> Result<Self, RecordError> {
+        Self::with_profile(writer, options, "spirit")
+    }
+
+    /// Starts a recording with another MCAP profile (`ros2` for rosbag2's storage).
+    pub fn with_profile(
+        writer: W,
+        options: RecorderOptions,
+        profile: &str,
+    ) -> Result<Self, RecordError> {
         let compression = options.compress.then_some(mcap::Compression::Zstd);
         let writer = mcap::WriteOptions::new()
             .compression(compression)
             .chunk_size(Some(options.chunk_size))
-            .profile("spirit")
+            .profile(profile)
             .create(writer)?;
         Ok(Self {
             writer,
@@ -84,6 +93,32 @@ impl<W: Write + Seek> Recorder<W> {
         let id = self
             .writer
             .add_channel(schema_id, topic, "protobuf", &BTreeMap::new())?;
+        self.channels.insert(id, 0);
+        Ok(ChannelId(id))
+    }
+
+    /// A channel of any encoding: schema `schema_name` in `schema_encoding` (e.g. `ros2msg`),
+    /// messages in `message_encoding` (e.g. `cdr`), with channel `metadata`.
+    pub fn foreign_channel(
+        &mut self,
+        topic: &str,
+        (schema_name, schema_encoding, schema_data): (&str, &str, &[u8]),
+        message_encoding: &str,
+        metadata: &BTreeMap<String, String>,
+    ) -> Result<ChannelId, RecordError> {
+        let key = format!("{schema_encoding}:{schema_name}");
+        let schema_id = if let Some(&id) = self.schemas.get(&key) {
+            id
+        } else {
+            let id = self
+                .writer
+                .add_schema(schema_name, schema_encoding, schema_data)?;
+            self.schemas.insert(key, id);
+            id
+        };
+        let id = self
+            .writer
+            .add_channel(schema_id, topic, message_encoding, metadata)?;
         self.channels.insert(id, 0);
         Ok(ChannelId(id))
     }

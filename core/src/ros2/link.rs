@@ -1,15 +1,17 @@
 //! What spirit shows a ROS 2 graph (issue #17, "Out"): its config ([`Ros2Config`], read from TOML
 //! by `spirit ros2 --config`) and the pure conversion of each spirit sample into the ROS message
-//! that carries it ([`to_ros`]): the estimate as `geometry_msgs/PoseWithCovarianceStamped`, the
+//! that carries it ([`to_ros`]): the sensor cloud as `sensor_msgs/PointCloud2`, the estimate as `geometry_msgs/PoseWithCovarianceStamped`, the
 //! authority state as `diagnostic_msgs/DiagnosticArray` (α, tr Σ, β, source, reason — every ROS 2
 //! install decodes it), the commanded wrench and the fixture feedback as
 //! `geometry_msgs/WrenchStamped`.
 
 use super::key::{NameError, Qos, check_name};
 use super::msgs::{
-    DIAGNOSTIC_ARRAY, DiagnosticStatus, Header, POSE_WITH_COVARIANCE_STAMPED,
+    DIAGNOSTIC_ARRAY, DiagnosticStatus, Header, POINT_CLOUD2, POSE_WITH_COVARIANCE_STAMPED,
     PoseWithCovarianceStamped, WRENCH_STAMPED, WrenchStamped, encode_diagnostic_array,
+    encode_point_cloud2,
 };
+use crate::msg::cloud::cloud_from_foxglove;
 use crate::viewer::{Decoded, SourceView};
 
 /// The ROS 2 side of `spirit ros2`: the node and the topics spirit publishes.
@@ -37,6 +39,9 @@ pub struct Ros2Config {
 #[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct PublishTopics {
+    /// `sensor/points` → PointCloud2 (float32 x/y/z, in the cloud's frame).
+    #[serde(default = "default_points")]
+    pub points: String,
     /// `perception/estimate` → PoseWithCovarianceStamped (frame: the task mode's partition).
     #[serde(default = "default_estimate")]
     pub estimate: String,
@@ -64,6 +69,9 @@ fn default_node() -> String {
 fn default_world_frame() -> String {
     "world".into()
 }
+fn default_points() -> String {
+    "/spirit/points".into()
+}
 fn default_estimate() -> String {
     "/spirit/estimate".into()
 }
@@ -83,6 +91,7 @@ fn default_feedback() -> String {
 impl Default for PublishTopics {
     fn default() -> Self {
         Self {
+            points: default_points(),
             estimate: default_estimate(),
             authority: default_authority(),
             authority_rate_hz: default_authority_rate_hz(),
@@ -107,6 +116,8 @@ impl Default for Ros2Config {
 /// Which spirit stream a ROS topic carries.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 pub enum Outlet {
+    /// The sensor's cloud.
+    Points,
     /// The estimate.
     Estimate,
     /// The authority state.
@@ -145,6 +156,7 @@ impl Ros2Config {
     /// The topics to publish: (outlet, ROS topic, type, QoS), the empty ones left out.
     pub fn outlets(&self) -> Vec<(Outlet, &str, &'static str, Qos)> {
         [
+            (Outlet::Points, &self.publish.points, POINT_CLOUD2),
             (
                 Outlet::Estimate,
                 &self.publish.estimate,
@@ -156,7 +168,14 @@ impl Ros2Config {
         ]
         .into_iter()
         .filter(|(_, t, _)| !t.is_empty())
-        .map(|(o, t, ty)| (o, t.as_str(), ty, Qos::DEFAULT))
+        .map(|(o, t, ty)| {
+            let qos = if o == Outlet::Points {
+                Qos::SENSOR_DATA
+            } else {
+                Qos::DEFAULT
+            };
+            (o, t.as_str(), ty, qos)
+        })
         .collect()
     }
 }
@@ -213,6 +232,14 @@ pub fn to_ros(config: &Ros2Config, robot: &str, sample: &Decoded) -> Option<(Out
         torque: w.fixed_rows::<3>(3).into_owned(),
     };
     match sample {
+        Decoded::Cloud(m) => {
+            let cloud = cloud_from_foxglove(m).ok()?;
+            let header = Header {
+                stamp_ns: cloud.stamp_ns(),
+                frame_id: cloud.frame_id().to_string(),
+            };
+            Some((Outlet::Points, encode_point_cloud2(&header, cloud.points())))
+        }
         Decoded::Estimate(e) if e.input.perception_error.is_none() => Some((
             Outlet::Estimate,
             PoseWithCovarianceStamped {
@@ -284,7 +311,7 @@ mod tests {
         let text = include_str!("../../../config/ros2/example.toml");
         let config: Ros2Config = toml::from_str(text).expect("the example parses");
         assert!(config.validate().is_ok());
-        assert_eq!(config.outlets().len(), 4);
+        assert_eq!(config.outlets().len(), 5);
         let mut bad = config.clone();
         bad.publish.estimate = "/spirit/estimate/".into();
         assert!(bad.validate().is_err());
@@ -296,7 +323,7 @@ mod tests {
         assert!(bad.validate().is_err());
         bad = config;
         bad.publish.wrench = String::new();
-        assert_eq!(bad.outlets().len(), 3);
+        assert_eq!(bad.outlets().len(), 4);
         let typo: Result<Ros2Config, _> = toml::from_str("nodee = \"x\"");
         assert!(typo.is_err(), "unknown keys are refused");
     }

@@ -270,6 +270,36 @@ pub fn hash_input(type_name: &str) -> Result<String, TypeHashError> {
     Ok(out)
 }
 
+/// The `ros2msg` schema text of `type_name` as rosbag2 writes it into MCAP: its `.msg` text,
+/// then every type it references (depth first, each once) after a line of 80 `=` and
+/// `MSG: pkg/Type`.
+pub fn ros2msg_schema(type_name: &str) -> Result<String, TypeHashError> {
+    fn visit(
+        type_name: &str,
+        out: &mut String,
+        seen: &mut Vec<String>,
+        root: bool,
+    ) -> Result<(), TypeHashError> {
+        let text = definition(type_name)?;
+        if !root {
+            let short = type_name.replacen("/msg/", "/", 1);
+            out.push_str(&"=".repeat(80));
+            let _ = write!(out, "\nMSG: {short}\n");
+        }
+        out.push_str(text);
+        for f in parse_fields(type_name, text)? {
+            if !f.nested_type_name.is_empty() && !seen.contains(&f.nested_type_name) {
+                seen.push(f.nested_type_name.clone());
+                visit(&f.nested_type_name, out, seen, false)?;
+            }
+        }
+        Ok(())
+    }
+    let mut out = String::new();
+    visit(type_name, &mut out, &mut vec![type_name.to_string()], true)?;
+    Ok(out)
+}
+
 /// `RIHS01_<sha256 hex>` of `type_name` (e.g. `sensor_msgs/msg/PointCloud2`).
 pub fn rihs01(type_name: &str) -> Result<String, TypeHashError> {
     let digest = Sha256::digest(hash_input(type_name)?.as_bytes());
