@@ -76,6 +76,27 @@ fn script() -> PathBuf {
     root().join("scripts/interop/ros2_check.py")
 }
 
+/// Runs `ros2_check.py` with `args` in the venv.
+fn run_checker(args: &[&std::ffi::OsStr]) -> std::process::Output {
+    Command::new(python())
+        .arg(script())
+        .args(args)
+        .output()
+        .expect("python runs")
+}
+
+/// The JSON report on the checker's last stdout line, the run having succeeded (`context` is
+/// shown if it did not).
+fn json_report(out: &std::process::Output, context: &str) -> serde_json::Value {
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}{}\n{context}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_str(text.lines().last().unwrap_or("{}")).expect("the checker's JSON")
+}
+
 fn setup() -> DemoSetup {
     let cal: BetaCalibration =
         serde_json::from_str(include_str!("../../assets/authority/beta.json")).expect("beta");
@@ -94,7 +115,7 @@ fn xyz_qxyzw(p: &Isometry3<f64>) -> [f64; 7] {
 
 #[test]
 fn rosbags_and_python_zenoh_read_what_spirit_publishes() {
-    let python = python();
+    python(); // the venv first, before any session waits on the checker
     let port = free_loopback_port().expect("port");
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let node = Node::open(
@@ -187,12 +208,11 @@ fn rosbags_and_python_zenoh_read_what_spirit_publishes() {
             })
             .expect("thread")
     };
-    let out = Command::new(&python)
-        .arg(script())
-        .args(["listen", endpoint.as_str()])
-        .arg(&expected_path)
-        .output()
-        .expect("python runs");
+    let out = run_checker(&[
+        "listen".as_ref(),
+        endpoint.as_ref(),
+        expected_path.as_os_str(),
+    ]);
     stop.store(true, Ordering::Relaxed);
     publisher.join().expect("publisher");
     let text = format!(
@@ -223,7 +243,7 @@ impl Drop for Child {
 
 #[test]
 fn a_ros_robots_cloud_and_tf_from_rosbags_register_in_spirit() {
-    let python = python();
+    let python = python(); // the venv first, before any session waits on the checker
     let setup = setup();
     let mode = TaskMode::GraspValve;
     let world_from_sensor = key_views(&setup.twin).expect("key views")[mode.index()];
@@ -363,7 +383,7 @@ fn spirit_ros2_shows_the_estimate_authority_and_wrench_to_ros_tools() {
     use spirit_core::ros2::link::Ros2Config;
     use spirit_core::runtime::Ros2Link;
 
-    let python = python();
+    python(); // the venv first, before any session waits on the checker
     let port = free_loopback_port().expect("port");
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let link_node = Node::open(
@@ -447,22 +467,11 @@ fn spirit_ros2_shows_the_estimate_authority_and_wrench_to_ros_tools() {
             })
             .expect("thread")
     };
-    let out = Command::new(&python)
-        .arg(script())
-        .args(["watch", endpoint.as_str(), "4"])
-        .output()
-        .expect("python runs");
+    let out = run_checker(&["watch".as_ref(), endpoint.as_ref(), "4".as_ref()]);
     stop.store(true, Ordering::Relaxed);
     feeding.join().expect("feeder");
     let stats = link.stop();
-    let text = String::from_utf8_lossy(&out.stdout).to_string();
-    assert!(
-        out.status.success(),
-        "{text}{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let seen: serde_json::Value =
-        serde_json::from_str(text.lines().last().unwrap_or("{}")).expect("the watcher's JSON");
+    let seen = json_report(&out, "watch");
     let topic = |name: &str| seen["topics"][name].clone();
     for name in [
         "/spirit/estimate",
@@ -519,7 +528,7 @@ fn an_exported_bag_opens_in_rosbags_and_the_official_mcap_ros2_decoder() {
     use spirit_core::record::{Recorder, RecorderOptions, export_ros2};
     use spirit_core::ros2::link::Ros2Config;
 
-    let python = python();
+    python(); // the venv first, before any session waits on the checker
     let mut rec = Recorder::new(std::io::Cursor::new(Vec::new()), RecorderOptions::default())
         .expect("recorder");
     let est = rec
@@ -607,21 +616,8 @@ fn an_exported_bag_opens_in_rosbags_and_the_official_mcap_ros2_decoder() {
     std::fs::create_dir_all(&bag_dir).expect("dir");
     std::fs::write(bag_dir.join("run_0.mcap"), &bag.mcap).expect("mcap");
     std::fs::write(bag_dir.join("metadata.yaml"), &bag.metadata_yaml).expect("yaml");
-    let out = Command::new(&python)
-        .arg(script())
-        .arg("bag")
-        .arg(&bag_dir)
-        .output()
-        .expect("python runs");
-    let text = String::from_utf8_lossy(&out.stdout).to_string();
-    assert!(
-        out.status.success(),
-        "{text}{}\n{}",
-        String::from_utf8_lossy(&out.stderr),
-        bag.metadata_yaml
-    );
-    let seen: serde_json::Value =
-        serde_json::from_str(text.lines().last().unwrap_or("{}")).expect("JSON");
+    let out = run_checker(&["bag".as_ref(), bag_dir.as_os_str()]);
+    let seen = json_report(&out, &bag.metadata_yaml);
     assert_eq!(seen["profile"], "ros2");
     assert_eq!(seen["problems"], serde_json::json!([]), "{seen}");
     for reader in ["rosbags", "mcap"] {

@@ -4,7 +4,6 @@ use std::path::PathBuf;
 
 use anyhow::Context as _;
 use spirit_core::record::export_ros2;
-use spirit_core::ros2::link::Ros2Config;
 
 /// Arguments of `spirit export`.
 #[derive(Debug, clap::Args)]
@@ -30,14 +29,7 @@ pub fn run(args: &ExportArgs) -> anyhow::Result<()> {
         args.ros2,
         "say which format to write: --ros2 (the only one so far)"
     );
-    let config: Ros2Config = match &args.config {
-        Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("reading {}", path.display()))?;
-            toml::from_str(&text).with_context(|| format!("{}", path.display()))?
-        }
-        None => Ros2Config::default(),
-    };
+    let config = super::ros2::load_config(args.config.as_deref())?;
     let input =
         std::fs::read(&args.input).with_context(|| format!("reading {}", args.input.display()))?;
     anyhow::ensure!(

@@ -27,14 +27,10 @@ pub struct Ros2Args {
     net: NetArgs,
 }
 
-pub fn run(args: &Ros2Args) -> anyhow::Result<()> {
-    if let Some(d) = args.duration {
-        anyhow::ensure!(
-            d.is_finite() && d > 0.0,
-            "--duration must be a positive number of seconds, got {d}"
-        );
-    }
-    let config: Ros2Config = match &args.config {
+/// The ROS 2 config of `spirit ros2` and `spirit export --ros2`: `path` (TOML, unknown keys
+/// refused) or the defaults, checked.
+pub fn load_config(path: Option<&std::path::Path>) -> anyhow::Result<Ros2Config> {
+    let config: Ros2Config = match path {
         Some(path) => {
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("reading {}", path.display()))?;
@@ -44,7 +40,18 @@ pub fn run(args: &Ros2Args) -> anyhow::Result<()> {
     };
     config
         .validate()
-        .with_context(|| format!("ROS 2 config {:?}", args.config))?;
+        .with_context(|| format!("ROS 2 config {path:?}"))?;
+    Ok(config)
+}
+
+pub fn run(args: &Ros2Args) -> anyhow::Result<()> {
+    if let Some(d) = args.duration {
+        anyhow::ensure!(
+            d.is_finite() && d > 0.0,
+            "--duration must be a positive number of seconds, got {d}"
+        );
+    }
+    let config = load_config(args.config.as_deref())?;
     let node = Node::open(&args.net, &args.robot, "ros2")?;
     let link = Ros2Link::start(&node, &config)?;
     eprintln!(

@@ -4,7 +4,6 @@
 //! subscriptions with `MS` tokens that match any type hash of the type. The bytes are CDR made
 //! by [`crate::ros2::msgs`].
 
-use std::sync::Arc;
 use std::sync::atomic::{AtomicI64, AtomicU32, Ordering};
 
 use sha2::{Digest, Sha256};
@@ -95,8 +94,20 @@ impl Ros2Node {
         &self.node
     }
 
-    fn entity_id(&self) -> u32 {
-        self.next_entity.fetch_add(1, Ordering::Relaxed)
+    /// The type hash of `type_name` and the liveliness token of a new `kind` endpoint on `topic`.
+    fn endpoint(
+        &self,
+        kind: EntityKind,
+        topic: &str,
+        type_name: &str,
+        qos: Qos,
+    ) -> Result<(String, String), NetError> {
+        let hash = rihs01(type_name).map_err(|e| NetError::Name(e.to_string()))?;
+        let entity_id = self.next_entity.fetch_add(1, Ordering::Relaxed);
+        let token = self
+            .node
+            .endpoint_token(kind, entity_id, topic, type_name, &hash, qos)?;
+        Ok((hash, token))
     }
 
     /// A publisher of `type_name` (e.g. `geometry_msgs/msg/PoseWithCovarianceStamped`) on `topic`.
@@ -106,16 +117,8 @@ impl Ros2Node {
         type_name: &str,
         qos: Qos,
     ) -> Result<Ros2Publisher, NetError> {
-        let hash = rihs01(type_name).map_err(|e| NetError::Name(e.to_string()))?;
+        let (hash, token_key) = self.endpoint(EntityKind::Publisher, topic, type_name, qos)?;
         let key = data_key(self.node.domain, topic, type_name, &hash)?;
-        let token_key = self.node.endpoint_token(
-            EntityKind::Publisher,
-            self.entity_id(),
-            topic,
-            type_name,
-            &hash,
-            qos,
-        )?;
         // rmw_zenoh derives a publisher's GID from its identity; the first 16 bytes of the
         // token's SHA-256 are as unique as the token.
         let mut gid = [0u8; 16];
@@ -149,17 +152,8 @@ impl Ros2Node {
         qos: Qos,
         on_sample: impl Fn(Ros2Sample) + Send + Sync + 'static,
     ) -> Result<Ros2Subscriber, NetError> {
-        let hash = rihs01(type_name).map_err(|e| NetError::Name(e.to_string()))?;
+        let (_, token_key) = self.endpoint(EntityKind::Subscription, topic, type_name, qos)?;
         let key = data_key_any_hash(self.node.domain, topic, type_name)?;
-        let token_key = self.node.endpoint_token(
-            EntityKind::Subscription,
-            self.entity_id(),
-            topic,
-            type_name,
-            &hash,
-            qos,
-        )?;
-        let on_sample = Arc::new(on_sample);
         let subscriber = self
             .session
             .declare_subscriber(key)
