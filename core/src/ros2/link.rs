@@ -49,7 +49,8 @@ pub struct PublishTopics {
     #[serde(default = "default_authority")]
     pub authority: String,
     /// The most DiagnosticArrays per second (the authority runs at 1 kHz; ROS tools want less):
-    /// a change of α or of its source is published at once whatever the rate. 0: every state.
+    /// a switch of guidance or of its source is published at once whatever the rate. 0: every
+    /// state.
     #[serde(default = "default_authority_rate_hz")]
     pub authority_rate_hz: f64,
     /// `cmd/wrench` → WrenchStamped.
@@ -180,12 +181,13 @@ impl Ros2Config {
     }
 }
 
-/// Thins the authority's 1 kHz states to `rate_hz` for ROS, letting every change of α or of its
-/// source through at once (so no switch is ever hidden from a ROS tool).
+/// Thins the authority's 1 kHz states to `rate_hz` for ROS, letting every switch of guidance
+/// (on ↔ off) or of its source through at once, so no switch is hidden from a ROS tool; the
+/// smooth rule's ramp of α is sampled at the rate like any steady state.
 #[derive(Debug, Clone)]
 pub struct AuthorityGate {
     min_interval_ns: i64,
-    last: Option<(i64, f64, SourceView)>,
+    last: Option<(i64, bool, SourceView)>,
 }
 
 impl AuthorityGate {
@@ -206,15 +208,15 @@ impl AuthorityGate {
     pub fn admit(&mut self, a: &crate::viewer::AuthorityView) -> bool {
         let pass = match self.last {
             None => true,
-            Some((stamp, alpha, source)) => {
-                alpha.to_bits() != a.alpha.to_bits()
+            Some((stamp, teleop, source)) => {
+                teleop != a.is_teleop()
                     || source != a.source
                     || a.stamp_ns.saturating_sub(stamp) >= self.min_interval_ns
                     || a.stamp_ns < stamp
             }
         };
         if pass {
-            self.last = Some((a.stamp_ns, a.alpha, a.source));
+            self.last = Some((a.stamp_ns, a.is_teleop(), a.source));
         }
         pass
     }
@@ -350,6 +352,12 @@ mod tests {
             .collect();
         // Every 20 ms, and the switch to α = 1 at 33 ms and back at 34 ms.
         assert_eq!(passed, [0, 20, 33, 34, 54, 74, 94]);
+        // A ramp of α from 1 towards ½ (guidance on throughout) is sampled at the rate.
+        let mut gate = AuthorityGate::new(50.0);
+        let ramp: Vec<i64> = (0..100)
+            .filter(|&k| gate.admit(&state(k * ms, 0.99 - 0.004 * k as f64)))
+            .collect();
+        assert_eq!(ramp, [0, 20, 40, 60, 80]);
         let mut every = AuthorityGate::new(0.0);
         assert!((0..10).all(|k| every.admit(&state(k, 0.5))));
     }

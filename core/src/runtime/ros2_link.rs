@@ -3,7 +3,7 @@
 //! queue (full: dropped and counted, zenoh is never blocked), and one thread decodes each
 //! sample (`viewer::decode`), converts it (`ros2::link::to_ros`) and publishes it on the ROS
 //! topic of the config, as rmw_zenoh would; the 1 kHz authority state is thinned to the config's
-//! rate, every switch passing at once (`ros2::link::AuthorityGate`).
+//! rate, every switch of guidance or of its source passing at once (`ros2::link::AuthorityGate`).
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
