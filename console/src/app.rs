@@ -476,6 +476,10 @@ impl ConsoleApp {
             Feed::Replay(p) => (format!("replay {}", p.name), 0),
             Feed::Fixed => ("fixed data".to_string(), 0),
         };
+        let ros2 = match &self.feed {
+            Feed::Live { link, .. } => link.ros2_stats(),
+            _ => None,
+        };
         egui::Panel::top("title").show(ui, |ui| {
             ui.horizontal(|ui| {
                 ui.label(egui::RichText::new("spirit console").strong().size(18.0));
@@ -525,6 +529,9 @@ impl ConsoleApp {
                     dropped,
                     matches!(self.feed, Feed::Live { .. }),
                 );
+                if let Some(stats) = &ros2 {
+                    link_panel::ros2(ui, stats);
+                }
             });
         egui::Panel::right("plots")
             .exact_size(380.0)

@@ -20,6 +20,7 @@ use spirit_console::source::{
 };
 use spirit_core::authority::{PedalConfig, PedalMode};
 use spirit_core::net::NetArgs;
+use spirit_core::ros2::link::Ros2Config;
 use spirit_core::runtime::{AuthorityRuleArgs, DEMO_ROBOT, PerceptionSource};
 use spirit_core::sim::Scenario;
 
@@ -48,6 +49,13 @@ struct Args {
     /// Play a recording (MCAP) on a timeline instead of a live link.
     #[arg(long, value_name = "FILE.mcap")]
     replay: Option<PathBuf>,
+    /// A ROS 2 robot on rmw_zenoh: with `--connect`, the robot's config (topics and frames,
+    /// `config/ros2/example.toml`) — the console links it to spirit as `spirit ros2` does; with
+    /// `--demo`, the simulated robot runs as a ROS 2 robot (the file, or the built-in
+    /// `config/ros2/sim.toml` when none is given).
+    #[arg(long, value_name = "FILE.toml", num_args = 0..=1, default_missing_value = "",
+          conflicts_with = "replay")]
+    ros2: Option<String>,
     /// Who sits at the console: only an operator publishes the pedal.
     #[arg(long, value_enum, default_value = "operator")]
     role: Role,
@@ -305,6 +313,11 @@ fn main() -> anyhow::Result<()> {
             realtime: true,
             extra_listen: args.net.listen.clone(),
             rule,
+            ros2: match &args.ros2 {
+                None => None,
+                Some(p) if p.is_empty() => Some(Ros2Config::simulated_robot()),
+                Some(p) => Some(ros2_config(std::path::Path::new(p))?),
+            },
             ..DemoOptions::new(
                 args.scenario,
                 args.duration,
@@ -336,8 +349,16 @@ fn main() -> anyhow::Result<()> {
             );
         }
         lower_priority(args.gui_nice);
-        let link = LiveLink::connect(&args.net, &robot, args.role, Arc::clone(&model))
+        let mut link = LiveLink::connect(&args.net, &robot, args.role, Arc::clone(&model))
             .map_err(anyhow::Error::msg)?;
+        if let Some(path) = &args.ros2 {
+            if path.is_empty() {
+                bail!("--ros2 with --connect needs the robot's config: --ros2 FILE.toml");
+            }
+            link = link
+                .with_ros2(&ros2_config(std::path::Path::new(path))?)
+                .map_err(anyhow::Error::msg)?;
+        }
         Feed::Live { link, demo: None }
     };
     let mut app = ConsoleApp::new(model, feed, args.role, pedal, pedal_config)
@@ -537,4 +558,16 @@ fn headless(mut app: ConsoleApp, args: &Args, size: [u32; 2]) -> anyhow::Result<
         })
     );
     Ok(())
+}
+
+/// A ROS 2 config file (TOML, unknown keys refused), checked.
+fn ros2_config(path: &std::path::Path) -> anyhow::Result<Ros2Config> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let config: Ros2Config =
+        toml::from_str(&text).with_context(|| format!("{}", path.display()))?;
+    config
+        .validate()
+        .with_context(|| format!("ROS 2 config {}", path.display()))?;
+    Ok(config)
 }

@@ -20,8 +20,9 @@
 //!    regressor, its NTK Jacobians, experts and the gate, an estimator too (candle training
 //!    behind the `train` feature).
 //! 6. [`msg`] — the wire types (protobuf) and their conversions; [`ros2`] — rmw_zenoh's keys,
-//!    tokens, attachments, CDR messages and TF; [`viewer`] — what every viewer derives from the
-//!    samples; [`control`] — the authority node's tick on received samples.
+//!    tokens, attachments, CDR messages, TF and a ROS robot's inputs; [`viewer`] — what every
+//!    viewer derives from the samples; [`control`] — the authority node's tick on received
+//!    samples.
 //! 7. [`eval`] — scoring: registration and the ablation, a run's summary, β calibration.
 //! 8. [`record`] — MCAP files; [`net`] — zenoh sessions, the router, its ACL and certificates.
 //! 9. [`runtime`] — the loops and the runners that wire the nodes (threads, clocks, zenoh).

@@ -12,16 +12,26 @@ use spirit_core::runtime::{DEMO_ROBOT, DemoSetup, LiveOptions, free_loopback_por
 use spirit_core::sim::{Scenario, ScenarioConfig};
 use spirit_core::twin::DigitalTwin;
 
-#[test]
-fn every_node_talks_over_zenoh_and_an_outside_session_can_watch() {
+/// The demos here run one at a time: each needs the machine's two cores for its real-time loops.
+static ONE_DEMO_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn calibrated_setup() -> DemoSetup {
     let cal: BetaCalibration =
         serde_json::from_str(include_str!("../../assets/authority/beta.json"))
             .expect("calibration");
-    let setup = DemoSetup::new(
+    DemoSetup::new(
         DigitalTwin::mockup().expect("twin"),
         cal.betas().expect("β"),
     )
-    .expect("setup");
+    .expect("setup")
+}
+
+#[test]
+fn every_node_talks_over_zenoh_and_an_outside_session_can_watch() {
+    let _one = ONE_DEMO_AT_A_TIME
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let setup = calibrated_setup();
     // This test is about the network, not the rule: in a debug build perception runs close to
     // the staleness limit, where the smooth rule's dwell rarely completes and guidance (and so
     // `authority/events`) may never come; the paper's rule switches on every fresh estimate.
@@ -40,6 +50,7 @@ fn every_node_talks_over_zenoh_and_an_outside_session_can_watch() {
         record: Some(recording.clone()),
         repeat: false,
         stop: None,
+        ros2: None,
     };
     let watcher = std::thread::Builder::new()
         .name("outside-session".into())
@@ -154,4 +165,53 @@ fn every_node_talks_over_zenoh_and_an_outside_session_can_watch() {
             "{node} not alive in {alive:?}"
         );
     }
+}
+
+/// Issue #17, "a ROS robot in simulation": the simulator publishes only what a ROS 2 robot would
+/// (PointCloud2, /tf, joint states, task mode on rmw_zenoh keys) and obeys spirit's
+/// WrenchStamped; the link turns those into spirit's topics and the four tasks complete from
+/// them, with no false switch.
+#[test]
+fn the_demo_runs_from_a_simulated_ros_robot() {
+    use spirit_core::ros2::link::Ros2Config;
+    let _one = ONE_DEMO_AT_A_TIME
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let mut setup = calibrated_setup();
+    setup.control.authority.rule = AuthorityRule::Paper;
+    let estimator = setup.estimator().expect("estimator");
+    let config = ScenarioConfig::new(Scenario::Nominal, 60_000_000_000, 0);
+    let options = LiveOptions {
+        ros2: Some(Ros2Config::simulated_robot()),
+        ..LiveOptions::default()
+    };
+    let summary = run_zenoh(&setup, &config, Box::new(estimator), &options).expect("demo runs");
+    assert!(summary.all_tasks_done, "{:#?}", summary.tasks);
+    assert_eq!(
+        summary.false_teleop_switches, 0,
+        "{:#?}",
+        summary.false_teleop_details
+    );
+    assert_eq!(summary.run.transport, "zenoh+ros2");
+    let ros = summary.run.ros2.as_ref().expect("the link's counts");
+    // The robot reached spirit only through ROS: the simulator published no native state or
+    // cloud, the link made them from /tf and PointCloud2.
+    for key in ["robot/state", "sensor/points"] {
+        let native = summary
+            .run
+            .messages_published
+            .get(&format!("spirit/demo/{key}"))
+            .copied()
+            .unwrap_or(0);
+        assert_eq!(native, 0, "{key} published natively");
+    }
+    assert!(ros.received["/tf"] > 5_000, "{ros:?}");
+    assert!(ros.ingested["robot/state"] > 5_000, "{ros:?}");
+    assert!(ros.ingested["sensor/points"] > 100, "{ros:?}");
+    assert!(ros.published["/spirit/cmd_wrench"] > 5_000, "{ros:?}");
+    // A cloud may outrun its TF on a loaded machine and wait; refusals stay rare.
+    let refused: u64 = ros.ros_refused.values().sum();
+    assert!(refused <= 3, "{ros:?}");
+    let perception = summary.run.perception.expect("perception figures");
+    assert!(perception.frames > 100, "{perception:?}");
 }

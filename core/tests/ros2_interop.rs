@@ -9,7 +9,9 @@
 //!   spirit's node and publisher tokens.
 //! - Python → Rust: rosbags serialises a twin view as a padded float64 PointCloud2 with NaN
 //!   pixels, and world → base_link (/tf) and base_link → camera_link (/tf_static); spirit decodes
-//!   them, resolves world_from_sensor at the cloud's stamp and registers the cloud.
+//!   them, resolves world_from_sensor at the cloud's stamp and registers the cloud; the same
+//!   robot (plus task mode, valve joint, haptic pose and Joy pedal) drives spirit's own topics
+//!   through `spirit ros2`'s link.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -370,6 +372,185 @@ fn a_ros_robots_cloud_and_tf_from_rosbags_register_in_spirit() {
         dt < SUCCESS_TRANSLATION_M && dr < SUCCESS_ROTATION_DEG,
         "registration of the ROS cloud off by {dt} m, {dr}°"
     );
+}
+
+/// Every type spirit speaks has rosbags' RIHS01 (subscriptions match any hash, so only this
+/// checks the hashes of types spirit only reads or only its simulated robot sends).
+#[test]
+fn every_type_hash_is_rosbags() {
+    use spirit_core::ros2::type_hash::{MESSAGE_DEFINITIONS, rihs01};
+    let names: Vec<&str> = MESSAGE_DEFINITIONS.iter().map(|(n, _)| *n).collect();
+    let args: Vec<&std::ffi::OsStr> = std::iter::once("hashes")
+        .chain(names.iter().copied())
+        .map(std::ffi::OsStr::new)
+        .collect();
+    let theirs = json_report(&run_checker(&args), "hashes");
+    for name in names {
+        assert_eq!(
+            serde_json::json!(rihs01(name).expect("hash")),
+            theirs[name],
+            "{name}"
+        );
+    }
+}
+
+/// A ROS robot (rosbags' bytes from Python, with rmw_zenoh's attachments and tokens) drives
+/// spirit's own topics through the link of `config/ros2/example.toml`: its PointCloud2 becomes
+/// `sensor/points`, TF + task mode + valve joint become `robot/state`, the haptic PoseStamped
+/// `haptic/state`, the Joy pedal `cmd/pedal` — read back by a spirit node as perception and the
+/// authority would. A sample without an attachment is a counted refusal.
+#[test]
+fn a_ros_robot_drives_spirits_topics_through_the_link() {
+    use spirit_core::authority::PedalRequest;
+    use spirit_core::msg::Topic;
+    use spirit_core::msg::cloud::cloud_from_foxglove;
+    use spirit_core::msg::convert::{
+        haptic_state_from_wire, pedal_from_wire, robot_state_from_wire,
+    };
+    use spirit_core::msg::v1;
+    use spirit_core::ros2::link::Ros2Config;
+    use spirit_core::runtime::Ros2Link;
+
+    let python = python();
+    let setup = setup();
+    let world_from_sensor = key_views(&setup.twin).expect("key views")[TaskMode::TurnValve.index()];
+    let cloud = setup
+        .camera
+        .capture(&setup.bvh, &world_from_sensor, 3)
+        .expect("view");
+    let base_from_camera = Isometry3::translation(0.0, 0.1, 0.4);
+    let world_from_base = world_from_sensor * base_from_camera.inverse();
+    let base_from_tool = Isometry3::from_parts(
+        Translation3::new(0.4, -0.1, -1.2),
+        UnitQuaternion::from_euler_angles(0.1, 0.0, 0.5),
+    );
+    let world_from_hand = Isometry3::translation(0.5, 0.2, 1.1);
+    let stamp_ns = wall_clock_ns();
+    let scene = serde_json::json!({
+        "points": cloud.points().iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>(),
+        "stamp_ns": stamp_ns,
+        "world_from_base": xyz_qxyzw(&world_from_base),
+        "base_from_camera": xyz_qxyzw(&base_from_camera),
+        "base_from_tool": xyz_qxyzw(&base_from_tool),
+        "world_from_hand": xyz_qxyzw(&world_from_hand),
+        "valve_angle": 0.3,
+        "mode": "turn_valve",
+    });
+    let dir = std::env::temp_dir().join(format!("spirit-ros2-ingest-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let scene_path = dir.join("scene.json");
+    std::fs::write(&scene_path, scene.to_string()).expect("scene");
+
+    let config: Ros2Config =
+        toml::from_str(include_str!("../../config/ros2/example.toml")).expect("example config");
+    let port = free_loopback_port().expect("port");
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let link_node = Node::open(
+        &NetArgs::loopback(Some(endpoint.clone()), None),
+        "demo",
+        "ros2",
+    )
+    .expect("node");
+    let link = Ros2Link::start(&link_node, &config).expect("link");
+    let mut args = NetArgs::loopback(None, None);
+    args.connect = vec![endpoint.clone()];
+    let reader = Node::open(&args, "demo", "authority").expect("reader");
+    let points = reader
+        .latest::<foxglove::messages::PointCloud>(Topic::SensorPoints)
+        .expect("sub");
+    let robot = reader
+        .latest::<v1::RobotState>(Topic::RobotState)
+        .expect("sub");
+    let hand = reader
+        .latest::<v1::HapticState>(Topic::HapticState)
+        .expect("sub");
+    let pedal = reader.latest::<v1::Pedal>(Topic::CmdPedal).expect("sub");
+    let _robot_process = Child(
+        Command::new(&python)
+            .arg(script())
+            .args(["publish", endpoint.as_str()])
+            .arg(&scene_path)
+            .stdout(Stdio::null())
+            .spawn()
+            .expect("python runs"),
+    );
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let pressed = |p: &Option<(v1::Pedal, i64)>| {
+        p.as_ref()
+            .and_then(|(m, _)| pedal_from_wire(m).ok())
+            .is_some_and(|(_, r)| r == PedalRequest::ForceTeleop)
+    };
+    loop {
+        let state = robot
+            .get()
+            .and_then(|(m, _)| robot_state_from_wire(&m).ok());
+        if points.get().is_some()
+            && state.is_some_and(|s| {
+                s.stamp_ns == stamp_ns + 50_000_000
+                    && s.valve_angle_rad.to_bits() == 0.3_f64.to_bits()
+            })
+            && hand.get().is_some()
+            && pressed(&pedal.get())
+            && link
+                .stats()
+                .ros_refused
+                .contains_key("joint_states: attachment")
+        {
+            break;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the robot's topics did not all arrive in 30 s: {:?}",
+            link.stats()
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let stats = link.stop();
+    // The cloud: every finite pixel, in the sensor frame, at the capture stamp.
+    let (m, _) = points.get().expect("cloud");
+    let ingested = cloud_from_foxglove(&m).expect("spirit cloud");
+    assert_eq!(ingested.frame_id(), "camera_link");
+    assert_eq!(ingested.stamp_ns(), stamp_ns);
+    let sent = cloud.len() / 2 * 2;
+    assert_eq!(ingested.len(), sent - 2, "{stats:?}");
+    assert!(
+        stats.non_finite_points >= 2,
+        "the NaN pixels counted: {stats:?}"
+    );
+    // The robot: the TF chain at the newest stamp, the mode and the valve from their topics.
+    let (m, _) = robot.get().expect("robot");
+    let state = robot_state_from_wire(&m).expect("robot state");
+    assert_eq!(state.mode, Some(TaskMode::TurnValve));
+    // float64 on the wire: the angle sent, bit for bit.
+    assert_eq!(state.valve_angle_rad.to_bits(), 0.3_f64.to_bits());
+    let world_from_tool = world_from_base * base_from_tool;
+    assert!(
+        translation_between(&state.world_from_tool, &world_from_tool) < 1e-9
+            && rotation_angle_between(&state.world_from_tool, &world_from_tool) < 1e-9,
+        "{:?} vs {world_from_tool:?}",
+        state.world_from_tool
+    );
+    assert!(
+        translation_between(&state.world_from_sensor, &world_from_sensor) < 1e-9
+            && rotation_angle_between(&state.world_from_sensor, &world_from_sensor) < 1e-9
+    );
+    let (m, _) = hand.get().expect("hand");
+    let h = haptic_state_from_wire(&m).expect("haptic state");
+    assert!(translation_between(&h.world_from_hand, &world_from_hand) < 1e-12);
+    assert!(pressed(&pedal.get()), "Joy button 0 held: force teleop");
+    // The sample without an attachment was refused, by topic and cause. Besides it, only the
+    // robot's first /tf messages, heard before its /tf_static, may have failed to make a state
+    // (the cloud waits for TF instead).
+    assert!(
+        stats.ros_refused["joint_states: attachment"] >= 1,
+        "{stats:?}"
+    );
+    for (cause, n) in &stats.ros_refused {
+        assert!(
+            cause == "joint_states: attachment" || (cause == "tf: tf_unknown_frame" && *n <= 2),
+            "{stats:?}"
+        );
+    }
 }
 
 #[test]

@@ -205,12 +205,35 @@ def publish(endpoint, scene_path):
         )
 
     tfm = T["tf2_msgs/msg/TFMessage"]
-    dynamic = [tfm(transforms=[tf("world", "base_link", stamp + dt, scene["world_from_base"])]) for dt in (-50_000_000, 50_000_000)]
+    base_from_tool = scene.get("base_from_tool", [0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1.0])
+    # The tool hangs from the base in the dynamic messages (an arm joint moves it).
+    dynamic = [
+        tfm(transforms=[tf("world", "base_link", stamp + dt, scene["world_from_base"]), tf("base_link", "tool0", stamp + dt, base_from_tool)])
+        for dt in (-50_000_000, 50_000_000)
+    ]
     static = tfm(transforms=[tf("base_link", "camera_link", 0, scene["base_from_camera"])])
+    P, Pose = T["geometry_msgs/msg/Point"], T["geometry_msgs/msg/Pose"]
+    hx, hy, hz, hqx, hqy, hqz, hqw = scene.get("world_from_hand", [0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0])
+    hand = T["geometry_msgs/msg/PoseStamped"](
+        header=Header(stamp=Time(sec=stamp // 1_000_000_000, nanosec=stamp % 1_000_000_000), frame_id="world"),
+        pose=Pose(position=P(x=hx, y=hy, z=hz), orientation=Q(x=hqx, y=hqy, z=hqz, w=hqw)),
+    )
+    joints = T["sensor_msgs/msg/JointState"](
+        header=header,
+        name=["shoulder", "valve"],
+        position=np.array([0.1, scene.get("valve_angle", 0.0)], dtype=np.float64),
+        velocity=np.array([], dtype=np.float64),
+        effort=np.array([], dtype=np.float64),
+    )
+    joy = T["sensor_msgs/msg/Joy"](header=header, axes=np.array([0.0], dtype=np.float32), buttons=np.array([1, 0], dtype=np.int32))
     topics = [
         ("/camera/depth/points", "sensor_msgs/msg/PointCloud2", [cloud], "2::,5:,:,:,,"),
         ("/tf", "tf2_msgs/msg/TFMessage", dynamic, "::,100:,:,:,,"),
         ("/tf_static", "tf2_msgs/msg/TFMessage", [static], "::,1:,:,:,,"),
+        ("/task_mode", "std_msgs/msg/String", [T["std_msgs/msg/String"](data=scene.get("mode", "grasp_valve"))], "::,1:,:,:,,"),
+        ("/joint_states", "sensor_msgs/msg/JointState", [joints], "::,10:,:,:,,"),
+        ("/haptic/pose", "geometry_msgs/msg/PoseStamped", [hand], "::,10:,:,:,,"),
+        ("/haptic/joy", "sensor_msgs/msg/Joy", [joy], "::,10:,:,:,,"),
     ]
     with session(endpoint) as s:
         zid = str(s.zid())
@@ -228,6 +251,8 @@ def publish(endpoint, scene_path):
             for pub, payloads, gid in pubs:
                 for p in payloads:
                     pub.put(p, attachment=struct.pack("<qqB16s", seq, time.time_ns(), 16, gid))
+            # A sample without rmw_zenoh's attachment (rmw_zenoh drops it; spirit must refuse it).
+            pubs[4][0].put(pubs[4][1][0])
             time.sleep(0.1)
 
 
@@ -313,7 +338,15 @@ def bag(path):
     return 0
 
 
+def hashes(type_names):
+    """rosbags' RIHS01 of each type, as one JSON object."""
+    print(json.dumps({t: TS.hash_rihs01(t) for t in type_names}))
+    return 0
+
+
 if __name__ == "__main__":
+    if len(sys.argv) >= 3 and sys.argv[1] == "hashes":
+        sys.exit(hashes(sys.argv[2:]))
     if len(sys.argv) == 3 and sys.argv[1] == "bag":
         sys.exit(bag(sys.argv[2]))
     if len(sys.argv) == 4 and sys.argv[1] == "watch":

@@ -74,6 +74,7 @@ async fn the_bridge_serves_the_running_demo_to_a_client_and_the_webxr_page() {
         record: None,
         repeat: true,
         stop: Some(Arc::clone(&stop)),
+        ros2: None,
     };
     let config = ScenarioConfig::new(Scenario::Nominal, 180_000_000_000, 3);
     let demo = std::thread::Builder::new()

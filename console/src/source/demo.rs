@@ -47,6 +47,9 @@ pub struct DemoOptions {
     pub extra_listen: Vec<String>,
     /// How guidance returns (dwell and ramp, or the paper's rule).
     pub rule: AuthorityRule,
+    /// Run the simulated robot as a ROS 2 robot with this config (`--demo --ros2`).
+    #[serde(default)]
+    pub ros2: Option<spirit_core::ros2::link::Ros2Config>,
 }
 
 impl DemoOptions {
@@ -63,6 +66,7 @@ impl DemoOptions {
             realtime: false,
             extra_listen: Vec::new(),
             rule: AuthorityRule::default(),
+            ros2: None,
         }
     }
 }
@@ -113,6 +117,7 @@ fn run(
         record: None,
         repeat: true,
         stop: Some(stop),
+        ros2: options.ros2.clone(),
     };
     let config = ScenarioConfig::new(
         options.scenario,
@@ -313,6 +318,12 @@ pub fn child_main(request: &str) -> Result<(), String> {
     let summary = run(&request.options, &request.endpoint, stop, prepared)?;
     let json = serde_json::to_string(&summary).map_err(|e| format!("summary: {e}"))?;
     let mut out = std::io::stdout().lock();
-    writeln!(out, "{json}").map_err(|e| format!("writing the summary: {e}"))?;
-    Ok(())
+    match writeln!(out, "{json}") {
+        // The console was killed: nobody is left to read the summary, and that is no error.
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => {
+            tracing::info!("the console has gone; its embedded system stopped with it");
+            Ok(())
+        }
+        r => r.map_err(|e| format!("writing the summary: {e}")),
+    }
 }

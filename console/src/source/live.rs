@@ -19,7 +19,8 @@ use spirit_core::msg::v1;
 use spirit_core::net::wall_clock_ns;
 use spirit_core::net::{AliveNodes, NetArgs, Node, RawSubscriber, TypedPublisher};
 use spirit_core::record::RecorderOptions;
-use spirit_core::runtime::RecorderNode;
+use spirit_core::ros2::link::Ros2Config;
+use spirit_core::runtime::{RecorderNode, Ros2Link};
 
 use crate::model::{Changed, ConsoleModel, EventKind};
 
@@ -59,6 +60,7 @@ pub struct LiveLink {
     ingest: Option<JoinHandle<()>>,
     role: Role,
     wake: Arc<Wake>,
+    ros2: Option<Ros2Link>,
 }
 
 /// Wakes the GUI when samples arrive, with at most two outstanding requests between frames:
@@ -150,7 +152,23 @@ impl LiveLink {
             ingest: Some(ingest),
             role,
             wake,
+            ros2: None,
         })
+    }
+
+    /// Joins a ROS 2 robot on the same zenoh network (`--ros2 FILE.toml`): a
+    /// [`Ros2Link`] on this console's session makes the robot's cloud, TF, mode, haptic device
+    /// and pedal spirit's topics (which this console and spirit's nodes read) and shows spirit's
+    /// streams to ROS, as `spirit ros2` does.
+    pub fn with_ros2(mut self, config: &Ros2Config) -> Result<Self, String> {
+        self.ros2 =
+            Some(Ros2Link::start(&self.node, config).map_err(|e| format!("ROS 2 link: {e}"))?);
+        Ok(self)
+    }
+
+    /// What the ROS 2 link has done, if there is one.
+    pub fn ros2_stats(&self) -> Option<spirit_core::ros2::link::Ros2LinkStats> {
+        self.ros2.as_ref().map(Ros2Link::stats)
     }
 
     /// Repaints `ctx` when samples arrive: at once for an authority change, within one frame

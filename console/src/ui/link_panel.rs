@@ -8,6 +8,32 @@ use crate::model::ConsoleModel;
 /// Nodes a complete system has (the demo's five).
 pub const EXPECTED_NODES: [&str; 5] = ["sim", "sensor", "haptic", "perceive", "authority"];
 
+/// The ROS 2 link this console runs (`--connect … --ros2 FILE`): what it heard and made, and
+/// every refusal by topic and cause (a cloud without TF, a sample without attachment, …).
+pub fn ros2(ui: &mut egui::Ui, stats: &spirit_core::ros2::link::Ros2LinkStats) {
+    let received: u64 = stats.received.values().sum();
+    let made: u64 = stats.ingested.values().sum();
+    let sent: u64 = stats.published.values().sum();
+    ui.label(format!(
+        "ROS 2 link: {received} heard, {made} made spirit's, {sent} shown to ROS"
+    ));
+    if received == 0 && stats.ingested.is_empty() {
+        ui.label(RichText::new("ROS 2: nothing heard from the robot yet").color(theme::TELEOP));
+    }
+    for (cause, n) in stats.ros_refused.iter().chain(&stats.refused) {
+        ui.label(RichText::new(format!("ROS 2 refused {n}× {cause}")).color(theme::ALARM));
+    }
+    if stats.dropped_queue_full > 0 {
+        ui.label(
+            RichText::new(format!(
+                "ROS 2 link queue full: {} dropped",
+                stats.dropped_queue_full
+            ))
+            .color(theme::ALARM),
+        );
+    }
+}
+
 /// Draws the panel; `now_ns` is the console's clock (log time in replays). Without a `live`
 /// link, liveliness is unknown (recordings hold no liveliness tokens) and is not shown as DOWN.
 pub fn show(ui: &mut egui::Ui, model: &ConsoleModel, now_ns: i64, ingest_dropped: u64, live: bool) {

@@ -53,6 +53,13 @@ pub struct DemoArgs {
     /// Do not ask for SCHED_FIFO priority for the 1 kHz loops.
     #[arg(long)]
     no_realtime: bool,
+    /// Run the simulated robot as a ROS 2 robot on rmw_zenoh keys (PointCloud2, /tf, joints, mode
+    /// out; WrenchStamped in) and drive the demo from those through the ROS 2 link (zenoh runs).
+    #[arg(long)]
+    ros2: bool,
+    /// The ROS 2 config for `--ros2` (default: the built-in one, `config/ros2/sim.toml`).
+    #[arg(long, value_name = "FILE.toml", requires = "ros2")]
+    ros2_config: Option<PathBuf>,
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
@@ -82,6 +89,14 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         !(args.lockstep && args.record.is_some()),
         "--record records zenoh traffic; a --lockstep run has none"
     );
+    anyhow::ensure!(
+        !(args.lockstep && args.ros2),
+        "--ros2 runs the robot on rmw_zenoh keys; a --lockstep run has no network"
+    );
+    let ros2 = args
+        .ros2
+        .then(|| super::ros2::sim_config(args.ros2_config.as_deref()))
+        .transpose()?;
     let rule = args.rule.rule().map_err(anyhow::Error::msg)?;
     let (mut setup, mut estimator) = args.perception.prepare(args.twin.load()?)?;
     setup.control.authority.rule = rule;
@@ -131,6 +146,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
             record: args.record.clone(),
             repeat: args.repeat,
             stop: None,
+            ros2,
         };
         run_zenoh(&setup, &config, estimator, &options).map_err(anyhow::Error::msg)?
     };

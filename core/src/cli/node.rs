@@ -7,9 +7,9 @@ use std::time::Duration;
 
 use spirit_core::net::{NetArgs, Node, wall_clock_ns};
 use spirit_core::runtime::{
-    AuthorityHooks, DemoSetup, LoopContext, PerceptionSource, RunNodes, authority_loop,
-    haptic_loop, perceive_loop, perception_workers, sensor_loop, sensor_workers, sim_loop,
-    status_line,
+    AuthorityHooks, DemoSetup, LoopContext, PerceptionSource, RosRobotPorts, RosSensorPort,
+    RunNodes, authority_loop, haptic_loop, perceive_loop, perception_workers, sensor_loop,
+    sensor_workers, sim_loop, status_line,
 };
 use spirit_core::sim::{Scenario, ScenarioConfig};
 
@@ -43,6 +43,14 @@ pub struct NodeArgs {
     /// Do not ask for SCHED_FIFO priority for 1 kHz loops.
     #[arg(long)]
     no_realtime: bool,
+    /// sim: publish the robot as a ROS 2 robot (PointCloud2, /tf, joints, mode on rmw_zenoh keys;
+    /// spirit's WrenchStamped obeyed) instead of robot/state and sensor/points; run `spirit ros2`
+    /// with the same config beside it to turn those into spirit's topics.
+    #[arg(long)]
+    ros2: bool,
+    /// The ROS 2 config for `--ros2` (default: the built-in one, `config/ros2/sim.toml`).
+    #[arg(long, value_name = "FILE.toml", requires = "ros2")]
+    ros2_config: Option<std::path::PathBuf>,
     /// Print what the node published (and, for sim, the task results) as JSON at the end.
     #[arg(long)]
     json: bool,
@@ -125,9 +133,25 @@ pub fn run(role: Role, args: &NodeArgs) -> anyhow::Result<()> {
             })?;
     }
     eprintln!("spirit {name} running as spirit/{}/…", args.robot);
+    anyhow::ensure!(
+        !args.ros2 || role == Role::Sim,
+        "--ros2 is a flag of spirit sim (the other nodes stay spirit's; `spirit ros2` links them)"
+    );
+    let ros2 = args
+        .ros2
+        .then(|| super::ros2::sim_config(args.ros2_config.as_deref()))
+        .transpose()?;
     let mut tasks = None;
     match role {
         Role::Sim => {
+            let ros_robot = ros2
+                .as_ref()
+                .map(|c| RosRobotPorts::open(&node, c))
+                .transpose()?;
+            let ros_sensor = ros2
+                .as_ref()
+                .map(|c| RosSensorPort::open(&node, c))
+                .transpose()?;
             let camera = Mutex::new(robot.world_from_sensor());
             let workers = sensor_workers()?;
             std::thread::scope(|scope| -> anyhow::Result<()> {
@@ -141,6 +165,7 @@ pub fn run(role: Role, args: &NodeArgs) -> anyhow::Result<()> {
                             config.sensor_period_ns(),
                             &workers,
                             None,
+                            ros_sensor.as_ref(),
                             &ctx,
                         )
                     })?;
@@ -150,6 +175,7 @@ pub fn run(role: Role, args: &NodeArgs) -> anyhow::Result<()> {
                     &camera,
                     Some(start_ns + duration_ns),
                     false,
+                    ros_robot.as_ref(),
                     &ctx,
                 );
                 ctx.stop.store(true, Ordering::Relaxed);

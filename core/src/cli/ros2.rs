@@ -44,6 +44,14 @@ pub fn load_config(path: Option<&std::path::Path>) -> anyhow::Result<Ros2Config>
     Ok(config)
 }
 
+/// The config of the simulated ROS robot: `path`, or the built-in one.
+pub fn sim_config(path: Option<&std::path::Path>) -> anyhow::Result<Ros2Config> {
+    match path {
+        Some(_) => load_config(path),
+        None => Ok(Ros2Config::simulated_robot()),
+    }
+}
+
 pub fn run(args: &Ros2Args) -> anyhow::Result<()> {
     if let Some(d) = args.duration {
         anyhow::ensure!(

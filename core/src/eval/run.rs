@@ -481,8 +481,12 @@ pub struct RunFigures {
     pub estimate_age_ms: Option<Quantiles>,
     /// Messages published per key expression.
     pub messages_published: BTreeMap<String, u64>,
-    /// "lockstep" (one thread, sim clock) or "zenoh" (every node a session, wall clock).
+    /// "lockstep" (one thread, sim clock), "zenoh" (every node a session, wall clock) or
+    /// "zenoh+ros2" (the robot a ROS 2 robot, `--ros2`).
     pub transport: &'static str,
+    /// With `--ros2`: what the ROS 2 link received, refused, made and published.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ros2: Option<crate::ros2::link::Ros2LinkStats>,
     /// What was recorded (`--record`).
     pub recording: Option<RecordingStats>,
 }

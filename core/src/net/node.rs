@@ -54,7 +54,7 @@ impl Node {
     }
 
     /// A ROS 2 node `name` in `namespace` of ROS domain `domain` on this session (rmw_zenoh's
-    /// wire format, [`super::ros2`]).
+    /// wire format, [`crate::ros2`]).
     pub fn ros2_node(
         &self,
         domain: u32,
@@ -176,10 +176,28 @@ impl Node {
         &self,
         on_sample: impl Fn(RawSample) + Send + Sync + 'static,
     ) -> Result<RawSubscriber, NetError> {
+        self.raw_subscriber_from(zenoh::sample::Locality::Any, on_sample)
+    }
+
+    /// [`Node::raw_subscriber`] for samples from other sessions only: a bridge that also
+    /// publishes on `spirit/<robot>/**` (the ROS 2 link's ingest) does not hear itself.
+    pub fn remote_raw_subscriber(
+        &self,
+        on_sample: impl Fn(RawSample) + Send + Sync + 'static,
+    ) -> Result<RawSubscriber, NetError> {
+        self.raw_subscriber_from(zenoh::sample::Locality::Remote, on_sample)
+    }
+
+    fn raw_subscriber_from(
+        &self,
+        origin: zenoh::sample::Locality,
+        on_sample: impl Fn(RawSample) + Send + Sync + 'static,
+    ) -> Result<RawSubscriber, NetError> {
         let prefix = format!("spirit/{}/", self.robot);
         let subscriber = self
             .session
             .declare_subscriber(format!("{prefix}**"))
+            .allowed_origin(origin)
             .callback(move |sample: Sample| {
                 if sample.kind() != SampleKind::Put {
                     return;

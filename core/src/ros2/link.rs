@@ -5,6 +5,9 @@
 //! install decodes it), the commanded wrench and the fixture feedback as
 //! `geometry_msgs/WrenchStamped`.
 
+use std::collections::BTreeMap;
+
+use super::ingest::SubscribeTopics;
 use super::key::{NameError, Qos, check_name};
 use super::msgs::{
     DIAGNOSTIC_ARRAY, DiagnosticStatus, Header, POINT_CLOUD2, POSE_WITH_COVARIANCE_STAMPED,
@@ -33,6 +36,10 @@ pub struct Ros2Config {
     /// The topics spirit publishes.
     #[serde(default)]
     pub publish: PublishTopics,
+    /// The robot's topics spirit reads (a ROS robot driving spirit's nodes); absent: spirit
+    /// only shows its own streams to ROS.
+    #[serde(default)]
+    pub subscribe: Option<SubscribeTopics>,
 }
 
 /// ROS topics for what spirit publishes; an empty string leaves one out.
@@ -110,8 +117,47 @@ impl Default for Ros2Config {
             node: default_node(),
             world_frame: default_world_frame(),
             publish: PublishTopics::default(),
+            subscribe: None,
         }
     }
+}
+
+impl Ros2Config {
+    /// The config of the simulated ROS robot (`spirit demo --ros2`, `spirit sim --ros2`; the
+    /// same as `config/ros2/sim.toml`): spirit's default publications, and a robot with
+    /// `/camera/depth/points`, `/tf` (world → base_link → tool0, camera_link), the task mode on
+    /// `/spirit_sim/task_mode`, the valve on `/joint_states` and the scripted operator's goal on
+    /// `/spirit_sim/task_goal`.
+    pub fn simulated_robot() -> Self {
+        Self {
+            subscribe: Some(SubscribeTopics {
+                mode_topic: "/spirit_sim/task_mode".into(),
+                joint_states: "/joint_states".into(),
+                task_goal: "/spirit_sim/task_goal".into(),
+                ..SubscribeTopics::default()
+            }),
+            ..Self::default()
+        }
+    }
+}
+
+/// What a ROS 2 link did (`runtime::Ros2Link`; part of a demo's figures with `--ros2`).
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
+pub struct Ros2LinkStats {
+    /// Messages published, by ROS topic.
+    pub published: BTreeMap<String, u64>,
+    /// spirit samples refused (schema, bytes or values), by topic suffix and cause.
+    pub refused: BTreeMap<String, u64>,
+    /// Samples dropped because the queue was full (both directions).
+    pub dropped_queue_full: u64,
+    /// ROS messages received, by ROS topic.
+    pub received: BTreeMap<String, u64>,
+    /// ROS messages refused, by `<inlet>: <cause>` (`points: tf_out_of_range`, …).
+    pub ros_refused: BTreeMap<String, u64>,
+    /// spirit samples made from ROS messages, by topic suffix.
+    pub ingested: BTreeMap<String, u64>,
+    /// Non-finite points dropped from the ROS clouds.
+    pub non_finite_points: u64,
 }
 
 /// Which spirit stream a ROS topic carries.
@@ -150,6 +196,9 @@ impl Ros2Config {
         }
         for (_, topic, _, _) in self.outlets() {
             check_name("topic", topic)?;
+        }
+        if let Some(s) = &self.subscribe {
+            s.validate()?;
         }
         Ok(())
     }
@@ -328,6 +377,19 @@ mod tests {
         assert_eq!(bad.outlets().len(), 4);
         let typo: Result<Ros2Config, _> = toml::from_str("nodee = \"x\"");
         assert!(typo.is_err(), "unknown keys are refused");
+    }
+
+    #[test]
+    fn the_sim_config_file_is_the_built_in_one() {
+        let text = include_str!("../../../config/ros2/sim.toml");
+        let config: Ros2Config = toml::from_str(text).expect("sim.toml parses");
+        assert_eq!(config, Ros2Config::simulated_robot());
+        assert!(config.validate().is_ok());
+        let example: Ros2Config =
+            toml::from_str(include_str!("../../../config/ros2/example.toml")).expect("parses");
+        let s = example.subscribe.expect("the example reads a robot");
+        assert_eq!(s.points, "/camera/depth/points");
+        assert_eq!(s.sensor_frame, "camera_link");
     }
 
     #[test]

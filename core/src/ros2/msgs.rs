@@ -3,8 +3,9 @@
 //!
 //! In: `sensor_msgs/PointCloud2` (any layout of float32 or float64 x/y/z, padding and other
 //! fields skipped, organised or not, either byte order; non-finite points dropped and counted),
-//! `tf2_msgs/TFMessage`, `geometry_msgs/PoseStamped`, `sensor_msgs/Joy`, `std_msgs/Bool`.
-//! Out: `geometry_msgs/PoseWithCovarianceStamped` (spirit's Σ over `[δt; δω]` is ROS's row-major
+//! `tf2_msgs/TFMessage`, `geometry_msgs/PoseStamped`, `sensor_msgs/Joy`, `std_msgs/Bool`,
+//! `std_msgs/String` (the task mode), `sensor_msgs/JointState` (the valve), and
+//! `geometry_msgs/WrenchStamped` for a simulated ROS robot. Out: `geometry_msgs/PoseWithCovarianceStamped` (spirit's Σ over `[δt; δω]` is ROS's row-major
 //! 6×6 over (x, y, z, rotation about X, Y, Z) unchanged: DESIGN §2 orders it so),
 //! `geometry_msgs/WrenchStamped`, `diagnostic_msgs/DiagnosticArray`, and PointCloud2/TF for a
 //! simulated ROS robot.
@@ -123,6 +124,10 @@ pub const POINT_CLOUD2: &str = "sensor_msgs/msg/PointCloud2";
 pub const TF_MESSAGE: &str = "tf2_msgs/msg/TFMessage";
 /// `geometry_msgs/PoseStamped`.
 pub const POSE_STAMPED: &str = "geometry_msgs/msg/PoseStamped";
+/// `std_msgs/String`.
+pub const STRING: &str = "std_msgs/msg/String";
+/// `sensor_msgs/JointState`.
+pub const JOINT_STATE: &str = "sensor_msgs/msg/JointState";
 /// `geometry_msgs/WrenchStamped`.
 pub const WRENCH_STAMPED: &str = "geometry_msgs/msg/WrenchStamped";
 /// `sensor_msgs/Joy`.
@@ -222,6 +227,115 @@ impl WrenchStamped {
         w.f64_array(self.torque.as_slice());
         w.into_bytes()
     }
+
+    /// Reads one (a non-finite force or torque refuses it: it would reach the robot).
+    pub fn decode(payload: &[u8]) -> Result<Self, RosMsgError> {
+        const M: &str = WRENCH_STAMPED;
+        let mut r = CdrReader::new(payload).map_err(cdr(M))?;
+        let header = Header::read(&mut r, M)?;
+        let [fx, fy, fz, tx, ty, tz] = r.f64_array::<6>("wrench").map_err(cdr(M))?;
+        let (force, torque) = (Vector3::new(fx, fy, fz), Vector3::new(tx, ty, tz));
+        if !force.iter().chain(torque.iter()).all(|v| v.is_finite()) {
+            return Err(RosMsgError::Invalid {
+                message: M,
+                field: "wrench",
+                problem: format!("not finite (force {force:?}, torque {torque:?})"),
+            });
+        }
+        Ok(Self {
+            header,
+            force,
+            torque,
+        })
+    }
+}
+
+/// `sensor_msgs/JointState`: names and positions (velocity and effort are written empty and
+/// read past).
+#[derive(Debug, Clone, PartialEq)]
+pub struct JointState {
+    /// Stamp and frame.
+    pub header: Header,
+    /// `(name, position)` per joint (rad or m).
+    pub positions: Vec<(String, f64)>,
+}
+
+impl JointState {
+    /// CDR bytes.
+    pub fn encode(&self) -> Vec<u8> {
+        let mut w = CdrWriter::with_capacity(64 + 24 * self.positions.len());
+        self.header.write(&mut w);
+        w.sequence_len(self.positions.len());
+        for (name, _) in &self.positions {
+            w.string(name);
+        }
+        w.sequence_len(self.positions.len());
+        for (_, p) in &self.positions {
+            w.f64(*p);
+        }
+        w.sequence_len(0);
+        w.sequence_len(0);
+        w.into_bytes()
+    }
+
+    /// Reads one; `position` must be as long as `name` (ROS leaves it empty only for joints it
+    /// does not measure, which spirit cannot use).
+    pub fn decode(payload: &[u8]) -> Result<Self, RosMsgError> {
+        const M: &str = JOINT_STATE;
+        let mut r = CdrReader::new(payload).map_err(cdr(M))?;
+        let header = Header::read(&mut r, M)?;
+        let n = r.sequence_len("name", 4).map_err(cdr(M))?;
+        let names = (0..n)
+            .map(|_| r.string("name").map(str::to_string))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(cdr(M))?;
+        let m = r.sequence_len("position", 8).map_err(cdr(M))?;
+        if m != n {
+            return Err(RosMsgError::Invalid {
+                message: M,
+                field: "position",
+                problem: format!("{m} positions for {n} names"),
+            });
+        }
+        let positions = names
+            .into_iter()
+            .map(|name| r.f64("position").map(|p| (name, p)))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(cdr(M))?;
+        Ok(Self { header, positions })
+    }
+}
+
+/// `std_msgs/String`: CDR bytes.
+pub fn encode_string(data: &str) -> Vec<u8> {
+    let mut w = CdrWriter::with_capacity(16 + data.len());
+    w.string(data);
+    w.into_bytes()
+}
+
+/// Reads a `std_msgs/String`.
+pub fn decode_string(payload: &[u8]) -> Result<String, RosMsgError> {
+    let mut r = CdrReader::new(payload).map_err(cdr(STRING))?;
+    r.string("data").map(str::to_string).map_err(cdr(STRING))
+}
+
+/// `std_msgs/Bool`: CDR bytes.
+pub fn encode_bool(data: bool) -> Vec<u8> {
+    let mut w = CdrWriter::with_capacity(8);
+    w.bool(data);
+    w.into_bytes()
+}
+
+/// `sensor_msgs/Joy` with no axes: CDR bytes (a simulated pedal).
+pub fn encode_joy_buttons(header: &Header, buttons: &[i32]) -> Vec<u8> {
+    let mut w = CdrWriter::with_capacity(48 + 4 * buttons.len());
+    header.write(&mut w);
+    w.sequence_len(0);
+    w.sequence_len(buttons.len());
+    for b in buttons {
+        w.i32(*b);
+    }
+    w.into_bytes()
 }
 
 /// One `geometry_msgs/TransformStamped`: `parent_from_child` at a stamp.

@@ -9,8 +9,11 @@ use nalgebra::Isometry3;
 
 use super::msgs::TransformStamped;
 
-/// Samples kept per dynamic edge (at 100 Hz: 2 s).
-const EDGE_HISTORY: usize = 200;
+/// How far back a dynamic edge is kept (tf2's default cache is 10 s): a cloud whose capture and
+/// delivery took long still finds its sensor pose.
+const EDGE_HISTORY_NS: i64 = 10_000_000_000;
+/// At most this many samples per edge (10 s at 2 kHz), whatever the stamps say.
+const EDGE_HISTORY_MAX: usize = 20_000;
 
 /// Why a transform could not be resolved. Each names the frames.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -97,7 +100,13 @@ impl TfBuffer {
                 .partition_point(|(s, _)| *s <= t.header.stamp_ns);
             edge.samples
                 .insert(at, (t.header.stamp_ns, t.parent_from_child));
-            while edge.samples.len() > EDGE_HISTORY {
+            let newest = edge.samples.back().map_or(i64::MIN, |(s, _)| *s);
+            while edge.samples.len() > EDGE_HISTORY_MAX
+                || edge
+                    .samples
+                    .front()
+                    .is_some_and(|(s, _)| newest.saturating_sub(*s) > EDGE_HISTORY_NS)
+            {
                 edge.samples.pop_front();
             }
         }
@@ -163,7 +172,22 @@ impl TfBuffer {
         Ok((current, chain))
     }
 
-    fn known(&self, frame: &str) -> bool {
+    /// `frame` and its ancestors as published so far, nearest first (stops at a loop).
+    pub fn chain(&self, frame: &str) -> Vec<String> {
+        let mut out = vec![frame.to_string()];
+        let mut current = frame;
+        while let Some(edge) = self.edges.get(current) {
+            if out.len() > self.edges.len() || out.contains(&edge.parent) {
+                break;
+            }
+            out.push(edge.parent.clone());
+            current = &edge.parent;
+        }
+        out
+    }
+
+    /// Whether any transform names `frame` (as parent or child).
+    pub fn known(&self, frame: &str) -> bool {
         self.edges.contains_key(frame) || self.edges.values().any(|e| e.parent == frame)
     }
 

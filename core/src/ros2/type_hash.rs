@@ -16,13 +16,19 @@ use sha2::{Digest, Sha256};
 /// `.msg` texts of every message spirit publishes or reads over ROS 2, by full type name. Only
 /// the fields matter to the hash (constants and comments do not); the texts are the upstream
 /// definitions of Jazzy/Kilted, whose hashes agree for these types.
-pub const MESSAGE_DEFINITIONS: [(&str, &str); 21] = [
+pub const MESSAGE_DEFINITIONS: [(&str, &str); 23] = [
     ("builtin_interfaces/msg/Time", "int32 sec\nuint32 nanosec\n"),
     (
         "std_msgs/msg/Header",
         "builtin_interfaces/Time stamp\nstring frame_id\n",
     ),
     ("std_msgs/msg/Bool", "bool data\n"),
+    ("std_msgs/msg/String", "string data\n"),
+    (
+        "sensor_msgs/msg/JointState",
+        "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\n\
+         float64[] effort\n",
+    ),
     (
         "sensor_msgs/msg/PointField",
         "uint8 INT8 = 1\nuint8 UINT8 = 2\nuint8 INT16 = 3\nuint8 UINT16 = 4\nuint8 INT32 = 5\n\

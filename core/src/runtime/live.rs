@@ -20,6 +20,8 @@ use super::loops::{
     sensor_loop, sim_loop, status_line,
 };
 use super::recorder_node::RecorderNode;
+use super::ros2_link::Ros2Link;
+use super::ros2_robot::{RosRobotPorts, RosSensorPort};
 use super::setup::{DemoSetup, RunNodes};
 use super::workers::{perception_workers, sensor_workers};
 use crate::eval::{DemoSummary, Monitor, Quantiles, RunFigures};
@@ -49,6 +51,11 @@ pub struct LiveOptions {
     pub repeat: bool,
     /// Set from outside to end the run early (an embedding console closing).
     pub stop: Option<Arc<std::sync::atomic::AtomicBool>>,
+    /// Run the simulated robot as a ROS 2 robot with this config (`spirit demo --ros2`): the
+    /// simulator and its sensor publish TF, joints, mode and PointCloud2 on rmw_zenoh keys and
+    /// obey spirit's WrenchStamped; a sixth node, `ros2` ([`super::Ros2Link`]), turns them into
+    /// spirit's topics and shows spirit's streams to ROS.
+    pub ros2: Option<crate::ros2::link::Ros2Config>,
 }
 
 /// Picks a free TCP port on 127.0.0.1 for a zenoh listener. zenoh cannot report the port it
@@ -103,7 +110,10 @@ pub fn run_zenoh(
     mut estimator: Box<dyn PoseEstimator>,
     options: &LiveOptions,
 ) -> Result<DemoSummary, String> {
-    let names = ["sim", "sensor", "haptic", "perceive", "authority"];
+    let mut names = vec!["sim", "sensor", "haptic", "perceive", "authority"];
+    if options.ros2.is_some() {
+        names.push("ros2");
+    }
     let ports = names
         .iter()
         .map(|_| free_loopback_port())
@@ -150,6 +160,18 @@ pub fn run_zenoh(
     else {
         return Err("opening nodes".into());
     };
+    // The ROS robot's ports and the link that reads them, before any loop starts.
+    let (ros_robot, ros_sensor, ros_link) = match &options.ros2 {
+        Some(config) => {
+            let link_node = nodes.next().ok_or("opening the ros2 node")?;
+            let robot = RosRobotPorts::open(&sim_node, config).map_err(|e| format!("ros2: {e}"))?;
+            let sensor =
+                RosSensorPort::open(&sensor_node, config).map_err(|e| format!("ros2: {e}"))?;
+            let link = Ros2Link::start(&link_node, config).map_err(|e| format!("ros2: {e}"))?;
+            (Some(robot), Some(sensor), Some((link, link_node)))
+        }
+        None => (None, None, None),
+    };
     let sensor_pool = sensor_workers().map_err(|e| format!("sensor worker pool: {e}"))?;
     let perception_pool = perception_workers(options.perception_threads)
         .map_err(|e| format!("perception worker pool: {e}"))?;
@@ -181,7 +203,15 @@ pub fn run_zenoh(
     );
     let sim = spawn("sim")
         .spawn(move || {
-            let r = sim_loop(&sim_node, &mut robot, &sh.camera, Some(end), repeat, &c);
+            let r = sim_loop(
+                &sim_node,
+                &mut robot,
+                &sh.camera,
+                Some(end),
+                repeat,
+                ros_robot.as_ref(),
+                &c,
+            );
             c.stop.store(true, Ordering::Relaxed);
             r.map(|()| robot.all_results()).map_err(failed("sim"))
         })
@@ -198,6 +228,7 @@ pub fn run_zenoh(
                 period,
                 &sensor_pool,
                 Some(&sh.truth),
+                ros_sensor.as_ref(),
                 &c,
             )
             .map_err(failed("sensor"))
@@ -293,6 +324,7 @@ pub fn run_zenoh(
     log.capture_ms = capture_ms;
     let (monitor, loop_figures) = authority.join().map_err(|_| joined("authority"))??;
     let end_ns = wall_clock_ns();
+    let ros2 = ros_link.map(|(link, _node)| link.stop());
     let recording = match recorder {
         Some((r, _node)) => Some(r.stop().map_err(|e| format!("recording: {e}"))?),
         None => None,
@@ -306,7 +338,12 @@ pub fn run_zenoh(
         estimate_to_state_ms: Some(loop_figures.estimate_to_state_us.quantiles().scaled(1e-3)),
         estimate_age_ms: Some(Quantiles::of_unsorted(loop_figures.estimate_age_ms)),
         messages_published: ctx.counters.snapshot(),
-        transport: "zenoh",
+        transport: if ros2.is_some() {
+            "zenoh+ros2"
+        } else {
+            "zenoh"
+        },
+        ros2,
     };
     Ok(monitor.finish(config, end_ns, &tasks, figures))
 }

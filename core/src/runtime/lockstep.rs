@@ -187,6 +187,7 @@ pub fn run_lockstep(
         estimate_age_ms: None,
         messages_published: published.0,
         transport: "lockstep",
+        ros2: None,
         recording: None,
     };
     Ok(monitor.finish(config, now, robot.task().results(), figures))

@@ -14,6 +14,7 @@ use super::counted::Counters;
 use super::lock;
 use super::lockstep::TICK_NS;
 use super::perceive::{PerceptionOutput, perceive};
+use super::ros2_robot::{RosRobotPorts, RosSensorPort};
 use super::timing::{Histogram, realtime_priority, sleep_until};
 use crate::authority::EstimateInput;
 use crate::control::{ControlInputs, ControlLoop, ControlOutput};
@@ -52,20 +53,26 @@ impl LoopContext {
     }
 }
 
-/// The robot at 1 kHz: `cmd/wrench` in, `robot/state` out; keeps `camera` (the depth camera's
-/// pose, for the sensor in the same process) current. Sets `stop` at `end_ns` (wall clock) and
-/// when the tasks are done, unless `repeat`: then the sequence starts again.
+/// The robot at 1 kHz: `cmd/wrench` in, `robot/state` out — or, with `ros`, as a ROS 2 robot
+/// (`/tf`, joints, mode out, spirit's WrenchStamped in: [`RosRobotPorts`]); keeps `camera` (the
+/// depth camera's pose, for the sensor in the same process) current. Sets `stop` at `end_ns`
+/// (wall clock) and when the tasks are done, unless `repeat`: then the sequence starts again.
 pub fn sim_loop(
     node: &Node,
     robot: &mut RobotSim,
     camera: &Mutex<Isometry3<f64>>,
     end_ns: Option<i64>,
     repeat: bool,
+    ros: Option<&RosRobotPorts>,
     ctx: &LoopContext,
 ) -> Result<(), NetError> {
-    let robot_pub = ctx
-        .counters
-        .publisher::<v1::RobotState>(node, Topic::RobotState)?;
+    let robot_pub = match ros {
+        None => Some(
+            ctx.counters
+                .publisher::<v1::RobotState>(node, Topic::RobotState)?,
+        ),
+        Some(_) => None,
+    };
     let wrench_sub = node.latest::<v1::Wrench>(Topic::CmdWrench)?;
     if ctx.realtime {
         realtime_priority("sim");
@@ -77,15 +84,33 @@ pub fn sim_loop(
         k += 1;
         sleep_until(t0 + Duration::from_millis(k));
         let now = wall_clock_ns();
-        if let Some((m, received)) = wrench_sub.newer_than(last_cmd) {
-            last_cmd = received;
-            if let Ok((_, w)) = wrench_from_wire(&m) {
-                robot.command(received, w);
+        match ros {
+            None => {
+                if let Some((m, received)) = wrench_sub.newer_than(last_cmd) {
+                    last_cmd = received;
+                    if let Ok((_, w)) = wrench_from_wire(&m) {
+                        robot.command(received, w);
+                    }
+                }
+            }
+            Some(ros) => {
+                if let Some((w, received)) = ros.command_newer_than(last_cmd) {
+                    last_cmd = received;
+                    robot.command(received, w);
+                }
             }
         }
         robot.step(now, TICK_NS as f64 * 1e-9);
         *lock(camera) = robot.world_from_sensor();
-        robot_pub.put(&robot_state_to_wire(&robot.snapshot()));
+        match (&robot_pub, ros) {
+            (Some(p), _) => p.put(&robot_state_to_wire(&robot.snapshot())),
+            (None, Some(ros)) => {
+                if let Err(e) = ros.publish(&robot.snapshot()) {
+                    tracing::warn!(error = %e, "simulated ROS robot: publish failed");
+                }
+            }
+            (None, None) => {}
+        }
         if robot.task().is_complete() && repeat {
             robot.restart_tasks(now);
         } else if robot.task().is_complete() || end_ns.is_some_and(|e| now >= e) {
@@ -99,11 +124,16 @@ pub fn sim_loop(
 /// (`camera/depth`): for viewers, not for perception.
 pub const CAMERA_PREVIEW_EVERY: u64 = 3;
 
-/// Depth frames every `period_ns` from `camera` on `workers`: `sensor/points` out, and every
-/// `CAMERA_PREVIEW_EVERY`th frame its depth image on `camera/depth`. Each frame's stamp and
+/// Depth frames every `period_ns` from `camera` on `workers`: `sensor/points` out (with `ros`:
+/// `sensor_msgs/PointCloud2` instead, [`RosSensorPort`]), and every `CAMERA_PREVIEW_EVERY`th
+/// frame its depth image on `camera/depth`. Each frame's stamp and
 /// true camera pose go to `truth` (the last 64), for scoring. Returns each frame's capture time
 /// (ms): its stamp → published, the simulated sensor's ray casting (a real sensor's is its own
 /// hardware's), which every estimate's age includes.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "two call sites (the demo and `spirit sim`), each argument a different thing"
+)]
 pub fn sensor_loop(
     node: &Node,
     sensor: &mut SensorSim,
@@ -111,11 +141,16 @@ pub fn sensor_loop(
     period_ns: i64,
     workers: &rayon::ThreadPool,
     truth: Option<&FrameTruth>,
+    ros: Option<&RosSensorPort>,
     ctx: &LoopContext,
 ) -> Result<Vec<f64>, NetError> {
-    let cloud_pub = ctx
-        .counters
-        .publisher::<foxglove::messages::PointCloud>(node, Topic::SensorPoints)?;
+    let cloud_pub = match ros {
+        None => Some(
+            ctx.counters
+                .publisher::<foxglove::messages::PointCloud>(node, Topic::SensorPoints)?,
+        ),
+        Some(_) => None,
+    };
     let camera_pub = ctx
         .counters
         .publisher::<foxglove::messages::CompressedImage>(node, Topic::CameraDepth)?;
@@ -137,7 +172,15 @@ pub fn sensor_loop(
                         t.pop_front();
                     }
                 }
-                cloud_pub.put(&cloud_to_foxglove(&cloud));
+                match (&cloud_pub, ros) {
+                    (Some(p), _) => p.put(&cloud_to_foxglove(&cloud)),
+                    (None, Some(ros)) => {
+                        if let Err(e) = ros.publish(&cloud) {
+                            tracing::warn!(error = %e, "simulated ROS camera: publish failed");
+                        }
+                    }
+                    (None, None) => {}
+                }
                 capture_ms.push(wall_clock_ns().saturating_sub(now) as f64 * 1e-6);
                 captured += 1;
                 if captured.is_multiple_of(CAMERA_PREVIEW_EVERY) {

@@ -9,7 +9,8 @@
 //!   ([`sim_loop`], [`sensor_loop`], [`haptic_loop`], [`perceive_loop`], [`authority_loop`]) are
 //!   what the node binaries run one each.
 //! - [`RecorderNode`], [`replay`]: MCAP from and back onto zenoh; [`Ros2Link`]: spirit's
-//!   streams shown to a ROS 2 graph (rmw_zenoh keys) on the same network.
+//!   streams shown to a ROS 2 graph (rmw_zenoh keys) on the same network, and a ROS robot's
+//!   topics made spirit's; [`RosRobotPorts`], [`RosSensorPort`]: the simulator as a ROS robot.
 //! - [`DemoSetup`], [`PerceptionSource`]: one set-up for every runner; [`Counters`],
 //!   [`Histogram`], [`realtime_priority`]: what the loops count and how they keep time.
 
@@ -22,11 +23,13 @@ mod perception_source;
 mod recorder_node;
 mod replay;
 mod ros2_link;
+mod ros2_robot;
 mod rule_args;
 mod setup;
 mod timing;
 mod workers;
 
+pub use crate::ros2::link::Ros2LinkStats;
 pub use counted::{Counted, Counters};
 pub use live::{DEMO_ROBOT, LiveOptions, free_loopback_port, run_zenoh};
 pub use lockstep::{TICK_NS, run_lockstep};
@@ -40,7 +43,8 @@ pub use perception_source::{
 };
 pub use recorder_node::{RECORDER_QUEUE, RecorderNode, RecorderNodeError};
 pub use replay::{MAX_REPLAY_GAP_SECS, REPLAY_SPEED_RANGE, ReplayOptions, ReplayStats, replay};
-pub use ros2_link::{Ros2Link, Ros2LinkStats};
+pub use ros2_link::Ros2Link;
+pub use ros2_robot::{RosRobotPorts, RosSensorPort, SIM_BASE_FRAME};
 pub use rule_args::{AuthorityRuleArgs, RuleName};
 pub use setup::{DEMO_VOXEL_M, DemoSetup, RunNodes};
 pub use timing::{Histogram, lateness_probe, realtime_priority};

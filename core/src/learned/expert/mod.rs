@@ -72,7 +72,7 @@ pub struct Calibration {
     /// σ_n² per output fitted with γ = 0 (the homoscedastic ablation).
     pub homoscedastic: [AleatoricNoise; OUTPUT_DIM],
     /// The CP baseline's per-output standard deviation (standardised units) at
-    /// [`CP_MISCOVERAGE`].
+    /// [`crate::uncertainty::conformal::CP_MISCOVERAGE`].
     pub conformal_std: [f64; OUTPUT_DIM],
     /// The fixed Σ of RT as a deterministic method: σ_t² (m²) and σ_ω² (rad²).
     pub isotropic: [f64; 2],
