@@ -171,6 +171,15 @@ async fn status_handler(
         "malformed_client_frames": load(&s.refused_frames),
         "samples_received": load(&h.received),
         "samples_dropped": load(&h.dropped),
+        "views_received": load(&s.views),
+        "last_view_xyz_qxyzw": s
+            .last_view
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .map(|p| {
+                let (t, q) = (p.translation.vector, p.rotation.quaternion());
+                [t.x, t.y, t.z, q.i, q.j, q.k, q.w]
+            }),
     });
     (
         [(header::CONTENT_TYPE, "application/json")],

@@ -86,6 +86,11 @@ pub struct SessionStats {
     pub stalled: AtomicU64,
     /// Sessions closed because of a malformed client frame.
     pub refused_frames: AtomicU64,
+    /// View messages (head poses) received.
+    pub views: AtomicU64,
+    /// The newest head pose any client sent (`world_from_head`; for the status page and tests —
+    /// view-dependent decimation is not built yet).
+    pub last_view: std::sync::Mutex<Option<nalgebra::Isometry3<f64>>>,
 }
 
 /// What the client asked for (its hello), capped by the limits.
@@ -212,12 +217,15 @@ async fn read_loop(
                         camera_rate_hz: camera_rate_hz.min(limits.max_camera_rate_hz),
                     });
                 }
-                Ok((
-                    _,
-                    ClientMessage::View { .. }
-                    | ClientMessage::Gesture { .. }
-                    | ClientMessage::Ack { .. },
-                )) => {
+                Ok((_, ClientMessage::View { world_from_head })) => {
+                    // A head pose is for the supervisor's view and never reaches the robot side.
+                    stats.views.fetch_add(1, Ordering::Relaxed);
+                    *stats
+                        .last_view
+                        .lock()
+                        .unwrap_or_else(std::sync::PoisonError::into_inner) = Some(world_from_head);
+                }
+                Ok((_, ClientMessage::Gesture { .. } | ClientMessage::Ack { .. })) => {
                     // View and gesture state and acks are accepted and validated; they are for
                     // the client's own UI and future view-dependent decimation and never reach
                     // the robot side.

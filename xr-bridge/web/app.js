@@ -1,5 +1,6 @@
 // The reference XR client: connects to the bridge that served this page (same origin), draws
-// the scene inline with orbit controls or in `immersive-ar` where the browser offers it, shows
+// the scene inline with orbit controls or in `immersive-ar` / `immersive-vr` where the browser
+// offers them (select re-anchors the scene ahead of the wearer), shows
 // telemetry and the camera, and plays a cue on every authority change. Read-only: it sends only
 // its settings, its head pose and acknowledgements.
 
@@ -132,6 +133,7 @@ function resize() {
 }
 function inlineFrame() {
   if (xrSession || !renderer) return;
+  if (state.xr) state.xr.inlineFrames++;
   resize();
   if (dirtyLines) { renderer.setLines(state.poses, state.ellipsoids, state.telemetry); dirtyLines = false; }
   renderer.gl.bindFramebuffer(renderer.gl.FRAMEBUFFER, null);
@@ -141,51 +143,99 @@ function inlineFrame() {
 }
 requestAnimationFrame(inlineFrame);
 
-// --- immersive AR (HoloLens 2, Quest) ---------------------------------------------------------
-// The robot's world is z-up; WebXR's is y-up. The scene is placed 2 m in front of where the
-// session starts, at 1:1 scale.
-const xrFromWorld = mat4.mul(
-  [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, -1.0, -2.0, 1],
-  [1, 0, 0, 0, 0, 0, -1, 0, 0, 1, 0, 0, 0, 0, 0, 1],
-);
-let xrSession = null, xrSpace = null, lastViewSent = 0;
-async function setupXr() {
-  if (!renderer || !navigator.xr || !(await navigator.xr.isSessionSupported("immersive-ar").catch(() => false))) return;
-  $("enter-ar").hidden = false;
-  $("enter-ar").addEventListener("click", async () => {
-    const session = await navigator.xr.requestSession("immersive-ar", { optionalFeatures: ["local-floor"] });
-    xrSession = session;
-    await renderer.gl.makeXRCompatible();
-    session.updateRenderState({ baseLayer: new XRWebGLLayer(session, renderer.gl) });
-    xrSpace = await session.requestReferenceSpace("local-floor").catch(() => session.requestReferenceSpace("local"));
-    session.addEventListener("end", () => { xrSession = null; requestAnimationFrame(inlineFrame); });
-    session.requestAnimationFrame(xrFrame);
+// --- immersive sessions (HoloLens 2: immersive-ar; Quest: immersive-ar or immersive-vr) -------
+// The robot's world is z-up; WebXR's is y-up. The scene is placed at 1:1 scale with the robot's
+// world origin 2 m in front of the wearer and 1 m below the head, facing the way the head faces
+// (yaw only), when the session starts and again on every select (a controller's trigger, a hand
+// pinch, HoloLens' air tap): "re-anchor here".
+const worldToXrAxes = [1, 0, 0, 0, 0, 0, -1, 0, 0, 1, 0, 0, 0, 0, 0, 1]; // z-up → y-up
+const aheadOfHead = mat4.mul([1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, -1.0, -2.0, 1], worldToXrAxes);
+let xrFromWorld = aheadOfHead, worldFromXr = rigidInverse(aheadOfHead);
+let xrSession = null, xrSpace = null, lastViewSent = 0, anchorPending = false;
+// What the immersive path did, for tests (`window.spirit.xr`).
+state.xr = { mode: null, frames: 0, anchors: 0, anchorInXr: null, headInXr: null, headInWorld: null, views: 0, sessions: 0, ended: 0, inlineFrames: 0 };
+
+/// The inverse of a rigid column-major 4×4 [R t; 0 1]: [Rᵀ −Rᵀt; 0 1].
+function rigidInverse(m) {
+  const o = [m[0], m[4], m[8], 0, m[1], m[5], m[9], 0, m[2], m[6], m[10], 0, 0, 0, 0, 1];
+  for (let r = 0; r < 3; r++) o[12 + r] = -(o[r] * m[12] + o[4 + r] * m[13] + o[8 + r] * m[14]);
+  return o;
+}
+/// The unit quaternion [x, y, z, w] of a column-major rotation (Shepperd's method).
+function matToQuat(m) {
+  const [m00, m10, m20, m01, m11, m21, m02, m12, m22] = [m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]];
+  const tr = m00 + m11 + m22;
+  let q;
+  if (tr > 0) { const s = Math.sqrt(tr + 1) * 2; q = [(m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s, s / 4]; }
+  else if (m00 > m11 && m00 > m22) { const s = Math.sqrt(1 + m00 - m11 - m22) * 2; q = [s / 4, (m01 + m10) / s, (m02 + m20) / s, (m21 - m12) / s]; }
+  else if (m11 > m22) { const s = Math.sqrt(1 + m11 - m00 - m22) * 2; q = [(m01 + m10) / s, s / 4, (m12 + m21) / s, (m02 - m20) / s]; }
+  else { const s = Math.sqrt(1 + m22 - m00 - m11) * 2; q = [(m02 + m20) / s, (m12 + m21) / s, s / 4, (m10 - m01) / s]; }
+  return q;
+}
+/// Places the scene ahead of the head pose `xrFromHead` (column-major), turned by its yaw.
+function anchorAhead(xrFromHead) {
+  const h = xrFromHead, fx = -h[8], fz = -h[10]; // the head's forward (−z) in XR
+  const yaw = Math.hypot(fx, fz) > 1e-6 ? Math.atan2(-fx, -fz) : 0;
+  const c = Math.cos(yaw), s = Math.sin(yaw);
+  const headYaw = [c, 0, -s, 0, 0, 1, 0, 0, s, 0, c, 0, h[12], h[13], h[14], 1];
+  xrFromWorld = mat4.mul(headYaw, aheadOfHead);
+  worldFromXr = rigidInverse(xrFromWorld);
+  state.xr.anchors++;
+  state.xr.anchorInXr = [xrFromWorld[12], xrFromWorld[13], xrFromWorld[14]];
+}
+
+async function enterXr(mode) {
+  const session = await navigator.xr.requestSession(mode, { optionalFeatures: ["local-floor"] });
+  xrSession = session;
+  await renderer.gl.makeXRCompatible();
+  session.updateRenderState({ baseLayer: new XRWebGLLayer(session, renderer.gl) });
+  xrSpace = await session.requestReferenceSpace("local-floor").catch(() => session.requestReferenceSpace("local"));
+  Object.assign(state.xr, { mode, frames: 0, sessions: state.xr.sessions + 1 });
+  anchorPending = true;
+  session.addEventListener("select", () => { anchorPending = true; logLine("re-anchored the scene ahead of you"); });
+  session.addEventListener("end", () => {
+    xrSession = null; state.xr.ended++; state.xr.mode = null;
+    requestAnimationFrame(inlineFrame);
   });
+  session.requestAnimationFrame(xrFrame);
+}
+async function setupXr() {
+  if (!renderer || !navigator.xr) return;
+  for (const [mode, id] of [["immersive-ar", "enter-ar"], ["immersive-vr", "enter-vr"]]) {
+    if (!(await navigator.xr.isSessionSupported(mode).catch(() => false))) continue;
+    $(id).hidden = false;
+    $(id).addEventListener("click", () => enterXr(mode).catch((err) => { state.lastError = `${mode}: ${err}`; }));
+  }
 }
 function xrFrame(time, frame) {
   const session = frame.session;
   session.requestAnimationFrame(xrFrame);
   const pose = frame.getViewerPose(xrSpace);
   if (!pose) return;
+  const xrFromHead = Array.from(pose.transform.matrix);
+  if (anchorPending) { anchorAhead(xrFromHead); anchorPending = false; }
+  state.xr.frames++;
   if (dirtyLines) { renderer.setLines(state.poses, state.ellipsoids, state.telemetry); dirtyLines = false; }
   const layer = session.renderState.baseLayer, gl = renderer.gl;
+  const ar = state.xr.mode === "immersive-ar";
   gl.bindFramebuffer(gl.FRAMEBUFFER, layer.framebuffer);
-  gl.clearColor(0, 0, 0, 0); gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT);
+  // AR: transparent where nothing is drawn (see-through); VR: the inline view's background.
+  if (ar) gl.clearColor(0, 0, 0, 0); else gl.clearColor(0.09, 0.1, 0.12, 1);
+  gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT);
   for (const view of pose.views) {
     const vp = layer.getViewport(view);
     gl.viewport(vp.x, vp.y, vp.width, vp.height);
     const viewProj = mat4.mul(mat4.mul(Array.from(view.projectionMatrix), Array.from(view.transform.inverse.matrix)), xrFromWorld);
-    renderer.draw(viewProj, { clear: false, meshAlpha: 0.35 });
+    renderer.draw(viewProj, { clear: false, meshAlpha: ar ? 0.35 : 1 });
   }
   // Head pose in the robot's world at 10 Hz (for the supervisor's view; never a command).
+  const worldFromHead = mat4.mul(worldFromXr, xrFromHead);
+  state.xr.headInXr = [xrFromHead[12], xrFromHead[13], xrFromHead[14]];
+  state.xr.headInWorld = [worldFromHead[12], worldFromHead[13], worldFromHead[14]];
   if (socket?.readyState === WebSocket.OPEN && time - lastViewSent > 100) {
     lastViewSent = time;
-    const p = pose.transform.position, q = pose.transform.orientation;
-    // xr → world: undo the placement (translate back, then y-up → z-up).
-    const x = p.x, y = p.y + 1.0, z = p.z + 2.0;
-    const s = Math.SQRT1_2; // rotation +90° about x: (x, y, z, w) ⊗
-    const qw = [s * (q.x + q.w), s * (q.y - q.z), s * (q.z + q.y), s * (q.w - q.x)];
-    socket.send(encodeView([x, -z, y], qw));
+    socket.send(encodeView(state.xr.headInWorld, matToQuat(worldFromHead)));
+    state.xr.views++;
   }
 }
 setupXr();

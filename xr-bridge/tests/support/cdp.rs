@@ -44,6 +44,17 @@ impl Chromium {
     /// Starts headless Chromium (software WebGL, the bridge's self-signed certificate accepted)
     /// and opens `url` in a new page.
     pub async fn open(binary: &Path, url: &str, profile: PathBuf) -> Self {
+        Self::open_with_script(binary, url, profile, None).await
+    }
+
+    /// [`Self::open`], with `script` evaluated in the page before any of its own scripts (an
+    /// emulated WebXR runtime, say).
+    pub async fn open_with_script(
+        binary: &Path,
+        url: &str,
+        profile: PathBuf,
+        script: Option<&str>,
+    ) -> Self {
         let _ = std::fs::remove_dir_all(&profile);
         std::fs::create_dir_all(&profile).expect("profile dir");
         let child = Command::new(binary)
@@ -96,7 +107,8 @@ impl Chromium {
             next_id: 0,
             _profile: profile,
         };
-        let target = c.call("Target.createTarget", json!({ "url": url })).await;
+        let first = if script.is_some() { "about:blank" } else { url };
+        let target = c.call("Target.createTarget", json!({ "url": first })).await;
         let target_id = target["targetId"].as_str().expect("targetId").to_string();
         let attached = c
             .call(
@@ -108,7 +120,29 @@ impl Chromium {
             .as_str()
             .expect("sessionId")
             .to_string();
+        if let Some(source) = script {
+            c.call("Page.enable", json!({})).await;
+            c.call(
+                "Page.addScriptToEvaluateOnNewDocument",
+                json!({ "source": source }),
+            )
+            .await;
+            c.call("Page.navigate", json!({ "url": url })).await;
+        }
         c
+    }
+
+    /// Evaluates `expression` as if from a user's click (user activation: what
+    /// `requestSession` and audio want).
+    pub async fn eval_as_user(&mut self, expression: &str) -> Value {
+        let r = self
+            .call(
+                "Runtime.evaluate",
+                json!({ "expression": expression, "returnByValue": true, "userGesture": true,
+                        "awaitPromise": true }),
+            )
+            .await;
+        r["result"]["value"].clone()
     }
 
     async fn call(&mut self, method: &str, params: Value) -> Value {
