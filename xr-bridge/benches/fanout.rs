@@ -24,7 +24,7 @@ use spirit_xr_bridge::protocol::{ClientMessage, Header, Reader};
 use spirit_xr_bridge::scene::BridgeScene;
 use spirit_xr_bridge::server::{ServerState, serve};
 use spirit_xr_bridge::session::{SessionLimits, SessionStats};
-use spirit_xr_bridge::token::Token;
+use spirit_xr_bridge::token::{Token, TokenSet};
 use spirit_xr_bridge::{synthetic, tls};
 use tokio_tungstenite::tungstenite::Message;
 
@@ -145,7 +145,7 @@ fn main() {
     let stats = Arc::new(SessionStats::default());
     let state = ServerState {
         channels: hub.channels(),
-        token: token.clone(),
+        tokens: TokenSet::new(vec![token.clone()]),
         limits: SessionLimits::default(),
         stats: Arc::clone(&stats),
         max_clients: 64,

@@ -20,7 +20,7 @@ use spirit_xr_bridge::scene::BridgeScene;
 use spirit_xr_bridge::server::{ServerState, serve};
 use spirit_xr_bridge::session::{SessionLimits, SessionStats};
 use spirit_xr_bridge::tls;
-use spirit_xr_bridge::token::Token;
+use spirit_xr_bridge::token::{Token, TokenSet};
 
 /// Streams spirit's scene and telemetry to XR clients (HoloLens 2, WebXR browsers).
 #[derive(Debug, Parser)]
@@ -40,8 +40,9 @@ struct Args {
     /// Robot name (`spirit/<robot>/…`).
     #[arg(long, default_value = "demo")]
     robot: String,
-    /// The access token file; generated (random, 0600) on first run if missing.
-    /// [default: STATE_DIR/token]
+    /// The access token file: one token per line (`#` comments); one is generated (random, 0600)
+    /// on first run if missing. SIGHUP re-reads it: add a line to rotate, remove one to revoke
+    /// (its sessions are closed). [default: STATE_DIR/token]
     #[arg(long, value_name = "FILE")]
     token_file: Option<PathBuf>,
     /// TLS certificate chain (PEM); without it a self-signed one is generated in STATE_DIR.
@@ -143,7 +144,8 @@ fn main() -> anyhow::Result<()> {
         config
     };
     let token_path = args.token_file.clone().unwrap_or_else(|| dir.join("token"));
-    let (token, created) = Token::load_or_generate(&token_path).map_err(anyhow::Error::msg)?;
+    let (tokens, created) = Token::load_or_generate(&token_path).map_err(anyhow::Error::msg)?;
+    let tokens = TokenSet::new(tokens);
     if created {
         eprintln!("generated an access token in {}", token_path.display());
     }
@@ -181,7 +183,7 @@ fn main() -> anyhow::Result<()> {
 
     let state = ServerState {
         channels: hub.channels(),
-        token: token.clone(),
+        tokens: tokens.clone(),
         limits: SessionLimits {
             max_point_budget: args.max_points,
             max_cloud_rate_hz: args.max_cloud_rate,
@@ -204,8 +206,21 @@ fn main() -> anyhow::Result<()> {
         println!(
             "serving https://{host}:{}/#token={}",
             local.port(),
-            token.as_str()
+            tokens.first().map(|t| t.as_str().to_string()).unwrap_or_default()
         );
+        // SIGHUP re-reads the token file: rotation (a second line) and revocation (a line
+        // removed: its sessions are closed) without a restart.
+        let mut hangup = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::hangup())
+            .context("installing the SIGHUP handler")?;
+        let reload_path = token_path.clone();
+        tokio::spawn(async move {
+            while hangup.recv().await.is_some() {
+                match tokens.reload(&reload_path) {
+                    Ok(n) => tracing::info!(tokens = n, path = %reload_path.display(), "token file reloaded"),
+                    Err(e) => tracing::warn!(error = %e, "token file not reloaded; the tokens in force stay"),
+                }
+            }
+        });
         let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
         let server = tokio::spawn(serve(listener, tls_config, state, stop_rx));
         tokio::signal::ctrl_c()

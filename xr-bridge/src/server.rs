@@ -24,7 +24,7 @@ use tower_service::Service;
 use crate::hub::Channels;
 use crate::protocol::MAX_CLIENT_FRAME;
 use crate::session::{self, SessionLimits, SessionStats};
-use crate::token::Token;
+use crate::token::TokenSet;
 
 /// How long a client may take for the TLS handshake.
 const HANDSHAKE_TIMEOUT: Duration = Duration::from_secs(10);
@@ -37,8 +37,8 @@ const SEND_BUFFER_BYTES: usize = 256 * 1024;
 pub struct ServerState {
     /// The hub's channels.
     pub channels: Arc<Channels>,
-    /// The access token.
-    pub token: Token,
+    /// The access tokens in force (reloaded on SIGHUP by the binary).
+    pub tokens: TokenSet,
     /// Per-client limits.
     pub limits: SessionLimits,
     /// Counters over all sessions.
@@ -123,10 +123,11 @@ async fn ws_handler(
     headers: HeaderMap,
     ws: WebSocketUpgrade,
 ) -> Response {
-    if !presented_token(&query, &headers).is_some_and(|t| state.token.matches(t)) {
+    let Some(token) = presented_token(&query, &headers).and_then(|t| state.tokens.matching(t))
+    else {
         tracing::warn!(%peer, "refused a WebSocket without the right token");
         return (StatusCode::UNAUTHORIZED, "missing or wrong token").into_response();
-    }
+    };
     if state.stats.open.load(Ordering::Relaxed) >= state.max_clients {
         tracing::warn!(%peer, max = state.max_clients, "refused a client: too many");
         return (StatusCode::SERVICE_UNAVAILABLE, "too many clients").into_response();
@@ -144,6 +145,7 @@ async fn ws_handler(
                 state.channels,
                 state.limits,
                 state.stats,
+                (state.tokens, token),
             )
         })
 }
@@ -153,7 +155,10 @@ async fn status_handler(
     Query(query): Query<HashMap<String, String>>,
     headers: HeaderMap,
 ) -> Response {
-    if !presented_token(&query, &headers).is_some_and(|t| state.token.matches(t)) {
+    if presented_token(&query, &headers)
+        .and_then(|t| state.tokens.matching(t))
+        .is_none()
+    {
         return (StatusCode::UNAUTHORIZED, "missing or wrong token").into_response();
     }
     let s = &state.stats;
@@ -172,6 +177,8 @@ async fn status_handler(
         "samples_received": load(&h.received),
         "samples_dropped": load(&h.dropped),
         "views_received": load(&s.views),
+        "tokens_in_force": state.tokens.len(),
+        "sessions_revoked": load(&s.revoked),
         "last_view_xyz_qxyzw": s
             .last_view
             .lock()

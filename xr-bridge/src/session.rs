@@ -88,6 +88,8 @@ pub struct SessionStats {
     pub refused_frames: AtomicU64,
     /// View messages (head poses) received.
     pub views: AtomicU64,
+    /// Sessions closed because their token was revoked.
+    pub revoked: AtomicU64,
     /// The newest head pose any client sent (`world_from_head`; for the status page and tests —
     /// view-dependent decimation is not built yet).
     pub last_view: std::sync::Mutex<Option<nalgebra::Isometry3<f64>>>,
@@ -115,6 +117,7 @@ pub async fn run(
     channels: Arc<Channels>,
     limits: SessionLimits,
     stats: Arc<SessionStats>,
+    (tokens, token): (crate::token::TokenSet, crate::token::Token),
 ) {
     stats.opened.fetch_add(1, Ordering::Relaxed);
     // Counted open until this future is dropped, however it ends (a panic in the session's
@@ -128,6 +131,24 @@ pub async fn run(
     };
     let (settings_tx, settings_rx) = watch::channel(initial);
     let (close_tx, close_rx) = mpsc::channel(1);
+    // A reload that no longer holds this session's token closes it.
+    let revocation = {
+        let (close, stats, mut changes) = (close_tx.clone(), Arc::clone(&stats), tokens.changes());
+        tokio::spawn(async move {
+            while changes.changed().await.is_ok() {
+                if !tokens.holds(&token) {
+                    stats.revoked.fetch_add(1, Ordering::Relaxed);
+                    let _ = close
+                        .send(Close {
+                            code: 1008,
+                            reason: "token revoked".into(),
+                        })
+                        .await;
+                    break;
+                }
+            }
+        })
+    };
     let reader = tokio::spawn(read_loop(
         stream,
         peer.clone(),
@@ -146,6 +167,7 @@ pub async fn run(
     .run(settings_rx, close_rx)
     .await;
     reader.abort();
+    revocation.abort();
     match outcome {
         Ok(reason) => tracing::info!(%peer, %reason, "client session ended"),
         Err(reason) => tracing::warn!(%peer, %reason, "client session closed"),

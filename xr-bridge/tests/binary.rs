@@ -1,6 +1,6 @@
 //! The `spirit-xr-bridge` binary itself: first run generates the certificate and token in the
-//! state folder and prints the URL; a second run reuses both; `/status` needs the token; bad
-//! flags and bad files are errors that name them.
+//! state folder and prints the URL; a second run reuses both; `/status` needs the token; SIGHUP
+//! rotates the token file in; bad flags and bad files are errors that name them.
 
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
@@ -142,7 +142,35 @@ async fn first_run_generates_identity_and_a_second_run_reuses_it() {
     let (bridge, url2) = start(&args);
     assert_eq!(url2, url);
     assert_eq!(std::fs::read(state.join("cert.pem")).expect("cert"), cert);
+    // SIGHUP re-reads the token file: the old token revoked, the new one in force, no restart.
+    let rotated = "0123456789abcdef-rotated";
+    std::fs::write(state.join("token"), format!("{rotated}\n")).expect("token file");
+    let hup = Command::new("kill")
+        .args(["-HUP", &bridge.0.id().to_string()])
+        .status()
+        .expect("kill runs");
+    assert!(hup.success());
+    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    loop {
+        let (status, body) = get(port, &cert, &format!("/status?token={rotated}")).await;
+        if status.contains("200") {
+            let s: serde_json::Value = serde_json::from_str(&body).expect("status JSON");
+            assert_eq!(s["tokens_in_force"], 1, "{body}");
+            break;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "SIGHUP did not reload: {status}"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    let (status, _) = get(port, &cert, &format!("/status?token={token}")).await;
+    assert!(
+        status.contains("401"),
+        "the revoked token still works: {status}"
+    );
     drop(bridge);
+    std::fs::write(state.join("token"), format!("{token}\n")).expect("token file");
 
     // Bad input: named errors, non-zero exit.
     let fails = |extra: &[&str]| {

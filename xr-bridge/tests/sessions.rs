@@ -133,6 +133,81 @@ async fn a_wrong_or_missing_token_is_refused() {
     let _ok = bridge.client().await;
 }
 
+/// Rotation and revocation without a restart: the token file gains a second line (both work),
+/// then loses the first (its open session is closed with 1008 "token revoked", new connections
+/// with it are refused); a file that no longer reads keeps the tokens in force.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn tokens_rotate_and_revoke_on_reload() {
+    use spirit_xr_bridge::token::Token;
+    let bridge = TestBridge::start("rotate", SessionLimits::default()).await;
+    let file = bridge.dir.join("tokens");
+    let (old, new) = (bridge.token.clone(), Token::generate().as_str().to_string());
+    std::fs::write(&file, format!("{old}\n# rotating: the new one\n{new}\n")).expect("file");
+    assert_eq!(bridge.tokens.reload(&file), Ok(2));
+    let mut with_old = bridge.client().await;
+    client::send(&mut with_old, &hello(1000, 10.0))
+        .await
+        .expect("send");
+    let mut with_new = client::connect(bridge.addr, "localhost", &bridge.cert_pem, &new)
+        .await
+        .expect("the new token works beside the old");
+    client::send(&mut with_new, &hello(1000, 10.0))
+        .await
+        .expect("send");
+    for c in [&mut with_old, &mut with_new] {
+        until(c, 5 * SECOND, "hello", |_, m| {
+            matches!(m, ServerMessage::Hello(_)).then_some(())
+        })
+        .await;
+    }
+    // A broken file is refused and changes nothing.
+    std::fs::write(&file, "short\n").expect("file");
+    let e = bridge.tokens.reload(&file).expect_err("a bad line");
+    assert!(e.contains("line 1"), "{e}");
+    std::fs::write(&file, "# nothing\n").expect("file");
+    assert!(bridge.tokens.reload(&file).is_err(), "an empty file");
+    assert_eq!(bridge.tokens.len(), 2);
+    // Revoke the old one.
+    std::fs::write(&file, format!("{new}\n")).expect("file");
+    assert_eq!(bridge.tokens.reload(&file), Ok(1));
+    let closed = tokio::time::timeout(5 * SECOND, async {
+        loop {
+            if let Err(e) = client::recv(&mut with_old).await {
+                return e;
+            }
+        }
+    })
+    .await
+    .expect("the revoked session is closed");
+    assert!(
+        matches!(&closed, ClientError::Closed { code: 1008, reason } if reason.contains("revoked")),
+        "{closed}"
+    );
+    assert_eq!(bridge.stats.revoked.load(Ordering::Relaxed), 1);
+    let e = client::connect(bridge.addr, "localhost", &bridge.cert_pem, &old)
+        .await
+        .expect_err("the revoked token is refused");
+    assert!(
+        matches!(&e, ClientError::Handshake(s) if s.contains("401")),
+        "{e}"
+    );
+    // The session with the new token goes on.
+    bridge.hub.push(synthetic::authority_sample(
+        "demo",
+        wall_clock_ns(),
+        0.5,
+        0.01,
+        0.05,
+    ));
+    until(
+        &mut with_new,
+        5 * SECOND,
+        "telemetry after the revocation",
+        |_, m| matches!(m, ServerMessage::Telemetry(_)).then_some(()),
+    )
+    .await;
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn malformed_client_frames_close_the_connection_with_a_reason() {
     let bridge = TestBridge::start("malformed", SessionLimits::default()).await;

@@ -17,7 +17,7 @@ use spirit_xr_bridge::scene::BridgeScene;
 use spirit_xr_bridge::server::{ServerState, serve};
 use spirit_xr_bridge::session::{SessionLimits, SessionStats};
 use spirit_xr_bridge::tls;
-use spirit_xr_bridge::token::Token;
+use spirit_xr_bridge::token::{Token, TokenSet};
 use tokio::sync::watch;
 
 pub struct TestBridge {
@@ -25,6 +25,8 @@ pub struct TestBridge {
     pub cert_pem: Vec<u8>,
     pub cert_path: PathBuf,
     pub token: String,
+    /// The tokens in force (a test may rotate or revoke them).
+    pub tokens: TokenSet,
     pub hub: Hub,
     pub stats: Arc<SessionStats>,
     pub dir: PathBuf,
@@ -44,13 +46,14 @@ impl TestBridge {
         assert!(created);
         let cert_pem = std::fs::read(&cert_path).expect("cert");
         let token = Token::generate();
+        let tokens = TokenSet::new(vec![token.clone()]);
         let twin = DigitalTwin::mockup().expect("twin");
         let hub =
             Hub::start("demo", BridgeScene::new(&twin, 3.0).expect("scene"), None).expect("hub");
         let stats = Arc::new(SessionStats::default());
         let state = ServerState {
             channels: hub.channels(),
-            token: token.clone(),
+            tokens: tokens.clone(),
             limits,
             stats: Arc::clone(&stats),
             max_clients: 64,
@@ -66,6 +69,7 @@ impl TestBridge {
             cert_pem,
             cert_path,
             token: token.as_str().to_string(),
+            tokens,
             hub,
             stats,
             dir,
