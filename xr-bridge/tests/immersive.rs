@@ -9,46 +9,13 @@
 
 mod support;
 
-use std::process::Command;
 use std::time::{Duration, Instant};
 
 use spirit_core::net::wall_clock_ns;
 use spirit_xr_bridge::session::SessionLimits;
 use spirit_xr_bridge::synthetic;
-use support::TestBridge;
 use support::cdp::{self, Chromium};
-
-/// The emulator's npm package, installed once (the registry is reachable from CI).
-fn iwer_bundle() -> String {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/xr-emulator");
-    let bundle = dir.join("node_modules/iwer/build/iwer.min.js");
-    if !bundle.exists() {
-        let status = Command::new("npm")
-            .args(["ci", "--no-audit", "--no-fund"])
-            .current_dir(&dir)
-            .status()
-            .expect("npm is installed (Node.js 18+)");
-        assert!(status.success(), "npm ci in {} failed", dir.display());
-    }
-    std::fs::read_to_string(&bundle).expect("iwer's UMD bundle")
-}
-
-/// Waits until `expression` (JavaScript) is true in the page.
-async fn wait_for(page: &mut Chromium, expression: &str, what: &str, timeout: Duration) {
-    let deadline = Instant::now() + timeout;
-    loop {
-        if page.eval(expression).await == serde_json::Value::Bool(true) {
-            return;
-        }
-        assert!(
-            Instant::now() < deadline,
-            "{what}: {}",
-            page.eval("JSON.stringify({xr: window.spirit && window.spirit.xr, err: window.spirit && window.spirit.lastError})")
-                .await
-        );
-        tokio::time::sleep(Duration::from_millis(100)).await;
-    }
-}
+use support::{TestBridge, iwer_bundle, wait_for};
 
 fn xyz(v: &serde_json::Value) -> [f64; 3] {
     let f = |i: usize| v[i].as_f64().unwrap_or(f64::NAN);

@@ -21,7 +21,7 @@ const settings = {
 const state = {
   connected: false, hello: null, telemetry: null, poses: {}, ellipsoids: null,
   cloudPoints: 0, cloudTotal: 0, clouds: 0, cameraFrames: 0, camera: null, messages: 0, events: [], notices: [], degraded: null,
-  lastError: null, close: null,
+  lastError: null, close: null, cloudTimes: [],
 };
 window.spirit = state;
 
@@ -92,16 +92,24 @@ function connect() {
   };
   socket.onmessage = (e) => {
     let m;
+    const t0 = performance.now();
     try { m = decodeServer(e.data); } catch (err) { state.lastError = String(err); $("link").textContent = `bad message: ${err}`; return; }
+    const decodeMs = performance.now() - t0;
     state.messages++;
     switch (m.kind) {
       case "hello": state.hello = m; $("robot").textContent = m.robot; break;
       case "mesh": renderer?.setMesh(m.vertices, m.triangles); break;
-      case "cloud":
-        renderer?.setCloud(m); state.cloudPoints = m.count; state.cloudTotal = m.totalPoints; state.clouds++;
+      case "cloud": {
+        const t1 = performance.now();
+        renderer?.setCloud(m);
+        // [points, decode ms, upload ms] of the last 100 clouds (the page benchmark reads them).
+        state.cloudTimes.push([m.count, decodeMs, performance.now() - t1]);
+        if (state.cloudTimes.length > 100) state.cloudTimes.shift();
+        state.cloudPoints = m.count; state.cloudTotal = m.totalPoints; state.clouds++;
         $("points").textContent = `${m.count} of ${m.totalPoints}`;
         if (state.clouds % 30 === 0) socket.send(encodeAck(m.seq));
         break;
+      }
       case "poses": state.poses = m.poses; dirtyLines = true; break;
       case "ellipsoids": state.ellipsoids = m; dirtyLines = true; break;
       case "telemetry": state.telemetry = m; showTelemetry(m); dirtyLines = true; break;
@@ -153,7 +161,7 @@ const aheadOfHead = mat4.mul([1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, -1.0, -2.0,
 let xrFromWorld = aheadOfHead, worldFromXr = rigidInverse(aheadOfHead);
 let xrSession = null, xrSpace = null, lastViewSent = 0, anchorPending = false;
 // What the immersive path did, for tests (`window.spirit.xr`).
-state.xr = { mode: null, frames: 0, anchors: 0, anchorInXr: null, headInXr: null, headInWorld: null, views: 0, sessions: 0, ended: 0, inlineFrames: 0 };
+state.xr = { mode: null, frames: 0, anchors: 0, anchorInXr: null, headInXr: null, headInWorld: null, views: 0, sessions: 0, ended: 0, inlineFrames: 0, measure: false, frameMs: [] };
 
 /// The inverse of a rigid column-major 4×4 [R t; 0 1]: [Rᵀ −Rᵀt; 0 1].
 function rigidInverse(m) {
@@ -208,6 +216,7 @@ async function setupXr() {
   }
 }
 function xrFrame(time, frame) {
+  const started = performance.now();
   const session = frame.session;
   session.requestAnimationFrame(xrFrame);
   const pose = frame.getViewerPose(xrSpace);
@@ -227,6 +236,12 @@ function xrFrame(time, frame) {
     gl.viewport(vp.x, vp.y, vp.width, vp.height);
     const viewProj = mat4.mul(mat4.mul(Array.from(view.projectionMatrix), Array.from(view.transform.inverse.matrix)), xrFromWorld);
     renderer.draw(viewProj, { clear: false, meshAlpha: ar ? 0.35 : 1 });
+  }
+  // The page benchmark sets `measure`: the frame's whole cost, GPU (software here) included.
+  if (state.xr.measure) {
+    gl.finish();
+    state.xr.frameMs.push(performance.now() - started);
+    if (state.xr.frameMs.length > 1000) state.xr.frameMs.shift();
   }
   // Head pose in the robot's world at 10 Hz (for the supervisor's view; never a command).
   const worldFromHead = mat4.mul(worldFromXr, xrFromHead);

@@ -1,7 +1,6 @@
 // A small WebGL2 renderer for the XR client: the twin mesh, the live cloud, pose axes and the
 // covariance glyphs. World frame is the robot's (z up, metres). No dependencies.
 
-import { rgb565 } from "./protocol.js";
 
 const VS = `#version 300 es
 uniform mat4 u_mvp; uniform float u_size;
@@ -114,19 +113,33 @@ export class Renderer {
 
   /// A decoded cloud message → world-frame points (dequantised, placed, coloured).
   setCloud(m) {
+    // Dequantise and move into the world in one allocation-free pass (a 50k-point cloud every
+    // frame period: per-point arrays cost ~10 ms here, this loop ~1 ms).
     const n = m.count, out = new Float32Array(3 * n), col = new Float32Array(3 * n);
-    const q = m.worldFromCloud.rotation, t = m.worldFromCloud.position;
+    const [qx, qy, qz, qw] = m.worldFromCloud.rotation, [tx, ty, tz] = m.worldFromCloud.position;
+    const sx = m.extent[0] / 65535, sy = m.extent[1] / 65535, sz = m.extent[2] / 65535;
+    const [mx, my, mz] = m.min, pos = m.positions;
     let zmin = Infinity, zmax = -Infinity;
-    for (let i = 0; i < n; i++) {
-      const p = [0, 1, 2].map((a) => m.min[a] + (m.positions[3 * i + a] / 65535) * m.extent[a]);
-      const w = rotate(q, p);
-      out[3 * i] = w[0] + t[0]; out[3 * i + 1] = w[1] + t[1]; out[3 * i + 2] = w[2] + t[2];
-      zmin = Math.min(zmin, out[3 * i + 2]); zmax = Math.max(zmax, out[3 * i + 2]);
+    for (let i = 0, k = 0; i < n; i++, k += 3) {
+      const px = mx + pos[k] * sx, py = my + pos[k + 1] * sy, pz = mz + pos[k + 2] * sz;
+      // v' = v + w·t + q×t with t = 2 q×v (the rotation `rotate` does, inlined).
+      const cx = 2 * (qy * pz - qz * py), cy = 2 * (qz * px - qx * pz), cz = 2 * (qx * py - qy * px);
+      const wx = px + qw * cx + (qy * cz - qz * cy) + tx;
+      const wy = py + qw * cy + (qz * cx - qx * cz) + ty;
+      const wz = pz + qw * cz + (qx * cy - qy * cx) + tz;
+      out[k] = wx; out[k + 1] = wy; out[k + 2] = wz;
+      if (wz < zmin) zmin = wz;
+      if (wz > zmax) zmax = wz;
     }
-    for (let i = 0; i < n; i++) {
-      if (m.colours) { col.set(rgb565(m.colours[i]), 3 * i); continue; }
-      const s = (out[3 * i + 2] - zmin) / Math.max(zmax - zmin, 1e-6);
-      col.set([0.25 + 0.7 * s, 0.55 + 0.35 * (1 - Math.abs(2 * s - 1)), 1.0 - 0.7 * s], 3 * i);
+    const colours = m.colours, span = Math.max(zmax - zmin, 1e-6);
+    for (let i = 0, k = 0; i < n; i++, k += 3) {
+      if (colours) {
+        const c = colours[i];
+        col[k] = ((c >> 11) & 0x1f) / 31; col[k + 1] = ((c >> 5) & 0x3f) / 63; col[k + 2] = (c & 0x1f) / 31;
+        continue;
+      }
+      const s = (out[k + 2] - zmin) / span;
+      col[k] = 0.25 + 0.7 * s; col[k + 1] = 0.55 + 0.35 * (1 - Math.abs(2 * s - 1)); col[k + 2] = 1.0 - 0.7 * s;
     }
     this.cloud.set(out, col);
   }

@@ -450,10 +450,23 @@ impl RosIngest {
         })
     }
 
-    /// A `sensor_msgs/PointCloud2`: the cloud in the sensor frame, with the decoder's counts.
-    /// Refused when its frame does not resolve to the world at its stamp.
+    /// A `sensor_msgs/PointCloud2`: the cloud in the sensor frame, with the decoder's counts
+    /// ([`Self::decode_cloud`] then [`Self::place_cloud`]).
     pub fn on_cloud(&mut self, payload: &[u8]) -> Result<(PointCloud, CloudCounts), IngestError> {
-        let (cloud, counts) = decode_point_cloud2(payload)?;
+        let (mut cloud, counts) = Self::decode_cloud(payload)?;
+        self.place_cloud(&mut cloud)?;
+        Ok((cloud, counts))
+    }
+
+    /// Decodes a `sensor_msgs/PointCloud2` (its own frame and stamp).
+    pub fn decode_cloud(payload: &[u8]) -> Result<(PointCloud, CloudCounts), IngestError> {
+        Ok(decode_point_cloud2(payload)?)
+    }
+
+    /// Moves the decoded `cloud` into the sensor frame. Refused, the cloud untouched, when its
+    /// frame does not resolve to the world at its stamp (a caller may hold it until TF arrives:
+    /// [`IngestError::waits_for_tf`]).
+    pub fn place_cloud(&self, cloud: &mut PointCloud) -> Result<(), IngestError> {
         let stamp = cloud.stamp_ns();
         self.tf
             .lookup(&self.world_frame, cloud.frame_id(), stamp)
@@ -462,7 +475,7 @@ impl RosIngest {
                 cause,
             })?;
         if cloud.frame_id() == self.config.sensor_frame {
-            return Ok((cloud, counts));
+            return Ok(());
         }
         let sensor_from_cloud = self
             .tf
@@ -476,8 +489,8 @@ impl RosIngest {
             .iter()
             .map(|p| sensor_from_cloud * p)
             .collect();
-        let moved = PointCloud::new(self.config.sensor_frame.clone(), points).with_stamp_ns(stamp);
-        Ok((moved, counts))
+        *cloud = PointCloud::new(self.config.sensor_frame.clone(), points).with_stamp_ns(stamp);
+        Ok(())
     }
 
     /// A `std_msgs/String` task mode. A name that is none of spirit's clears the mode (doubt:

@@ -20,6 +20,7 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use super::lock;
+use crate::cloud::PointCloud;
 use crate::msg::cloud::cloud_to_foxglove;
 use crate::msg::convert::{haptic_state_to_wire, pedal_to_wire, robot_state_to_wire};
 use crate::msg::v1;
@@ -30,6 +31,7 @@ use crate::net::{
 use crate::ros2::ingest::{IngestError, Inlet, RosIngest, SubscribeTopics};
 use crate::ros2::key::Qos;
 use crate::ros2::link::{AuthorityGate, Outlet, Ros2Config, Ros2LinkStats, to_ros};
+use crate::ros2::msgs::CloudCounts;
 use crate::viewer::{Decoded, decode};
 
 /// Samples queued between zenoh's callback and the link's thread.
@@ -234,10 +236,10 @@ impl Inbound {
             .spawn(move || {
                 let mut pedal_heard = false;
                 let mut last_pedal: Option<(i64, v1::PedalRequest, bool)> = None;
-                // A cloud whose sensor pose has not arrived yet, retried as TF comes, until its
-                // deadline (tf2's message filter does the same).
-                let mut waiting: Option<(Ros2Sample, i64)> = None;
-                let count = |inlet: Inlet, outcome: Result<Vec<(&'static str, usize)>, InboundError>| {
+                // A decoded cloud whose sensor pose has not arrived yet, placed again as TF comes,
+                // until its deadline (tf2's message filter does the same).
+                let mut waiting: Option<Waiting> = None;
+                let count = |inlet: Inlet, outcome: Outcome| {
                     let mut st = lock(&stats);
                     match outcome {
                         Ok(made) => {
@@ -262,40 +264,39 @@ impl Inbound {
                         Ok((inlet, topic, sample)) => {
                             pedal_heard |= inlet == Inlet::Pedal;
                             *lock(&stats).received.entry(topic).or_insert(0) += 1;
-                            let outcome = ingest_one(&mut ingest, &natives, inlet, &sample);
-                            match outcome {
-                                Err(e) if inlet == Inlet::Points && e.waits_for_tf() => {
-                                    if waiting.is_some() {
-                                        count(inlet, Err(InboundError::Superseded));
+                            if inlet == Inlet::Points {
+                                match decode_points(&sample) {
+                                    Ok((cloud, counts)) => {
+                                        let w = Waiting {
+                                            cloud,
+                                            non_finite: counts.non_finite,
+                                            deadline_ns: sample.received_ns + CLOUD_TF_WAIT_NS,
+                                        };
+                                        if let Some(w) = place(&ingest, &natives, w, false, &count)
+                                        {
+                                            if waiting.is_some() {
+                                                count(inlet, Err(InboundError::Superseded));
+                                            }
+                                            waiting = Some(w);
+                                        }
                                     }
-                                    let deadline = sample.received_ns + CLOUD_TF_WAIT_NS;
-                                    waiting = Some((sample, deadline));
+                                    Err(e) => count(inlet, Err(e)),
                                 }
-                                outcome => count(inlet, outcome),
+                            } else {
+                                count(inlet, ingest_one(&mut ingest, &natives, inlet, &sample));
                             }
                             if matches!(inlet, Inlet::Tf | Inlet::TfStatic)
-                                && let Some((cloud, deadline)) = waiting.take()
+                                && let Some(w) = waiting.take()
                             {
-                                match ingest_one(&mut ingest, &natives, Inlet::Points, &cloud) {
-                                    Err(e) if e.waits_for_tf() && wall_clock_ns() < deadline => {
-                                        waiting = Some((cloud, deadline));
-                                    }
-                                    outcome => count(Inlet::Points, outcome),
-                                }
+                                waiting = place(&ingest, &natives, w, false, &count);
                             }
                         }
                         Err(RecvTimeoutError::Timeout) => {}
                         Err(RecvTimeoutError::Disconnected) => break,
                     }
-                    if let Some((cloud, deadline)) = waiting.take() {
-                        if wall_clock_ns() >= deadline {
-                            count(
-                                Inlet::Points,
-                                ingest_one(&mut ingest, &natives, Inlet::Points, &cloud),
-                            );
-                        } else {
-                            waiting = Some((cloud, deadline));
-                        }
+                    if let Some(w) = waiting.take() {
+                        let expired = wall_clock_ns() >= w.deadline_ns;
+                        waiting = place(&ingest, &natives, w, expired, &count);
                     }
                     if has_pedal && pedal_heard {
                         let now = wall_clock_ns();
@@ -331,7 +332,7 @@ fn ingest_one(
     natives: &Natives,
     inlet: Inlet,
     sample: &Ros2Sample,
-) -> Result<Vec<(&'static str, usize)>, InboundError> {
+) -> Outcome {
     if let Err(e) = &sample.attachment {
         return Err(InboundError::Attachment(e.to_string()));
     }
@@ -340,14 +341,8 @@ fn ingest_one(
         tracing::warn!(error = %e, "ros2 ingest: publish failed");
     };
     match inlet {
-        Inlet::Points => {
-            let (cloud, counts) = ingest.on_cloud(bytes)?;
-            natives
-                .points
-                .put(&cloud_to_foxglove(&cloud))
-                .unwrap_or_else(put_failed);
-            return Ok(vec![(Topic::SensorPoints.suffix(), counts.non_finite)]);
-        }
+        // Clouds go through `decode_points` and `place` (they may wait for TF).
+        Inlet::Points => {}
         Inlet::Tf | Inlet::TfStatic => {
             if let Some(robot) = ingest.on_tf(bytes, inlet == Inlet::TfStatic)? {
                 natives
@@ -373,6 +368,54 @@ fn ingest_one(
     Ok(Vec::new())
 }
 
+/// The spirit topics one ROS message made (suffix, non-finite points dropped), or why it was
+/// refused.
+type Outcome = Result<Vec<(&'static str, usize)>, InboundError>;
+
+/// A decoded cloud waiting for its transform.
+struct Waiting {
+    cloud: PointCloud,
+    non_finite: usize,
+    deadline_ns: i64,
+}
+
+/// A ROS cloud's bytes decoded (attachment first, as every sample).
+fn decode_points(sample: &Ros2Sample) -> Result<(PointCloud, CloudCounts), InboundError> {
+    if let Err(e) = &sample.attachment {
+        return Err(InboundError::Attachment(e.to_string()));
+    }
+    Ok(RosIngest::decode_cloud(&sample.payload)?)
+}
+
+/// Places `w` in the sensor frame and publishes it; gives it back to wait longer when TF has not
+/// reached it yet and `give_up` is false; otherwise counts the outcome.
+fn place(
+    ingest: &RosIngest,
+    natives: &Natives,
+    w: Waiting,
+    give_up: bool,
+    count: &dyn Fn(Inlet, Outcome),
+) -> Option<Waiting> {
+    let mut w = w;
+    match ingest.place_cloud(&mut w.cloud) {
+        Ok(()) => {
+            if let Err(e) = natives.points.put(&cloud_to_foxglove(&w.cloud)) {
+                tracing::warn!(error = %e, "ros2 ingest: publish failed");
+            }
+            count(
+                Inlet::Points,
+                Ok(vec![(Topic::SensorPoints.suffix(), w.non_finite)]),
+            );
+            None
+        }
+        Err(e) if e.waits_for_tf() && !give_up => Some(w),
+        Err(e) => {
+            count(Inlet::Points, Err(e.into()));
+            None
+        }
+    }
+}
+
 /// How long a cloud waits for TF to reach its stamp before it is refused (ns).
 const CLOUD_TF_WAIT_NS: i64 = 200_000_000;
 
@@ -391,10 +434,6 @@ enum InboundError {
 }
 
 impl InboundError {
-    fn waits_for_tf(&self) -> bool {
-        matches!(self, Self::Ingest(e) if e.waits_for_tf())
-    }
-
     fn cause(&self) -> &'static str {
         match self {
             Self::Attachment(_) => "attachment",

@@ -7,7 +7,7 @@ pub mod cdp;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use spirit_core::twin::DigitalTwin;
 use spirit_xr_bridge::client::{self, ClientSocket};
@@ -101,4 +101,36 @@ pub async fn until<T>(
     })
     .await
     .unwrap_or_else(|_| panic!("timed out waiting for {what}"))
+}
+
+/// The emulator's npm package, installed once (the registry is reachable from CI).
+pub fn iwer_bundle() -> String {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/xr-emulator");
+    let bundle = dir.join("node_modules/iwer/build/iwer.min.js");
+    if !bundle.exists() {
+        let status = std::process::Command::new("npm")
+            .args(["ci", "--no-audit", "--no-fund"])
+            .current_dir(&dir)
+            .status()
+            .expect("npm is installed (Node.js 18+)");
+        assert!(status.success(), "npm ci in {} failed", dir.display());
+    }
+    std::fs::read_to_string(&bundle).expect("iwer's UMD bundle")
+}
+
+/// Waits until `expression` (JavaScript) is true in the page.
+pub async fn wait_for(page: &mut cdp::Chromium, expression: &str, what: &str, timeout: Duration) {
+    let deadline = Instant::now() + timeout;
+    loop {
+        if page.eval(expression).await == serde_json::Value::Bool(true) {
+            return;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "{what}: {}",
+            page.eval("JSON.stringify({xr: window.spirit && window.spirit.xr, err: window.spirit && window.spirit.lastError})")
+                .await
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
 }

@@ -1,0 +1,167 @@
+//! The WebXR page's own costs, measured in headless Chromium (issue #18's page benchmark):
+//! decoding a cloud message and uploading it (per 50k points, the current coding), and the whole
+//! XR frame (draw + `gl.finish`, SwiftShader's software GPU included) with 100k points in an
+//! emulated `immersive-vr` session (Meta's `iwer`, an emulated Quest 3).
+//!
+//! `cargo bench -p spirit-xr-bridge --bench page` (needs chromium: `scripts/setup-headless.sh`,
+//! and npm for the emulator). Figures: BENCHMARKS.md, issue #18.
+
+#[path = "../tests/support/mod.rs"]
+mod support;
+
+use std::time::Duration;
+
+use spirit_core::net::wall_clock_ns;
+use spirit_xr_bridge::session::SessionLimits;
+use spirit_xr_bridge::synthetic;
+use support::cdp::{self, Chromium};
+use support::{TestBridge, iwer_bundle, wait_for};
+
+/// (p50, p99, max) of `v`.
+fn quantiles(mut v: Vec<f64>) -> (f64, f64, f64) {
+    v.sort_by(f64::total_cmp);
+    let at = |q: f64| {
+        v.get(((v.len() as f64 - 1.0) * q).round() as usize)
+            .copied()
+            .unwrap_or(f64::NAN)
+    };
+    (at(0.5), at(0.99), at(1.0))
+}
+
+fn numbers(v: &serde_json::Value) -> Vec<f64> {
+    v.as_array()
+        .map(|a| a.iter().filter_map(serde_json::Value::as_f64).collect())
+        .unwrap_or_default()
+}
+
+/// Feeds robot, authority and `points`-point clouds at 10 Hz until aborted.
+fn feed(bridge: &TestBridge, points: usize) -> tokio::task::JoinHandle<()> {
+    let channels = bridge.hub.sender();
+    tokio::spawn(async move {
+        for k in 0u64.. {
+            let now = wall_clock_ns();
+            channels.push(synthetic::robot_sample("demo", now));
+            channels.push(synthetic::authority_sample("demo", now, 0.5, 0.01, 0.05));
+            channels.push(synthetic::cloud_sample("demo", points, now, k));
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+    })
+}
+
+#[tokio::main(flavor = "multi_thread", worker_threads = 2)]
+async fn main() {
+    let emulator = iwer_bundle();
+    let chromium = cdp::binary().expect("chromium is not installed: run scripts/setup-headless.sh");
+    // No degradation: the page must get every point, slow or not (the figure is its cost).
+    let limits = SessionLimits {
+        min_point_budget: 100_000,
+        min_cloud_rate_hz: 10.0,
+        ..SessionLimits::default()
+    };
+    let bridge = TestBridge::start("page-bench", limits).await;
+    let script = format!(
+        "{emulator}\n;(() => {{ const d = new IWER.XRDevice(IWER.metaQuest3); \
+         d.installRuntime({{ forceInstall: true }}); window.__xrDevice = d; }})();"
+    );
+    let url = format!(
+        "https://127.0.0.1:{}/#token={}&budget=100000&rate=10",
+        bridge.addr.port(),
+        bridge.token
+    );
+    let mut page =
+        Chromium::open_with_script(&chromium, &url, bridge.dir.join("chromium"), Some(&script))
+            .await;
+
+    // Decode + upload of 50k-point clouds (40 of them).
+    let feeding = feed(&bridge, 50_000);
+    wait_for(
+        &mut page,
+        "window.spirit && window.spirit.cloudTimes.length >= 40",
+        "40 clouds",
+        Duration::from_mins(2),
+    )
+    .await;
+    let times = page.eval("window.spirit.cloudTimes").await;
+    feeding.abort();
+    let rows: Vec<Vec<f64>> = times
+        .as_array()
+        .map(|a| a.iter().map(numbers).collect())
+        .unwrap_or_default();
+    let shown = quantiles(rows.iter().filter_map(|r| r.first().copied()).collect());
+    let decode = quantiles(rows.iter().filter_map(|r| r.get(1).copied()).collect());
+    let upload = quantiles(rows.iter().filter_map(|r| r.get(2).copied()).collect());
+    let total = quantiles(
+        rows.iter()
+            .filter_map(|r| Some(r.get(1)? + r.get(2)?))
+            .collect(),
+    );
+    println!(
+        "cloud message ({}–{} points; current coding, 8 B/pt) in the page: decode p50 {:.2} / p99 {:.2} ms; \
+         dequantise + upload p50 {:.2} / p99 {:.2} ms; together p50 {:.2} / p99 {:.2} / max {:.2} ms ({} clouds)",
+        shown.0.min(shown.2),
+        shown.2,
+        decode.0,
+        decode.1,
+        upload.0,
+        upload.1,
+        total.0,
+        total.1,
+        total.2,
+        rows.len()
+    );
+
+    // The XR frame with 100k points, immersive-vr on the emulated Quest 3 (mono view).
+    let feeding = feed(&bridge, 100_000);
+    wait_for(
+        &mut page,
+        "window.spirit.cloudTotal === 100000 && !document.getElementById('enter-vr').hidden",
+        "a 100k-point cloud shown",
+        Duration::from_mins(2),
+    )
+    .await;
+    // The inline view's frame rate with the same cloud, for comparison.
+    let count = |v: serde_json::Value| (v[0].as_f64().unwrap_or(0.0), v[1].as_f64().unwrap_or(0.0));
+    let (i0, s0) = count(
+        page.eval("[window.spirit.xr.inlineFrames, performance.now()]")
+            .await,
+    );
+    tokio::time::sleep(Duration::from_secs(3)).await;
+    let (i1, s1) = count(
+        page.eval("[window.spirit.xr.inlineFrames, performance.now()]")
+            .await,
+    );
+    let inline_fps = (i1 - i0) / ((s1 - s0) * 1e-3).max(1e-9);
+    page.eval_as_user(
+        "window.spirit.xr.measure = true; document.getElementById('enter-vr').click(); true",
+    )
+    .await;
+    wait_for(
+        &mut page,
+        "window.spirit.xr.frameMs.length >= 300",
+        "300 measured XR frames",
+        Duration::from_mins(3),
+    )
+    .await;
+    let rate = |v: serde_json::Value| (v[0].as_f64().unwrap_or(0.0), v[1].as_f64().unwrap_or(0.0));
+    let (f0, t0) = rate(
+        page.eval("[window.spirit.xr.frames, performance.now()]")
+            .await,
+    );
+    tokio::time::sleep(Duration::from_secs(3)).await;
+    let (f1, t1) = rate(
+        page.eval("[window.spirit.xr.frames, performance.now()]")
+            .await,
+    );
+    let fps = (f1 - f0) / ((t1 - t0) * 1e-3).max(1e-9);
+    let frames = numbers(&page.eval("window.spirit.xr.frameMs").await);
+    let points = page.eval("window.spirit.cloudPoints").await;
+    feeding.abort();
+    let f = quantiles(frames.clone());
+    println!(
+        "XR frame (immersive-vr, emulated Quest 3, {points} points, draw + gl.finish): p50 {:.1} / p99 {:.1} / max {:.1} ms over {} frames; {fps:.0} XR frames/s (inline view: {inline_fps:.0} frames/s) (target ≤ 11 ms at 90 Hz on a desktop GPU/CPU)",
+        f.0,
+        f.1,
+        f.2,
+        frames.len()
+    );
+}
