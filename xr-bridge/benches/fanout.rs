@@ -3,7 +3,8 @@
 //! loopback, plus one client that never reads, while a 1 kHz loop in the same process measures
 //! its wake-up lateness (first alone, then under the load).
 //!
-//! `cargo bench -p spirit-xr-bridge --bench fanout -- [SECONDS] [--clients N] [--points N]`
+//! `cargo bench -p spirit-xr-bridge --bench fanout -- [SECONDS] [--clients N] [--points N]
+//! [--max-mbps N (0: uncapped; default 40, the bridge's)]`
 //!
 //! Latency is publish → client receive of a whole cloud message, both on the wall clock (the
 //! header carries the publish stamp). CPU is that of the bridge's threads (`xr-hub`,
@@ -105,6 +106,8 @@ fn main() {
         .unwrap_or(20.0);
     let clients = arg("--clients").unwrap_or(16);
     let points = arg("--points").unwrap_or(50_000);
+    // Each client's cap (Mbit/s); 0: uncapped (the figures before the cap existed).
+    let max_mbps = arg("--max-mbps").unwrap_or(40);
 
     // 1 kHz loops alone first.
     let stop = Arc::new(AtomicBool::new(false));
@@ -146,7 +149,14 @@ fn main() {
     let state = ServerState {
         channels: hub.channels(),
         tokens: TokenSet::new(vec![token.clone()]),
-        limits: SessionLimits::default(),
+        limits: SessionLimits {
+            max_bits_per_s: if max_mbps == 0 {
+                1e12
+            } else {
+                max_mbps as f64 * 1e6
+            },
+            ..SessionLimits::default()
+        },
         stats: Arc::clone(&stats),
         max_clients: 64,
     };
@@ -168,15 +178,18 @@ fn main() {
         (0..clients).map(|_| Histogram::default()).collect(),
     ));
     let counts: Arc<Vec<AtomicU64>> = Arc::new((0..clients).map(|_| AtomicU64::new(0)).collect());
+    // Bytes each client received while measuring (every message, at its socket).
+    let received: Arc<Vec<AtomicU64>> = Arc::new((0..clients).map(|_| AtomicU64::new(0)).collect());
     let bytes_per_point = Arc::new(Mutex::new(f64::NAN));
     let measuring = Arc::new(AtomicBool::new(false));
     for i in 0..clients {
         let (cert, token) = (cert_pem.clone(), token.as_str().to_string());
-        let (lat, counts, bpp, measuring) = (
+        let (lat, counts, bpp, measuring, received) = (
             Arc::clone(&latencies),
             Arc::clone(&counts),
             Arc::clone(&bytes_per_point),
             Arc::clone(&measuring),
+            Arc::clone(&received),
         );
         client_rt.spawn(async move {
             let mut c = connect(addr, &cert, &token, format!("bench-{i}")).await;
@@ -186,6 +199,9 @@ fn main() {
                 let Ok(h) = Header::read(&mut Reader::new(&b)) else {
                     continue;
                 };
+                if measuring.load(Ordering::Relaxed) {
+                    received[i].fetch_add(b.len() as u64, Ordering::Relaxed);
+                }
                 if h.kind != 0x03 || !measuring.load(Ordering::Relaxed) {
                     continue;
                 }
@@ -276,6 +292,21 @@ fn main() {
     println!(
         "  cloud rate per client: min {min_rate:.1} Hz; bytes per point on the wire {:.2} (with colour)",
         *bytes_per_point.lock().expect("bpp")
+    );
+    let mbps: Vec<f64> = received
+        .iter()
+        .map(|r| r.load(Ordering::Relaxed) as f64 * 8.0 / seconds / 1e6)
+        .collect();
+    println!(
+        "  per client: cap {} Mbit/s; received max {:.1}, min {:.1} Mbit/s (averaged over the run, at the client's socket); clouds over the cap skipped: {}",
+        if max_mbps == 0 {
+            "none".to_string()
+        } else {
+            max_mbps.to_string()
+        },
+        mbps.iter().copied().fold(0.0, f64::max),
+        mbps.iter().copied().fold(f64::INFINITY, f64::min),
+        stats.clouds_over_cap.load(Ordering::Relaxed)
     );
     println!(
         "  stalled client closed: {} (sessions closed for stalling: {}); degradations: {}",

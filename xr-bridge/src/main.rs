@@ -65,6 +65,10 @@ struct Args {
     /// Highest cloud rate any client gets (Hz).
     #[arg(long, default_value_t = 30.0)]
     max_cloud_rate: f32,
+    /// Each client's bandwidth cap (Mbit/s, every message counted at the socket over any second):
+    /// clouds are sized to fit it, and one that would overrun it is skipped. 0.1 to 10000.
+    #[arg(long, default_value_t = spirit_xr_bridge::session::DEFAULT_MAX_MBPS)]
+    max_mbps: f64,
     /// Highest camera rate any client gets (Hz).
     #[arg(long, default_value_t = 10.0)]
     max_camera_rate: f32,
@@ -123,6 +127,12 @@ fn main() -> anyhow::Result<()> {
         || !positive(args.k_sigma)
     {
         bail!("--max-points, --max-cloud-rate, --max-camera-rate and --k-sigma must be positive");
+    }
+    if !(args.max_mbps.is_finite() && (0.1..=10_000.0).contains(&args.max_mbps)) {
+        bail!(
+            "--max-mbps must lie in 0.1–10000 Mbit/s per client, got {}",
+            args.max_mbps
+        );
     }
     let dir = state_dir(&args)?;
     let tls_config = if let (Some(cert), Some(key)) = (&args.cert, &args.key) {
@@ -188,6 +198,7 @@ fn main() -> anyhow::Result<()> {
             max_point_budget: args.max_points,
             max_cloud_rate_hz: args.max_cloud_rate,
             max_camera_rate_hz: args.max_camera_rate,
+            max_bits_per_s: args.max_mbps * 1e6,
             ..SessionLimits::default()
         },
         stats: Arc::new(SessionStats::default()),

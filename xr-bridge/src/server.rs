@@ -178,6 +178,9 @@ async fn status_handler(
         "samples_dropped": load(&h.dropped),
         "views_received": load(&s.views),
         "tokens_in_force": state.tokens.len(),
+        "max_mbps_per_client": state.limits.max_bits_per_s * 1e-6,
+        "max_session_mbps_achieved": load(&s.max_session_bits_per_s) as f64 * 1e-6,
+        "clouds_over_cap": load(&s.clouds_over_cap),
         "sessions_revoked": load(&s.revoked),
         "last_view_xyz_qxyzw": s
             .last_view

@@ -49,6 +49,55 @@ pub struct SessionLimits {
     pub min_cloud_rate_hz: f32,
     /// A send blocked this long closes the connection.
     pub send_timeout: Duration,
+    /// Each client's bandwidth cap (bit/s over any 1 s window, every message counted at the
+    /// socket; `--max-mbps`). Clouds are sized to fit it and one that would overrun it is
+    /// skipped (a newer one follows).
+    pub max_bits_per_s: f64,
+}
+
+/// The default per-client cap (`--max-mbps 40`): four headsets fit a good access point.
+pub const DEFAULT_MAX_MBPS: f64 = 40.0;
+
+/// Bytes on the wire per point of the current cloud coding (quantised position + RGB565).
+const CLOUD_BYTES_PER_POINT: f64 = 8.0;
+
+/// A session's bytes sent over the last second: the cap's account and the achieved rate.
+#[derive(Debug, Default)]
+struct RateWindow {
+    sent: std::collections::VecDeque<(Instant, usize)>,
+    total: usize,
+}
+
+impl RateWindow {
+    const WINDOW: Duration = Duration::from_secs(1);
+
+    fn expire(&mut self, now: Instant) {
+        while let Some(&(t, n)) = self.sent.front() {
+            if now.duration_since(t) < Self::WINDOW {
+                break;
+            }
+            self.total -= n;
+            self.sent.pop_front();
+        }
+    }
+
+    fn record(&mut self, now: Instant, bytes: usize) {
+        self.expire(now);
+        self.sent.push_back((now, bytes));
+        self.total += bytes;
+    }
+
+    /// Whether `bytes` more fit under `cap_bits_per_s` over the window ending now.
+    fn fits(&mut self, now: Instant, bytes: usize, cap_bits_per_s: f64) -> bool {
+        self.expire(now);
+        ((self.total + bytes) as f64) * 8.0 <= cap_bits_per_s
+    }
+
+    /// Bits per second over the last window.
+    fn bits_per_s(&mut self, now: Instant) -> f64 {
+        self.expire(now);
+        self.total as f64 * 8.0
+    }
 }
 
 impl Default for SessionLimits {
@@ -61,6 +110,7 @@ impl Default for SessionLimits {
             min_point_budget: 2_000,
             min_cloud_rate_hz: 2.0,
             send_timeout: Duration::from_secs(5),
+            max_bits_per_s: DEFAULT_MAX_MBPS * 1e6,
         }
     }
 }
@@ -90,6 +140,10 @@ pub struct SessionStats {
     pub views: AtomicU64,
     /// Sessions closed because their token was revoked.
     pub revoked: AtomicU64,
+    /// Clouds skipped because they would have overrun the client's bandwidth cap.
+    pub clouds_over_cap: AtomicU64,
+    /// The highest rate any session reached over a 1 s window (bit/s, at the socket).
+    pub max_session_bits_per_s: AtomicU64,
     /// The newest head pose any client sent (`world_from_head`; for the status page and tests —
     /// view-dependent decimation is not built yet).
     pub last_view: std::sync::Mutex<Option<nalgebra::Isometry3<f64>>>,
@@ -163,6 +217,7 @@ pub async fn run(
         limits,
         stats: Arc::clone(&stats),
         requested: initial,
+        window: RateWindow::default(),
     }
     .run(settings_rx, close_rx)
     .await;
@@ -315,6 +370,7 @@ struct Writer {
     limits: SessionLimits,
     stats: Arc<SessionStats>,
     requested: Requested,
+    window: RateWindow,
 }
 
 /// Degradation state of the cloud stream.
@@ -339,6 +395,12 @@ impl Writer {
             Ok(Ok(())) => {
                 self.stats.messages.fetch_add(1, Ordering::Relaxed);
                 self.stats.bytes.fetch_add(len, Ordering::Relaxed);
+                let now = Instant::now();
+                self.window.record(now, len as usize);
+                let achieved = self.window.bits_per_s(now) as u64;
+                self.stats
+                    .max_session_bits_per_s
+                    .fetch_max(achieved, Ordering::Relaxed);
                 Ok(started.elapsed())
             }
             Ok(Err(e)) => Err(format!("send failed: {e}")),
@@ -430,11 +492,27 @@ impl Writer {
             let mut cloud_waiting = false;
             if let Some(c) = latest_cloud.filter(|c| c.seq != cloud_pace.last_seq) {
                 if now >= cloud_pace.next_due {
-                    let bytes = c.encode(flow.budget as usize);
+                    // Sized to the cap: a cloud per period takes at most 80 % of it (the
+                    // state streams and the camera share the rest).
+                    let cap_points = (0.8 * self.limits.max_bits_per_s
+                        / 8.0
+                        / f64::from(flow.rate_hz.max(0.1))
+                        / CLOUD_BYTES_PER_POINT) as u32;
+                    let budget = flow.budget.min(cap_points.max(1));
+                    let bytes = c.encode(budget as usize);
+                    if !self
+                        .window
+                        .fits(Instant::now(), bytes.len(), self.limits.max_bits_per_s)
+                    {
+                        // Over the cap in this window: skip it, a newer cloud follows.
+                        self.stats.clouds_over_cap.fetch_add(1, Ordering::Relaxed);
+                        cloud_pace.sent(c.seq, Instant::now());
+                        continue;
+                    }
                     let took = self.send(bytes).await?;
                     self.stats.clouds.fetch_add(1, Ordering::Relaxed);
                     self.stats.points.fetch_add(
-                        u64::from(flow.budget).min(c.cloud.len() as u64),
+                        u64::from(budget).min(c.cloud.len() as u64),
                         Ordering::Relaxed,
                     );
                     cloud_pace.sent(c.seq, Instant::now());

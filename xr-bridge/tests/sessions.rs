@@ -250,12 +250,94 @@ async fn malformed_client_frames_close_the_connection_with_a_reason() {
     .await;
 }
 
+/// A bandwidth cap per client (`--max-mbps`): 50k-point clouds at 30 Hz would be 96 Mbit/s; under
+/// an 8 Mbit/s cap every second the client receives stays within it (measured at the client's
+/// socket), clouds keep coming at the rate with fewer points, and `/status`'s figure agrees.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_client_stays_within_its_bandwidth_cap() {
+    let cap_bits_per_s = 8e6;
+    let limits = SessionLimits {
+        max_bits_per_s: cap_bits_per_s,
+        ..SessionLimits::default()
+    };
+    let bridge = TestBridge::start("cap", limits).await;
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let feeder = {
+        let clouds: Vec<_> = (0..4)
+            .map(|s| synthetic::cloud_sample("demo", 50_000, 0, s))
+            .collect();
+        let (stop, channels) = (std::sync::Arc::clone(&stop), bridge.hub.sender());
+        std::thread::Builder::new()
+            .name("feeder".into())
+            .spawn(move || {
+                let mut i = 0;
+                while !stop.load(Ordering::Relaxed) {
+                    let now = wall_clock_ns();
+                    channels.push(synthetic::robot_sample("demo", now));
+                    channels.push(synthetic::authority_sample("demo", now, 0.5, 0.01, 0.05));
+                    let mut c = clouds[i % clouds.len()].clone();
+                    c.received_ns = now;
+                    channels.push(c);
+                    i += 1;
+                    std::thread::sleep(Duration::from_millis(33));
+                }
+            })
+            .expect("feeder thread")
+    };
+    let mut c = bridge.client().await;
+    client::send(&mut c, &hello(100_000, 30.0))
+        .await
+        .expect("hello");
+    // The snapshot (hello, twin mesh) first; then four whole seconds, each counted apart.
+    until(&mut c, 5 * SECOND, "a first cloud", |_, m| {
+        matches!(m, ServerMessage::Cloud(_)).then_some(())
+    })
+    .await;
+    let mut seconds = Vec::new();
+    for _ in 0..4 {
+        let start = Instant::now();
+        let (mut bytes, mut clouds, mut points) = (0usize, 0u32, 0usize);
+        while start.elapsed() < SECOND {
+            let Ok(Ok((_, m, n))) =
+                tokio::time::timeout(Duration::from_millis(200), client::recv(&mut c)).await
+            else {
+                continue;
+            };
+            bytes += n;
+            if let ServerMessage::Cloud(cloud) = m {
+                clouds += 1;
+                points = cloud.cloud.len();
+            }
+        }
+        seconds.push((bytes as f64 * 8.0, clouds, points));
+    }
+    stop.store(true, Ordering::Relaxed);
+    feeder.join().expect("feeder");
+    for (bits, clouds, points) in &seconds {
+        // Within the cap (one message's framing of slack for where the second's edge falls).
+        assert!(*bits <= cap_bits_per_s * 1.05, "{seconds:?}");
+        assert!(*clouds >= 20, "clouds keep their rate: {seconds:?}");
+        assert!(
+            *points > 1_000 && *points < 50_000,
+            "fewer points: {seconds:?}"
+        );
+    }
+    let achieved = bridge.stats.max_session_bits_per_s.load(Ordering::Relaxed) as f64;
+    assert!(
+        achieved <= cap_bits_per_s && achieved > 0.5 * cap_bits_per_s,
+        "the bridge's own account: {achieved} bit/s; {seconds:?}"
+    );
+}
+
 /// 50k-point clouds at 30 Hz: a client that never reads is closed once a send blocks for the
 /// timeout, a slow reader is degraded, and a normal client keeps its rate throughout.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn stalled_and_slow_clients_never_slow_the_others() {
     let limits = SessionLimits {
         send_timeout: SECOND,
+        // Whole 50k-point clouds at 30 Hz (96 Mbit/s): this test is about slow readers, not the
+        // bandwidth cap (`every_client_stays_within_its_bandwidth_cap`).
+        max_bits_per_s: 1e12,
         ..SessionLimits::default()
     };
     let bridge = TestBridge::start("stall", limits).await;

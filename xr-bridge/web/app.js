@@ -21,7 +21,7 @@ const settings = {
 const state = {
   connected: false, hello: null, telemetry: null, poses: {}, ellipsoids: null,
   cloudPoints: 0, cloudTotal: 0, clouds: 0, cameraFrames: 0, camera: null, messages: 0, events: [], notices: [], degraded: null,
-  lastError: null, close: null, cloudTimes: [],
+  lastError: null, close: null, cloudTimes: [], receivedMbps: 0,
 };
 window.spirit = state;
 
@@ -79,6 +79,10 @@ function logLine(text) {
 
 // --- connection -------------------------------------------------------------------------------
 let socket = null;
+const received = []; let receivedBytes = 0;
+setInterval(() => {
+  if (state.connected && socket?.readyState === WebSocket.OPEN) $("link").textContent = `connected, ${state.receivedMbps.toFixed(1)} Mbit/s`;
+}, 1000);
 let cameraUrl = null;
 function connect() {
   const url = `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/ws?token=${encodeURIComponent(token)}`;
@@ -93,6 +97,10 @@ function connect() {
   socket.onmessage = (e) => {
     let m;
     const t0 = performance.now();
+    // The achieved rate, as this page receives it (bytes over the last second).
+    received.push([t0, e.data.byteLength]); receivedBytes += e.data.byteLength;
+    while (received.length && t0 - received[0][0] > 1000) receivedBytes -= received.shift()[1];
+    state.receivedMbps = (receivedBytes * 8) / 1e6;
     try { m = decodeServer(e.data); } catch (err) { state.lastError = String(err); $("link").textContent = `bad message: ${err}`; return; }
     const decodeMs = performance.now() - t0;
     state.messages++;
