@@ -184,6 +184,10 @@ async fn first_run_generates_identity_and_a_second_run_reuses_it() {
     };
     let e = fails(&["--max-points", "0"]);
     assert!(e.contains("--max-points"), "{e}");
+    for cap in ["0", "1000000000", "NaN"] {
+        let e = fails(&["--max-mbps", cap]);
+        assert!(e.contains("--max-mbps"), "{cap}: {e}");
+    }
     let bogus = state.join("bogus.pem");
     std::fs::write(&bogus, "not a certificate").expect("write");
     let b = bogus.to_str().expect("utf-8");
