@@ -141,11 +141,22 @@ async fn the_immersive_sessions_run_in_an_emulated_headset() {
 
         // A controller's select re-anchors the scene ahead of where the wearer now stands.
         let anchors = page.eval("window.spirit.xr.anchors").await;
-        page.eval("__xrDevice.controllers.right.updateButtonValue('trigger', 1); true")
+        // Pressed and released, each held for a few XR frames (the emulator applies a button's
+        // value on the next frame; a slow machine renders few per second).
+        for value in [1, 0] {
+            let frames = page.eval("window.spirit.xr.frames").await;
+            page.eval(&format!(
+                "__xrDevice.controllers.right.updateButtonValue('trigger', {value}); true"
+            ))
             .await;
-        tokio::time::sleep(Duration::from_millis(300)).await;
-        page.eval("__xrDevice.controllers.right.updateButtonValue('trigger', 0); true")
+            wait_for(
+                &mut page,
+                &format!("window.spirit.xr.frames >= {frames} + 3"),
+                &format!("{mode}: frames while the trigger is {value}"),
+                Duration::from_secs(20),
+            )
             .await;
+        }
         wait_for(
             &mut page,
             &format!("window.spirit.xr.anchors > {anchors}"),
