@@ -486,7 +486,8 @@ fn a_ros_robot_drives_spirits_topics_through_the_link() {
             .and_then(|(m, _)| robot_state_from_wire(&m).ok());
         if points.get().is_some()
             && state.is_some_and(|s| {
-                s.stamp_ns == stamp_ns + 50_000_000
+                s.stamp_ns >= stamp_ns + 50_000_000
+                    && s.mode == Some(TaskMode::TurnValve)
                     && s.valve_angle_rad.to_bits() == 0.3_f64.to_bits()
             })
             && hand.get().is_some()
@@ -517,7 +518,8 @@ fn a_ros_robot_drives_spirits_topics_through_the_link() {
         stats.non_finite_points >= 2,
         "the NaN pixels counted: {stats:?}"
     );
-    // The robot: the TF chain at the newest stamp, the mode and the valve from their topics.
+    // The robot: the TF chain at its newest stamp (the Python robot's /tf streams on), the mode
+    // and the valve from their topics.
     let (m, _) = robot.get().expect("robot");
     let state = robot_state_from_wire(&m).expect("robot state");
     assert_eq!(state.mode, Some(TaskMode::TurnValve));

@@ -248,6 +248,10 @@ def publish(endpoint, scene_path):
         print("publishing", flush=True)
         while True:
             seq += 1
+            # /tf streams as a robot's does: every cycle 100 ms later (the first cycle brackets
+            # the cloud's stamp; the pose itself is constant).
+            later = (seq - 1) * 100_000_000
+            pubs[1] = (pubs[1][0], [bytes(TS.serialize_cdr(tfm(transforms=[tf("world", "base_link", stamp + dt + later, scene["world_from_base"]), tf("base_link", "tool0", stamp + dt + later, base_from_tool)]), "tf2_msgs/msg/TFMessage")) for dt in (-50_000_000, 50_000_000)], pubs[1][2])
             for pub, payloads, gid in pubs:
                 for p in payloads:
                     pub.put(p, attachment=struct.pack("<qqB16s", seq, time.time_ns(), 16, gid))
