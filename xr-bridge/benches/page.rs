@@ -15,7 +15,7 @@ use spirit_core::net::wall_clock_ns;
 use spirit_xr_bridge::session::SessionLimits;
 use spirit_xr_bridge::synthetic;
 use support::cdp::{self, Chromium};
-use support::{TestBridge, iwer_bundle, wait_for};
+use support::{TestBridge, open_emulated_page, wait_for};
 
 /// (p50, p99, max) of `v`.
 fn quantiles(mut v: Vec<f64>) -> (f64, f64, f64) {
@@ -34,6 +34,19 @@ fn numbers(v: &serde_json::Value) -> Vec<f64> {
         .unwrap_or_default()
 }
 
+/// How fast the page counter `counter` (a JavaScript expression) grows, per second over 3 s of
+/// the page's own clock.
+async fn frames_per_s(page: &mut Chromium, counter: &str) -> f64 {
+    let read = async |page: &mut Chromium| {
+        let v = page.eval(&format!("[{counter}, performance.now()]")).await;
+        (v[0].as_f64().unwrap_or(0.0), v[1].as_f64().unwrap_or(0.0))
+    };
+    let (n0, t0) = read(page).await;
+    tokio::time::sleep(Duration::from_secs(3)).await;
+    let (n1, t1) = read(page).await;
+    (n1 - n0) / ((t1 - t0) * 1e-3).max(1e-9)
+}
+
 /// Feeds robot, authority and `points`-point clouds at 10 Hz until aborted.
 fn feed(bridge: &TestBridge, points: usize) -> tokio::task::JoinHandle<()> {
     let channels = bridge.hub.sender();
@@ -50,27 +63,17 @@ fn feed(bridge: &TestBridge, points: usize) -> tokio::task::JoinHandle<()> {
 
 #[tokio::main(flavor = "multi_thread", worker_threads = 2)]
 async fn main() {
-    let emulator = iwer_bundle();
     let chromium = cdp::binary().expect("chromium is not installed: run scripts/setup-headless.sh");
     // No degradation: the page must get every point, slow or not (the figure is its cost).
     let limits = SessionLimits {
         min_point_budget: 100_000,
         min_cloud_rate_hz: 10.0,
+        // Nor the bandwidth cap (it would decimate a 100k-point cloud to 50k at 10 Hz).
+        max_bits_per_s: 1e12,
         ..SessionLimits::default()
     };
     let bridge = TestBridge::start("page-bench", limits).await;
-    let script = format!(
-        "{emulator}\n;(() => {{ const d = new IWER.XRDevice(IWER.metaQuest3); \
-         d.installRuntime({{ forceInstall: true }}); window.__xrDevice = d; }})();"
-    );
-    let url = format!(
-        "https://127.0.0.1:{}/#token={}&budget=100000&rate=10",
-        bridge.addr.port(),
-        bridge.token
-    );
-    let mut page =
-        Chromium::open_with_script(&chromium, &url, bridge.dir.join("chromium"), Some(&script))
-            .await;
+    let mut page = open_emulated_page(&chromium, &bridge, 100_000).await;
 
     // Decode + upload of 50k-point clouds (40 of them).
     let feeding = feed(&bridge, 50_000);
@@ -120,17 +123,7 @@ async fn main() {
     )
     .await;
     // The inline view's frame rate with the same cloud, for comparison.
-    let count = |v: serde_json::Value| (v[0].as_f64().unwrap_or(0.0), v[1].as_f64().unwrap_or(0.0));
-    let (i0, s0) = count(
-        page.eval("[window.spirit.xr.inlineFrames, performance.now()]")
-            .await,
-    );
-    tokio::time::sleep(Duration::from_secs(3)).await;
-    let (i1, s1) = count(
-        page.eval("[window.spirit.xr.inlineFrames, performance.now()]")
-            .await,
-    );
-    let inline_fps = (i1 - i0) / ((s1 - s0) * 1e-3).max(1e-9);
+    let inline_fps = frames_per_s(&mut page, "window.spirit.xr.inlineFrames").await;
     page.eval_as_user(
         "window.spirit.xr.measure = true; document.getElementById('enter-vr').click(); true",
     )
@@ -142,17 +135,7 @@ async fn main() {
         Duration::from_mins(3),
     )
     .await;
-    let rate = |v: serde_json::Value| (v[0].as_f64().unwrap_or(0.0), v[1].as_f64().unwrap_or(0.0));
-    let (f0, t0) = rate(
-        page.eval("[window.spirit.xr.frames, performance.now()]")
-            .await,
-    );
-    tokio::time::sleep(Duration::from_secs(3)).await;
-    let (f1, t1) = rate(
-        page.eval("[window.spirit.xr.frames, performance.now()]")
-            .await,
-    );
-    let fps = (f1 - f0) / ((t1 - t0) * 1e-3).max(1e-9);
+    let fps = frames_per_s(&mut page, "window.spirit.xr.frames").await;
     let frames = numbers(&page.eval("window.spirit.xr.frameMs").await);
     let points = page.eval("window.spirit.cloudPoints").await;
     feeding.abort();

@@ -14,8 +14,8 @@ use std::time::{Duration, Instant};
 use spirit_core::net::wall_clock_ns;
 use spirit_xr_bridge::session::SessionLimits;
 use spirit_xr_bridge::synthetic;
-use support::cdp::{self, Chromium};
-use support::{TestBridge, iwer_bundle, wait_for};
+use support::cdp;
+use support::{TestBridge, open_emulated_page, wait_for};
 
 fn xyz(v: &serde_json::Value) -> [f64; 3] {
     let f = |i: usize| v[i].as_f64().unwrap_or(f64::NAN);
@@ -24,7 +24,6 @@ fn xyz(v: &serde_json::Value) -> [f64; 3] {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_immersive_sessions_run_in_an_emulated_headset() {
-    let emulator = iwer_bundle();
     let Some(chromium) = cdp::binary() else {
         panic!("chromium is not installed: run `bash scripts/setup-headless.sh`");
     };
@@ -44,18 +43,7 @@ async fn the_immersive_sessions_run_in_an_emulated_headset() {
         })
     };
     // An emulated Quest 3 (it offers immersive-ar and immersive-vr), reachable by the test.
-    let script = format!(
-        "{emulator}\n;(() => {{ const d = new IWER.XRDevice(IWER.metaQuest3); \
-         d.installRuntime({{ forceInstall: true }}); window.__xrDevice = d; }})();"
-    );
-    let url = format!(
-        "https://127.0.0.1:{}/#token={}&budget=20000&rate=10",
-        bridge.addr.port(),
-        bridge.token
-    );
-    let mut page =
-        Chromium::open_with_script(&chromium, &url, bridge.dir.join("chromium"), Some(&script))
-            .await;
+    let mut page = open_emulated_page(&chromium, &bridge, 20_000).await;
     wait_for(
         &mut page,
         "!!(window.spirit && window.spirit.clouds > 0 && window.spirit.xr \

@@ -134,3 +134,25 @@ pub async fn wait_for(page: &mut cdp::Chromium, expression: &str, what: &str, ti
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
 }
+
+/// The bridge's page in headless Chromium with an emulated Quest 3 (Meta's `iwer`, installed
+/// over Chromium's own `navigator.xr`; the device is `window.__xrDevice`), asking for
+/// `point_budget` points at 10 Hz.
+pub async fn open_emulated_page(
+    chromium: &std::path::Path,
+    bridge: &TestBridge,
+    point_budget: u32,
+) -> cdp::Chromium {
+    let emulator = iwer_bundle();
+    let script = format!(
+        "{emulator}\n;(() => {{ const d = new IWER.XRDevice(IWER.metaQuest3); \
+         d.installRuntime({{ forceInstall: true }}); window.__xrDevice = d; }})();"
+    );
+    let url = format!(
+        "https://127.0.0.1:{}/#token={}&budget={point_budget}&rate=10",
+        bridge.addr.port(),
+        bridge.token
+    );
+    cdp::Chromium::open_with_script(chromium, &url, bridge.dir.join("chromium"), Some(&script))
+        .await
+}
