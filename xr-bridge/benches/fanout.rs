@@ -21,7 +21,7 @@ use spirit_core::runtime::{Histogram, free_loopback_port, lateness_probe};
 use spirit_core::twin::DigitalTwin;
 use spirit_xr_bridge::client;
 use spirit_xr_bridge::hub::{Hub, open_node};
-use spirit_xr_bridge::protocol::{ClientMessage, Header, Reader};
+use spirit_xr_bridge::protocol::{ClientMessage, CloudCoding, Header, Reader};
 use spirit_xr_bridge::scene::BridgeScene;
 use spirit_xr_bridge::server::{ServerState, serve};
 use spirit_xr_bridge::session::{SessionLimits, SessionStats};
@@ -84,6 +84,7 @@ async fn connect(
     cert: &[u8],
     token: &str,
     name: String,
+    coding: CloudCoding,
 ) -> client::ClientSocket {
     let mut c = client::connect(addr, "localhost", cert, token)
         .await
@@ -93,6 +94,7 @@ async fn connect(
         max_cloud_rate_hz: 30.0,
         camera_rate_hz: 0.0,
         name,
+        cloud_codings: vec![coding],
     };
     client::send(&mut c, &hello).await.expect("hello");
     c
@@ -108,6 +110,10 @@ fn main() {
     let points = arg("--points").unwrap_or(50_000);
     // Each client's cap (Mbit/s); 0: uncapped (the figures before the cap existed).
     let max_mbps = arg("--max-mbps").unwrap_or(40);
+    // The clients' cloud coding (1 box16, 2 grid-delta-deflate; default 2, the page's).
+    let coding = arg("--coding")
+        .and_then(|c| CloudCoding::from_u8(c as u8))
+        .unwrap_or(CloudCoding::GridDelta);
 
     // 1 kHz loops alone first.
     let stop = Arc::new(AtomicBool::new(false));
@@ -192,7 +198,7 @@ fn main() {
             Arc::clone(&received),
         );
         client_rt.spawn(async move {
-            let mut c = connect(addr, &cert, &token, format!("bench-{i}")).await;
+            let mut c = connect(addr, &cert, &token, format!("bench-{i}"), coding).await;
             while let Some(Ok(m)) = c.next().await {
                 let Message::Binary(b) = m else { continue };
                 let now = wall_clock_ns();
@@ -202,12 +208,16 @@ fn main() {
                 if measuring.load(Ordering::Relaxed) {
                     received[i].fetch_add(b.len() as u64, Ordering::Relaxed);
                 }
-                if h.kind != 0x03 || !measuring.load(Ordering::Relaxed) {
+                if !matches!(h.kind, 0x03 | 0x0b) || !measuring.load(Ordering::Relaxed) {
                     continue;
                 }
-                let count = u32::from_le_bytes([b[76], b[77], b[78], b[79]]) as usize;
+                // The count and the header's length: PROTOCOL.md, per coding.
+                let (at, header) = if h.kind == 0x03 { (76, 80) } else { (56, 64) };
+                let count = b
+                    .get(at..at + 4)
+                    .map_or(0, |c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]) as usize);
                 if count > 0 {
-                    *bpp.lock().expect("bpp") = (b.len() - 80) as f64 / count as f64;
+                    *bpp.lock().expect("bpp") = (b.len() - header) as f64 / count as f64;
                 }
                 lat.lock().expect("lat")[i].add((now - h.stamp_ns) as f64 * 1e-3);
                 counts[i].fetch_add(1, Ordering::Relaxed);
@@ -218,7 +228,7 @@ fn main() {
     let stalled = {
         let (cert, token) = (cert_pem.clone(), token.as_str().to_string());
         client_rt.spawn(async move {
-            let c = connect(addr, &cert, &token, "stalled".into()).await;
+            let c = connect(addr, &cert, &token, "stalled".into(), coding).await;
             tokio::time::sleep(Duration::from_hours(1)).await;
             drop(c);
         })
@@ -280,7 +290,9 @@ fn main() {
     let q = all.quantiles();
     let min_rate = rates.iter().copied().fold(f64::INFINITY, f64::min);
     println!(
-        "fanout: {clients} clients + 1 stalled, {points}-point clouds at 30 Hz for {seconds} s on loopback (TLS)"
+        "fanout: {clients} clients + 1 stalled, {points}-point clouds at 30 Hz for {seconds} s on loopback (TLS), coding {} ({})",
+        coding as u8,
+        coding.name()
     );
     println!(
         "  publish → client receive: p50 {:.1} ms, p99 {:.1} ms (worst client p99 {:.1} ms), max {:.1} ms",
@@ -290,7 +302,7 @@ fn main() {
         q.max / 1e3
     );
     println!(
-        "  cloud rate per client: min {min_rate:.1} Hz; bytes per point on the wire {:.2} (with colour)",
+        "  cloud rate per client: min {min_rate:.1} Hz; bytes per point on the wire {:.2} (with colour; the last cloud's)",
         *bytes_per_point.lock().expect("bpp")
     );
     let mbps: Vec<f64> = received
@@ -307,6 +319,12 @@ fn main() {
         mbps.iter().copied().fold(0.0, f64::max),
         mbps.iter().copied().fold(f64::INFINITY, f64::min),
         stats.clouds_over_cap.load(Ordering::Relaxed)
+    );
+    let load = |a: &AtomicU64| a.load(Ordering::Relaxed) as f64;
+    println!(
+        "  points per cloud sent {:.0} (of {points}); cloud bytes per point over the run {:.2}",
+        load(&stats.points) / load(&stats.clouds).max(1.0),
+        load(&stats.cloud_bytes) / load(&stats.points).max(1.0)
     );
     println!(
         "  stalled client closed: {} (sessions closed for stalling: {}); degradations: {}",

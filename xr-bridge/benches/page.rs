@@ -1,5 +1,5 @@
 //! The WebXR page's own costs, measured in headless Chromium (issue #18's page benchmark):
-//! decoding a cloud message and uploading it (per 50k points, the current coding), and the whole
+//! decoding a cloud message and uploading it (per 50k points, in each coding), and the whole
 //! XR frame (draw + `gl.finish`, SwiftShader's software GPU included) with 100k points in an
 //! emulated `immersive-vr` session (Meta's `iwer`, an emulated Quest 3).
 //!
@@ -61,6 +61,52 @@ fn feed(bridge: &TestBridge, points: usize) -> tokio::task::JoinHandle<()> {
     })
 }
 
+/// Waits for 40 clouds in `page` and prints what decoding and uploading them cost.
+async fn cloud_costs(page: &mut Chromium, coding: &str) {
+    wait_for(
+        page,
+        "window.spirit && window.spirit.cloudTimes.length >= 40",
+        "40 clouds",
+        Duration::from_mins(2),
+    )
+    .await;
+    let times = page.eval("window.spirit.cloudTimes").await;
+    let rate = page.eval("window.spirit.receivedMbps").await;
+    let rows: Vec<Vec<f64>> = times
+        .as_array()
+        .map(|a| a.iter().map(numbers).collect())
+        .unwrap_or_default();
+    let shown = quantiles(rows.iter().filter_map(|r| r.first().copied()).collect());
+    let decode = quantiles(rows.iter().filter_map(|r| r.get(1).copied()).collect());
+    let upload = quantiles(rows.iter().filter_map(|r| r.get(2).copied()).collect());
+    let total = quantiles(
+        rows.iter()
+            .filter_map(|r| Some(r.get(1)? + r.get(2)?))
+            .collect(),
+    );
+    let codings: Vec<f64> = rows.iter().filter_map(|r| r.get(3).copied()).collect();
+    println!(
+        "cloud message ({}–{} points; {coding}; codings seen {:?}; {rate} Mbit/s received) in the page: \
+         decode p50 {:.2} / p99 {:.2} ms; dequantise + upload p50 {:.2} / p99 {:.2} ms; together \
+         p50 {:.2} / p99 {:.2} / max {:.2} ms ({} clouds)",
+        shown.0.min(shown.2),
+        shown.2,
+        {
+            let mut c = codings.clone();
+            c.dedup();
+            c
+        },
+        decode.0,
+        decode.1,
+        upload.0,
+        upload.1,
+        total.0,
+        total.1,
+        total.2,
+        rows.len()
+    );
+}
+
 #[tokio::main(flavor = "multi_thread", worker_threads = 2)]
 async fn main() {
     let chromium = cdp::binary().expect("chromium is not installed: run scripts/setup-headless.sh");
@@ -75,43 +121,48 @@ async fn main() {
     let bridge = TestBridge::start("page-bench", limits).await;
     let mut page = open_emulated_page(&chromium, &bridge, 100_000).await;
 
-    // Decode + upload of 50k-point clouds (40 of them).
+    // Decode + upload of 50k-point clouds (40 of them), in the page's default coding (2) and,
+    // from a second page that asks for it, coding 1.
     let feeding = feed(&bridge, 50_000);
-    wait_for(
+    cloud_costs(
         &mut page,
-        "window.spirit && window.spirit.cloudTimes.length >= 40",
-        "40 clouds",
-        Duration::from_mins(2),
+        "coding 2 (grid-delta-deflate, the page's default)",
     )
     .await;
-    let times = page.eval("window.spirit.cloudTimes").await;
-    feeding.abort();
-    let rows: Vec<Vec<f64>> = times
-        .as_array()
-        .map(|a| a.iter().map(numbers).collect())
-        .unwrap_or_default();
-    let shown = quantiles(rows.iter().filter_map(|r| r.first().copied()).collect());
-    let decode = quantiles(rows.iter().filter_map(|r| r.get(1).copied()).collect());
-    let upload = quantiles(rows.iter().filter_map(|r| r.get(2).copied()).collect());
-    let total = quantiles(
-        rows.iter()
-            .filter_map(|r| Some(r.get(1)? + r.get(2)?))
-            .collect(),
+    // The same decode alone: one kept message decoded 50 times in one task (no frame drawn in
+    // between, so the software GPU is not competing for this machine's two cores).
+    page.eval("window.spirit.keepCloud = true").await;
+    wait_for(
+        &mut page,
+        "!!window.spirit.lastCompact",
+        "a kept compact cloud",
+        Duration::from_mins(1),
+    )
+    .await;
+    let alone = numbers(
+        &page
+            .eval_as_user(
+                "(async () => { const { inflateCompactCloud } = await import('/protocol.js'); \
+                 const m = window.spirit.lastCompact, t = []; \
+                 for (let i = 0; i < 50; i++) { const t0 = performance.now(); inflateCompactCloud(m); t.push(performance.now() - t0); } \
+                 return t; })()",
+            )
+            .await,
     );
+    let a = quantiles(alone);
     println!(
-        "cloud message ({}–{} points; current coding, 8 B/pt) in the page: decode p50 {:.2} / p99 {:.2} ms; \
-         dequantise + upload p50 {:.2} / p99 {:.2} ms; together p50 {:.2} / p99 {:.2} / max {:.2} ms ({} clouds)",
-        shown.0.min(shown.2),
-        shown.2,
-        decode.0,
-        decode.1,
-        upload.0,
-        upload.1,
-        total.0,
-        total.1,
-        total.2,
-        rows.len()
+        "coding 2 decode alone (50k points, inflate + planes, 50 runs): p50 {:.2} / p99 {:.2} / max {:.2} ms",
+        a.0, a.1, a.2
     );
+    let url = format!(
+        "https://127.0.0.1:{}/#token={}&budget=100000&rate=10&coding=1",
+        bridge.addr.port(),
+        bridge.token
+    );
+    let mut box16 = Chromium::open(&chromium, &url, bridge.dir.join("chromium-box16")).await;
+    cloud_costs(&mut box16, "coding 1 (box16)").await;
+    drop(box16);
+    feeding.abort();
 
     // The XR frame with 100k points, immersive-vr on the emulated Quest 3 (mono view).
     let feeding = feed(&bridge, 100_000);

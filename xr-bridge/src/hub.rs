@@ -18,7 +18,10 @@ use spirit_core::net::{NetArgs, Node, RawSubscriber, wall_clock_ns};
 use tokio::sync::{broadcast, watch};
 
 use crate::foxglove_endpoint::FoxgloveEndpoint;
-use crate::protocol::{Notice, NoticeLevel, QuantisedCloud, ServerMessage, encode_cloud};
+use crate::protocol::{
+    CloudCoding, GridCloud, Notice, NoticeLevel, QuantisedCloud, ServerMessage, encode_cloud,
+    encode_compact_cloud,
+};
 use crate::scene::BridgeScene;
 
 /// Samples queued between zenoh's callback and the hub thread (≈ 2 s of every topic at 1 kHz).
@@ -42,7 +45,11 @@ pub struct Frame {
     pub bytes: Bytes,
 }
 
-/// The latest cloud, quantised once; each client encodes its own decimation.
+/// The latest cloud, quantised once for each coding; each client encodes its own decimation.
+/// Decimations every client would get alike (an even stride to a budget) are encoded once per
+/// cloud and shared, so 16 clients with the same budget cost one DEFLATE, not 16. Encoding runs
+/// on tokio's blocking pool: a session waiting for it never holds a worker thread the other
+/// sessions need.
 #[derive(Debug)]
 pub struct SharedCloud {
     /// Sequence number.
@@ -53,22 +60,153 @@ pub struct SharedCloud {
     pub id: u8,
     /// `world_from_cloud`.
     pub world_from_cloud: Isometry3<f64>,
-    /// The points.
+    /// The points, coding 1.
     pub cloud: QuantisedCloud,
+    /// The same points in the same order, coding 2.
+    pub grid: GridCloud,
+    /// Stride decimations encoded or being encoded: (coding, budget) → message.
+    shared: Mutex<Vec<SharedEncoding>>,
 }
 
+/// One shared encoding: its key and the message, once made (concurrent askers await the one
+/// encoding).
+type SharedEncoding = ((CloudCoding, usize), Arc<tokio::sync::OnceCell<Bytes>>);
+
+/// Shared encodings kept per cloud (distinct budgets among the clients).
+const SHARED_ENCODINGS: usize = 8;
+
 impl SharedCloud {
-    /// The message for a client with `budget` points.
-    pub fn encode(&self, budget: usize) -> Bytes {
-        Bytes::from(encode_cloud(
-            self.seq,
-            self.stamp_ns,
-            self.id,
-            &self.world_from_cloud,
-            self.cloud.len() as u32,
-            &self.cloud,
-            budget,
-        ))
+    /// A cloud to share, `seq` its message number.
+    pub fn new(
+        seq: u32,
+        stamp_ns: i64,
+        id: u8,
+        world_from_cloud: Isometry3<f64>,
+        cloud: QuantisedCloud,
+    ) -> Self {
+        Self {
+            seq,
+            stamp_ns,
+            id,
+            world_from_cloud,
+            grid: GridCloud::from_quantised(&cloud),
+            cloud,
+            shared: Mutex::new(Vec::new()),
+        }
+    }
+
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.cloud.len()
+    }
+
+    /// Whether it has no points.
+    pub fn is_empty(&self) -> bool {
+        self.cloud.is_empty()
+    }
+
+    /// The message for a client with `budget` points, evenly decimated, in `coding`: made once
+    /// per cloud and key, off the async workers.
+    pub async fn encode(
+        self: &Arc<Self>,
+        coding: CloudCoding,
+        budget: usize,
+    ) -> Result<Bytes, String> {
+        let key = (coding, budget.min(self.len()));
+        let cell = {
+            let mut shared = self.shared.lock().unwrap_or_else(PoisonError::into_inner);
+            if let Some((_, cell)) = shared.iter().find(|(k, _)| *k == key) {
+                Arc::clone(cell)
+            } else {
+                if shared.len() >= SHARED_ENCODINGS {
+                    shared.remove(0);
+                }
+                let cell = Arc::new(tokio::sync::OnceCell::new());
+                shared.push((key, Arc::clone(&cell)));
+                cell
+            }
+        };
+        let cloud = Arc::clone(self);
+        cell.get_or_try_init(|| async move {
+            tokio::task::spawn_blocking(move || cloud.encode_stride(coding, budget))
+                .await
+                .map_err(|e| format!("encoding a cloud failed: {e}"))
+        })
+        .await
+        .cloned()
+    }
+
+    /// The message for a client's own choice of points (a view-dependent one), off the async
+    /// workers.
+    pub async fn encode_chosen(
+        self: &Arc<Self>,
+        coding: CloudCoding,
+        indices: Vec<usize>,
+    ) -> Result<Bytes, String> {
+        let cloud = Arc::clone(self);
+        tokio::task::spawn_blocking(move || cloud.encode_indices(coding, &indices))
+            .await
+            .map_err(|e| format!("encoding a cloud failed: {e}"))
+    }
+
+    /// The message with `budget` points evenly decimated, in `coding` (blocking: milliseconds
+    /// for a large cloud in coding 2).
+    pub fn encode_stride(&self, coding: CloudCoding, budget: usize) -> Bytes {
+        match coding {
+            CloudCoding::Box16 => Bytes::from(encode_cloud(
+                self.seq,
+                self.stamp_ns,
+                self.id,
+                &self.world_from_cloud,
+                self.len() as u32,
+                &self.cloud,
+                budget,
+            )),
+            CloudCoding::GridDelta => {
+                let indices: Vec<usize> = self.cloud.decimated_indices(budget).collect();
+                self.encode_indices(coding, &indices)
+            }
+        }
+    }
+
+    /// The message with the points at `indices` (a view-dependent choice, one client's own), in
+    /// `coding`.
+    pub fn encode_indices(&self, coding: CloudCoding, indices: &[usize]) -> Bytes {
+        Bytes::from(match coding {
+            CloudCoding::Box16 => {
+                let picked = QuantisedCloud {
+                    min: self.cloud.min,
+                    extent: self.cloud.extent,
+                    positions: indices
+                        .iter()
+                        .filter_map(|&i| self.cloud.positions.get(i).copied())
+                        .collect(),
+                    colours: self
+                        .cloud
+                        .colours
+                        .as_ref()
+                        .map(|c| indices.iter().filter_map(|&i| c.get(i).copied()).collect()),
+                };
+                encode_cloud(
+                    self.seq,
+                    self.stamp_ns,
+                    self.id,
+                    &self.world_from_cloud,
+                    self.len() as u32,
+                    &picked,
+                    usize::MAX,
+                )
+            }
+            CloudCoding::GridDelta => encode_compact_cloud(
+                self.seq,
+                self.stamp_ns,
+                self.id,
+                &self.world_from_cloud,
+                self.len() as u32,
+                &self.grid,
+                indices,
+            ),
+        })
     }
 }
 
@@ -351,13 +489,13 @@ fn notice(out: &Senders, level: NoticeLevel, text: &str) {
 fn publish(out: &Senders, stamp_ns: i64, m: ServerMessage) {
     match m {
         ServerMessage::Cloud(c) => {
-            out.cloud.send_replace(Some(Arc::new(SharedCloud {
-                seq: next_seq(),
+            out.cloud.send_replace(Some(Arc::new(SharedCloud::new(
+                next_seq(),
                 stamp_ns,
-                id: c.id,
-                world_from_cloud: c.world_from_cloud,
-                cloud: c.cloud,
-            })));
+                c.id,
+                c.world_from_cloud,
+                c.cloud,
+            ))));
         }
         ServerMessage::Poses(_) => {
             out.poses.send_replace(Some(frame(stamp_ns, &m)));
@@ -374,7 +512,10 @@ fn publish(out: &Senders, stamp_ns: i64, m: ServerMessage) {
         ServerMessage::Event(_) | ServerMessage::Notice(_) => {
             let _ = out.events.send(frame(stamp_ns, &m));
         }
-        ServerMessage::Hello(_) | ServerMessage::Mesh(_) | ServerMessage::Degraded(_) => {}
+        ServerMessage::Hello(_)
+        | ServerMessage::Mesh(_)
+        | ServerMessage::Degraded(_)
+        | ServerMessage::CompactCloud(_) => {}
     }
 }
 

@@ -2,7 +2,7 @@
 //! HTTPS + WebSocket, and optionally to Foxglove viewers (issue #6).
 //!
 //! Layers, each using only those above it: [`protocol`] (the versioned binary protocol: bytes
-//! only), [`scene`] (zenoh samples → the messages clients get; pure), [`hub`] (the zenoh side:
+//! only), [`view_decimation`] (which points a headset gets first; pure), [`scene`] (zenoh samples → the messages clients get; pure), [`hub`] (the zenoh side:
 //! a read-only subscriber feeding latest-wins channels), [`session`] (one client: flow control,
 //! degradation), [`server`] (TLS, token, HTTP routes, the WebXR page), [`tls`] and [`token`]
 //! (files on first run).
@@ -17,3 +17,4 @@ pub mod session;
 pub mod synthetic;
 pub mod tls;
 pub mod token;
+pub mod view_decimation;

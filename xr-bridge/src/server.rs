@@ -70,6 +70,11 @@ const PAGES: &[(&str, &str, &str)] = &[
         include_str!("../web/protocol.js"),
     ),
     (
+        "/vendor/fflate.js",
+        "text/javascript; charset=utf-8",
+        include_str!("../web/vendor/fflate.js"),
+    ),
+    (
         "/render.js",
         "text/javascript; charset=utf-8",
         include_str!("../web/render.js"),
@@ -182,6 +187,12 @@ async fn status_handler(
         "max_session_mbps_achieved": load(&s.max_session_bits_per_s) as f64 * 1e-6,
         "clouds_over_cap": load(&s.clouds_over_cap),
         "sessions_revoked": load(&s.revoked),
+        "points_sent": load(&s.points),
+        "cloud_bytes_sent": load(&s.cloud_bytes),
+        "cloud_bytes_per_point": load(&s.cloud_bytes) as f64 / load(&s.points).max(1) as f64,
+        "compact_clouds_sent": load(&s.compact_clouds),
+        "clouds_chosen_by_view": load(&s.clouds_by_view),
+        "views_refused": load(&s.views_refused),
         "last_view_xyz_qxyzw": s
             .last_view
             .lock()

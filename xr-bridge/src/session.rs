@@ -11,6 +11,11 @@
 //!   reading) closes the connection. Sessions share nothing mutable, so one slow client never
 //!   slows another, the hub or zenoh.
 //! - Client frames are decoded strictly; a malformed one closes the connection with its reason.
+//! - Clouds travel in the coding the client's hello prefers ([`CloudCoding`]); when a cloud
+//!   holds more points than the client may get, a fresh head pose (its View messages) picks
+//!   them ([`crate::view_decimation`]), else an even stride does. The budget is the least of the
+//!   client's request, its degradation, the bandwidth cap and the link's measured rate, each
+//!   turned into points by the bytes a point took in the last clouds sent.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -26,8 +31,9 @@ use tokio::time::Instant;
 
 use crate::hub::{Channels, Frame, frame};
 use crate::protocol::{
-    ClientMessage, Degraded, Hello, Notice, NoticeLevel, ServerMessage, decode_client,
+    ClientMessage, CloudCoding, Degraded, Hello, Notice, NoticeLevel, ServerMessage, decode_client,
 };
+use crate::view_decimation::{self, HeadView};
 
 /// How long a new session waits for the client's hello before sending its own.
 const HELLO_WAIT: Duration = Duration::from_millis(500);
@@ -58,8 +64,33 @@ pub struct SessionLimits {
 /// The default per-client cap (`--max-mbps 40`): four headsets fit a good access point.
 pub const DEFAULT_MAX_MBPS: f64 = 40.0;
 
-/// Bytes on the wire per point of the current cloud coding (quantised position + RGB565).
-const CLOUD_BYTES_PER_POINT: f64 = 8.0;
+/// Bytes a point is assumed to take before a cloud in that coding has been sent: coding 1's
+/// exact size with colour, and a cautious guess for coding 2 (measured ≈ 1–2 on a scan).
+fn initial_bytes_per_point(coding: CloudCoding) -> f64 {
+    match coding {
+        CloudCoding::Box16 => 8.0,
+        CloudCoding::GridDelta => 3.0,
+    }
+}
+
+/// Bytes of a cloud message before its points (80 in coding 1, 64 in coding 2).
+const CLOUD_HEADER_BYTES: usize = 80;
+
+/// A head pose steers decimation for this long after it arrives (its own stamp is the
+/// client's clock, which the bridge does not trust).
+pub const VIEW_TTL: Duration = Duration::from_secs(1);
+
+/// A head pose farther than this from the world origin (m) is refused (a headset that lost
+/// tracking), and the session decimates as if it had none until a sane one arrives.
+pub const MAX_VIEW_DISTANCE_M: f64 = 1_000.0;
+
+/// Why a well-formed head pose is not used, if it is not.
+pub fn view_refusal(world_from_head: &nalgebra::Isometry3<f64>) -> Option<String> {
+    let d = world_from_head.translation.vector.norm();
+    (d > MAX_VIEW_DISTANCE_M).then(|| {
+        format!("head {d:.0} m from the world origin (at most {MAX_VIEW_DISTANCE_M:.0} m)")
+    })
+}
 
 /// A session's bytes sent over the last second: the cap's account and the achieved rate.
 #[derive(Debug, Default)]
@@ -144,8 +175,15 @@ pub struct SessionStats {
     pub clouds_over_cap: AtomicU64,
     /// The highest rate any session reached over a 1 s window (bit/s, at the socket).
     pub max_session_bits_per_s: AtomicU64,
-    /// The newest head pose any client sent (`world_from_head`; for the status page and tests —
-    /// view-dependent decimation is not built yet).
+    /// Head poses refused ([`view_refusal`]).
+    pub views_refused: AtomicU64,
+    /// Clouds whose points a head pose chose.
+    pub clouds_by_view: AtomicU64,
+    /// Bytes of cloud messages sent (with [`SessionStats::points`]: bytes per point).
+    pub cloud_bytes: AtomicU64,
+    /// Clouds sent in coding 2.
+    pub compact_clouds: AtomicU64,
+    /// The newest head pose any client sent (`world_from_head`; for the status page and tests).
     pub last_view: std::sync::Mutex<Option<nalgebra::Isometry3<f64>>>,
 }
 
@@ -155,7 +193,11 @@ struct Requested {
     point_budget: u32,
     cloud_rate_hz: f32,
     camera_rate_hz: f32,
+    coding: CloudCoding,
 }
+
+/// A client's latest usable head pose and when it arrived.
+type LatestView = Option<(Instant, nalgebra::Isometry3<f64>)>;
 
 /// Why the session ends, and the close frame to send if the socket still takes one.
 #[derive(Debug, Clone)]
@@ -182,8 +224,10 @@ pub async fn run(
         point_budget: limits.max_point_budget,
         cloud_rate_hz: limits.max_cloud_rate_hz,
         camera_rate_hz: limits.max_camera_rate_hz.min(5.0),
+        coding: CloudCoding::Box16,
     };
     let (settings_tx, settings_rx) = watch::channel(initial);
+    let (view_tx, view_rx) = watch::channel::<LatestView>(None);
     let (close_tx, close_rx) = mpsc::channel(1);
     // A reload that no longer holds this session's token closes it.
     let revocation = {
@@ -207,7 +251,7 @@ pub async fn run(
         stream,
         peer.clone(),
         limits.clone(),
-        settings_tx,
+        (settings_tx, view_tx),
         close_tx,
         Arc::clone(&stats),
     ));
@@ -218,6 +262,7 @@ pub async fn run(
         stats: Arc::clone(&stats),
         requested: initial,
         window: RateWindow::default(),
+        view: view_rx,
     }
     .run(settings_rx, close_rx)
     .await;
@@ -249,10 +294,11 @@ async fn read_loop(
     mut stream: SplitStream<WebSocket>,
     peer: String,
     limits: SessionLimits,
-    settings: watch::Sender<Requested>,
+    (settings, view): (watch::Sender<Requested>, watch::Sender<LatestView>),
     close: mpsc::Sender<Close>,
     stats: Arc<SessionStats>,
 ) {
+    let mut refused_view_logged = false;
     let refuse = |code: u16, reason: String| {
         stats.refused_frames.fetch_add(1, Ordering::Relaxed);
         Close { code, reason }
@@ -285,18 +331,34 @@ async fn read_loop(
                         max_cloud_rate_hz,
                         camera_rate_hz,
                         name,
+                        cloud_codings,
                     },
                 )) => {
-                    tracing::info!(%peer, client = %name, point_budget, max_cloud_rate_hz, "client hello");
+                    // The decoder refused codings this bridge does not speak, so the client's
+                    // first is one it can send.
+                    let coding = cloud_codings.first().copied().unwrap_or(CloudCoding::Box16);
+                    tracing::info!(%peer, client = %name, point_budget, max_cloud_rate_hz, coding = coding.name(), "client hello");
                     settings.send_replace(Requested {
                         point_budget: point_budget.min(limits.max_point_budget),
                         cloud_rate_hz: max_cloud_rate_hz.min(limits.max_cloud_rate_hz),
                         camera_rate_hz: camera_rate_hz.min(limits.max_camera_rate_hz),
+                        coding,
                     });
                 }
                 Ok((_, ClientMessage::View { world_from_head })) => {
-                    // A head pose is for the supervisor's view and never reaches the robot side.
+                    // A head pose steers this client's decimation only; it never reaches the
+                    // robot side.
                     stats.views.fetch_add(1, Ordering::Relaxed);
+                    if let Some(why) = view_refusal(&world_from_head) {
+                        stats.views_refused.fetch_add(1, Ordering::Relaxed);
+                        if !refused_view_logged {
+                            refused_view_logged = true;
+                            tracing::warn!(%peer, %why, "head pose refused (logged once per session)");
+                        }
+                        view.send_replace(None);
+                        continue;
+                    }
+                    view.send_replace(Some((Instant::now(), world_from_head)));
                     *stats
                         .last_view
                         .lock()
@@ -347,9 +409,13 @@ impl Pace {
         }
     }
 
-    fn sent(&mut self, seq: u32, now: Instant) {
+    /// `seq` was sent, the send decided at `decided` (before encoding and writing it): the
+    /// next is due an interval after that. Counting from the end of the send instead lost a
+    /// cloud every few (a 30 Hz source reached a 30 Hz client at 25 Hz when encoding and
+    /// writing a cloud took 6 ms).
+    fn sent(&mut self, seq: u32, decided: Instant) {
         self.last_seq = seq;
-        self.next_due = now + self.interval;
+        self.next_due = decided + self.interval;
     }
 }
 
@@ -371,6 +437,7 @@ struct Writer {
     stats: Arc<SessionStats>,
     requested: Requested,
     window: RateWindow,
+    view: watch::Receiver<LatestView>,
 }
 
 /// Degradation state of the cloud stream.
@@ -380,6 +447,46 @@ struct Flow {
     slow_in_a_row: u32,
     fast_in_a_row: u32,
     last_change: Instant,
+    /// What a point took in the last clouds (bytes, an average of the last few).
+    bytes_per_point: f64,
+    /// The link's rate as the socket's push-back measured it (bit/s); `None` while sends
+    /// complete without waiting (the link is not what limits).
+    link_bits_per_s: Option<f64>,
+    last_link_raise: Instant,
+    /// Whether the link's rate is what limits the budget now (announced on each change).
+    link_limits: bool,
+}
+
+impl Flow {
+    /// Points that fit `bits_per_s` at the cloud rate, 80 % of it for clouds.
+    fn points_within(&self, bits_per_s: f64) -> u32 {
+        (0.8 * bits_per_s / 8.0 / f64::from(self.rate_hz.max(0.1)) / self.bytes_per_point)
+            .clamp(1.0, f64::from(u32::MAX)) as u32
+    }
+
+    /// Learns from one cloud sent: its bytes per point, and — when the send had to wait for
+    /// the socket — the link's rate. A link estimate is raised by a quarter each second that
+    /// sends stay fast, and dropped once above `cap_bits_per_s` (the cap rules again).
+    fn observe(&mut self, bytes: usize, points: usize, took: Duration, cap_bits_per_s: f64) {
+        if points > 0 {
+            let measured = bytes.saturating_sub(CLOUD_HEADER_BYTES) as f64 / points as f64;
+            self.bytes_per_point = 0.5 * self.bytes_per_point + 0.5 * measured.clamp(0.05, 16.0);
+        }
+        let period = interval(self.rate_hz);
+        if took > period / 4 {
+            let sample = bytes as f64 * 8.0 / took.as_secs_f64().max(1e-6);
+            self.link_bits_per_s =
+                Some(self.link_bits_per_s.map_or(sample, |l| 0.5 * (l + sample)));
+            self.last_link_raise = Instant::now();
+        } else if let Some(link) = self.link_bits_per_s
+            && took < period / 8
+            && self.last_link_raise.elapsed() >= Duration::from_secs(1)
+        {
+            self.last_link_raise = Instant::now();
+            let raised = link * 1.25;
+            self.link_bits_per_s = (raised < cap_bits_per_s).then_some(raised);
+        }
+    }
 }
 
 impl Writer {
@@ -447,14 +554,7 @@ impl Writer {
         if let Ok(Ok(())) = tokio::time::timeout(HELLO_WAIT, settings.changed()).await {
             self.requested = *settings.borrow_and_update();
         }
-        let hello = ServerMessage::Hello(Hello {
-            robot: channels.robot.clone(),
-            bridge_version: env!("CARGO_PKG_VERSION").into(),
-            point_budget: self.requested.point_budget,
-            cloud_rate_hz: self.requested.cloud_rate_hz,
-            camera_rate_hz: self.requested.camera_rate_hz,
-        });
-        self.send_message(&hello).await?;
+        self.send_message(&self.hello()).await?;
         self.send(channels.twin.bytes.clone()).await?;
 
         let mut state_pace: [Pace; 3] =
@@ -467,6 +567,10 @@ impl Writer {
             slow_in_a_row: 0,
             fast_in_a_row: 0,
             last_change: Instant::now(),
+            bytes_per_point: initial_bytes_per_point(self.requested.coding),
+            link_bits_per_s: None,
+            last_link_raise: Instant::now(),
+            link_limits: false,
         };
         loop {
             let now = Instant::now();
@@ -481,7 +585,7 @@ impl Writer {
                 if let Some(f) = latest.filter(|f| f.seq != state_pace[i].last_seq) {
                     if now >= state_pace[i].next_due {
                         self.send(f.bytes).await?;
-                        state_pace[i].sent(f.seq, Instant::now());
+                        state_pace[i].sent(f.seq, now);
                     } else {
                         state_waiting[i] = true;
                         want(state_pace[i].next_due);
@@ -492,30 +596,87 @@ impl Writer {
             let mut cloud_waiting = false;
             if let Some(c) = latest_cloud.filter(|c| c.seq != cloud_pace.last_seq) {
                 if now >= cloud_pace.next_due {
-                    // Sized to the cap: a cloud per period takes at most 80 % of it (the
-                    // state streams and the camera share the rest).
-                    let cap_points = (0.8 * self.limits.max_bits_per_s
-                        / 8.0
-                        / f64::from(flow.rate_hz.max(0.1))
-                        / CLOUD_BYTES_PER_POINT) as u32;
-                    let budget = flow.budget.min(cap_points.max(1));
-                    let bytes = c.encode(budget as usize);
+                    // Sized to the cap and to the link: a cloud per period takes at most 80 %
+                    // of either (the state streams and the camera share the rest).
+                    let coding = self.requested.coding;
+                    let budget = flow
+                        .budget
+                        .min(flow.points_within(self.limits.max_bits_per_s));
+                    // The link's budget keeps the degradation's floor.
+                    let floor = self
+                        .limits
+                        .min_point_budget
+                        .min(self.requested.point_budget);
+                    let by_link = flow
+                        .link_bits_per_s
+                        .map(|l| (l, flow.points_within(l).max(floor)));
+                    let link_limits = by_link.is_some_and(|(_, b)| b < budget);
+                    let budget = by_link.map_or(budget, |(_, b)| budget.min(b));
+                    if link_limits != flow.link_limits {
+                        flow.link_limits = link_limits;
+                        let reason = match by_link {
+                            Some((link, _)) if link_limits => format!(
+                                "the link carries about {:.1} Mbit/s: fewer points",
+                                link * 1e-6
+                            ),
+                            _ => "the link keeps up again: restoring".into(),
+                        };
+                        if link_limits {
+                            self.stats.degraded.fetch_add(1, Ordering::Relaxed);
+                        }
+                        self.send_message(&ServerMessage::Degraded(Degraded {
+                            cloud_rate_hz: flow.rate_hz,
+                            point_budget: budget,
+                            reason,
+                        }))
+                        .await?;
+                    }
+                    let budget = budget as usize;
+                    let view = (*self.view.borrow())
+                        .filter(|(at, _)| at.elapsed() <= VIEW_TTL)
+                        .map(|(_, world_from_head)| world_from_head);
+                    let (encoded, sent_points) = match view {
+                        Some(world_from_head) if budget < c.len() => {
+                            let head = HeadView::new(&world_from_head, &c.world_from_cloud);
+                            let chosen = view_decimation::choose(&c.grid, budget, &head);
+                            self.stats.clouds_by_view.fetch_add(1, Ordering::Relaxed);
+                            let n = chosen.len();
+                            (c.encode_chosen(coding, chosen).await, n)
+                        }
+                        _ => (c.encode(coding, budget).await, budget.min(c.len())),
+                    };
+                    let bytes = match encoded {
+                        Ok(bytes) => bytes,
+                        Err(why) => {
+                            // A bug, not the client's doing: skip this cloud, keep the session.
+                            tracing::error!(%why, "cloud not sent");
+                            cloud_pace.sent(c.seq, now);
+                            continue;
+                        }
+                    };
                     if !self
                         .window
                         .fits(Instant::now(), bytes.len(), self.limits.max_bits_per_s)
                     {
                         // Over the cap in this window: skip it, a newer cloud follows.
                         self.stats.clouds_over_cap.fetch_add(1, Ordering::Relaxed);
-                        cloud_pace.sent(c.seq, Instant::now());
+                        cloud_pace.sent(c.seq, now);
                         continue;
                     }
+                    let len = bytes.len();
                     let took = self.send(bytes).await?;
+                    flow.observe(len, sent_points, took, self.limits.max_bits_per_s);
                     self.stats.clouds.fetch_add(1, Ordering::Relaxed);
-                    self.stats.points.fetch_add(
-                        u64::from(budget).min(c.cloud.len() as u64),
-                        Ordering::Relaxed,
-                    );
-                    cloud_pace.sent(c.seq, Instant::now());
+                    self.stats
+                        .points
+                        .fetch_add(sent_points as u64, Ordering::Relaxed);
+                    self.stats
+                        .cloud_bytes
+                        .fetch_add(len as u64, Ordering::Relaxed);
+                    if coding == CloudCoding::GridDelta {
+                        self.stats.compact_clouds.fetch_add(1, Ordering::Relaxed);
+                    }
+                    cloud_pace.sent(c.seq, now);
                     if let Some(d) = self.adapt(&mut flow, took) {
                         cloud_pace.interval = interval(flow.rate_hz);
                         self.send_message(&ServerMessage::Degraded(d)).await?;
@@ -532,7 +693,7 @@ impl Writer {
                     camera_pace.last_seq = f.seq;
                 } else if now >= camera_pace.next_due {
                     self.send(f.bytes).await?;
-                    camera_pace.sent(f.seq, Instant::now());
+                    camera_pace.sent(f.seq, now);
                 } else {
                     camera_waiting = true;
                     want(camera_pace.next_due);
@@ -565,7 +726,13 @@ impl Writer {
                         continue;
                     }
                     let r = *settings.borrow_and_update();
+                    let new_coding = r.coding != self.requested.coding;
                     self.requested = r;
+                    if new_coding {
+                        // Announced before the first cloud in it.
+                        flow.bytes_per_point = initial_bytes_per_point(r.coding);
+                        self.send_message(&self.hello()).await?;
+                    }
                     flow.budget = r.point_budget;
                     flow.rate_hz = r.cloud_rate_hz;
                     cloud_pace.interval = interval(r.cloud_rate_hz);
@@ -579,6 +746,18 @@ impl Writer {
                 () = sleep_until(wake), if wake.is_some() => {}
             }
         }
+    }
+
+    /// The hello that says what this client gets.
+    fn hello(&self) -> ServerMessage {
+        ServerMessage::Hello(Hello {
+            robot: self.channels.robot.clone(),
+            bridge_version: env!("CARGO_PKG_VERSION").into(),
+            point_budget: self.requested.point_budget,
+            cloud_rate_hz: self.requested.cloud_rate_hz,
+            camera_rate_hz: self.requested.camera_rate_hz,
+            cloud_coding: self.requested.coding,
+        })
     }
 
     /// Lowers or restores the cloud budget and rate from how long the last cloud took to send.
@@ -663,6 +842,73 @@ mod tests {
         ] {
             assert_eq!(interval(rate), Duration::from_hours(1), "{rate}");
         }
+    }
+
+    fn flow(coding: CloudCoding) -> Flow {
+        Flow {
+            budget: 100_000,
+            rate_hz: 10.0,
+            slow_in_a_row: 0,
+            fast_in_a_row: 0,
+            last_change: Instant::now(),
+            bytes_per_point: initial_bytes_per_point(coding),
+            link_bits_per_s: None,
+            last_link_raise: Instant::now(),
+            link_limits: false,
+        }
+    }
+
+    #[test]
+    fn the_budget_follows_the_bytes_a_point_took() {
+        let mut f = flow(CloudCoding::GridDelta);
+        // 40 Mbit/s at 10 Hz, 80 % for clouds: 400 kB a cloud; at the first guess of 3 B/pt …
+        assert_eq!(f.points_within(40e6), 133_333);
+        // … then clouds of 1.5 B/pt: the estimate moves halfway each time.
+        for _ in 0..20 {
+            f.observe(80 + 15_000, 10_000, Duration::from_millis(1), 40e6);
+        }
+        assert!(
+            (f.bytes_per_point - 1.5).abs() < 1e-3,
+            "{}",
+            f.bytes_per_point
+        );
+        assert_eq!(f.points_within(40e6), 266_666);
+        assert!(
+            f.link_bits_per_s.is_none(),
+            "quick sends do not measure the link"
+        );
+    }
+
+    #[test]
+    fn a_send_that_waits_measures_the_link_and_quick_ones_raise_it_to_the_cap() {
+        let mut f = flow(CloudCoding::Box16);
+        // 400 kB that took 80 ms (more than a quarter of the 100 ms period): 40 Mbit/s.
+        f.observe(400_000, 50_000, Duration::from_millis(80), 100e6);
+        assert_eq!(f.link_bits_per_s, Some(40e6));
+        // A second, 200 ms: the estimate averages (40 + 16) / 2.
+        f.observe(400_000, 50_000, Duration::from_millis(200), 100e6);
+        assert_eq!(f.link_bits_per_s, Some(28e6));
+        // Quick sends raise it by a quarter once a second …
+        f.last_link_raise = Instant::now() - Duration::from_secs(2);
+        f.observe(400_000, 50_000, Duration::from_millis(1), 100e6);
+        assert_eq!(f.link_bits_per_s, Some(35e6));
+        f.observe(400_000, 50_000, Duration::from_millis(1), 100e6);
+        assert_eq!(f.link_bits_per_s, Some(35e6), "not twice within a second");
+        // … and drop it once it passes the cap.
+        for _ in 0..5 {
+            f.last_link_raise = Instant::now() - Duration::from_secs(2);
+            f.observe(400_000, 50_000, Duration::from_millis(1), 100e6);
+        }
+        assert_eq!(f.link_bits_per_s, None);
+    }
+
+    #[test]
+    fn head_poses_far_from_the_world_are_refused_by_name() {
+        let near = nalgebra::Isometry3::translation(3.0, -2.0, 1.6);
+        assert_eq!(view_refusal(&near), None);
+        let lost = nalgebra::Isometry3::translation(0.0, 2.0e4, 0.0);
+        let why = view_refusal(&lost).expect("refused");
+        assert!(why.contains("20000 m from the world origin"), "{why}");
     }
 
     #[test]

@@ -26,12 +26,19 @@ fn sample(robot: &str, suffix: &str, schema: &str, payload: Vec<u8>, now_ns: i64
 }
 
 /// A `foxglove.PointCloud` of `n` points (x, y, z float32 and red, green, blue uint8; 16-byte
-/// stride) on a noisy 1.5 m × 1 m patch 2 m in front of the sensor, in the sensor frame.
+/// stride) on a noisy 1.5 m × 1 m patch 2 m in front of the sensor, in the sensor frame, row
+/// by row as a depth camera scans it (a 3:2 grid, each point jittered within its cell, depth
+/// noise ±5 mm).
 pub fn cloud(n: usize, stamp_ns: i64, seed: u64) -> FoxgloveCloud {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut data = Vec::with_capacity(n * 16);
-    for _ in 0..n {
-        let (u, v): (f32, f32) = (rng.random_range(-0.75..0.75), rng.random_range(-0.5..0.5));
+    let columns = ((n as f32 * 1.5).sqrt().ceil() as usize).max(1);
+    let rows = n.div_ceil(columns).max(1);
+    let cell = (1.5 / columns as f32, 1.0 / rows as f32);
+    for k in 0..n {
+        let (col, row) = ((k % columns) as f32, (k / columns) as f32);
+        let u = -0.75 + (col + rng.random_range(0.25..0.75)) * cell.0;
+        let v = -0.5 + (row + rng.random_range(0.25..0.75)) * cell.1;
         let z = 2.0 + 0.1 * (3.0 * u).sin() + rng.random_range(-0.005..0.005);
         for c in [u, v, z] {
             data.extend_from_slice(&c.to_le_bytes());

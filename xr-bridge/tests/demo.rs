@@ -21,7 +21,7 @@ use spirit_core::sim::{Scenario, ScenarioConfig};
 use spirit_core::twin::DigitalTwin;
 use spirit_xr_bridge::client;
 use spirit_xr_bridge::hub::open_node;
-use spirit_xr_bridge::protocol::{ClientMessage, ServerMessage};
+use spirit_xr_bridge::protocol::{ClientMessage, CloudCoding, ServerMessage};
 use spirit_xr_bridge::session::SessionLimits;
 use support::TestBridge;
 use support::cdp::{self, Chromium};
@@ -126,6 +126,7 @@ async fn the_bridge_serves_the_running_demo_to_a_client_and_the_webxr_page() {
             max_cloud_rate_hz: 30.0,
             camera_rate_hz: 0.0,
             name: "demo-test".into(),
+            cloud_codings: vec![CloudCoding::Box16],
         },
     )
     .await
@@ -210,7 +211,9 @@ async fn the_bridge_serves_the_running_demo_to_a_client_and_the_webxr_page() {
             "(() => { const t = window.spirit.telemetry, $ = (i) => document.getElementById(i).textContent;
               return { stamp: String(t.stampNs), alpha: $('alpha'), beta: $('beta'), mode: $('mode'),
                        source: $('source'), reason: $('reason'), points: window.spirit.cloudPoints,
-                       camera: window.spirit.camera, error: window.spirit.lastError }; })()",
+                       camera: window.spirit.camera, error: window.spirit.lastError,
+                       total: window.spirit.cloudTotal, coding: window.spirit.cloudCoding,
+                       codings: [...new Set(window.spirit.cloudTimes.map((t) => t[3]))] }; })()",
         )
         .await;
     let stamp: i64 = shown["stamp"]
@@ -246,6 +249,11 @@ async fn the_bridge_serves_the_running_demo_to_a_client_and_the_webxr_page() {
     assert_eq!(shown["reason"], reason.as_str(), "{shown}");
     assert!(shown["points"].as_u64().unwrap_or(0) > 100, "{shown}");
     assert!(shown["error"].is_null(), "{shown}");
+    // The page asked for the compact coding, got it, and decoded every point of the demo's
+    // clouds with it (they fit its budget).
+    assert_eq!(shown["coding"], 2, "{shown}");
+    assert_eq!(shown["codings"], serde_json::json!([2]), "{shown}");
+    assert_eq!(shown["points"], shown["total"], "{shown}");
     // The depth camera's JPEG frames reach the camera panel at the sensor's resolution.
     assert_eq!(shown["camera"]["name"], "depth", "{shown}");
     assert_eq!(

@@ -11,7 +11,7 @@ use futures_util::SinkExt;
 use nalgebra::Point3;
 use spirit_core::net::wall_clock_ns;
 use spirit_xr_bridge::client::{self, ClientError};
-use spirit_xr_bridge::protocol::{ClientMessage, PoseId, ServerMessage};
+use spirit_xr_bridge::protocol::{ClientMessage, CloudCoding, PoseId, ServerMessage};
 use spirit_xr_bridge::session::SessionLimits;
 use spirit_xr_bridge::synthetic;
 use support::{TestBridge, until};
@@ -25,6 +25,7 @@ fn hello(point_budget: u32, rate: f32) -> ClientMessage {
         max_cloud_rate_hz: rate,
         camera_rate_hz: 0.0,
         name: "test".into(),
+        cloud_codings: vec![CloudCoding::Box16],
     }
 }
 
@@ -459,4 +460,189 @@ async fn silence_from_the_robot_is_announced() {
     })
     .await;
     assert!(text.contains("receiving data"), "{text}");
+}
+
+/// Like [`until`], with each message owned and its size in bytes.
+async fn recv_until<T>(
+    socket: &mut client::ClientSocket,
+    timeout: Duration,
+    what: &str,
+    mut pick: impl FnMut(usize, ServerMessage) -> Option<T>,
+) -> T {
+    tokio::time::timeout(timeout, async {
+        loop {
+            let (_, m, n) = client::recv(socket).await.expect("message");
+            if let Some(t) = pick(n, m) {
+                return t;
+            }
+        }
+    })
+    .await
+    .unwrap_or_else(|_| panic!("timed out waiting for {what}"))
+}
+
+/// A head at `at` (world) looking along world +x, level (WebXR viewer axes: −z forward, y up).
+fn head_looking_along_x(at: [f64; 3]) -> nalgebra::Isometry3<f64> {
+    let r = nalgebra::Matrix3::new(0.0, 0.0, -1.0, -1.0, 0.0, 0.0, 0.0, 1.0, 0.0);
+    nalgebra::Isometry3::from_parts(
+        nalgebra::Translation3::new(at[0], at[1], at[2]),
+        nalgebra::UnitQuaternion::from_matrix(&r),
+    )
+}
+
+/// Coding 2 end to end: the client asks for it, gets whole 50k-point clouds at under 3 bytes a
+/// point within half a millimetre of the source, then — once it reports a head pose — a small
+/// budget filled only with points its head sees; a head pose off in the kilometres is refused
+/// by name and the session goes on by stride.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn compact_clouds_carry_every_point_and_follow_the_head() {
+    use spirit_xr_bridge::view_decimation::HeadView;
+    let bridge = TestBridge::start("compact", SessionLimits::default()).await;
+    let source = synthetic::cloud(50_000, 0, 3);
+    let source_points: Vec<Point3<f32>> = source
+        .data
+        .chunks_exact(16)
+        .map(|p| {
+            let f = |o: usize| f32::from_le_bytes([p[o], p[o + 1], p[o + 2], p[o + 3]]);
+            Point3::new(f(0), f(4), f(8))
+        })
+        .collect();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let feeder = {
+        let (stop, channels) = (std::sync::Arc::clone(&stop), bridge.hub.sender());
+        std::thread::Builder::new()
+            .name("feeder".into())
+            .spawn(move || {
+                while !stop.load(Ordering::Relaxed) {
+                    let now = wall_clock_ns();
+                    channels.push(synthetic::robot_sample("demo", now));
+                    channels.push(synthetic::cloud_sample("demo", 50_000, now, 3));
+                    std::thread::sleep(Duration::from_millis(100));
+                }
+            })
+            .expect("feeder thread")
+    };
+    let mut c = bridge.client().await;
+    let compact_hello = |budget| ClientMessage::Hello {
+        point_budget: budget,
+        max_cloud_rate_hz: 10.0,
+        camera_rate_hz: 0.0,
+        name: "compact".into(),
+        cloud_codings: vec![CloudCoding::GridDelta, CloudCoding::Box16],
+    };
+    client::send(&mut c, &compact_hello(100_000))
+        .await
+        .expect("hello");
+    let coding = recv_until(&mut c, 5 * SECOND, "the bridge's hello", |_, m| match m {
+        ServerMessage::Hello(h) => Some(h.cloud_coding),
+        _ => None,
+    })
+    .await;
+    assert_eq!(coding, CloudCoding::GridDelta);
+    let (cloud, bytes) = recv_until(&mut c, 5 * SECOND, "a compact cloud", |n, m| match m {
+        ServerMessage::CompactCloud(x) => Some((x, n)),
+        ServerMessage::Cloud(_) => panic!("coding 1 after asking for 2"),
+        _ => None,
+    })
+    .await;
+    assert_eq!((cloud.total_points, cloud.cloud.len()), (50_000, 50_000));
+    let per_point = (bytes - 64) as f64 / 50_000.0;
+    assert!(per_point < 3.0, "{per_point:.2} B/pt");
+    for (i, p) in source_points.iter().enumerate() {
+        let q = cloud.cloud.point(i).expect("point");
+        // Half a grid step, plus coding 1's box step it was made from (extent / 131070).
+        assert!(
+            (p - q).amax() <= 0.5e-3 + 2.0 / 131_070.0 + 1e-6,
+            "point {i}: {p} vs {q}"
+        );
+    }
+
+    // A small budget, no head pose yet: an even stride, partly outside where the head will be.
+    client::send(&mut c, &compact_hello(5_000))
+        .await
+        .expect("hello");
+    let head = head_looking_along_x([-0.3, -0.8, 1.2]);
+    let out_of_view = |m: &spirit_xr_bridge::protocol::CompactCloudMessage| {
+        let view = HeadView::new(&head, &m.world_from_cloud);
+        (0..m.cloud.len())
+            .filter(|&i| !view.sees(&m.cloud.point(i).expect("point")))
+            .count()
+    };
+    let strided = recv_until(&mut c, 5 * SECOND, "a 5k stride", |_, m| match m {
+        ServerMessage::CompactCloud(x) if x.cloud.len() == 5_000 => Some(x),
+        _ => None,
+    })
+    .await;
+    assert!(out_of_view(&strided) > 1_000, "{}", out_of_view(&strided));
+
+    // The head pose: every point of the next clouds is one the head sees.
+    client::send(
+        &mut c,
+        &ClientMessage::View {
+            world_from_head: head,
+        },
+    )
+    .await
+    .expect("view");
+    let by_view = recv_until(
+        &mut c,
+        5 * SECOND,
+        "a cloud chosen by the view",
+        |_, m| match m {
+            ServerMessage::CompactCloud(x)
+                if bridge.stats.clouds_by_view.load(Ordering::Relaxed) > 0
+                    && x.cloud.len() == 5_000 =>
+            {
+                Some(x)
+            }
+            _ => None,
+        },
+    )
+    .await;
+    let by_view = if out_of_view(&by_view) == 0 {
+        by_view
+    } else {
+        // The first may have been chosen before the view arrived.
+        recv_until(&mut c, 5 * SECOND, "the next cloud", |_, m| match m {
+            ServerMessage::CompactCloud(x) => Some(x),
+            _ => None,
+        })
+        .await
+    };
+    assert_eq!(out_of_view(&by_view), 0);
+    // Nearest first: the points sent are nearer the head than the stride's were, on average.
+    let mean_distance = |m: &spirit_xr_bridge::protocol::CompactCloudMessage| {
+        let head_from_cloud = head.inverse() * m.world_from_cloud;
+        (0..m.cloud.len())
+            .map(|i| {
+                (head_from_cloud * m.cloud.point(i).expect("point").cast::<f64>())
+                    .coords
+                    .norm()
+            })
+            .sum::<f64>()
+            / m.cloud.len() as f64
+    };
+    assert!(mean_distance(&by_view) < mean_distance(&strided));
+
+    // A head off in the kilometres (lost tracking): refused by name, the session goes on.
+    client::send(
+        &mut c,
+        &ClientMessage::View {
+            world_from_head: head_looking_along_x([5.0e6, 0.0, 0.0]),
+        },
+    )
+    .await
+    .expect("view");
+    let strided_again = recv_until(&mut c, 5 * SECOND, "a stride again", |_, m| match m {
+        ServerMessage::CompactCloud(x)
+            if bridge.stats.views_refused.load(Ordering::Relaxed) == 1 && out_of_view(&x) > 0 =>
+        {
+            Some(x)
+        }
+        _ => None,
+    })
+    .await;
+    assert_eq!(strided_again.cloud.len(), 5_000);
+    stop.store(true, Ordering::Relaxed);
+    feeder.join().expect("feeder");
 }

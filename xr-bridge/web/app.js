@@ -4,7 +4,7 @@
 // telemetry and the camera, and plays a cue on every authority change. Read-only: it sends only
 // its settings, its head pose and acknowledgements.
 
-import { decodeServer, encodeHello, encodeView, encodeAck } from "./protocol.js";
+import { decodeServer, encodeHello, encodeView, encodeAck, inflateCompactCloud, Coding } from "./protocol.js";
 import { Renderer, Orbit, mat4 } from "./render.js";
 
 const $ = (id) => document.getElementById(id);
@@ -15,13 +15,15 @@ const settings = {
   maxCloudRateHz: Number(params.get("rate") ?? 30),
   cameraRateHz: Number(params.get("camera") ?? 5),
   name: params.get("name") ?? navigator.userAgent.slice(0, 60),
+  // `#coding=1` asks for the 16-bit box coding only; by default the compact one first.
+  cloudCodings: params.get("coding") === "1" ? [Coding.Box16] : [Coding.GridDelta, Coding.Box16],
 };
 
 // What the page knows; exposed for tests and debugging as `window.spirit`.
 const state = {
   connected: false, hello: null, telemetry: null, poses: {}, ellipsoids: null,
   cloudPoints: 0, cloudTotal: 0, clouds: 0, cameraFrames: 0, camera: null, messages: 0, events: [], notices: [], degraded: null,
-  lastError: null, close: null, cloudTimes: [], receivedMbps: 0,
+  lastError: null, close: null, cloudTimes: [], receivedMbps: 0, cloudCoding: null, codingFallbacks: 0,
 };
 window.spirit = state;
 
@@ -79,9 +81,21 @@ function logLine(text) {
 
 // --- connection -------------------------------------------------------------------------------
 let socket = null;
+function showCloud(m, decodeMs) {
+  // Tests compare the decoded points with what was published.
+  if (state.keepCloud) state.lastCloud = m;
+  const t1 = performance.now();
+  renderer?.setCloud(m);
+  // [points, decode ms, upload ms, coding] of the last 100 clouds (the page benchmark reads them).
+  state.cloudTimes.push([m.count, decodeMs, performance.now() - t1, m.coding ?? Coding.Box16]);
+  if (state.cloudTimes.length > 100) state.cloudTimes.shift();
+  state.cloudPoints = m.count; state.cloudTotal = m.totalPoints; state.clouds++;
+  $("points").textContent = `${m.count} of ${m.totalPoints}`;
+  if (state.clouds % 30 === 0 && socket?.readyState === WebSocket.OPEN) socket.send(encodeAck(m.seq));
+}
 const received = []; let receivedBytes = 0;
 setInterval(() => {
-  if (state.connected && socket?.readyState === WebSocket.OPEN) $("link").textContent = `connected, ${state.receivedMbps.toFixed(1)} Mbit/s`;
+  if (state.connected && socket?.readyState === WebSocket.OPEN) $("link").textContent = `connected, ${state.receivedMbps.toFixed(1)} Mbit/s, clouds in coding ${state.cloudCoding ?? "?"}`;
 }, 1000);
 let cameraUrl = null;
 function connect() {
@@ -105,17 +119,24 @@ function connect() {
     const decodeMs = performance.now() - t0;
     state.messages++;
     switch (m.kind) {
-      case "hello": state.hello = m; $("robot").textContent = m.robot; break;
+      case "hello": state.hello = m; state.cloudCoding = m.cloudCoding; $("robot").textContent = m.robot; break;
       case "mesh": renderer?.setMesh(m.vertices, m.triangles); break;
-      case "cloud": {
-        const t1 = performance.now();
-        renderer?.setCloud(m);
-        // [points, decode ms, upload ms] of the last 100 clouds (the page benchmark reads them).
-        state.cloudTimes.push([m.count, decodeMs, performance.now() - t1]);
-        if (state.cloudTimes.length > 100) state.cloudTimes.shift();
-        state.cloudPoints = m.count; state.cloudTotal = m.totalPoints; state.clouds++;
-        $("points").textContent = `${m.count} of ${m.totalPoints}`;
-        if (state.clouds % 30 === 0) socket.send(encodeAck(m.seq));
+      case "cloud": showCloud(m, decodeMs); break;
+      case "compactCloud": {
+        if (state.keepCloud) state.lastCompact = m;
+        let c;
+        try {
+          // A test may set `window.spirit.inflateRaw` (a broken inflater) to try the fallback.
+          c = state.inflateRaw ? inflateCompactCloud(m, state.inflateRaw) : inflateCompactCloud(m);
+        } catch (err) {
+          // A coding this page claimed but cannot decode here: say so and ask for coding 1.
+          state.lastError = `compact cloud: ${err}`; state.codingFallbacks++;
+          logLine(`could not decode a compact cloud (${err}); asking for the 16-bit coding`);
+          settings.cloudCodings = [Coding.Box16];
+          socket.send(encodeHello(settings));
+          break;
+        }
+        showCloud(c, performance.now() - t0);
         break;
       }
       case "poses": state.poses = m.poses; dirtyLines = true; break;

@@ -1,14 +1,25 @@
 // The XR protocol, version 1, in the browser (xr-bridge/PROTOCOL.md; the Rust side is
 // xr-bridge/src/protocol/). Little-endian; a 16-byte header on every message.
 
+import { inflateSync } from "./vendor/fflate.js";
+
 export const VERSION = 1;
 export const HEADER_LEN = 16;
 
 export const Kind = Object.freeze({
   Hello: 0x01, Mesh: 0x02, Cloud: 0x03, Poses: 0x04, Telemetry: 0x05, Event: 0x06,
-  Camera: 0x07, Degraded: 0x08, Notice: 0x09, Ellipsoids: 0x0a,
+  Camera: 0x07, Degraded: 0x08, Notice: 0x09, Ellipsoids: 0x0a, CompactCloud: 0x0b,
   ClientHello: 0x81, View: 0x82, Gesture: 0x83, Ack: 0x84,
 });
+
+/// Cloud codings (PROTOCOL.md, "Cloud codings"): 1 = 16-bit box (Cloud), 2 = grid-delta-deflate
+/// (CompactCloud), inflated with fflate's synchronous raw-DEFLATE decoder (`vendor/`).
+export const Coding = Object.freeze({ Box16: 1, GridDelta: 2 });
+/// The most points a compact cloud may claim (the protocol's largest budget).
+const MAX_COMPACT_POINTS = 1000000;
+let scratch = new Uint8Array(0);
+/// The largest grid cell magnitude (2^23 − 1).
+const MAX_CELL = 8388607;
 
 export const PoseId = Object.freeze({
   1: "tool", 2: "fixture_target", 3: "base", 4: "sensor", 5: "perceived_partition", 6: "hand",
@@ -52,7 +63,9 @@ export function decodeServer(buffer) {
   switch (kind) {
     case Kind.Hello:
       return { ...head, kind: "hello", robot: r.string("robot"), bridgeVersion: r.string("bridge"),
-        pointBudget: r.u32("budget"), cloudRateHz: r.f32("rate"), cameraRateHz: r.f32("camera") };
+        pointBudget: r.u32("budget"), cloudRateHz: r.f32("rate"), cameraRateHz: r.f32("camera"),
+        // Absent from bridges before codings existed: coding 1.
+        cloudCoding: r.off < buffer.byteLength ? r.u8("coding") : Coding.Box16 };
     case Kind.Mesh: {
       const id = r.u8("id"); r.u8("reserved");
       const name = r.string("name");
@@ -74,6 +87,17 @@ export function decodeServer(buffer) {
       if (colour) { colours = new Uint16Array(buffer, r.off, count); r.off += count * 2; }
       return { ...head, kind: "cloud", id, worldFromCloud, min, extent, totalPoints, count,
         positions, colours };
+    }
+    case Kind.CompactCloud: {
+      const id = r.u8("id"), flags = r.u8("flags"), coding = r.u8("coding"); r.u8("reserved");
+      if (coding !== Coding.GridDelta) throw new Error(`compact cloud in coding ${coding}, this page decodes 2`);
+      const worldFromCloud = r.pose("pose");
+      const resolution = r.f32("resolution");
+      const totalPoints = r.u32("total"), count = r.u32("count"), packedLen = r.u32("packed length");
+      r.need(packedLen, "packed points");
+      const packed = new Uint8Array(buffer, r.off, packedLen); r.off += packedLen;
+      return { ...head, kind: "compactCloud", id, worldFromCloud, resolution, totalPoints, count,
+        colour: (flags & 1) === 1, alongRays: (flags & 2) === 2, packed };
     }
     case Kind.Poses: {
       const n = r.u8("count"); const poses = {};
@@ -118,6 +142,66 @@ export function decodeServer(buffer) {
   }
 }
 
+/// Inflates a compact cloud's points (coding 2) into the form `Cloud` messages decode to, with
+/// positions as metres in the cloud frame (`points`, Float32Array x, y, z) instead of 16-bit
+/// box steps. Throws (names what was wrong) on anything but exactly `count` points.
+/// `inflateRaw` is fflate's unless given (tests pass a broken one).
+export function inflateCompactCloud(m, inflateRaw = (bytes, out) => inflateSync(bytes, { out })) {
+  if (m.count > MAX_COMPACT_POINTS) throw new Error(`compact cloud of ${m.count} points (at most ${MAX_COMPACT_POINTS})`);
+  // At most 15 bytes a point (PROTOCOL.md); a stream that fills the buffer is refused. The
+  // buffer is reused from cloud to cloud (the planes are read before this returns).
+  const limit = Math.max(1, 15 * m.count) + 1;
+  if (scratch.length < limit) scratch = new Uint8Array(limit);
+  const planes = inflateRaw(m.packed, scratch.subarray(0, limit));
+  if (planes.length >= limit) throw new Error(`compact cloud inflates past ${limit - 1} bytes`);
+  const n = m.count, res = m.resolution, rays = m.alongRays, end = planes.length;
+  const points = new Float32Array(3 * n), depth = new Int32Array(n);
+  let at = 0;
+  // Varints inlined (zig-zag LEB128, at most 4 bytes): this loop is the decode's cost.
+  // Depth first (the x and y predictions need it), then x and y: the previous point's value,
+  // or its ray scaled to the new depth (PROTOCOL.md; integers below 2^48 are exact here).
+  let previous = 0;
+  for (let i = 0; i < n; i++) {
+    let b = planes[at++], v = b & 0x7f;
+    if (b > 0x7f) { b = planes[at++]; v |= (b & 0x7f) << 7;
+      if (b > 0x7f) { b = planes[at++]; v |= (b & 0x7f) << 14;
+        if (b > 0x7f) { b = planes[at++]; v |= (b & 0x7f) << 21;
+          if (b > 0x7f) throw new Error("compact cloud: a difference longer than 4 bytes"); } } }
+    previous += (v >>> 1) ^ -(v & 1);
+    if (previous > MAX_CELL || previous < -MAX_CELL) throw new Error(`compact cloud: cell ${previous} is off the grid`);
+    depth[i] = previous; points[3 * i + 2] = previous * res;
+  }
+  for (let axis = 0; axis < 2; axis++) {
+    let p = 0, zp = 0;
+    for (let i = 0, k = axis; i < n; i++, k += 3) {
+      let b = planes[at++], v = b & 0x7f;
+      if (b > 0x7f) { b = planes[at++]; v |= (b & 0x7f) << 7;
+        if (b > 0x7f) { b = planes[at++]; v |= (b & 0x7f) << 14;
+          if (b > 0x7f) { b = planes[at++]; v |= (b & 0x7f) << 21;
+            if (b > 0x7f) throw new Error("compact cloud: a difference longer than 4 bytes"); } } }
+      const z = depth[i];
+      const predicted = rays && zp >= 64 && 2 * z >= zp && z <= 2 * zp
+        ? Math.floor((2 * p * z + zp) / (2 * zp)) : p;
+      p = predicted + ((v >>> 1) ^ -(v & 1)); zp = z;
+      if (p > MAX_CELL || p < -MAX_CELL) throw new Error(`compact cloud: cell ${p} is off the grid`);
+      points[k] = p * res;
+    }
+  }
+  if (at > end) throw new Error("compact cloud: the position planes end early");
+  let colours = null;
+  if (m.colour) {
+    if (at + 3 * n > planes.length) throw new Error("compact cloud: the colour planes end early");
+    colours = new Uint16Array(n);
+    for (const [shift, mask] of [[11, 0x1f], [5, 0x3f], [0, 0x1f]]) {
+      let v = 0;
+      for (let i = 0; i < n; i++) { v = (v + planes[at++]) & mask; colours[i] |= v << shift; }
+    }
+  }
+  if (at !== planes.length) throw new Error(`compact cloud: ${planes.length - at} bytes after ${n} points`);
+  return { seq: m.seq, stampNs: m.stampNs, kind: "cloud", id: m.id, worldFromCloud: m.worldFromCloud,
+    totalPoints: m.totalPoints, count: n, points, colours, coding: Coding.GridDelta };
+}
+
 class Writer {
   constructor() { this.bytes = []; }
   u8(v) { this.bytes.push(v & 0xff); }
@@ -132,9 +216,13 @@ class Writer {
 
 let clientSeq = 0;
 
-export function encodeHello({ pointBudget, maxCloudRateHz, cameraRateHz, name }) {
+/// `cloudCodings`: the codings this page decodes, preferred first.
+export function encodeHello({ pointBudget, maxCloudRateHz, cameraRateHz, name, cloudCodings }) {
   const w = new Writer(); w.header(Kind.ClientHello, ++clientSeq);
-  w.u32(pointBudget); w.f32(maxCloudRateHz); w.f32(cameraRateHz); w.string(name); return w.done();
+  w.u32(pointBudget); w.f32(maxCloudRateHz); w.f32(cameraRateHz); w.string(name);
+  const codings = cloudCodings ?? [Coding.Box16];
+  w.u8(codings.length); codings.forEach((c) => w.u8(c));
+  return w.done();
 }
 
 /// `worldFromHead` in the robot's world frame (z up): position [x, y, z], rotation [x, y, z, w].

@@ -117,8 +117,10 @@ export class Renderer {
     // frame period: per-point arrays cost ~10 ms here, this loop ~1 ms).
     const n = m.count, out = new Float32Array(3 * n), col = new Float32Array(3 * n);
     const [qx, qy, qz, qw] = m.worldFromCloud.rotation, [tx, ty, tz] = m.worldFromCloud.position;
-    const sx = m.extent[0] / 65535, sy = m.extent[1] / 65535, sz = m.extent[2] / 65535;
-    const [mx, my, mz] = m.min, pos = m.positions;
+    // Coding 1 carries 16-bit box steps (min + q · extent / 65535), coding 2 metres already.
+    const boxed = !m.points;
+    const sx = boxed ? m.extent[0] / 65535 : 1, sy = boxed ? m.extent[1] / 65535 : 1, sz = boxed ? m.extent[2] / 65535 : 1;
+    const [mx, my, mz] = boxed ? m.min : [0, 0, 0], pos = boxed ? m.positions : m.points;
     let zmin = Infinity, zmax = -Infinity;
     for (let i = 0, k = 0; i < n; i++, k += 3) {
       const px = mx + pos[k] * sx, py = my + pos[k + 1] * sy, pz = mz + pos[k + 2] * sz;

@@ -5,7 +5,7 @@
 
 use nalgebra::{Isometry3, Point3};
 
-use super::{DecodeError, Header, Reader, Writer};
+use super::{CloudCoding, DecodeError, Header, Reader, Writer};
 
 /// The largest client frame the bridge reads (bytes); larger frames close the connection.
 pub const MAX_CLIENT_FRAME: usize = 512;
@@ -21,6 +21,9 @@ pub const MAX_RATE_HZ: f32 = 120.0;
 pub const MIN_RATE_HZ: f32 = 1.0 / 60.0;
 
 const MAX_NAME: usize = 64;
+
+/// Most codings a hello may list.
+const MAX_CODINGS: u8 = 8;
 
 /// A hand gesture the client reports.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -47,6 +50,9 @@ pub enum ClientMessage {
         camera_rate_hz: f32,
         /// A label for logs (≤ 64 bytes UTF-8).
         name: String,
+        /// The cloud codings it decodes, preferred first (trailing `u8 n, n × u8`; a hello
+        /// without them, from a client before codings existed, means `[Box16]`).
+        cloud_codings: Vec<CloudCoding>,
     },
     /// 0x82: where the viewer's head is (world frame).
     View {
@@ -95,11 +101,18 @@ impl ClientMessage {
                 max_cloud_rate_hz,
                 camera_rate_hz,
                 name,
+                cloud_codings,
             } => {
                 w.u32(*point_budget);
                 w.f32(*max_cloud_rate_hz);
                 w.f32(*camera_rate_hz);
                 w.string(name);
+                if !cloud_codings.is_empty() {
+                    w.u8(cloud_codings.len().min(usize::from(MAX_CODINGS)) as u8);
+                    for c in cloud_codings.iter().take(usize::from(MAX_CODINGS)) {
+                        w.u8(*c as u8);
+                    }
+                }
             }
             Self::View { world_from_head } => w.pose(world_from_head),
             Self::Gesture {
@@ -161,11 +174,42 @@ pub fn decode_client(bytes: &[u8]) -> Result<(Header, ClientMessage), DecodeErro
                 ));
             }
             let name = r.string("hello.name", MAX_NAME)?;
+            let cloud_codings = if r.remaining() == 0 {
+                vec![CloudCoding::Box16]
+            } else {
+                let n = r.u8("hello.cloud_codings")?;
+                if n == 0 || n > MAX_CODINGS {
+                    return Err(invalid(
+                        "hello.cloud_codings",
+                        format!("{n} codings listed, must be 1 ..= {MAX_CODINGS}"),
+                    ));
+                }
+                let mut codings = Vec::with_capacity(usize::from(n));
+                for _ in 0..n {
+                    let v = r.u8("hello.cloud_codings")?;
+                    // A client that claims a coding this bridge cannot send is refused by
+                    // name rather than served one it did not ask for.
+                    let coding = CloudCoding::from_u8(v).ok_or_else(|| {
+                        invalid(
+                            "hello.cloud_codings",
+                            format!(
+                                "coding {v} is unknown (this bridge speaks {})",
+                                CloudCoding::ALL
+                                    .map(|c| format!("{} = {}", c as u8, c.name()))
+                                    .join(", ")
+                            ),
+                        )
+                    })?;
+                    codings.push(coding);
+                }
+                codings
+            };
             ClientMessage::Hello {
                 point_budget,
                 max_cloud_rate_hz,
                 camera_rate_hz,
                 name,
+                cloud_codings,
             }
         }
         0x82 => ClientMessage::View {

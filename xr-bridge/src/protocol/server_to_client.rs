@@ -2,7 +2,7 @@
 
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 
-use super::{DecodeError, Header, QuantisedCloud, Reader, Writer};
+use super::{CloudCoding, DecodeError, GridCloud, Header, QuantisedCloud, Reader, Writer};
 
 /// Longest string the server sends in a field (bytes); clients may rely on it.
 const MAX_TEXT: usize = 4096;
@@ -80,6 +80,9 @@ pub struct Hello {
     pub cloud_rate_hz: f32,
     /// Camera rate it will get at most (Hz).
     pub camera_rate_hz: f32,
+    /// How its clouds will travel: the first coding of the client's list (a trailing byte; a
+    /// hello without it, from a bridge before codings existed, means [`CloudCoding::Box16`]).
+    pub cloud_coding: CloudCoding,
 }
 
 /// 0x02: a static triangle mesh in the world frame (the digital twin), sent once per connection.
@@ -106,6 +109,20 @@ pub struct CloudMessage {
     pub total_points: u32,
     /// The points sent.
     pub cloud: QuantisedCloud,
+}
+
+/// 0x0b: a point cloud in coding 2 ([`CloudCoding::GridDelta`]), decimated to the client's
+/// budget.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CompactCloudMessage {
+    /// Id (0 = the live sensor cloud).
+    pub id: u8,
+    /// `world_from_cloud`: where the cloud's frame is.
+    pub world_from_cloud: Isometry3<f64>,
+    /// Points in the source cloud before decimation.
+    pub total_points: u32,
+    /// The points sent.
+    pub cloud: GridCloud,
 }
 
 /// 0x05 telemetry: the authority state and the estimate behind it.
@@ -219,6 +236,8 @@ pub enum ServerMessage {
     Degraded(Degraded),
     /// 0x09.
     Notice(Notice),
+    /// 0x0b.
+    CompactCloud(CompactCloudMessage),
     /// 0x0a: the covariance glyphs at `k_sigma` σ; an empty list clears them (no valid Σ).
     Ellipsoids {
         /// The σ multiple the radii are drawn at.
@@ -242,6 +261,7 @@ impl ServerMessage {
             Self::Degraded(_) => 0x08,
             Self::Notice(_) => 0x09,
             Self::Ellipsoids { .. } => 0x0a,
+            Self::CompactCloud(_) => 0x0b,
         }
     }
 
@@ -258,6 +278,18 @@ impl ServerMessage {
                 usize::MAX,
             );
         }
+        if let Self::CompactCloud(c) = self {
+            let all: Vec<usize> = (0..c.cloud.len()).collect();
+            return encode_compact_cloud(
+                seq,
+                stamp_ns,
+                c.id,
+                &c.world_from_cloud,
+                c.total_points,
+                &c.cloud,
+                &all,
+            );
+        }
         let mut w = Writer::with_capacity(128);
         Header {
             kind: self.kind(),
@@ -272,6 +304,7 @@ impl ServerMessage {
                 w.u32(h.point_budget);
                 w.f32(h.cloud_rate_hz);
                 w.f32(h.camera_rate_hz);
+                w.u8(h.cloud_coding as u8);
             }
             Self::Mesh(m) => {
                 w.u8(m.id);
@@ -290,7 +323,7 @@ impl ServerMessage {
                     }
                 }
             }
-            Self::Cloud(_) => {}
+            Self::Cloud(_) | Self::CompactCloud(_) => {}
             Self::Poses(poses) => {
                 w.u8(poses.len().min(255) as u8);
                 for (id, pose) in poses.iter().take(255) {
@@ -407,6 +440,45 @@ pub fn encode_cloud(
     w.into_bytes()
 }
 
+/// Encodes a coding-2 cloud message with the points of `cloud` at `indices`, in that order (the
+/// session's decimation; indices past the end are skipped).
+///
+/// Layout after the header: `u8 id, u8 flags (bit 0: colour, bit 1: x and y predicted along
+/// rays), u8 coding (2), u8 0, pose (7 f32), f32 resolution_m, u32 total_points, u32 count,
+/// u32 packed_len`, then `packed_len` bytes of raw DEFLATE ([`GridCloud::pack`]) — 64 bytes
+/// before them.
+pub fn encode_compact_cloud(
+    seq: u32,
+    stamp_ns: i64,
+    id: u8,
+    world_from_cloud: &Isometry3<f64>,
+    total_points: u32,
+    cloud: &GridCloud,
+    indices: &[usize],
+) -> Vec<u8> {
+    let count = indices.iter().filter(|&&i| i < cloud.len()).count();
+    let packed = cloud.pack(indices);
+    let mut w = Writer::with_capacity(64 + packed.bytes.len());
+    Header {
+        kind: 0x0b,
+        seq,
+        stamp_ns,
+    }
+    .write(&mut w);
+    w.u8(id);
+    w.u8(u8::from(cloud.colours.is_some()) | (u8::from(packed.along_rays) << 1));
+    w.u8(CloudCoding::GridDelta as u8);
+    w.u8(0);
+    w.pose(world_from_cloud);
+    w.f32(cloud.resolution_m);
+    w.u32(total_points);
+    w.u32(count as u32);
+    w.u32(packed.bytes.len() as u32);
+    debug_assert_eq!(w.len(), 64);
+    w.bytes(&packed.bytes);
+    w.into_bytes()
+}
+
 fn invalid(field: &'static str, why: impl Into<String>) -> DecodeError {
     DecodeError::Invalid {
         field,
@@ -426,6 +498,17 @@ pub fn decode_server(bytes: &[u8]) -> Result<(Header, ServerMessage), DecodeErro
             point_budget: r.u32("hello.point_budget")?,
             cloud_rate_hz: r.f32("hello.cloud_rate_hz")?,
             camera_rate_hz: r.f32("hello.camera_rate_hz")?,
+            cloud_coding: if r.remaining() == 0 {
+                CloudCoding::Box16
+            } else {
+                let v = r.u8("hello.cloud_coding")?;
+                CloudCoding::from_u8(v).ok_or_else(|| {
+                    invalid(
+                        "hello.cloud_coding",
+                        format!("{v} is not a coding this client knows"),
+                    )
+                })?
+            },
         }),
         0x02 => {
             let id = r.u8("mesh.id")?;
@@ -628,6 +711,51 @@ pub fn decode_server(bytes: &[u8]) -> Result<(Header, ServerMessage), DecodeErro
                 });
             }
             ServerMessage::Ellipsoids { k_sigma, items }
+        }
+        0x0b => {
+            let id = r.u8("compact_cloud.id")?;
+            let flags = r.u8("compact_cloud.flags")?;
+            if flags > 3 {
+                return Err(invalid("compact_cloud.flags", format!("0x{flags:02x}")));
+            }
+            let coding = r.u8("compact_cloud.coding")?;
+            if coding != CloudCoding::GridDelta as u8 {
+                return Err(invalid(
+                    "compact_cloud.coding",
+                    format!("{coding}, only coding 2 travels in this message"),
+                ));
+            }
+            let _ = r.u8("compact_cloud.reserved")?;
+            let world_from_cloud = r.pose("compact_cloud.world_from_cloud")?;
+            let resolution_m = r.f32("compact_cloud.resolution_m")?;
+            if resolution_m <= 0.0 {
+                return Err(invalid(
+                    "compact_cloud.resolution_m",
+                    format!("{resolution_m}, must be positive"),
+                ));
+            }
+            let total_points = r.u32("compact_cloud.total_points")?;
+            let count = r.u32("compact_cloud.count")? as usize;
+            let packed_len = r.u32("compact_cloud.packed_len")? as usize;
+            if packed_len != r.remaining() {
+                return Err(invalid(
+                    "compact_cloud.packed_len",
+                    format!("{packed_len}, but {} bytes follow", r.remaining()),
+                ));
+            }
+            let packed = r.bytes(packed_len, "compact_cloud.points")?;
+            let (cells, colours) =
+                GridCloud::unpack(packed, count, flags & 1 == 1, flags & 2 == 2)?;
+            ServerMessage::CompactCloud(CompactCloudMessage {
+                id,
+                world_from_cloud,
+                total_points,
+                cloud: GridCloud {
+                    resolution_m,
+                    cells,
+                    colours,
+                },
+            })
         }
         k => return Err(DecodeError::UnknownKind(k)),
     };

@@ -20,6 +20,7 @@ fn server_messages() -> Vec<ServerMessage> {
             point_budget: 50_000,
             cloud_rate_hz: 30.0,
             camera_rate_hz: 5.0,
+            cloud_coding: CloudCoding::GridDelta,
         }),
         ServerMessage::Mesh(Mesh {
             id: 0,
@@ -79,6 +80,19 @@ fn server_messages() -> Vec<ServerMessage> {
             level: NoticeLevel::Warning,
             text: "no data".into(),
         }),
+        ServerMessage::CompactCloud(CompactCloudMessage {
+            id: 0,
+            world_from_cloud: pose(),
+            total_points: 9,
+            cloud: GridCloud::from_points(
+                &[
+                    Point3::new(0.5, -0.25, 2.0),
+                    Point3::new(0.504, -0.25, 2.001),
+                    Point3::new(0.508, -0.246, 1.999),
+                ],
+                Some(&[0xf800, 0x07e0, 0x001f]),
+            ),
+        }),
         ServerMessage::Ellipsoids {
             k_sigma: 3.0,
             items: vec![EllipsoidMessage {
@@ -98,6 +112,7 @@ fn client_messages() -> Vec<ClientMessage> {
             max_cloud_rate_hz: 30.0,
             camera_rate_hz: 0.0,
             name: "HoloLens 2".into(),
+            cloud_codings: vec![CloudCoding::GridDelta, CloudCoding::Box16],
         },
         ClientMessage::View {
             world_from_head: pose(),
@@ -165,7 +180,10 @@ fn malformed_client_frames_are_refused_with_a_reason() {
     let mut trailing = hello.clone();
     trailing.push(0);
     assert_eq!(decode_client(&trailing), Err(DecodeError::Trailing(1)));
-    for cut in 0..hello.len() {
+    // Cut anywhere but right after the name (a hello from before codings: valid).
+    let name_end = hello.len() - 3;
+    assert!(decode_client(&hello[..name_end]).is_ok());
+    for cut in (0..hello.len()).filter(|&c| c != name_end) {
         assert!(
             matches!(
                 decode_client(&hello[..cut]),
@@ -179,6 +197,7 @@ fn malformed_client_frames_are_refused_with_a_reason() {
         max_cloud_rate_hz: 30.0,
         camera_rate_hz: 0.0,
         name: String::new(),
+        cloud_codings: vec![CloudCoding::Box16],
     }
     .encode(1, 0);
     assert!(matches!(
@@ -193,6 +212,7 @@ fn malformed_client_frames_are_refused_with_a_reason() {
         max_cloud_rate_hz: f32::NAN,
         camera_rate_hz: 0.0,
         name: String::new(),
+        cloud_codings: vec![CloudCoding::Box16],
     }
     .encode(1, 0);
     let e = decode_client(&nan_rate).expect_err("NaN rate");
@@ -212,6 +232,7 @@ fn malformed_client_frames_are_refused_with_a_reason() {
             max_cloud_rate_hz: cloud,
             camera_rate_hz: camera,
             name: String::new(),
+            cloud_codings: vec![CloudCoding::Box16],
         }
         .encode(1, 0);
         let e = decode_client(&hello).expect_err("implausible rate");
@@ -371,4 +392,125 @@ fn decimation_keeps_the_budget_spread_over_the_cloud() {
     };
     assert_eq!((c.total_points, c.cloud.len()), (10_000, 1000));
     assert!((c.cloud.point(999).x - 9990.0).abs() < 0.1);
+}
+
+#[test]
+fn a_hello_without_codings_means_coding_one_both_ways() {
+    // Clients and bridges from before codings existed send hellos that end at the name.
+    let old_client = ClientMessage::Hello {
+        point_budget: 1000,
+        max_cloud_rate_hz: 10.0,
+        camera_rate_hz: 0.0,
+        name: "old".into(),
+        cloud_codings: Vec::new(),
+    }
+    .encode(1, 0);
+    let Ok((_, ClientMessage::Hello { cloud_codings, .. })) = decode_client(&old_client) else {
+        panic!("old hello refused");
+    };
+    assert_eq!(cloud_codings, vec![CloudCoding::Box16]);
+    let mut old_bridge = server_messages()[0].encode(1, 0);
+    old_bridge.pop();
+    let Ok((_, ServerMessage::Hello(h))) = decode_server(&old_bridge) else {
+        panic!("old hello refused");
+    };
+    assert_eq!(h.cloud_coding, CloudCoding::Box16);
+}
+
+#[test]
+fn a_client_claiming_a_coding_the_bridge_cannot_send_is_refused_by_name() {
+    let hello = |codings: &[u8]| {
+        let mut bytes = ClientMessage::Hello {
+            point_budget: 1000,
+            max_cloud_rate_hz: 10.0,
+            camera_rate_hz: 0.0,
+            name: "x".into(),
+            cloud_codings: Vec::new(),
+        }
+        .encode(1, 0);
+        bytes.push(codings.len() as u8);
+        bytes.extend_from_slice(codings);
+        decode_client(&bytes)
+    };
+    let why = |r: Result<(Header, ClientMessage), DecodeError>| match r {
+        Err(DecodeError::Invalid { field, why }) => format!("{field}: {why}"),
+        other => panic!("{other:?}"),
+    };
+    let unknown = why(hello(&[2, 9]));
+    assert!(
+        unknown.contains("hello.cloud_codings: coding 9 is unknown (this bridge speaks 1 = box16, 2 = grid-delta-deflate)"),
+        "{unknown}"
+    );
+    assert!(why(hello(&[])).contains("0 codings listed"));
+    assert!(why(hello(&[1; 9])).contains("9 codings listed"));
+    let Ok((_, ClientMessage::Hello { cloud_codings, .. })) = hello(&[2, 1]) else {
+        panic!("a good list refused");
+    };
+    assert_eq!(cloud_codings, [CloudCoding::GridDelta, CloudCoding::Box16]);
+    // A hello that says it has three codings and carries one is cut short.
+    let mut cut = ClientMessage::Hello {
+        point_budget: 1000,
+        max_cloud_rate_hz: 10.0,
+        camera_rate_hz: 0.0,
+        name: "x".into(),
+        cloud_codings: Vec::new(),
+    }
+    .encode(1, 0);
+    cut.extend_from_slice(&[3, 2]);
+    assert!(matches!(
+        decode_client(&cut),
+        Err(DecodeError::Truncated { .. })
+    ));
+}
+
+#[test]
+fn compact_clouds_decode_to_the_cells_and_refuse_a_wrong_length() {
+    let points: Vec<Point3<f32>> = (0..2000)
+        .map(|i| Point3::new((i % 50) as f32 * 0.004, (i / 50) as f32 * 0.004, 1.5))
+        .collect();
+    let grid = GridCloud::from_points(&points, None);
+    let chosen: Vec<usize> = (0..2000).step_by(2).collect();
+    let bytes = encode_compact_cloud(3, 7, 0, &pose(), 2000, &grid, &chosen);
+    let (h, m) = decode_server(&bytes).expect("compact cloud");
+    assert_eq!(h.kind, 0x0b);
+    let ServerMessage::CompactCloud(c) = m else {
+        panic!("not a compact cloud");
+    };
+    assert_eq!((c.total_points, c.cloud.len()), (2000, 1000));
+    for (k, &i) in chosen.iter().enumerate() {
+        assert_eq!(c.cloud.cells[k], grid.cells[i]);
+    }
+    // A flat grid of 4 mm steps: under a byte a point, header included.
+    assert!(bytes.len() < 64 + 1000, "{} bytes", bytes.len());
+    let mut longer = bytes.clone();
+    longer.push(0);
+    assert!(matches!(
+        decode_server(&longer),
+        Err(DecodeError::Invalid {
+            field: "compact_cloud.packed_len",
+            ..
+        })
+    ));
+    let mut wrong_coding = bytes.clone();
+    wrong_coding[18] = 1;
+    assert!(matches!(
+        decode_server(&wrong_coding),
+        Err(DecodeError::Invalid {
+            field: "compact_cloud.coding",
+            ..
+        })
+    ));
+    // A count the planes cannot hold is refused before anything is allocated for it.
+    let mut huge = bytes.clone();
+    huge[56..60].copy_from_slice(&u32::MAX.to_le_bytes());
+    assert!(matches!(
+        decode_server(&huge),
+        Err(DecodeError::Invalid {
+            field: "compact_cloud.points",
+            ..
+        })
+    ));
+    for cut in 0..bytes.len() {
+        assert!(decode_server(&bytes[..cut]).is_err(), "cut at {cut}");
+    }
 }
