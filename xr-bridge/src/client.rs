@@ -65,6 +65,24 @@ pub async fn connect(
     trusted_pem: &[u8],
     token: &str,
 ) -> Result<ClientSocket, ClientError> {
+    let tls = connect_tls(addr, server_name, trusted_pem).await?;
+    let url = format!("wss://{server_name}:{}/ws?token={token}", addr.port());
+    let (socket, _) = tokio_tungstenite::client_async(url, tls)
+        .await
+        .map_err(|e| match e {
+            tungstenite::Error::Http(r) => ClientError::Handshake(format!("HTTP {}", r.status())),
+            e => ClientError::Handshake(e.to_string()),
+        })?;
+    Ok(socket)
+}
+
+/// A TLS connection to `addr` (name `server_name`, trusting the PEM certificate `trusted_pem`)
+/// with nothing sent yet (the Foxglove gate's tests speak their own HTTP on it).
+pub async fn connect_tls(
+    addr: SocketAddr,
+    server_name: &str,
+    trusted_pem: &[u8],
+) -> Result<TlsStream<TcpStream>, ClientError> {
     let fail = |why: String| ClientError::Connect { addr, why };
     let mut roots = rustls::RootCertStore::empty();
     for cert in CertificateDer::pem_slice_iter(trusted_pem) {
@@ -86,18 +104,10 @@ pub async fn connect(
         .await
         .map_err(|e| fail(e.to_string()))?;
     let _ = tcp.set_nodelay(true);
-    let tls = TlsConnector::from(Arc::new(config))
+    TlsConnector::from(Arc::new(config))
         .connect(name, tcp)
         .await
-        .map_err(|e| fail(format!("TLS: {e}")))?;
-    let url = format!("wss://{server_name}:{}/ws?token={token}", addr.port());
-    let (socket, _) = tokio_tungstenite::client_async(url, tls)
-        .await
-        .map_err(|e| match e {
-            tungstenite::Error::Http(r) => ClientError::Handshake(format!("HTTP {}", r.status())),
-            e => ClientError::Handshake(e.to_string()),
-        })?;
-    Ok(socket)
+        .map_err(|e| fail(format!("TLS: {e}")))
 }
 
 /// Sends a client message.

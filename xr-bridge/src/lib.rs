@@ -9,6 +9,7 @@
 
 pub mod client;
 pub mod foxglove_endpoint;
+pub mod foxglove_gate;
 pub mod hub;
 pub mod protocol;
 pub mod scene;

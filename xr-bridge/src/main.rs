@@ -15,6 +15,7 @@ use clap::Parser;
 use spirit_core::net::{NetArgs, TlsArgs, ZenohMode};
 use spirit_core::twin::DigitalTwin;
 use spirit_xr_bridge::foxglove_endpoint::FoxgloveEndpoint;
+use spirit_xr_bridge::foxglove_gate;
 use spirit_xr_bridge::hub::{Hub, open_node};
 use spirit_xr_bridge::scene::BridgeScene;
 use spirit_xr_bridge::server::{ServerState, serve};
@@ -78,8 +79,9 @@ struct Args {
     /// σ multiple of the covariance glyphs.
     #[arg(long, default_value_t = 3.0)]
     k_sigma: f64,
-    /// Also serve the topics to the Foxglove app (foxglove.sdk.v1 WebSocket, no TLS, no token)
-    /// on this address [default when given without a value: 127.0.0.1:8765].
+    /// Also serve the topics to the Foxglove app (foxglove.sdk.v1 WebSocket) on this address
+    /// [default when given without a value: 127.0.0.1:8765]: plain `ws://` on loopback; on any
+    /// other address behind TLS and the bridge's token (`wss://HOST:PORT/?token=T`).
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
     foxglove: Option<SocketAddr>,
     /// zenoh session mode [default: client: through a router; peer only when asked].
@@ -177,15 +179,26 @@ fn main() -> anyhow::Result<()> {
         .thread_name("xr-server")
         .build()
         .context("tokio runtime")?;
-    let foxglove = match args.foxglove {
-        Some(addr) => {
+    // On loopback the Foxglove server listens itself (plain ws, no token: as the Foxglove app
+    // expects on one machine); beyond loopback it listens on loopback behind the gate (TLS and
+    // the bridge's token).
+    let (foxglove, gate) = match args.foxglove {
+        Some(addr) if addr.ip().is_loopback() => {
             let f = runtime
                 .block_on(FoxgloveEndpoint::start(addr, &args.robot))
                 .map_err(anyhow::Error::msg)?;
             println!("foxglove ws://{}:{}", addr.ip(), f.port());
-            Some(f)
+            (Some(f), None)
         }
-        None => None,
+        Some(addr) => {
+            let inner = SocketAddr::from(([127, 0, 0, 1], 0));
+            let f = runtime
+                .block_on(FoxgloveEndpoint::start(inner, &args.robot))
+                .map_err(anyhow::Error::msg)?;
+            let upstream = SocketAddr::from(([127, 0, 0, 1], f.port()));
+            (Some(f), Some((addr, upstream)))
+        }
+        None => (None, None),
     };
     let hub = Hub::start(&args.robot, scene, foxglove).map_err(anyhow::Error::msg)?;
     let node = open_node(&net, &args.robot).map_err(anyhow::Error::msg)?;
@@ -224,6 +237,7 @@ fn main() -> anyhow::Result<()> {
         let mut hangup = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::hangup())
             .context("installing the SIGHUP handler")?;
         let reload_path = token_path.clone();
+        let gate_tokens = tokens.clone();
         tokio::spawn(async move {
             while hangup.recv().await.is_some() {
                 match tokens.reload(&reload_path) {
@@ -233,6 +247,29 @@ fn main() -> anyhow::Result<()> {
             }
         });
         let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+        if let Some((addr, upstream)) = gate {
+            let listener = tokio::net::TcpListener::bind(addr)
+                .await
+                .with_context(|| format!("listening for Foxglove on {addr}"))?;
+            let bound = listener.local_addr()?;
+            let (gate_host, port) = if bound.ip().is_unspecified() {
+                ("localhost".to_string(), bound.port())
+            } else {
+                (bound.ip().to_string(), bound.port())
+            };
+            println!(
+                "foxglove wss://{gate_host}:{port}/?token={} (TLS and the token in front of the Foxglove server)",
+                gate_tokens.first().map(|t| t.as_str().to_string()).unwrap_or_default()
+            );
+            tokio::spawn(foxglove_gate::serve(
+                listener,
+                Arc::clone(&tls_config),
+                gate_tokens,
+                upstream,
+                Arc::new(foxglove_gate::GateStats::default()),
+                stop_rx.clone(),
+            ));
+        }
         let server = tokio::spawn(serve(listener, tls_config, state, stop_rx));
         tokio::signal::ctrl_c()
             .await

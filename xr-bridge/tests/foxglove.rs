@@ -88,3 +88,133 @@ async fn a_foxglove_client_decodes_the_cloud_and_the_authority_state() {
     assert_eq!(seen["authority"]["beta"], 0.05, "{seen}");
     assert_eq!(seen["authority"]["reason"], "uncertainty_low", "{seen}");
 }
+
+/// Beyond loopback the endpoint sits behind the gate (TLS, the bridge's token): the real
+/// Foxglove client with the token over `wss://` sees the same topics; a wrong token gets 401
+/// before Foxglove's server hears of it; a connection whose token is revoked is closed.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn behind_the_gate_the_foxglove_client_needs_the_token() {
+    use spirit_xr_bridge::foxglove_gate::{self, GateStats};
+    use spirit_xr_bridge::token::{Token, TokenSet};
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+
+    let dir = npm_client();
+    let state = std::env::temp_dir().join(format!("spirit-xr-gate-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&state);
+    let (tls, cert_path, _) =
+        spirit_xr_bridge::tls::load_or_generate(&state, &["localhost".into(), "127.0.0.1".into()])
+            .expect("tls");
+    let cert_pem = std::fs::read(&cert_path).expect("cert");
+    let token = Token::generate();
+    let tokens = TokenSet::new(vec![token.clone()]);
+    let endpoint = FoxgloveEndpoint::start("127.0.0.1:0".parse().expect("addr"), "demo")
+        .await
+        .expect("foxglove endpoint");
+    let upstream: SocketAddr = format!("127.0.0.1:{}", endpoint.port())
+        .parse()
+        .expect("addr");
+    let twin = DigitalTwin::mockup().expect("twin");
+    let hub = Hub::start(
+        "demo",
+        BridgeScene::new(&twin, 3.0).expect("scene"),
+        Some(endpoint),
+    )
+    .expect("hub");
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+        .await
+        .expect("bind");
+    let gate_addr = listener.local_addr().expect("addr");
+    let stats = Arc::new(GateStats::default());
+    let (_stop, stop_rx) = tokio::sync::watch::channel(false);
+    tokio::spawn(foxglove_gate::serve(
+        listener,
+        tls,
+        tokens.clone(),
+        upstream,
+        Arc::clone(&stats),
+        stop_rx,
+    ));
+    let stop = Arc::new(AtomicBool::new(false));
+    let feeder = {
+        let (sender, stop) = (hub.sender(), Arc::clone(&stop));
+        std::thread::Builder::new()
+            .name("feeder".into())
+            .spawn(move || {
+                while !stop.load(Ordering::Relaxed) {
+                    let now = wall_clock_ns();
+                    sender.push(synthetic::robot_sample("demo", now));
+                    sender.push(synthetic::authority_sample("demo", now, 0.5, 0.01, 0.05));
+                    sender.push(synthetic::cloud_sample("demo", 1234, now, 1));
+                    std::thread::sleep(Duration::from_millis(50));
+                }
+            })
+            .expect("feeder")
+    };
+    let run_client = |url: String| {
+        let (dir, cert_path) = (dir.clone(), cert_path.clone());
+        tokio::task::spawn_blocking(move || {
+            Command::new("node")
+                .arg(dir.join("client.mjs"))
+                .args([url.as_str(), "demo"])
+                // Node trusts the bridge's self-signed certificate as a headset would once told.
+                .env("NODE_EXTRA_CA_CERTS", &cert_path)
+                .output()
+                .expect("node runs")
+        })
+    };
+    let port = gate_addr.port();
+    let good = run_client(format!("wss://localhost:{port}/?token={}", token.as_str()))
+        .await
+        .expect("client task");
+    let stderr = String::from_utf8_lossy(&good.stderr);
+    assert!(good.status.success(), "client failed: {stderr}");
+    let seen: serde_json::Value =
+        serde_json::from_slice(&good.stdout).expect("one JSON line from the client");
+    assert_eq!(seen["cloud"]["points"], 1234, "{seen}");
+    assert_eq!(seen["authority"]["alpha"], 0.5, "{seen}");
+
+    let wrong = run_client(format!("wss://localhost:{port}/?token=not-the-token"))
+        .await
+        .expect("client task");
+    let stderr = String::from_utf8_lossy(&wrong.stderr);
+    assert!(!wrong.status.success(), "a wrong token was let in");
+    assert!(stderr.contains("401"), "{stderr}");
+    assert_eq!(stats.refused.load(Ordering::Relaxed), 1);
+    assert_eq!(stats.admitted.load(Ordering::Relaxed), 1);
+
+    // Revocation: an open WebSocket through the gate is closed once its token goes.
+    let mut tls_stream = spirit_xr_bridge::client::connect_tls(gate_addr, "localhost", &cert_pem)
+        .await
+        .expect("tls");
+    let upgrade = format!(
+        "GET /?token={} HTTP/1.1\r\nHost: localhost\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n\
+         Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\
+         Sec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n",
+        token.as_str()
+    );
+    tls_stream
+        .write_all(upgrade.as_bytes())
+        .await
+        .expect("upgrade sent");
+    let mut buf = vec![0_u8; 4096];
+    let n = tokio::time::timeout(Duration::from_secs(5), tls_stream.read(&mut buf))
+        .await
+        .expect("an answer")
+        .expect("read");
+    let answer = String::from_utf8_lossy(&buf[..n]);
+    assert!(answer.starts_with("HTTP/1.1 101"), "{answer}");
+    tokens.replace(vec![Token::generate()]);
+    let closed = tokio::time::timeout(Duration::from_secs(5), async {
+        loop {
+            match tls_stream.read(&mut buf).await {
+                Ok(0) | Err(_) => return,
+                Ok(_) => {} // Foxglove's own messages until the gate closes it
+            }
+        }
+    })
+    .await;
+    assert!(closed.is_ok(), "the revoked connection stayed open");
+    assert_eq!(stats.revoked.load(Ordering::Relaxed), 1);
+    stop.store(true, Ordering::Relaxed);
+    feeder.join().expect("feeder");
+}
