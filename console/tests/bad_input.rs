@@ -258,3 +258,51 @@ fn a_log_time_past_the_signed_range_is_skipped_not_wrapped() {
         "clamped to the end, no overflow"
     );
 }
+
+/// The authority side's `scene` draws the fixture target and the glyphs while it is current; a
+/// garbage one is refused by name; once estimates run a second ahead of it (its publisher
+/// stopped) the console derives them again, as it does for recordings made before the topic.
+#[test]
+fn the_scene_topic_is_drawn_while_current_and_derived_after() {
+    use spirit_core::viewer::SceneContent;
+    let samples = good();
+    let t = samples.last().map_or(0, |s| s.received_ns);
+    let mut m = model_of(&samples);
+    let derived = m
+        .scene
+        .fixture_target()
+        .expect("a target from the synthetic session");
+    let target = derived * nalgebra::Isometry3::translation(0.0, 0.0, 0.25);
+    let partition = m.scene.perceived_world_from_partition().expect("partition");
+    let newest = m.scene.estimate.as_ref().map_or(t, |e| e.input.stamp_ns);
+    let cov = Matrix6::from_diagonal(&nalgebra::Vector6::new(
+        4e-6, 1e-6, 9e-6, 1e-4, 4e-4, 2.5e-5,
+    ));
+    let content = SceneContent::of(t + 1, newest, partition, target, Some(&cov), 3.0);
+    m.ingest(&raw(
+        "scene",
+        "foxglove.SceneUpdate",
+        content.to_scene_update().encode_to_vec(),
+        t + 1,
+    ));
+    let drawn = m.scene.fixture_target().expect("target");
+    assert!((drawn.translation.vector - target.translation.vector).norm() < 1e-12);
+    let glyphs = m
+        .scene
+        .published_glyphs(2.0)
+        .expect("the topic is current")
+        .expect("valid Σ");
+    let expected = content.glyphs.as_ref().expect("glyphs").translation.radii_m * (2.0 / 3.0);
+    assert!((glyphs.translation.radii_m - expected).norm() < 1e-12);
+    // Garbage on `scene` is refused by name; the last good one stays.
+    m.ingest(&raw("scene", "foxglove.SceneUpdate", vec![0xff; 7], t + 2));
+    assert_eq!(
+        m.link.topics["scene"].rejected.get("garbage bytes"),
+        Some(&1)
+    );
+    assert!(m.scene.current_scene().is_some());
+    // An estimate 1.5 s after the one the scene drew: the scene is stale, the target derived.
+    m.ingest(&estimate(newest + 1_500_000_000, &cov));
+    assert!(m.scene.current_scene().is_none());
+    assert!(m.scene.published_glyphs(2.0).is_none());
+}

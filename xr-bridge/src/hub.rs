@@ -458,8 +458,12 @@ impl HubThread {
                     drop(decode);
                     if let Some(f) = self.foxglove.as_mut() {
                         f.forward(suffix, sample.schema.as_deref(), &sample.payload);
-                        for (stamp, m) in &messages {
-                            f.scene(*stamp, m);
+                        // While the authority side publishes `scene`, Foxglove gets it as
+                        // forwarded; the glyphs are rebuilt for it only without one.
+                        if self.scene.current_scene().is_none() {
+                            for (stamp, m) in &messages {
+                                f.scene(*stamp, m);
+                            }
                         }
                     }
                     for (stamp, m) in messages {

@@ -15,7 +15,8 @@ use spirit_core::sim::{HapticSnapshot, RobotSnapshot, TaskTolerances};
 use spirit_core::task_mode::TaskMode;
 use spirit_core::twin::DigitalTwin;
 use spirit_core::viewer::{
-    AuthorityView, DecodeError, Decoded, Perceived, SensorPoseHistory, SourceView, decode,
+    AuthorityView, DecodeError, Decoded, Perceived, SceneContent, SensorPoseHistory, SourceView,
+    decode,
 };
 
 use crate::protocol::{
@@ -26,8 +27,14 @@ use crate::protocol::{
 /// Robot states kept to place clouds and estimates by their stamp (at 1 kHz: 2 s).
 const SENSOR_HISTORY: usize = 2048;
 
-/// Length of the target's axes at whose tips the rotation ellipses sit (m), as in the console.
-pub const GLYPH_AXIS_M: f64 = 0.15;
+/// A `scene` message is used while it draws an estimate no more than this older than the
+/// newest estimate (ns); beyond, the authority side has stopped publishing it and the bridge
+/// derives the scene itself again.
+const SCENE_CURRENT_NS: i64 = 1_000_000_000;
+
+/// Length of the target's axes at whose tips the rotation ellipses sit (m): core's, the
+/// console's and the `scene` topic's.
+pub use spirit_core::viewer::GLYPH_AXIS_M;
 
 /// Why a sample was not turned into messages.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -58,6 +65,8 @@ pub struct BridgeScene {
     hand: Option<HapticSnapshot>,
     estimate: Option<ReceivedEstimate>,
     authority: Option<AuthorityView>,
+    /// The newest `scene` from the authority side (absent from recordings made before it).
+    scene: Option<SceneContent>,
 }
 
 impl BridgeScene {
@@ -84,6 +93,7 @@ impl BridgeScene {
             hand: None,
             estimate: None,
             authority: None,
+            scene: None,
         })
     }
 
@@ -127,6 +137,11 @@ impl BridgeScene {
                 out.extend(self.telemetry());
                 Ok(out)
             }
+            Decoded::Scene(content) => {
+                let stamp = content.stamp_ns;
+                self.scene = Some(*content);
+                Ok(vec![(stamp, self.poses()), (stamp, self.ellipsoids())])
+            }
             Decoded::Authority(a) => {
                 self.authority = Some(a);
                 Ok(self.telemetry().into_iter().collect())
@@ -151,9 +166,25 @@ impl BridgeScene {
         }
     }
 
-    /// `(world_from_partition, s_a)` of the latest estimate, if it and a robot state exist
-    /// (core's [`Perceived`], the console's too).
+    /// The authority side's `scene`, while it draws the newest estimate (within
+    /// [`SCENE_CURRENT_NS`]); `None`: derive the scene here (a recording from before the topic,
+    /// or an authority node that stopped publishing it).
+    pub fn current_scene(&self) -> Option<&SceneContent> {
+        let scene = self.scene.as_ref()?;
+        let newest = self
+            .estimate
+            .as_ref()
+            .map_or(i64::MIN, |e| e.input.stamp_ns);
+        (scene.estimate_stamp_ns >= newest.saturating_sub(SCENE_CURRENT_NS)).then_some(scene)
+    }
+
+    /// `(world_from_partition, s_a)`: the `scene` topic's while it is current, else those of
+    /// the latest estimate, if it and a robot state exist (core's [`Perceived`], the console's
+    /// too).
     fn perceived(&self) -> Option<(Isometry3<f64>, Isometry3<f64>)> {
+        if let Some(s) = self.current_scene() {
+            return Some((s.world_from_partition, s.fixture_target));
+        }
         let e = self.estimate.as_ref()?;
         let p = Perceived::of(
             &self.world_from_partition,
@@ -192,6 +223,19 @@ impl BridgeScene {
 
     fn ellipsoids(&self) -> ServerMessage {
         let k_sigma = self.k_sigma as f32;
+        if let Some(s) = self.current_scene() {
+            let items = s.glyphs.as_ref().map_or_else(Vec::new, |g| {
+                let g = g.at_k(s.k_sigma, self.k_sigma);
+                let [rx, ry, rz] = &g.rotation;
+                vec![
+                    glyph(EllipsoidId::Translation, &g.translation),
+                    glyph(EllipsoidId::RotationX, rx),
+                    glyph(EllipsoidId::RotationY, ry),
+                    glyph(EllipsoidId::RotationZ, rz),
+                ]
+            });
+            return ServerMessage::Ellipsoids { k_sigma, items };
+        }
         let (Some(e), Some((partition, target))) = (self.estimate.as_ref(), self.perceived())
         else {
             return ServerMessage::Ellipsoids {
@@ -400,4 +444,115 @@ fn cloud_points(m: &FoxgloveCloud) -> Result<PointsAndColours, String> {
         _ => None,
     };
     Ok((points, rgb))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synthetic;
+    use nalgebra::Matrix6;
+
+    fn bridge_scene() -> BridgeScene {
+        BridgeScene::new(&DigitalTwin::mockup().expect("twin"), 2.0).expect("scene")
+    }
+
+    fn ingest(scene: &mut BridgeScene, sample: &spirit_core::msg::RawSample) -> Vec<ServerMessage> {
+        let suffix = sample.key.strip_prefix("spirit/demo/").expect("demo key");
+        scene
+            .ingest(suffix, sample.schema.as_deref(), &sample.payload)
+            .expect("ingested")
+            .into_iter()
+            .map(|(_, m)| m)
+            .collect()
+    }
+
+    fn published(stamp_ns: i64, estimate_stamp_ns: i64, valid: bool) -> SceneContent {
+        let partition = Isometry3::translation(1.2, -0.4, 0.9);
+        let target = Isometry3::translation(1.25, -0.4, 1.0);
+        let cov = Matrix6::from_diagonal(&nalgebra::Vector6::new(
+            4e-6, 1e-6, 9e-6, 1e-4, 4e-4, 2.5e-5,
+        ));
+        SceneContent::of(
+            stamp_ns,
+            estimate_stamp_ns,
+            partition,
+            target,
+            valid.then_some(&cov),
+            3.0,
+        )
+    }
+
+    #[test]
+    fn the_scene_topic_places_the_target_and_the_glyphs_at_the_bridges_sigma() {
+        let mut scene = bridge_scene();
+        let t = 1_700_000_000_000_000_000;
+        ingest(&mut scene, &synthetic::robot_sample("demo", t));
+        let content = published(t + 1_000_000, t, true);
+        let out = ingest(&mut scene, &synthetic::scene_sample("demo", &content));
+        let poses = out
+            .iter()
+            .find_map(|m| match m {
+                ServerMessage::Poses(p) => Some(p.clone()),
+                _ => None,
+            })
+            .expect("poses");
+        let target = poses
+            .iter()
+            .find(|(id, _)| *id == PoseId::FixtureTarget)
+            .expect("target")
+            .1;
+        assert!(
+            (target.translation.vector - content.fixture_target.translation.vector).norm() < 1e-12
+        );
+        let Some(ServerMessage::Ellipsoids { items, .. }) = out
+            .iter()
+            .find(|m| matches!(m, ServerMessage::Ellipsoids { .. }))
+        else {
+            panic!("no glyphs");
+        };
+        let glyphs = content.glyphs.as_ref().expect("glyphs");
+        // Drawn at the bridge's 2 σ from the topic's 3 σ.
+        let translation = items
+            .iter()
+            .find(|e| e.id == EllipsoidId::Translation)
+            .expect("translation glyph");
+        assert!((translation.radii_m - glyphs.translation.radii_m * (2.0 / 3.0)).norm() < 1e-12);
+        // The topic saying Σ is not valid clears them.
+        let out = ingest(
+            &mut scene,
+            &synthetic::scene_sample("demo", &published(t + 2_000_000, t, false)),
+        );
+        assert!(
+            out.iter()
+                .any(|m| matches!(m, ServerMessage::Ellipsoids { items, .. } if items.is_empty()))
+        );
+        assert!(scene.current_scene().is_some());
+    }
+
+    #[test]
+    fn a_scene_behind_the_newest_estimate_by_a_second_is_not_used() {
+        let mut scene = bridge_scene();
+        let t = 1_700_000_000_000_000_000;
+        scene.scene = Some(published(t, t, true));
+        assert!(scene.current_scene().is_some());
+        let estimate = |stamp_ns| ReceivedEstimate {
+            input: spirit_core::authority::EstimateInput {
+                stamp_ns,
+                mode: TaskMode::GraspValve,
+                covariance: Matrix6::identity() * 1e-6,
+                perception_error: None,
+            },
+            partition_from_sensor: Isometry3::identity(),
+            method: "test".into(),
+            latency_ns: 0,
+        };
+        // An estimate newer than the scene's by less than a second: still current; by more: not.
+        scene.estimate = Some(estimate(t + 900_000_000));
+        assert!(scene.current_scene().is_some());
+        scene.estimate = Some(estimate(t + 1_100_000_000));
+        assert!(
+            scene.current_scene().is_none(),
+            "a stopped authority node's scene goes stale"
+        );
+    }
 }

@@ -157,3 +157,14 @@ pub fn authority_sample(
         stamp_ns,
     )
 }
+
+/// `scene` carrying `content` (as the authority node publishes it).
+pub fn scene_sample(robot: &str, content: &spirit_core::viewer::SceneContent) -> RawSample {
+    sample(
+        robot,
+        "scene",
+        foxglove::messages::SceneUpdate::SCHEMA_NAME,
+        content.to_scene_update().encode_to_vec(),
+        content.stamp_ns,
+    )
+}

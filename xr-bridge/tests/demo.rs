@@ -324,6 +324,22 @@ async fn the_bridge_serves_the_running_demo_to_a_client_and_the_webxr_page() {
         out.display()
     );
 
+    // The authority node's `scene` reached the bridge and was used (none refused).
+    {
+        let decode = bridge
+            .hub
+            .channels()
+            .stats
+            .decode
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .get("scene")
+            .cloned()
+            .unwrap_or_default();
+        assert!(decode.accepted > 10, "scene accepted {}", decode.accepted);
+        assert_eq!(decode.rejected, 0, "{:?}", decode.by_cause);
+    }
+
     drop(page);
     stop.store(true, Ordering::Relaxed);
     let summary = demo.join().expect("demo thread");

@@ -201,5 +201,51 @@ async fn the_immersive_sessions_run_in_an_emulated_headset() {
             page.eval("window.spirit.lastError").await
         );
     }
+
+    // A session that ends in the middle of a frame (from a callback of the frame loop, with
+    // the page's next frame already requested), three times: each ends cleanly back to the
+    // inline view, no error, and the bridge keeps serving the page's one connection.
+    for round in 0..3 {
+        let ended = page
+            .eval("window.spirit.xr.ended")
+            .await
+            .as_u64()
+            .unwrap_or(0);
+        page.eval_as_user("document.getElementById('enter-vr').click(); true")
+            .await;
+        wait_for(
+            &mut page,
+            "window.spirit.xr.mode === 'immersive-vr' && window.spirit.xr.frames > 3",
+            "a session to end mid-frame",
+            Duration::from_mins(1),
+        )
+        .await;
+        page.eval(
+            "(() => { const s = __xrDevice.activeSession; \
+               s.requestAnimationFrame(() => s.end()); return true; })()",
+        )
+        .await;
+        let inline = page.eval("window.spirit.xr.inlineFrames").await;
+        wait_for(
+            &mut page,
+            &format!(
+                "window.spirit.xr.mode === null && window.spirit.xr.ended === {ended} + 1 \
+                 && window.spirit.xr.inlineFrames > {inline} + 3"
+            ),
+            &format!("round {round}: the session ended mid-frame did not end cleanly"),
+            Duration::from_secs(30),
+        )
+        .await;
+        assert!(
+            page.eval("window.spirit.lastError").await.is_null(),
+            "round {round}: {}",
+            page.eval("window.spirit.lastError").await
+        );
+    }
+    assert_eq!(
+        bridge.stats.open.load(std::sync::atomic::Ordering::Relaxed),
+        1,
+        "the page's connection stays open"
+    );
     feed.abort();
 }

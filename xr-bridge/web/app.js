@@ -26,6 +26,10 @@ const state = {
   lastError: null, close: null, cloudTimes: [], receivedMbps: 0, cloudCoding: null, codingFallbacks: 0,
 };
 window.spirit = state;
+// Anything thrown outside a handler that catches it (an XR frame callback, say) is kept and
+// shown, not lost in the console.
+window.addEventListener("error", (e) => { state.lastError = `uncaught: ${e.message}`; });
+window.addEventListener("unhandledrejection", (e) => { state.lastError = `unhandled: ${e.reason}`; });
 
 const canvas = $("view");
 // Without WebGL2 the page still shows telemetry, the camera and the cues.

@@ -337,6 +337,11 @@ impl ConsoleModel {
                 Ok((Changed::Nothing, Some(stamp_ns)))
             }
             // What the console does not show (the camera, task/mode, scene) is only counted.
+            Decoded::Scene(content) => {
+                let stamp = content.stamp_ns;
+                self.scene.published_scene = Some(*content);
+                Ok((Changed::Estimate, Some(stamp)))
+            }
             Decoded::Image(_) | Decoded::NoMessage => Ok((Changed::Nothing, None)),
         }
     }

@@ -17,7 +17,7 @@ use spirit_core::cloud::PointCloud;
 use spirit_core::msg::convert::ReceivedEstimate;
 use spirit_core::sim::{HapticSnapshot, RobotSnapshot, TaskTolerances};
 use spirit_core::task_mode::TaskMode;
-use spirit_core::viewer::{AuthorityView, Perceived, SensorPoseHistory};
+use spirit_core::viewer::{AuthorityView, Perceived, SceneContent, SceneGlyphs, SensorPoseHistory};
 
 use super::twin_view::TwinView;
 use spirit_core::lie::covariance_glyph::GlyphError;
@@ -114,7 +114,13 @@ pub struct SceneState {
     pub wrench_n: Option<f64>,
     /// Bumped when the cloud or the estimate changes (the 3D view re-uploads its cloud layer).
     pub cloud_generation: u64,
+    /// The newest `scene` from the authority side (absent from recordings made before it).
+    pub published_scene: Option<SceneContent>,
 }
+
+/// A `scene` message is used while it draws an estimate no more than this older than the
+/// newest estimate (ns); beyond, the console derives the scene itself (as without the topic).
+const SCENE_CURRENT_NS: i64 = 1_000_000_000;
 
 impl SceneState {
     /// Empty, over `twin`.
@@ -133,6 +139,7 @@ impl SceneState {
             pedal_seen: None,
             wrench_n: None,
             cloud_generation: 0,
+            published_scene: None,
         }
     }
 
@@ -203,9 +210,32 @@ impl SceneState {
             .or_else(|| self.estimate.as_ref().map(|e| e.input.mode))
     }
 
-    /// The perceived partition and fixture target of the latest estimate (core's
-    /// [`Perceived`], the bridge's too).
+    /// The authority side's `scene` while it draws the newest estimate (the bridge's rule).
+    pub fn current_scene(&self) -> Option<&SceneContent> {
+        let scene = self.published_scene.as_ref()?;
+        let newest = self
+            .estimate
+            .as_ref()
+            .map_or(i64::MIN, |e| e.input.stamp_ns);
+        (scene.estimate_stamp_ns >= newest.saturating_sub(SCENE_CURRENT_NS)).then_some(scene)
+    }
+
+    /// The `scene` topic's glyphs at `k` σ while it is current; `None` without it (derive them
+    /// from the estimate) — `Some(None)`: the topic says Σ is not valid.
+    pub fn published_glyphs(&self, k: f64) -> Option<Option<SceneGlyphs>> {
+        self.current_scene()
+            .map(|s| s.glyphs.as_ref().map(|g| g.at_k(s.k_sigma, k)))
+    }
+
+    /// The perceived partition and fixture target: the `scene` topic's while it is current,
+    /// else derived from the latest estimate (core's [`Perceived`], the bridge's too).
     pub fn perceived(&self) -> Option<Perceived> {
+        if let Some(s) = self.current_scene() {
+            return Some(Perceived {
+                world_from_partition: s.world_from_partition,
+                fixture_target: s.fixture_target,
+            });
+        }
         let e = self.estimate.as_ref()?;
         Perceived::of(
             &self.twin.world_from_partition,

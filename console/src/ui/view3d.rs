@@ -22,7 +22,7 @@ use crate::render::{
 /// Residual colour scale: 0 → green … this distance (m) → red.
 const RESIDUAL_FULL_M: f64 = 0.05;
 /// Length of drawn pose axes (m).
-const AXIS_M: f64 = 0.15;
+const AXIS_M: f64 = spirit_core::viewer::GLYPH_AXIS_M;
 
 fn p32(p: &Point3<f64>) -> [f32; 3] {
     [p.x as f32, p.y as f32, p.z as f32]
@@ -399,33 +399,39 @@ fn overlay_layer(model: &ConsoleModel, settings: &ViewSettings) -> SceneDrawData
     }
     if let (Some(target), Some(e)) = (scene.fixture_target(), scene.estimate.as_ref()) {
         axes(&mut d, &target, AXIS_M, 255);
-        if e.glyph_error.is_none() {
-            let partition = scene
-                .perceived_world_from_partition()
-                .unwrap_or_else(Isometry3::identity);
-            if let Ok((ell, rings)) = estimate_glyphs(
-                &e.input.covariance,
-                &partition,
-                &target,
-                AXIS_M,
-                settings.sigma_k,
-            ) {
-                for (a, b) in [(0, 1), (1, 2), (0, 2)] {
-                    let ring: Vec<[f32; 3]> =
-                        ell.principal_ring(a, b, 48).iter().map(p32).collect();
-                    d.line_loop(&ring, glyph);
-                }
-                for ell in &rings {
-                    // The ellipse lies in the plane normal to axis i: its two largest axes.
-                    let mut order = [0, 1, 2];
-                    order.sort_by(|&x, &y| ell.radii_m[y].total_cmp(&ell.radii_m[x]));
-                    let ring: Vec<[f32; 3]> = ell
-                        .principal_ring(order[0], order[1], 32)
-                        .iter()
-                        .map(p32)
-                        .collect();
-                    d.line_loop(&ring, glyph);
-                }
+        // The authority side's glyphs while its `scene` is current, else derived here.
+        let glyphs = match scene.published_glyphs(settings.sigma_k) {
+            Some(published) => published.map(|g| (g.translation, g.rotation)),
+            None if e.glyph_error.is_none() => {
+                let partition = scene
+                    .perceived_world_from_partition()
+                    .unwrap_or_else(Isometry3::identity);
+                estimate_glyphs(
+                    &e.input.covariance,
+                    &partition,
+                    &target,
+                    AXIS_M,
+                    settings.sigma_k,
+                )
+                .ok()
+            }
+            None => None,
+        };
+        if let Some((ell, rings)) = glyphs {
+            for (a, b) in [(0, 1), (1, 2), (0, 2)] {
+                let ring: Vec<[f32; 3]> = ell.principal_ring(a, b, 48).iter().map(p32).collect();
+                d.line_loop(&ring, glyph);
+            }
+            for ell in &rings {
+                // The ellipse lies in the plane normal to axis i: its two largest axes.
+                let mut order = [0, 1, 2];
+                order.sort_by(|&x, &y| ell.radii_m[y].total_cmp(&ell.radii_m[x]));
+                let ring: Vec<[f32; 3]> = ell
+                    .principal_ring(order[0], order[1], 32)
+                    .iter()
+                    .map(p32)
+                    .collect();
+                d.line_loop(&ring, glyph);
             }
         }
     }

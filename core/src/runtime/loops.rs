@@ -295,8 +295,18 @@ pub struct AuthorityFigures {
     pub refused_stamps: u64,
 }
 
+/// The σ multiple of the glyphs the authority node publishes on `scene` (viewers rescale to
+/// their own).
+pub const SCENE_K_SIGMA: f64 = 3.0;
+
+/// Ticks between `scene` updates when no new estimate arrives (≈ 30 Hz: the fixture target
+/// moves with the robot).
+const SCENE_EVERY_TICKS: u64 = 33;
+
 /// The authority node at 1 kHz: `perception/estimate`, `robot/state`, `haptic/state`, `cmd/pedal`
-/// in; `cmd/wrench`, `authority/state`, `authority/events`, `haptic/feedback` out.
+/// in; `cmd/wrench`, `authority/state`, `authority/events`, `haptic/feedback` out, and `scene`
+/// (the perceived partition, the applied fixture target and the glyphs, for every viewer) on
+/// each new estimate and at ≈ 30 Hz.
 pub fn authority_loop(
     node: &Node,
     control: &mut ControlLoop,
@@ -315,6 +325,12 @@ pub fn authority_loop(
     let feedback_pub = ctx
         .counters
         .publisher::<v1::Wrench>(node, Topic::HapticFeedback)?;
+    let scene_pub = ctx
+        .counters
+        .publisher::<foxglove::messages::SceneUpdate>(node, Topic::Scene)?;
+    // Camera poses by stamp, to place the partition where the estimate's cloud was taken.
+    let mut sensor_history = crate::viewer::SensorPoseHistory::new(4096);
+    let mut last_robot_stamp = None;
     let estimate_sub = node.latest::<v1::Estimate>(Topic::PerceptionEstimate)?;
     let robot_sub = node.latest::<v1::RobotState>(Topic::RobotState)?;
     let hand_sub = node.latest::<v1::HapticState>(Topic::HapticState)?;
@@ -370,6 +386,12 @@ pub fn authority_loop(
         let robot = robot_sub
             .get()
             .and_then(|(m, _)| robot_state_from_wire(&m).ok());
+        if let Some(r) = &robot
+            && last_robot_stamp != Some(r.stamp_ns)
+        {
+            last_robot_stamp = Some(r.stamp_ns);
+            sensor_history.insert(r.stamp_ns, r.world_from_sensor);
+        }
         let pedal = pedal_sub.get().and_then(|(m, _)| pedal_from_wire(&m).ok());
         let out = control.tick(&ControlInputs {
             now_ns: now,
@@ -389,6 +411,25 @@ pub fn authority_loop(
             events_pub.put(&authority_event_to_wire(e));
         }
         feedback_pub.put(&wrench_to_wire(now, "world", &out.feedback));
+        if published_ns.is_some() || k.is_multiple_of(SCENE_EVERY_TICKS) {
+            let scene = estimate.as_ref().and_then(|e| {
+                let world_from_sensor = sensor_history.world_from_sensor_at(e.input.stamp_ns)?;
+                Some(crate::viewer::SceneContent::of(
+                    now,
+                    e.input.stamp_ns,
+                    world_from_sensor * e.partition_from_sensor.inverse(),
+                    out.fixture_target?,
+                    e.input
+                        .perception_error
+                        .is_none()
+                        .then_some(&e.input.covariance),
+                    SCENE_K_SIGMA,
+                ))
+            });
+            if let Some(scene) = scene {
+                scene_pub.put(&scene.to_scene_update());
+            }
+        }
         (hooks.observe)(now, &out, estimate_correct);
     }
     Ok(figures)

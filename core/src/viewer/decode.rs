@@ -62,8 +62,10 @@ pub enum Decoded {
     },
     /// `camera/depth` (or another camera under `camera/`): the compressed frame as sent.
     Image(foxglove::messages::CompressedImage),
-    /// A topic with no message of its own (`task/mode`), or one no viewer draws from (`scene`,
-    /// schema checked): nothing to decode.
+    /// `scene`: the perceived partition, the applied fixture target and the glyphs as the
+    /// authority side published them.
+    Scene(Box<super::SceneContent>),
+    /// A topic with no message of its own (`task/mode`): nothing to decode.
     NoMessage,
 }
 
@@ -175,7 +177,13 @@ pub fn decode(topic: Topic, schema: Option<&str>, payload: &[u8]) -> Result<Deco
             }
         }
         Topic::CameraDepth => Decoded::Image(decode_protobuf(payload).map_err(message)?),
-        Topic::TaskMode | Topic::Scene => Decoded::NoMessage,
+        Topic::Scene => {
+            let m: foxglove::messages::SceneUpdate = decode_protobuf(payload).map_err(message)?;
+            Decoded::Scene(Box::new(
+                super::SceneContent::from_scene_update(&m).map_err(message)?,
+            ))
+        }
+        Topic::TaskMode => Decoded::NoMessage,
     };
     Ok(decoded)
 }
@@ -259,15 +267,15 @@ mod tests {
     }
 
     #[test]
-    fn topics_without_a_message_or_not_drawn_decode_to_nothing() {
+    fn the_task_mode_has_no_message_and_garbage_on_scene_is_refused() {
         assert!(matches!(
             decode(Topic::TaskMode, None, b"anything"),
             Ok(Decoded::NoMessage)
         ));
         let scene = foxglove::messages::SceneUpdate::SCHEMA_NAME;
         assert!(matches!(
-            decode(Topic::Scene, Some(scene), b"anything"),
-            Ok(Decoded::NoMessage)
+            decode(Topic::Scene, Some(scene), &[0xff, 0xff, 0xff]),
+            Err(DecodeError::Message { .. })
         ));
     }
 }

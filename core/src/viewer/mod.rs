@@ -2,14 +2,19 @@
 //! same samples, kept once so the viewers cannot drift (issue #16), the way one entity store
 //! feeds rerun's native and web viewers: [`decode`] (a sample → [`Decoded`], schema checked and
 //! validated), the sensor-pose history that places clouds and estimates, the perceived partition
-//! and fixture target, and the authority state as shown. Pure: no I/O.
+//! and fixture target, the `scene` topic's content, and the authority state as shown. Pure: no I/O.
 
 mod authority;
 mod decode;
 mod perceived;
 mod pose_history;
+mod scene;
 
 pub use authority::{AuthorityView, SourceView};
 pub use decode::{DecodeError, Decoded, decode};
 pub use perceived::Perceived;
 pub use pose_history::{SensorPoseHistory, WORLD_FRAME};
+pub use scene::{
+    COVARIANCE_ENTITY, FIXTURE_TARGET_ENTITY, GLYPH_AXIS_M, PARTITION_ENTITY, SceneContent,
+    SceneGlyphs,
+};
