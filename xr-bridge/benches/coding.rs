@@ -272,15 +272,7 @@ fn main() {
     let per_view = arg("--frames").unwrap_or(10);
     if let Some(path) = std::env::args().skip_while(|a| a != "--dump").nth(1) {
         // One compact message of the synthetic 50k patch, for timing the page's decoder alone.
-        let c = synthetic::cloud(50_000, 0, 3);
-        let points: Vec<Point3<f32>> = c
-            .data
-            .chunks_exact(16)
-            .map(|p| {
-                let f = |o: usize| f32::from_le_bytes([p[o], p[o + 1], p[o + 2], p[o + 3]]);
-                Point3::new(f(0), f(4), f(8))
-            })
-            .collect();
+        let points = synthetic::cloud_points(50_000, 0, 3);
         let q = QuantisedCloud::quantise(&points, None);
         let grid = GridCloud::from_quantised(&q);
         let all: Vec<usize> = (0..grid.len()).collect();
@@ -334,16 +326,7 @@ fn main() {
     let patch = |shuffled: bool| -> Vec<Frame> {
         (0..4)
             .map(|seed| {
-                let c = synthetic::cloud(50_000, 0, seed);
-                let points = c
-                    .data
-                    .chunks_exact(16)
-                    .map(|p| {
-                        let f = |o: usize| f32::from_le_bytes([p[o], p[o + 1], p[o + 2], p[o + 3]]);
-                        Point3::new(f(0), f(4), f(8))
-                    })
-                    .collect::<Vec<_>>();
-                let mut points = points;
+                let mut points = synthetic::cloud_points(50_000, 0, seed);
                 if shuffled {
                     use rand::seq::SliceRandom;
                     points.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));

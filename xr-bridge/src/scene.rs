@@ -7,7 +7,7 @@
 //! (`viewer::Perceived`, `lie::covariance_glyph::estimate_glyphs`).
 
 use foxglove::messages::{CompressedImage, PointCloud as FoxgloveCloud};
-use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion};
 use spirit_core::lie::covariance_glyph::{Ellipsoid, estimate_glyphs};
 use spirit_core::msg::Topic;
 use spirit_core::msg::convert::{ReceivedEstimate, task_mode_to_wire};
@@ -375,28 +375,23 @@ fn source_byte(source: i32) -> u8 {
 }
 
 fn glyph(id: EllipsoidId, e: &Ellipsoid) -> EllipsoidMessage {
-    // Eigenvectors may form a left-handed frame; flip one axis so they are a rotation.
-    let mut axes = e.axes;
-    if axes.determinant() < 0.0 {
-        axes.column_mut(2).neg_mut();
-    }
     EllipsoidMessage {
         id,
         center_in_world: e.center_in_world,
-        rotation: UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(axes)),
+        rotation: e.rotation(),
         radii_m: e.radii_m,
     }
 }
 
-/// Points and optional 8-bit colour of a `foxglove.PointCloud`: x, y, z as float32 or float64,
-/// colour from uint8 `red`, `green`, `blue` fields when all three exist.
 /// Points of a cloud and, if it has them, their 8-bit colours.
-type PointsAndColours = (Vec<Point3<f32>>, Option<Vec<[u8; 3]>>);
+pub type PointsAndColours = (Vec<Point3<f32>>, Option<Vec<[u8; 3]>>);
 
 /// Reads one coordinate of a point from its bytes.
 type CoordReader = Box<dyn Fn(&[u8]) -> f32>;
 
-fn cloud_points(m: &FoxgloveCloud) -> Result<PointsAndColours, String> {
+/// Points and optional 8-bit colour of a `foxglove.PointCloud`: x, y, z as float32 or float64,
+/// colour from uint8 `red`, `green`, `blue` fields when all three exist.
+pub fn cloud_points(m: &FoxgloveCloud) -> Result<PointsAndColours, String> {
     use foxglove::messages::packed_element_field::NumericType;
     let stride = m.point_stride as usize;
     if stride == 0 || !m.data.len().is_multiple_of(stride) {

@@ -75,6 +75,12 @@ pub fn cloud(n: usize, stamp_ns: i64, seed: u64) -> FoxgloveCloud {
     }
 }
 
+/// The points of [`cloud`] (as the bridge reads them: `scene::cloud_points`), for checking what
+/// a client received against what was published.
+pub fn cloud_points(n: usize, stamp_ns: i64, seed: u64) -> Vec<nalgebra::Point3<f32>> {
+    crate::scene::cloud_points(&cloud(n, stamp_ns, seed)).map_or_else(|_| Vec::new(), |(p, _)| p)
+}
+
 /// `sensor/points` with [`cloud`].
 pub fn cloud_sample(robot: &str, n: usize, stamp_ns: i64, seed: u64) -> RawSample {
     sample(

@@ -30,6 +30,25 @@ fn npm_client() -> std::path::PathBuf {
     dir
 }
 
+/// Robot and authority states and 1234-point clouds at 20 Hz into `hub` until the flag is set.
+fn feed(hub: &Hub) -> (Arc<AtomicBool>, std::thread::JoinHandle<()>) {
+    let stop = Arc::new(AtomicBool::new(false));
+    let (sender, flag) = (hub.sender(), Arc::clone(&stop));
+    let feeder = std::thread::Builder::new()
+        .name("feeder".into())
+        .spawn(move || {
+            while !flag.load(Ordering::Relaxed) {
+                let now = wall_clock_ns();
+                sender.push(synthetic::robot_sample("demo", now));
+                sender.push(synthetic::authority_sample("demo", now, 0.5, 0.01, 0.05));
+                sender.push(synthetic::cloud_sample("demo", 1234, now, 1));
+                std::thread::sleep(Duration::from_millis(50));
+            }
+        })
+        .expect("feeder");
+    (stop, feeder)
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_foxglove_client_decodes_the_cloud_and_the_authority_state() {
     let dir = npm_client();
@@ -45,22 +64,7 @@ async fn a_foxglove_client_decodes_the_cloud_and_the_authority_state() {
         Some(endpoint),
     )
     .expect("hub");
-    let stop = Arc::new(AtomicBool::new(false));
-    let feeder = {
-        let (sender, stop) = (hub.sender(), Arc::clone(&stop));
-        std::thread::Builder::new()
-            .name("feeder".into())
-            .spawn(move || {
-                while !stop.load(Ordering::Relaxed) {
-                    let now = wall_clock_ns();
-                    sender.push(synthetic::robot_sample("demo", now));
-                    sender.push(synthetic::authority_sample("demo", now, 0.5, 0.01, 0.05));
-                    sender.push(synthetic::cloud_sample("demo", 1234, now, 1));
-                    std::thread::sleep(Duration::from_millis(50));
-                }
-            })
-            .expect("feeder")
-    };
+    let (stop, feeder) = feed(&hub);
     let url = format!("ws://127.0.0.1:{port}");
     let output = tokio::task::spawn_blocking(move || {
         Command::new("node")
@@ -134,22 +138,7 @@ async fn behind_the_gate_the_foxglove_client_needs_the_token() {
         Arc::clone(&stats),
         stop_rx,
     ));
-    let stop = Arc::new(AtomicBool::new(false));
-    let feeder = {
-        let (sender, stop) = (hub.sender(), Arc::clone(&stop));
-        std::thread::Builder::new()
-            .name("feeder".into())
-            .spawn(move || {
-                while !stop.load(Ordering::Relaxed) {
-                    let now = wall_clock_ns();
-                    sender.push(synthetic::robot_sample("demo", now));
-                    sender.push(synthetic::authority_sample("demo", now, 0.5, 0.01, 0.05));
-                    sender.push(synthetic::cloud_sample("demo", 1234, now, 1));
-                    std::thread::sleep(Duration::from_millis(50));
-                }
-            })
-            .expect("feeder")
-    };
+    let (stop, feeder) = feed(&hub);
     let run_client = |url: String| {
         let (dir, cert_path) = (dir.clone(), cert_path.clone());
         tokio::task::spawn_blocking(move || {

@@ -86,23 +86,16 @@ async fn the_page_decodes_compact_clouds_and_falls_back_when_it_cannot() {
         .as_array()
         .map(|a| a.iter().filter_map(serde_json::Value::as_f64).collect())
         .unwrap_or_default();
-    let source = synthetic::cloud(30_000, 0, 3);
+    let source = synthetic::cloud_points(30_000, 0, 3);
     let mut compared = 0;
     for (k, p) in sampled.chunks_exact(3).enumerate() {
         let i = k * 97;
-        let f = |o: usize| {
-            f64::from(f32::from_le_bytes(
-                source.data[i * 16 + o..i * 16 + o + 4]
-                    .try_into()
-                    .expect("4 bytes"),
-            ))
-        };
-        for (a, o) in [0, 4, 8].into_iter().enumerate() {
+        for a in 0..3 {
+            let published = f64::from(source[i][a]);
             assert!(
-                (p[a] - f(o)).abs() <= 0.5e-3 + 2.0 / 131_070.0 + 1e-6,
-                "point {i} axis {a}: page {} vs published {}",
-                p[a],
-                f(o)
+                (p[a] - published).abs() <= 0.5e-3 + 2.0 / 131_070.0 + 1e-6,
+                "point {i} axis {a}: page {} vs published {published}",
+                p[a]
             );
         }
         compared += 1;

@@ -498,15 +498,7 @@ fn head_looking_along_x(at: [f64; 3]) -> nalgebra::Isometry3<f64> {
 async fn compact_clouds_carry_every_point_and_follow_the_head() {
     use spirit_xr_bridge::view_decimation::HeadView;
     let bridge = TestBridge::start("compact", SessionLimits::default()).await;
-    let source = synthetic::cloud(50_000, 0, 3);
-    let source_points: Vec<Point3<f32>> = source
-        .data
-        .chunks_exact(16)
-        .map(|p| {
-            let f = |o: usize| f32::from_le_bytes([p[o], p[o + 1], p[o + 2], p[o + 3]]);
-            Point3::new(f(0), f(4), f(8))
-        })
-        .collect();
+    let source_points = synthetic::cloud_points(50_000, 0, 3);
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let feeder = {
         let (stop, channels) = (std::sync::Arc::clone(&stop), bridge.hub.sender());

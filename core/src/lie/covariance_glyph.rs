@@ -35,6 +35,18 @@ pub struct Ellipsoid {
 }
 
 impl Ellipsoid {
+    /// `world_from_axes` as a rotation: eigenvectors may form a left-handed frame, so the third
+    /// axis is flipped when they do (an ellipsoid is symmetric: it is the same glyph).
+    pub fn rotation(&self) -> nalgebra::UnitQuaternion<f64> {
+        let mut axes = self.axes;
+        if axes.determinant() < 0.0 {
+            axes.column_mut(2).neg_mut();
+        }
+        nalgebra::UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(
+            axes,
+        ))
+    }
+
     /// `segments` points of the principal ellipse spanned by axes `a` and `b` (0, 1, 2).
     pub fn principal_ring(&self, a: usize, b: usize, segments: usize) -> Vec<Point3<f64>> {
         let (ua, ub) = (

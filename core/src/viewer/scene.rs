@@ -17,7 +17,7 @@ use foxglove::messages::{
     ArrowPrimitive, Color, KeyValuePair, Pose, Quaternion as FoxQuaternion, SceneEntity,
     SceneUpdate, SpherePrimitive, Timestamp, Vector3 as FoxVector3,
 };
-use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
 use crate::lie::covariance_glyph::{Ellipsoid, estimate_glyphs};
 use crate::msg::MsgError;
@@ -310,16 +310,10 @@ fn triad(p: &Isometry3<f64>, length_m: f64) -> Vec<ArrowPrimitive> {
 }
 
 fn sphere(e: &Ellipsoid, alpha: f64) -> SpherePrimitive {
-    // Eigenvectors may form a left-handed frame; flip one axis so they are a rotation.
-    let mut axes = e.axes;
-    if axes.determinant() < 0.0 {
-        axes.column_mut(2).neg_mut();
-    }
-    let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(axes));
     SpherePrimitive {
         pose: Some(pose(&Isometry3::from_parts(
             Translation3::from(e.center_in_world.coords),
-            rotation,
+            e.rotation(),
         ))),
         size: Some(FoxVector3 {
             x: 2.0 * e.radii_m.x,
