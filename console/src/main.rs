@@ -257,6 +257,7 @@ fn main() -> anyhow::Result<()> {
         bail!("{CHILD_FLAG} must come first (the console passes it to itself)");
     }
     let rule = args.rule.rule().map_err(anyhow::Error::msg)?;
+    let frame_tolerance_ns = args.rule.frame_tolerance_ns().map_err(anyhow::Error::msg)?;
     let limit = FpsLimit::from_flags(args.max_fps, args.cpu_budget).map_err(anyhow::Error::msg)?;
     anyhow::ensure!(
         args.quit_after.is_none_or(|s| s.is_finite() && s > 0.0),
@@ -313,6 +314,7 @@ fn main() -> anyhow::Result<()> {
             realtime: true,
             extra_listen: args.net.listen.clone(),
             rule,
+            frame_tolerance_ns,
             ros2: match &args.ros2 {
                 None => None,
                 Some(p) if p.is_empty() => Some(Ros2Config::simulated_robot()),

@@ -190,6 +190,7 @@ impl SyntheticSession {
                 task_mode: Some(self.mode),
                 pedal: PedalRequest::None,
                 interlock: None,
+                newest_frame_ns: None,
             });
             out.push(sample(
                 robot,

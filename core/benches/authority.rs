@@ -19,6 +19,7 @@ fn main() {
         future_tolerance_ns: 10_000_000,
         hysteresis: None,
         rule: AuthorityRule::default(),
+        frame_tolerance_ns: None,
     })
     .expect("valid config");
     let limits = WrenchLimits {
@@ -49,6 +50,7 @@ fn main() {
             task_mode: Some(TaskMode::GraspValve),
             pedal: PedalRequest::None,
             interlock: None,
+            newest_frame_ns: None,
         });
         let wrench = blend_wrench(
             decision.alpha,

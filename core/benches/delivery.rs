@@ -63,7 +63,12 @@ fn main() {
         })
         .collect();
     let stop = Arc::new(AtomicBool::new(false));
-    let ticker = lateness_probe(Arc::clone(&stop), false).expect("probe");
+    let ticker = lateness_probe(
+        Arc::clone(&stop),
+        false,
+        spirit_core::runtime::LoopWake::Sleep,
+    )
+    .expect("probe");
     let n = (seconds * 30.0) as u64;
     let t0 = Instant::now();
     for k in 0..n {

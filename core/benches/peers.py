@@ -1,10 +1,16 @@
-"""Times Open3D and small_gicp on the frames `cargo bench --bench perception -- export DIR` writes.
+"""Times Open3D and small_gicp beside spirit.
 
-    python3 core/benches/peers.py DIR
+    python3 core/benches/peers.py DIR             # the mock-up frames of `--bench perception -- export DIR`
+    python3 core/benches/peers.py --scenes DIR    # the generated scenes of `--bench icp_scenes -- DIR`
 Needs `pip install open3d-cpu==0.20.* small_gicp`. Same settings as spirit's bench: point-to-plane
-ICP, 0.3 m correspondence distance, at most 30 iterations, single-threaded; FPFH 0.25 m / 100 nn.
+ICP, 0.3 m correspondence distance, at most 30 iterations; FPFH 0.25 m / 100 nn.
+
+With --scenes, Open3D runs in child processes with OMP_NUM_THREADS=1 and =2 (OpenMP reads it once,
+at import) and small_gicp with num_threads 1 and 2; spirit's figures come from DIR/spirit.json,
+written by the same run of the Rust bench, and the ratios are spirit's time over the peer's.
 """
 import glob
+import json
 import os
 import sys
 import time
@@ -13,8 +19,6 @@ import numpy as np
 import open3d as o3d
 
 o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
-d = sys.argv[1]
-frames = sorted(glob.glob(os.path.join(d, "icp_*_source.ply")))
 
 
 def rot_err_deg(a, b):
@@ -30,6 +34,105 @@ def timed(f, reps=5):
         out = f()
         ts.append((time.perf_counter() - t) * 1e3)
     return float(np.median(ts)), out
+
+
+def scene_cases(d):
+    out = []
+    for src_path in sorted(glob.glob(os.path.join(d, "scene_*_source.ply"))):
+        k = src_path.split("_")[-2]
+        out.append((
+            int(k),
+            o3d.io.read_point_cloud(src_path),
+            o3d.io.read_point_cloud(os.path.join(d, f"scene_{k}_target.ply")),
+            np.loadtxt(os.path.join(d, f"scene_{k}_init.txt")),
+            np.loadtxt(os.path.join(d, f"scene_{k}_truth.txt")),
+        ))
+    return out
+
+
+def o3d_worker(d):
+    """One process, one OMP_NUM_THREADS: Open3D's ICP on every case, as JSON on stdout."""
+    crit = o3d.pipelines.registration.ICPConvergenceCriteria(1e-6, 1e-6, 30)
+    est = o3d.pipelines.registration.TransformationEstimationPointToPlane()
+    rows = []
+    for k, src, tgt, init, truth in scene_cases(d):
+        ms, res = timed(lambda: o3d.pipelines.registration.registration_icp(src, tgt, 0.3, init, est, crit))
+        rows.append({"case": k, "ms": ms, "rot": rot_err_deg(res.transformation, truth),
+                     "trans": float(np.linalg.norm(res.transformation[:3, 3] - truth[:3, 3]))})
+    print(json.dumps(rows))
+
+
+def ok(rot, trans):
+    return bool(np.isfinite(rot) and rot < 5.0 and trans < 0.1)
+
+
+def scenes(d):
+    import subprocess
+    spirit = {r["case"]: r for r in json.load(open(os.path.join(d, "spirit.json")))}
+    peers = {}
+    for t in (1, 2):
+        env = dict(os.environ, OMP_NUM_THREADS=str(t))
+        out = subprocess.run([sys.executable, __file__, "--o3d-worker", d], env=env, check=True,
+                             capture_output=True, text=True).stdout
+        peers[f"open3d_{t}"] = {r["case"]: r for r in json.loads(out.strip().splitlines()[-1])}
+    try:
+        import small_gicp
+        for t in (1, 2):
+            rows = {}
+            for k, src, tgt, init, truth in scene_cases(d):
+                tcloud = small_gicp.PointCloud(np.asarray(tgt.points))
+                small_gicp.estimate_normals(tcloud, num_neighbors=20, num_threads=t)
+                tree = small_gicp.KdTree(tcloud, num_threads=t)
+                scloud = small_gicp.PointCloud(np.asarray(src.points))
+
+                def run():
+                    return small_gicp.align(tcloud, scloud, tree, init_T_target_source=init,
+                                            registration_type="PLANE_ICP", max_correspondence_distance=0.3,
+                                            num_threads=t, max_iterations=30)
+
+                ms, res = timed(run)
+                rows[k] = {"ms": ms, "rot": rot_err_deg(res.T_target_source, truth),
+                           "trans": float(np.linalg.norm(res.T_target_source[:3, 3] - truth[:3, 3]))}
+            peers[f"small_gicp_{t}"] = rows
+    except ImportError:
+        print("small_gicp not installed")
+    print(f"{'case':<24}{'src':>7}{'tgt':>8}  {'spirit 1/2 thr (+tree)':>24}  {'open3d 1/2 thr':>16}  {'small_gicp 1/2':>16}  errors spirit / open3d")
+    for k in sorted(spirit):
+        s = spirit[k]
+        o1, o2 = peers["open3d_1"][k], peers["open3d_2"][k]
+        g = [peers.get(f"small_gicp_{t}", {}).get(k, {"ms": float("nan")})["ms"] for t in (1, 2)]
+        print(f"{s['name']:<24}{s['source_points']:>7}{s['target_points']:>8}  "
+              f"{s['icp_ms_1']:>7.2f} {s['icp_ms_2']:>6.2f} (+{s['tree_ms']:>5.2f})  "
+              f"{o1['ms']:>7.2f} {o2['ms']:>7.2f}  {g[0]:>7.2f} {g[1]:>7.2f}  "
+              f"{s['rot_err_deg']:.3f}° {s['trans_err_m'] * 1e3:.1f} mm / {o1['rot']:.3f}° {o1['trans'] * 1e3:.1f} mm")
+    ks = sorted(spirit)
+    for t in (1, 2):
+        sp = np.array([spirit[k][f"icp_ms_{t}"] for k in ks])
+        tree = np.array([spirit[k]["tree_ms"] for k in ks])
+        o = np.array([peers[f"open3d_{t}"][k]["ms"] for k in ks])
+        line = (f"{t} thread{'s' if t > 1 else ' '}: spirit {sp.mean():.2f} ms/case, open3d {o.mean():.2f}: ratio "
+                f"{sp.sum() / o.sum():.3f} (median per case {np.median(sp / o):.3f}); with spirit's tree build "
+                f"{(sp + tree).sum() / o.sum():.3f}")
+        if f"small_gicp_{t}" in peers:
+            g = np.array([peers[f"small_gicp_{t}"][k]["ms"] for k in ks])
+            line += f"; small_gicp {g.mean():.2f} ms/case (spirit/small_gicp {sp.sum() / g.sum():.3f})"
+        print(line)
+    for name, get in [("spirit", lambda k: (spirit[k]["rot_err_deg"], spirit[k]["trans_err_m"]))] + [
+            (p, (lambda p: lambda k: (peers[p][k]["rot"], peers[p][k]["trans"]))(p)) for p in peers]:
+        errs = [get(k) for k in ks]
+        good = sum(ok(r, t) for r, t in errs)
+        print(f"{name:<14} success {good}/{len(ks)} (5°, 0.1 m); median error {np.median([e[0] for e in errs]):.3f}° "
+              f"{np.median([e[1] for e in errs]) * 1e3:.2f} mm")
+
+
+if len(sys.argv) > 2 and sys.argv[1] == "--o3d-worker":
+    o3d_worker(sys.argv[2])
+    sys.exit(0)
+if len(sys.argv) > 2 and sys.argv[1] == "--scenes":
+    scenes(sys.argv[2])
+    sys.exit(0)
+d = sys.argv[1]
+frames = sorted(glob.glob(os.path.join(d, "icp_*_source.ply")))
 
 
 data = []

@@ -14,12 +14,10 @@
 
 use std::time::Instant;
 
-use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use spirit_core::twin::{
-    Bvh, DepthCamera, DigitalTwin, TaskMode, TriangleMesh, look_at, primitives,
-};
+use spirit_core::twin::{Bvh, DepthCamera, DigitalTwin, TaskMode, TriangleMesh, look_at};
 
 const REPS: usize = 3;
 
@@ -41,52 +39,6 @@ fn time_frames(bvh: &Bvh, camera: &DepthCamera, views: &[Isometry3<f64>]) -> (f6
     per_frame.sort_by(f64::total_cmp);
     let median = per_frame[per_frame.len() / 2];
     (median, median * 1e3 / rays, points / per_frame.len().max(1))
-}
-
-fn plant(rng: &mut ChaCha8Rng) -> TriangleMesh {
-    let mut parts =
-        vec![primitives::quad("floor", &Isometry3::identity(), 6.0, 6.0).expect("floor")];
-    for i in 0..120 {
-        let a = Point3::new(
-            rng.random_range(-5.0..5.0),
-            rng.random_range(-5.0..5.0),
-            rng.random_range(0.2..3.0),
-        );
-        let dir = Vector3::new(
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-0.3..0.3),
-        )
-        .normalize();
-        let b = a + dir * rng.random_range(0.5..6.0);
-        let r = rng.random_range(0.03..0.25);
-        parts.push(primitives::cylinder(&format!("pipe{i}"), a, b, r, 96).expect("pipe"));
-        if i % 3 == 0 {
-            let pose = Isometry3::from_parts(
-                Translation3::from(b.coords),
-                UnitQuaternion::from_euler_angles(
-                    rng.random_range(0.0..3.0),
-                    rng.random_range(0.0..3.0),
-                    0.0,
-                ),
-            );
-            parts.push(
-                primitives::torus(&format!("elbow{i}"), &pose, r * 3.0, r, (48, 16))
-                    .expect("elbow"),
-            );
-        }
-        if i % 5 == 0 {
-            let pose = Isometry3::from_parts(
-                Translation3::new(a.x, a.y, 0.4),
-                UnitQuaternion::from_euler_angles(0.0, 0.0, rng.random_range(0.0..3.0)),
-            );
-            parts.push(
-                primitives::cuboid(&format!("box{i}"), &pose, Vector3::new(0.4, 0.3, 0.4))
-                    .expect("box"),
-            );
-        }
-    }
-    TriangleMesh::merged("plant", &parts).expect("merge")
 }
 
 fn soup(rng: &mut ChaCha8Rng) -> TriangleMesh {
@@ -166,7 +118,7 @@ fn main() {
         for (name, mesh, views) in [
             (
                 "plant",
-                plant(&mut rng),
+                spirit_core::twin::generated::plant(&mut rng, 120).expect("plant"),
                 ring_views(Point3::new(0.0, 0.0, 1.0), 2.5, 0.8, 24),
             ),
             (

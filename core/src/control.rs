@@ -62,6 +62,7 @@ impl Default for ControlParams {
                 future_tolerance_ns: 50_000_000,
                 hysteresis: None,
                 rule: crate::authority::AuthorityRule::default(),
+                frame_tolerance_ns: Some(crate::authority::DEFAULT_FRAME_TOLERANCE_NS),
             },
             // 400 N/m and 20 N·m/rad with near-critical damping for the 3 kg / 0.05 kg·m² tool.
             human_gains: [400.0, 20.0, 45.0, 1.5],
@@ -113,6 +114,9 @@ pub struct ControlInputs<'a> {
     pub pedal: Option<(i64, PedalRequest)>,
     /// Experiment injection only (paper §VI, set 2): an offset added to the fixture's target (m).
     pub fixture_disturbance_m: Vector3<f64>,
+    /// When the newest sensor frame arrived (ns), for the dead-sensor watchdog
+    /// ([`crate::authority::FrameCadence`]); `None` where the node does not watch the sensor.
+    pub newest_frame_ns: Option<i64>,
 }
 
 /// What one tick produces.
@@ -309,6 +313,10 @@ impl ControlLoop {
             task_mode: mode,
             pedal,
             interlock,
+            // The vanilla-VF baseline ignores perception's health altogether.
+            newest_frame_ns: input
+                .newest_frame_ns
+                .filter(|_| !self.params.ignore_uncertainty),
         });
         let Some(r) = robot else {
             return ControlOutput {

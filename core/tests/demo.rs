@@ -47,6 +47,7 @@ fn every_node_talks_over_zenoh_and_an_outside_session_can_watch() {
         status_every_s: None,
         perception_threads: 1,
         realtime: false,
+        wake: spirit_core::runtime::LoopWake::default(),
         record: Some(recording.clone()),
         repeat: false,
         stop: None,

@@ -363,6 +363,7 @@ fn fuzz_every_decoder_within_its_budget() {
                 robot: held_robot.as_ref(),
                 pedal: held_pedal,
                 fixture_disturbance_m: Vector3::zeros(),
+                newest_frame_ns: None,
             });
             let alpha = out.decision.alpha;
             if !(ALPHA_ASSIST..=ALPHA_TELEOP).contains(&alpha) {

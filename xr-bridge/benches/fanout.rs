@@ -118,8 +118,18 @@ fn main() {
     // 1 kHz loops alone first.
     let stop = Arc::new(AtomicBool::new(false));
     let (t, t_fifo) = (
-        lateness_probe(Arc::clone(&stop), false).expect("probe"),
-        lateness_probe(Arc::clone(&stop), true).expect("probe"),
+        lateness_probe(
+            Arc::clone(&stop),
+            false,
+            spirit_core::runtime::LoopWake::Sleep,
+        )
+        .expect("probe"),
+        lateness_probe(
+            Arc::clone(&stop),
+            true,
+            spirit_core::runtime::LoopWake::Sleep,
+        )
+        .expect("probe"),
     );
     std::thread::sleep(Duration::from_secs(3));
     stop.store(true, Ordering::Relaxed);
@@ -238,8 +248,18 @@ fn main() {
     let mut clouds: Vec<_> = (0..8).map(|s| synthetic::cloud(points, 0, s)).collect();
     let stop = Arc::new(AtomicBool::new(false));
     let (tick, tick_fifo) = (
-        lateness_probe(Arc::clone(&stop), false).expect("probe"),
-        lateness_probe(Arc::clone(&stop), true).expect("probe"),
+        lateness_probe(
+            Arc::clone(&stop),
+            false,
+            spirit_core::runtime::LoopWake::Sleep,
+        )
+        .expect("probe"),
+        lateness_probe(
+            Arc::clone(&stop),
+            true,
+            spirit_core::runtime::LoopWake::Sleep,
+        )
+        .expect("probe"),
     );
     std::thread::sleep(Duration::from_secs(1));
     measuring.store(true, Ordering::Relaxed);

@@ -71,6 +71,7 @@ async fn the_bridge_serves_the_running_demo_to_a_client_and_the_webxr_page() {
         status_every_s: None,
         perception_threads: 1,
         realtime: false,
+        wake: spirit_core::runtime::LoopWake::default(),
         record: None,
         repeat: true,
         stop: Some(Arc::clone(&stop)),

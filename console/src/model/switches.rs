@@ -117,7 +117,7 @@ impl FlickerCause {
             "perception_error" => Self::PerceptionError,
             "mode_mismatch" | "unknown_mode" | "no_estimate" => Self::TaskMode,
             "pedal_forced_teleop" | "pedal_forced_assist" => Self::Pedal,
-            "stale_estimate" | "future_estimate" => Self::Timing,
+            "stale_estimate" | "future_estimate" | "sensor_silent" => Self::Timing,
             _ => Self::Other,
         }
     }

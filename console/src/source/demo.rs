@@ -47,6 +47,9 @@ pub struct DemoOptions {
     pub extra_listen: Vec<String>,
     /// How guidance returns (dwell and ramp, or the paper's rule).
     pub rule: AuthorityRule,
+    /// The dead-sensor watchdog's tolerance (ns; `None`: off).
+    #[serde(default = "default_frame_tolerance")]
+    pub frame_tolerance_ns: Option<i64>,
     /// Run the simulated robot as a ROS 2 robot with this config (`--demo --ros2`).
     #[serde(default)]
     pub ros2: Option<spirit_core::ros2::link::Ros2Config>,
@@ -66,9 +69,18 @@ impl DemoOptions {
             realtime: false,
             extra_listen: Vec::new(),
             rule: AuthorityRule::default(),
+            frame_tolerance_ns: default_frame_tolerance(),
             ros2: None,
         }
     }
+}
+
+#[allow(
+    clippy::unnecessary_wraps,
+    reason = "serde's `default` must return the field's type"
+)]
+fn default_frame_tolerance() -> Option<i64> {
+    Some(spirit_core::authority::DEFAULT_FRAME_TOLERANCE_NS)
 }
 
 /// Everything a run needs, checked before anything starts (a bad file is an error at once, in
@@ -80,6 +92,7 @@ fn prepare(options: &DemoOptions) -> Result<(DemoSetup, Box<dyn PoseEstimator>),
         .prepare(twin)
         .map_err(|e| e.to_string())?;
     setup.control.authority.rule = options.rule;
+    setup.control.authority.frame_tolerance_ns = options.frame_tolerance_ns;
     setup
         .control
         .authority
@@ -114,6 +127,7 @@ fn run(
         status_every_s: None,
         perception_threads: 1,
         realtime: options.realtime,
+        wake: spirit_core::runtime::LoopWake::default(),
         record: None,
         repeat: true,
         stop: Some(stop),

@@ -4,6 +4,7 @@
 use nalgebra::Matrix6;
 
 use super::PedalRequest;
+use super::cadence::{DEFAULT_FRAME_TOLERANCE_NS, FrameCadence};
 use crate::task_mode::TaskMode;
 
 /// α with virtual fixtures on: `F = ½ F_h + ½ F_a`.
@@ -136,6 +137,19 @@ pub struct AuthorityConfig {
     /// How guidance returns: dwell and ramp (the default), or the paper's rule.
     #[serde(default)]
     pub rule: AuthorityRule,
+    /// The dead-sensor watchdog ([`FrameCadence`]): a sensor frame later than one learned period
+    /// plus this (ns) is a fail-safe ([`Reason::SensorSilent`]). `None` turns the watchdog off
+    /// (the staleness limit alone then catches a dead sensor).
+    #[serde(default = "default_frame_tolerance")]
+    pub frame_tolerance_ns: Option<i64>,
+}
+
+#[allow(
+    clippy::unnecessary_wraps,
+    reason = "serde's `default` must return the field's type"
+)]
+fn default_frame_tolerance() -> Option<i64> {
+    Some(DEFAULT_FRAME_TOLERANCE_NS)
 }
 
 impl AuthorityConfig {
@@ -161,6 +175,15 @@ impl AuthorityConfig {
         }
         if let AuthorityRule::Smooth(s) = &self.rule {
             s.validate()?;
+        }
+        if let Some(t) = self.frame_tolerance_ns
+            && !(0..=self.staleness_ns).contains(&t)
+        {
+            return Err(format!(
+                "frame tolerance must lie in 0 ms – the staleness limit ({} ms), got {} ms",
+                self.staleness_ns as f64 * 1e-6,
+                t as f64 * 1e-6
+            ));
         }
         Ok(())
     }
@@ -199,6 +222,9 @@ pub struct AuthorityInput<'a> {
     /// not drive the robot alone) or an unusable fixture wrench ([`Reason::FixtureInvalid`]).
     /// α = 1 with this reason, as a fail-safe. `None` when the loop is sound.
     pub interlock: Option<Reason>,
+    /// When the newest sensor frame arrived (ns, this host's clock), for the dead-sensor
+    /// watchdog; `None` where frames are not watched (the watchdog then stays unarmed).
+    pub newest_frame_ns: Option<i64>,
 }
 
 /// Who set α.
@@ -223,6 +249,14 @@ pub enum Reason {
     StaleEstimate {
         /// Its age (ns).
         age_ns: i64,
+    },
+    /// No sensor frame for longer than its learned period plus the tolerance: the sensor is
+    /// silent (dead, unplugged, its link down), whatever the last estimate said.
+    SensorSilent {
+        /// Time since the last frame arrived (ns).
+        silent_ns: i64,
+        /// The sensor's learned period (ns).
+        period_ns: i64,
     },
     /// The estimate is stamped in the future.
     FutureEstimate {
@@ -344,6 +378,7 @@ pub struct Authority {
     above: bool,
     refusing: bool,
     back: Return,
+    cadence: FrameCadence,
 }
 
 impl Authority {
@@ -357,6 +392,7 @@ impl Authority {
             above: true,
             refusing: false,
             back: Return::Off,
+            cadence: FrameCadence::default(),
         })
     }
 
@@ -375,6 +411,14 @@ impl Authority {
         let Some(e) = input.estimate else {
             return Some(Reason::NoEstimate);
         };
+        if let Some(tolerance) = self.config.frame_tolerance_ns
+            && let Some(s) = self.cadence.silence(input.now_ns, tolerance)
+        {
+            return Some(Reason::SensorSilent {
+                silent_ns: s.silent_ns,
+                period_ns: s.period_ns,
+            });
+        }
         if let Some(message) = &e.perception_error {
             return Some(Reason::PerceptionError {
                 message: message.clone(),
@@ -513,6 +557,9 @@ impl Authority {
     /// Decides α for one tick and returns the decision with the events it caused.
     pub fn decide(&mut self, input: &AuthorityInput<'_>) -> (Decision, Vec<AuthorityEvent>) {
         let beta = input.task_mode.map(|m| self.config.beta_for(m));
+        if let Some(t) = input.newest_frame_ns {
+            self.cadence.observe(t);
+        }
         let distrust = self.distrust(input);
         let metric = match (&distrust, input.estimate) {
             (None, Some(e)) => Some(self.config.metric.of(&e.covariance)),

@@ -21,6 +21,7 @@ fn config() -> AuthorityConfig {
         future_tolerance_ns: 10 * MS,
         hysteresis: None,
         rule: AuthorityRule::Paper,
+        frame_tolerance_ns: Some(20 * MS),
     }
 }
 
@@ -46,6 +47,7 @@ fn tick(
         task_mode: mode,
         pedal,
         interlock: None,
+        newest_frame_ns: None,
     })
     .0
 }
@@ -306,6 +308,7 @@ fn events_record_every_change_and_refusals_once() {
             task_mode: g,
             pedal: p,
             interlock: None,
+            newest_frame_ns: None,
         })
         .1
     };
@@ -450,6 +453,7 @@ fn hysteresis_remembers_what_sigma_did_under_the_pedal_and_haptic_loss() {
         task_mode: g,
         pedal: PedalRequest::None,
         interlock: Some(Reason::HapticLost),
+        newest_frame_ns: None,
     });
     assert_eq!(
         (d.alpha, d.source, d.reason),
@@ -471,6 +475,7 @@ fn a_lost_haptic_device_refuses_force_assist() {
         task_mode: Some(TaskMode::GraspValve),
         pedal: PedalRequest::ForceAssist,
         interlock: Some(Reason::HapticLost),
+        newest_frame_ns: None,
     });
     assert_eq!(d.alpha, 1.0);
     assert_eq!(d.refused, Some(Reason::HapticLost));
@@ -851,6 +856,7 @@ fn smooth_rule_dwells_then_ramps_and_goes_off_at_once() {
             task_mode: g,
             pedal: PedalRequest::None,
             interlock: None,
+            newest_frame_ns: None,
         });
         events.extend(ev);
         d
@@ -967,6 +973,7 @@ fn smooth_rule_is_the_papers_with_no_dwell_and_no_ramp() {
                 task_mode: task,
                 pedal,
                 interlock: None,
+                newest_frame_ns: None,
             };
             let (dp, ep) = paper.decide(&input);
             let (ds, es) = smooth0.decide(&input);
@@ -1048,4 +1055,83 @@ fn smooth_settings_out_of_range_are_refused() {
         let e = Authority::new(smooth(n, dwell, ramp)).expect_err("out of range");
         assert!(e.contains("dwell") || e.contains("ramp"), "{e}");
     }
+}
+
+/// The dead-sensor watchdog through `decide`: frames every 100 ms, estimates 30 ms after each;
+/// the sensor stops and α = 1 (`sensor_silent`) comes one period + the tolerance after the last
+/// frame, long before the estimate is stale (200 ms here); frames again and guidance returns
+/// with the next estimate; a force-assist pedal is refused while the sensor is silent; with the
+/// watchdog off only staleness catches it.
+#[test]
+fn a_silent_sensor_is_caught_one_period_after_its_last_frame() {
+    use TaskMode::GraspValve as G;
+    let run = |tolerance: Option<i64>, pedal: PedalRequest| {
+        let mut a = Authority::new(AuthorityConfig {
+            frame_tolerance_ns: tolerance,
+            ..config()
+        })
+        .expect("valid");
+        let mut first_teleop = None;
+        let mut back_on = None;
+        for now_ms in 0..3000i64 {
+            // Frames until 1000 ms (the last at 1000) and again from 1500 ms.
+            let frame_ms = if now_ms <= 1000 || now_ms >= 1500 {
+                now_ms / 100 * 100
+            } else {
+                1000
+            };
+            // Each frame's estimate arrives 30 ms after it.
+            let e_ms = (now_ms - 30).max(0) / 100 * 100;
+            let e_ms = if (1100..1500).contains(&e_ms) {
+                1000
+            } else {
+                e_ms
+            };
+            let e = estimate(e_ms, G, 0.001);
+            let d = a
+                .decide(&AuthorityInput {
+                    now_ns: now_ms * MS,
+                    estimate: (now_ms >= 30).then_some(&e),
+                    task_mode: Some(G),
+                    pedal,
+                    interlock: None,
+                    newest_frame_ns: Some(frame_ms * MS),
+                })
+                .0;
+            if now_ms > 1000 && d.alpha == 1.0 && first_teleop.is_none() {
+                first_teleop = Some((now_ms, d.reason.clone(), d.refused.clone()));
+            }
+            if now_ms > 1500 && first_teleop.is_some() && d.alpha < 1.0 && back_on.is_none() {
+                back_on = Some(now_ms);
+            }
+        }
+        (first_teleop, back_on)
+    };
+    let (off, on) = run(Some(20 * MS), PedalRequest::None);
+    let (at, reason, _) = off.expect("guidance goes off");
+    assert_eq!(
+        at,
+        1000 + 100 + 20 + 1,
+        "one period + tolerance after the last frame"
+    );
+    assert!(
+        matches!(reason, Reason::SensorSilent { silent_ns, period_ns }
+            if silent_ns == 121 * MS && period_ns == 100 * MS),
+        "{reason:?}"
+    );
+    // Back with the first estimate of a frame after the silence (1500 + 30 ms), not before.
+    assert_eq!(on, Some(1530));
+    // The pedal cannot force guidance onto a silent sensor.
+    let (off, _) = run(Some(20 * MS), PedalRequest::ForceAssist);
+    let (at, _, refused) = off.expect("refused");
+    assert_eq!(at, 1121);
+    assert!(
+        matches!(refused, Some(Reason::SensorSilent { .. })),
+        "{refused:?}"
+    );
+    // Without the watchdog: the estimate of the 1000 ms frame goes stale 200 ms after it.
+    let (off, _) = run(None, PedalRequest::None);
+    let (at, reason, _) = off.expect("stale");
+    assert_eq!(at, 1201);
+    assert!(matches!(reason, Reason::StaleEstimate { .. }), "{reason:?}");
 }

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use spirit_core::eval::DemoSummary;
-use spirit_core::runtime::{LiveOptions, PerceptionSource, run_lockstep, run_zenoh};
+use spirit_core::runtime::{LiveOptions, LoopWake, PerceptionSource, run_lockstep, run_zenoh};
 use spirit_core::sim::{Scenario, ScenarioConfig, Variant};
 
 use super::TwinSource;
@@ -53,6 +53,11 @@ pub struct DemoArgs {
     /// Do not ask for SCHED_FIFO priority for the 1 kHz loops.
     #[arg(long)]
     no_realtime: bool,
+    /// How the 1 kHz loops wait without SCHED_FIFO (refused, or `--no-realtime`): `slice` (a
+    /// short scheduler slice and tight timer slack), `sleep` (plain), `spin` (slice, and spin
+    /// the last 200 µs: a fifth of a core per loop).
+    #[arg(long, value_enum, default_value_t = LoopWake::default())]
+    loop_wake: LoopWake,
     /// Run the simulated robot as a ROS 2 robot on rmw_zenoh keys (PointCloud2, /tf, joints, mode
     /// out; WrenchStamped in) and drive the demo from those through the ROS 2 link (zenoh runs).
     #[arg(long)]
@@ -100,6 +105,8 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     let rule = args.rule.rule().map_err(anyhow::Error::msg)?;
     let (mut setup, mut estimator) = args.perception.prepare(args.twin.load()?)?;
     setup.control.authority.rule = rule;
+    setup.control.authority.frame_tolerance_ns =
+        args.rule.frame_tolerance_ns().map_err(anyhow::Error::msg)?;
     let config = |variant, seed| {
         let mut c = ScenarioConfig::new(args.scenario, (args.duration * 1e9) as i64, seed);
         c.variant = variant;
@@ -143,6 +150,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
             status_every_s: (!args.json).then_some(1.0),
             perception_threads: 1,
             realtime: !args.no_realtime,
+            wake: args.loop_wake,
             record: args.record.clone(),
             repeat: args.repeat,
             stop: None,

@@ -7,9 +7,9 @@ use std::time::Duration;
 
 use spirit_core::net::{NetArgs, Node, wall_clock_ns};
 use spirit_core::runtime::{
-    AuthorityHooks, DemoSetup, LoopContext, PerceptionSource, RosRobotPorts, RosSensorPort,
-    RunNodes, authority_loop, haptic_loop, perceive_loop, perception_workers, sensor_loop,
-    sensor_workers, sim_loop, status_line,
+    AuthorityHooks, DemoSetup, LoopContext, LoopWake, PerceptionSource, RosRobotPorts,
+    RosSensorPort, RunNodes, authority_loop, haptic_loop, perceive_loop, perception_workers,
+    sensor_loop, sensor_workers, sim_loop, status_line,
 };
 use spirit_core::sim::{Scenario, ScenarioConfig};
 
@@ -43,6 +43,9 @@ pub struct NodeArgs {
     /// Do not ask for SCHED_FIFO priority for 1 kHz loops.
     #[arg(long)]
     no_realtime: bool,
+    /// How 1 kHz loops wait without SCHED_FIFO: `slice`, `sleep` or `spin` (as `spirit demo`).
+    #[arg(long, value_enum, default_value_t = LoopWake::default())]
+    loop_wake: LoopWake,
     /// sim: publish the robot as a ROS 2 robot (PointCloud2, /tf, joints, mode on rmw_zenoh keys;
     /// spirit's WrenchStamped obeyed) instead of robot/state and sensor/points; run `spirit ros2`
     /// with the same config beside it to turn those into spirit's topics.
@@ -100,6 +103,8 @@ pub fn run(role: Role, args: &NodeArgs) -> anyhow::Result<()> {
     let rule = args.rule.rule().map_err(anyhow::Error::msg)?;
     let mut setup = DemoSetup::new(args.twin.load()?, beta)?;
     setup.control.authority.rule = rule;
+    setup.control.authority.frame_tolerance_ns =
+        args.rule.frame_tolerance_ns().map_err(anyhow::Error::msg)?;
     let duration_ns = args.duration.map_or(i64::MAX / 4, |d| (d * 1e9) as i64);
     let mut config = ScenarioConfig::new(args.scenario, duration_ns, args.seed);
     config.sensor_hz = args.sensor_hz;
@@ -121,6 +126,7 @@ pub fn run(role: Role, args: &NodeArgs) -> anyhow::Result<()> {
     let node = Node::open(&args.net, &args.robot, name)?;
     let ctx = LoopContext {
         realtime: !args.no_realtime,
+        wake: args.loop_wake,
         ..LoopContext::default()
     };
     if let Some(d) = args.duration {

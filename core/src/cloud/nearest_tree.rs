@@ -13,24 +13,25 @@ const LEAF: usize = 8;
 
 #[derive(Debug, Clone, Copy)]
 enum Node {
-    Leaf {
-        start: u32,
-        end: u32,
-    },
-    Split {
-        dim: u8,
-        value: f64,
-        left: u32,
-        right: u32,
-    },
+    Leaf { start: u32, end: u32 },
+    Split { left: u32, right: u32 },
 }
 
-/// A static k-d tree: median splits on the widest axis, 8-point leaves stored contiguously.
+/// A static k-d tree: median splits on the widest axis, 8-point leaves stored contiguously,
+/// every node with the tight bounding box of its points.
+///
+/// The tight boxes are what make it fast on the twin's and a room's surfaces: a split cell is
+/// unbounded along every axis it was never split on, so a query 10 cm off a densely sampled
+/// wall would visit every cell within 10 cm *in the wall's plane* (hundreds of points) — the
+/// box of those points is flat, and its distance includes the 10 cm (issue #19: 2.6× fewer
+/// nanoseconds per query on a room at 1.5 cm).
 #[derive(Debug, Clone)]
 pub struct NearestTree {
     points: Vec<[f64; 3]>,
     original: Vec<u32>,
     nodes: Vec<Node>,
+    /// Per node: `[lo, hi]` of its points.
+    boxes: Vec<[[f64; 3]; 2]>,
 }
 
 impl NearestTree {
@@ -38,8 +39,9 @@ impl NearestTree {
     pub fn build(points: &[Point3<f64>]) -> Self {
         let mut order: Vec<u32> = (0..points.len() as u32).collect();
         let mut nodes = Vec::with_capacity(2 * points.len() / LEAF + 1);
+        let mut boxes = Vec::with_capacity(2 * points.len() / LEAF + 1);
         if !points.is_empty() {
-            build_node(points, &mut order, 0, &mut nodes);
+            build_node(points, &mut order, 0, &mut nodes, &mut boxes);
         }
         let reordered = order
             .iter()
@@ -49,6 +51,7 @@ impl NearestTree {
             points: reordered,
             original: order,
             nodes,
+            boxes,
         }
     }
 
@@ -72,8 +75,11 @@ impl NearestTree {
     ) -> [Option<Neighbour>; K] {
         let mut best = [(bound_m * bound_m, u32::MAX); K];
         if !self.nodes.is_empty() {
-            let mut offsets = [0.0; 3];
-            self.search(0, &[q.x, q.y, q.z], &mut best, &mut offsets, 0.0);
+            let q = [q.x, q.y, q.z];
+            let root = box_distance_sq(&self.boxes[0], &q);
+            if root < best[K - 1].0 {
+                self.search(0, &q, &mut best);
+            }
         }
         best.map(|(d, i)| {
             (i != u32::MAX).then(|| Neighbour {
@@ -83,18 +89,9 @@ impl NearestTree {
         })
     }
 
-    /// Depth-first search keeping the `K` best (sorted) in `best`. `offsets[k]` is the query's
-    /// distance to the current cell along axis k (0 inside) and `cell_sq` their squared sum, a
-    /// lower bound on the distance to any point of the cell (Arya & Mount's incremental
-    /// distance, as nanoflann uses); a far child is visited only if that bound beats the K-th best.
-    fn search<const K: usize>(
-        &self,
-        node: usize,
-        q: &[f64; 3],
-        best: &mut [(f64, u32); K],
-        offsets: &mut [f64; 3],
-        cell_sq: f64,
-    ) {
+    /// Depth-first search keeping the `K` best (sorted) in `best`, nearer child first; a child is
+    /// visited only if its box is nearer than the K-th best (the caller checked `node`'s).
+    fn search<const K: usize>(&self, node: usize, q: &[f64; 3], best: &mut [(f64, u32); K]) {
         match self.nodes[node] {
             Node::Leaf { start, end } => {
                 for i in start..end {
@@ -112,30 +109,37 @@ impl NearestTree {
                     }
                 }
             }
-            Node::Split {
-                dim,
-                value,
-                left,
-                right,
-            } => {
-                let d = usize::from(dim);
-                let diff = q[d] - value;
-                let (near, far) = if diff < 0.0 {
-                    (left, right)
+            Node::Split { left, right, .. } => {
+                let (l, r) = (left as usize, right as usize);
+                let (dl, dr) = (
+                    box_distance_sq(&self.boxes[l], q),
+                    box_distance_sq(&self.boxes[r], q),
+                );
+                let ((near, d_near), (far, d_far)) = if dl <= dr {
+                    ((l, dl), (r, dr))
                 } else {
-                    (right, left)
+                    ((r, dr), (l, dl))
                 };
-                self.search(near as usize, q, best, offsets, cell_sq);
-                let old = offsets[d];
-                let far_sq = cell_sq - old * old + diff * diff;
-                if far_sq < best[K - 1].0 {
-                    offsets[d] = diff;
-                    self.search(far as usize, q, best, offsets, far_sq);
-                    offsets[d] = old;
+                if d_near < best[K - 1].0 {
+                    self.search(near, q, best);
+                }
+                if d_far < best[K - 1].0 {
+                    self.search(far, q, best);
                 }
             }
         }
     }
+}
+
+/// Squared distance from `q` to the box `[lo, hi]` (0 inside).
+#[inline]
+fn box_distance_sq(b: &[[f64; 3]; 2], q: &[f64; 3]) -> f64 {
+    let mut d = 0.0;
+    for k in 0..3 {
+        let e = (b[0][k] - q[k]).max(0.0) + (q[k] - b[1][k]).max(0.0);
+        d += e * e;
+    }
+    d
 }
 
 fn build_node(
@@ -143,21 +147,23 @@ fn build_node(
     order: &mut [u32],
     offset: usize,
     nodes: &mut Vec<Node>,
+    boxes: &mut Vec<[[f64; 3]; 2]>,
 ) -> u32 {
     let id = nodes.len();
     nodes.push(Node::Leaf {
         start: offset as u32,
         end: (offset + order.len()) as u32,
     });
-    if order.len() <= LEAF {
-        return id as u32;
-    }
     let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
     for &i in order.iter() {
         for k in 0..3 {
             lo[k] = lo[k].min(points[i as usize][k]);
             hi[k] = hi[k].max(points[i as usize][k]);
         }
+    }
+    boxes.push([lo, hi]);
+    if order.len() <= LEAF {
+        return id as u32;
     }
     let dim = (0..3)
         .max_by(|&a, &b| (hi[a] - lo[a]).total_cmp(&(hi[b] - lo[b])))
@@ -169,15 +175,9 @@ fn build_node(
     order.select_nth_unstable_by(mid, |&a, &b| {
         points[a as usize][dim].total_cmp(&points[b as usize][dim])
     });
-    let value = points[order[mid] as usize][dim];
     let (l, r) = order.split_at_mut(mid);
-    let left = build_node(points, l, offset, nodes);
-    let right = build_node(points, r, offset + mid, nodes);
-    nodes[id] = Node::Split {
-        dim: dim as u8,
-        value,
-        left,
-        right,
-    };
+    let left = build_node(points, l, offset, nodes, boxes);
+    let right = build_node(points, r, offset + mid, nodes, boxes);
+    nodes[id] = Node::Split { left, right };
     id as u32
 }

@@ -18,5 +18,5 @@ pub mod run;
 pub use beta::{BetaCalibration, CalibrationParams, ModeCalibration, calibrate_beta};
 pub use run::{
     DemoSummary, Detection, FLICKER_WINDOW_NS, FalseSwitch, Monitor, PerceptionFigures, Quantiles,
-    RecordingStats, RunFigures, TaskOutcome,
+    RecordingStats, RunFigures, TaskOutcome, dead_sensor_bound_ms,
 };

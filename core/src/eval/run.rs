@@ -469,12 +469,15 @@ pub struct RunFigures {
     /// The bound a noise-burst detection must meet (ms): one sensor period + the perception
     /// latency + one control tick.
     pub detection_bound_ms: f64,
-    /// The bound a dead-sensor detection must meet (ms): staleness limit + one tick.
+    /// The bound a dead-sensor detection must meet (ms): [`dead_sensor_bound_ms`].
     pub detection_bound_dead_sensor_ms: f64,
     /// Perception figures.
     pub perception: Option<PerceptionFigures>,
     /// 1 kHz loop wake-up lateness (µs), zenoh runs only.
     pub loop_jitter_us: Option<Quantiles>,
+    /// How the authority's 1 kHz loop kept time (`sched_fifo`, `short_slice`, `sleep`, …;
+    /// `runtime::LoopClock::describe`), zenoh runs only.
+    pub loop_timing: Option<&'static str>,
     /// Estimate published → authority state reflecting it (ms), zenoh runs only.
     pub estimate_to_state_ms: Option<Quantiles>,
     /// Cloud capture → its estimate at the authority node (ms), zenoh runs only.
@@ -573,6 +576,25 @@ pub struct DemoSummary {
     /// What the runner measured.
     #[serde(flatten)]
     pub run: RunFigures,
+}
+
+/// The bound a dead-sensor detection must meet (ms), from the failure's onset: with the
+/// watchdog (`frame_tolerance_ns`), the last frame arrives at most one capture time after its
+/// stamp (which precedes the onset) and is known missing one period plus the tolerance later;
+/// the staleness limit bounds it either way. One control tick (`tick_ns`) more for the
+/// decision.
+pub fn dead_sensor_bound_ms(
+    staleness_ns: i64,
+    frame_tolerance_ns: Option<i64>,
+    period_ns: i64,
+    capture_max_ms: f64,
+    tick_ns: i64,
+) -> f64 {
+    let staleness_ms = staleness_ns as f64 * 1e-6;
+    let watchdog_ms = frame_tolerance_ns.map_or(f64::INFINITY, |t| {
+        (period_ns.saturating_add(t)) as f64 * 1e-6 + capture_max_ms
+    });
+    staleness_ms.min(watchdog_ms) + tick_ns as f64 * 1e-6
 }
 
 #[cfg(test)]

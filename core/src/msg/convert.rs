@@ -263,6 +263,17 @@ pub fn reason_text(r: &Reason) -> (&'static str, String) {
             "stale_estimate",
             format!("estimate is {:.0} ms old", *age_ns as f64 / 1e6),
         ),
+        Reason::SensorSilent {
+            silent_ns,
+            period_ns,
+        } => (
+            "sensor_silent",
+            format!(
+                "no sensor frame for {:.0} ms (one every {:.0} ms expected)",
+                *silent_ns as f64 / 1e6,
+                *period_ns as f64 / 1e6
+            ),
+        ),
         Reason::FutureEstimate { ahead_ns } => (
             "future_estimate",
             format!(

@@ -185,6 +185,7 @@ fn authority_decisions_and_events_go_on_the_wire() {
         future_tolerance_ns: 0,
         hysteresis: None,
         rule: crate::authority::AuthorityRule::default(),
+        frame_tolerance_ns: None,
     })
     .expect("valid");
     let (d, events) = a.decide(&AuthorityInput {
@@ -193,6 +194,7 @@ fn authority_decisions_and_events_go_on_the_wire() {
         task_mode: Some(TaskMode::PickCage),
         pedal: PedalRequest::ForceAssist,
         interlock: None,
+        newest_frame_ns: None,
     });
     let state = authority_state_to_wire(0, &d, Some(TaskMode::PickCage));
     assert!((state.alpha - 1.0).abs() < f64::EPSILON);

@@ -316,6 +316,17 @@ impl<M: Clone> Latest<M> {
             .clone()
     }
 
+    /// When the newest valid message arrived (ns, wall clock), without copying it: for
+    /// watchdogs that only need to know a message came (the authority's dead-sensor watchdog).
+    pub fn received_ns(&self) -> Option<i64> {
+        self.state
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .value
+            .as_ref()
+            .map(|(_, t)| *t)
+    }
+
     /// The newest valid message if it arrived after `received_after_ns` (wall clock), without
     /// copying an old one: for consumers that act once per message (perception per cloud).
     pub fn newer_than(&self, received_after_ns: i64) -> Option<(M, i64)> {

@@ -121,6 +121,8 @@ pub(crate) struct CachedNeighbour {
     queried_at: Point3<f64>,
     /// Nearest target index and distance d₀ (m) at that time.
     index: usize,
+    /// Second nearest target index (`usize::MAX` if none within the search bound).
+    second: usize,
     d0: f64,
     /// Distance to the second nearest, d₁ (m); ∞ if there is none.
     d1: f64,
@@ -221,14 +223,29 @@ pub(crate) fn evaluate_alignment_cached(
                     queries += 1;
                     // Beyond twice the correspondence distance exact answers do not matter:
                     // the bound then stands in for d₀ or d₁, a valid lower bound for the test.
-                    let bound = 2.0 * max_distance_m;
+                    let far = 2.0 * max_distance_m;
+                    // The last query's two neighbours bound where the new two can be: two
+                    // points at most b away leave the two nearest at most b away, so the
+                    // search prunes from the root at b instead of at `far` (exact all the same).
+                    let bound = slot
+                        .as_ref()
+                        .filter(|c| c.index != usize::MAX && c.second != usize::MAX)
+                        .map_or(far, |c| {
+                            let b = (x - target_points[c.index])
+                                .norm()
+                                .max((x - target_points[c.second]).norm());
+                            // A hair more: the tree's own rounding must not drop a tie.
+                            (b * (1.0 + 1e-9) + 1e-9).min(far)
+                        });
                     let [first, second] = target_index.nearest_two_within(&x, bound);
+                    let bound = far;
                     let d = |n: Option<crate::cloud::Neighbour>| {
                         n.map_or(bound, |n| n.distance_sq.sqrt())
                     };
                     *slot = Some(CachedNeighbour {
                         queried_at: x,
                         index: first.map_or(usize::MAX, |n| n.index),
+                        second: second.map_or(usize::MAX, |n| n.index),
                         d0: d(first),
                         d1: d(second),
                     });

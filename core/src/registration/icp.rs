@@ -74,6 +74,11 @@ pub struct IcpOutcome {
 /// when fitness and RMSE change by less than their thresholds (as Open3D does), when a step is
 /// below `min_step_m`/`min_step_rad` (as small_gicp does), or after `max_iterations`. The covariance comes from the final pass (see
 /// [`geometric_covariance`]).
+///
+/// Sources of 2,000 points or more start coarse: every second to fourth point (1,000 at least),
+/// for at most half the budget, until a step moves less than 1 cm and 0.3° (the early steps, far from the surface,
+/// cost the most per query); the fine stage then runs on every point with the criteria above,
+/// so the result is the full cloud's minimum (`max_iterations` counts both stages).
 pub fn icp(
     source: &[Point3<f64>],
     target_points: &[Point3<f64>],
@@ -96,8 +101,54 @@ pub fn icp(
         }
     };
     let mut pose = *init;
-    let mut previous: Option<(f64, f64)> = None;
     let mut iterations = 0;
+    let mut queries = 0;
+    // Coarse to fine: the first steps, far from the surface, where each correspondence query
+    // is dearest and the cache helps least, run on every stride-th point (at least
+    // COARSE_MIN_POINTS of them: fewer lose the basin); the rest of the budget on all of them,
+    // from where the coarse steps got to. The fine stage's own criteria decide convergence, so
+    // the minimum is the full cloud's.
+    let stride = (source.len() / COARSE_MIN_POINTS).min(COARSE_MAX_STRIDE);
+    if stride >= 2 {
+        let coarse: Vec<Point3<f64>> = source.iter().step_by(stride).copied().collect();
+        let mut cache = NeighbourCache::new(coarse.len());
+        let mut previous: Option<(f64, f64)> = None;
+        while iterations < params.max_iterations / 2 {
+            let stats = evaluate_alignment_cached(
+                &coarse,
+                target_points,
+                target_normals,
+                target_index,
+                &pose,
+                params.max_correspondence_m,
+                kind,
+                &mut cache,
+            );
+            if stats.inliers < 6 {
+                break; // the fine stage says what is wrong
+            }
+            if let Some((fit, rmse)) = previous
+                && (stats.fitness - fit).abs() < params.relative_fitness
+                && (stats.inlier_rmse_m - rmse).abs() < params.relative_rmse
+            {
+                break;
+            }
+            previous = Some((stats.fitness, stats.inlier_rmse_m));
+            let Some(step) = solve_step(&stats) else {
+                break;
+            };
+            let step = bounded_step(step, params.max_correspondence_m);
+            pose = apply_step(&pose, &step);
+            iterations += 1;
+            if step.fixed_rows::<3>(0).norm() < COARSE_STEP_M
+                && step.fixed_rows::<3>(3).norm() < COARSE_STEP_RAD
+            {
+                break;
+            }
+        }
+        queries += cache.queries;
+    }
+    let mut previous: Option<(f64, f64)> = None;
     let mut cache = NeighbourCache::new(source.len());
     let mut step_converged = false;
     let (stats, termination) = loop {
@@ -144,14 +195,10 @@ pub fn icp(
         step_converged = step.fixed_rows::<3>(0).norm() < params.min_step_m
             && step.fixed_rows::<3>(3).norm() < params.min_step_rad;
     };
-    tracing::trace!(
-        iterations,
-        queries = cache.queries,
-        points = source.len(),
-        "ICP done"
-    );
+    let queries = queries + cache.queries;
+    tracing::trace!(iterations, queries, points = source.len(), "ICP done");
     Ok(IcpOutcome {
-        tree_queries: cache.queries,
+        tree_queries: queries,
         result: RegistrationResult {
             target_from_source: pose,
             fitness: stats.fitness,
@@ -172,6 +219,19 @@ pub(crate) fn solve_step(stats: &AlignmentStats) -> Option<Vector6<f64>> {
     let step = h.cholesky()?.solve(&(-stats.gradient));
     step.iter().all(|v| v.is_finite()).then_some(step)
 }
+
+/// The coarse stage keeps at least this many source points ([`icp`]).
+const COARSE_MIN_POINTS: usize = 1000;
+
+/// The coarse stage uses at most every this-many-th source point.
+const COARSE_MAX_STRIDE: usize = 4;
+
+/// The coarse stage ends once a step moves less than this (m) and [`COARSE_STEP_RAD`]: near
+/// there, the full cloud's queries are cheap (close to the surface) and mostly cached.
+const COARSE_STEP_M: f64 = 0.01;
+
+/// Rotation part of the coarse stage's end (rad, ≈ 0.3°).
+const COARSE_STEP_RAD: f64 = 0.005;
 
 /// Largest rotation of one ICP step (rad).
 const MAX_STEP_ROTATION_RAD: f64 = 0.2;

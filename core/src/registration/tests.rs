@@ -393,3 +393,64 @@ fn pipeline_reports_bad_clouds_by_role() {
         .is_err()
     );
 }
+
+/// The neighbour cache (kept neighbours, and re-queries bounded by the last two neighbours)
+/// changes no answer: along a path of poses that converges like ICP's, each cached pass equals
+/// a fresh pass at the same pose, bit for bit, while querying the tree less.
+#[test]
+fn cached_alignment_passes_equal_fresh_ones() {
+    use super::alignment::{NeighbourCache, ResidualKind, evaluate_alignment_cached};
+    let target = scene(3000, 41);
+    let index = SpatialIndex::build(target.points());
+    let truth = Isometry3::new(
+        Vector3::new(0.05, -0.03, 0.02),
+        Vector3::new(0.02, 0.05, -0.04),
+    );
+    let mut source = moved(&target, &truth);
+    // Noise, so neighbours are not exact copies.
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let noise = Normal::new(0.0, 0.004).expect("sigma");
+    let pts: Vec<Point3<f64>> = source
+        .points()
+        .iter()
+        .map(|p| p + Vector3::from_fn(|_, _| noise.sample(&mut rng)))
+        .collect();
+    source = PointCloud::new("source", pts);
+    let mut cache = NeighbourCache::new(source.len());
+    let start = Isometry3::new(Vector3::new(0.2, 0.1, -0.1), Vector3::new(0.1, -0.1, 0.15));
+    for step in 0..12 {
+        // Geometric approach to the truth, with a small wobble.
+        let f = 0.5f64.powi(step);
+        let pose = Isometry3::new(
+            start.translation.vector * f + truth.translation.vector * (1.0 - f),
+            start.rotation.scaled_axis() * f + truth.rotation.scaled_axis() * (1.0 - f),
+        );
+        for kind in [ResidualKind::PointToPlane, ResidualKind::PointToPoint] {
+            let cached = evaluate_alignment_cached(
+                source.points(),
+                target.points(),
+                target.normals(),
+                &index,
+                &pose,
+                0.3,
+                kind,
+                &mut cache,
+            );
+            let fresh = evaluate_alignment(
+                source.points(),
+                target.points(),
+                target.normals(),
+                &index,
+                &pose,
+                0.3,
+                kind,
+            );
+            assert_eq!(cached, fresh, "step {step}");
+        }
+    }
+    assert!(
+        cache.queries < 12 * source.len() * 3 / 4,
+        "the cache saved little: {} queries",
+        cache.queries
+    );
+}

@@ -24,7 +24,7 @@ use super::ros2_link::Ros2Link;
 use super::ros2_robot::{RosRobotPorts, RosSensorPort};
 use super::setup::{DemoSetup, RunNodes};
 use super::workers::{perception_workers, sensor_workers};
-use crate::eval::{DemoSummary, Monitor, Quantiles, RunFigures};
+use crate::eval::{DemoSummary, Monitor, Quantiles, RunFigures, dead_sensor_bound_ms};
 use crate::net::{NetArgs, Node, wall_clock_ns};
 use crate::perception::PoseEstimator;
 use crate::record::RecorderOptions;
@@ -45,6 +45,8 @@ pub struct LiveOptions {
     pub perception_threads: usize,
     /// Run the three 1 kHz loops with SCHED_FIFO priority (where permitted).
     pub realtime: bool,
+    /// How the 1 kHz loops wait without SCHED_FIFO.
+    pub wake: super::LoopWake,
     /// Record every topic to this MCAP file (a sixth node, `recorder`).
     pub record: Option<std::path::PathBuf>,
     /// Start the four tasks again when they are done, until the duration (long runs).
@@ -177,6 +179,7 @@ pub fn run_zenoh(
         .map_err(|e| format!("perception worker pool: {e}"))?;
     let ctx = LoopContext {
         realtime: options.realtime,
+        wake: options.wake,
         ..LoopContext::default()
     };
     let start_ns = wall_clock_ns();
@@ -262,6 +265,7 @@ pub fn run_zenoh(
         .map_err(|e| e.to_string())?;
 
     let staleness_ns = control.params().authority.staleness_ns;
+    let frame_tolerance_ns = control.params().authority.frame_tolerance_ns;
     let grace = period + 200_000_000;
     let world_from_partition = setup.world_from_partition;
     let (c, sh, sc) = (ctx.clone(), Arc::clone(&shared), Arc::clone(&schedule));
@@ -332,9 +336,16 @@ pub fn run_zenoh(
     let figures = RunFigures {
         recording,
         detection_bound_ms: (period + TICK_NS) as f64 * 1e-6 + log.compute_max_ms(),
-        detection_bound_dead_sensor_ms: (staleness_ns + TICK_NS) as f64 * 1e-6,
+        detection_bound_dead_sensor_ms: dead_sensor_bound_ms(
+            staleness_ns,
+            frame_tolerance_ns,
+            period,
+            log.capture_ms.iter().copied().fold(0.0, f64::max),
+            TICK_NS,
+        ),
         perception: Some(log.figures()),
         loop_jitter_us: Some(loop_figures.lateness_us.quantiles()),
+        loop_timing: Some(loop_figures.loop_timing),
         estimate_to_state_ms: Some(loop_figures.estimate_to_state_us.quantiles().scaled(1e-3)),
         estimate_age_ms: Some(Quantiles::of_unsorted(loop_figures.estimate_age_ms)),
         messages_published: ctx.counters.snapshot(),

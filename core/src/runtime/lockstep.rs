@@ -110,6 +110,7 @@ pub fn run_lockstep(
     let mut published = Published::default();
     let mut next_capture = start_ns;
     let mut last_mode = None;
+    let mut last_frame = None;
     let dt = TICK_NS as f64 * 1e-9;
     let mut now = start_ns;
     loop {
@@ -125,6 +126,10 @@ pub fn run_lockstep(
             let cloud = sensor
                 .capture(now, &snapshot.world_from_sensor)
                 .map_err(|e| e.to_string())?;
+            if cloud.is_some() {
+                // A frame reaches the authority's watchdog the moment it is captured here.
+                last_frame = Some(now);
+            }
             if let (Some(cloud), Some(mode)) = (cloud, snapshot.mode) {
                 published.add(Topic::SensorPoints, 1);
                 let out = perceive(estimator, mode, &cloud);
@@ -164,6 +169,7 @@ pub fn run_lockstep(
             robot: Some(&snapshot),
             pedal: None,
             fixture_disturbance_m: schedule.fixture_offset_m(now - start_ns),
+            newest_frame_ns: last_frame,
         });
         robot.command(now, out.wrench);
         haptic.feedback(out.feedback);
@@ -179,10 +185,16 @@ pub fn run_lockstep(
     }
     let figures = RunFigures {
         detection_bound_ms: (period + config.perception_latency_ns + TICK_NS) as f64 * 1e-6,
-        detection_bound_dead_sensor_ms: (control.params().authority.staleness_ns + TICK_NS) as f64
-            * 1e-6,
+        detection_bound_dead_sensor_ms: crate::eval::dead_sensor_bound_ms(
+            control.params().authority.staleness_ns,
+            control.params().authority.frame_tolerance_ns,
+            period,
+            0.0,
+            TICK_NS,
+        ),
         perception: Some(log.figures()),
         loop_jitter_us: None,
+        loop_timing: None,
         estimate_to_state_ms: None,
         estimate_age_ms: None,
         messages_published: published.0,

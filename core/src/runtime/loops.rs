@@ -15,7 +15,7 @@ use super::lock;
 use super::lockstep::TICK_NS;
 use super::perceive::{PerceptionOutput, perceive};
 use super::ros2_robot::{RosRobotPorts, RosSensorPort};
-use super::timing::{Histogram, realtime_priority, sleep_until};
+use super::timing::{Histogram, LoopWake, loop_clock, sleep_until};
 use crate::authority::EstimateInput;
 use crate::control::{ControlInputs, ControlLoop, ControlOutput};
 use crate::msg::Topic;
@@ -45,6 +45,8 @@ pub struct LoopContext {
     pub counters: Counters,
     /// Ask for SCHED_FIFO in the 1 kHz loops.
     pub realtime: bool,
+    /// How the 1 kHz loops wait without SCHED_FIFO.
+    pub wake: LoopWake,
 }
 
 impl LoopContext {
@@ -74,15 +76,13 @@ pub fn sim_loop(
         Some(_) => None,
     };
     let wrench_sub = node.latest::<v1::Wrench>(Topic::CmdWrench)?;
-    if ctx.realtime {
-        realtime_priority("sim");
-    }
+    let clock = loop_clock("sim", ctx.realtime, ctx.wake);
     let t0 = Instant::now();
     let mut k: u64 = 0;
     let mut last_cmd = 0;
     while ctx.running() {
         k += 1;
-        sleep_until(t0 + Duration::from_millis(k));
+        clock.sleep_until(t0 + Duration::from_millis(k));
         let now = wall_clock_ns();
         match ros {
             None => {
@@ -209,14 +209,12 @@ pub fn haptic_loop(node: &Node, haptic: &mut HapticSim, ctx: &LoopContext) -> Re
         .publisher::<v1::HapticState>(node, Topic::HapticState)?;
     let robot_sub = node.latest::<v1::RobotState>(Topic::RobotState)?;
     let feedback_sub = node.latest::<v1::Wrench>(Topic::HapticFeedback)?;
-    if ctx.realtime {
-        realtime_priority("haptic");
-    }
+    let clock = loop_clock("haptic", ctx.realtime, ctx.wake);
     let t0 = Instant::now();
     let mut k: u64 = 0;
     while ctx.running() {
         k += 1;
-        sleep_until(t0 + Duration::from_millis(k));
+        clock.sleep_until(t0 + Duration::from_millis(k));
         let now = wall_clock_ns();
         let goal = robot_sub
             .get()
@@ -293,6 +291,8 @@ pub struct AuthorityFigures {
     pub estimate_age_ms: Vec<f64>,
     /// Haptic samples refused on arrival (stamped in the future or before the newest).
     pub refused_stamps: u64,
+    /// How the loop kept time ([`super::timing::LoopClock::describe`]).
+    pub loop_timing: &'static str,
 }
 
 /// The σ multiple of the glyphs the authority node publishes on `scene` (viewers rescale to
@@ -335,10 +335,14 @@ pub fn authority_loop(
     let robot_sub = node.latest::<v1::RobotState>(Topic::RobotState)?;
     let hand_sub = node.latest::<v1::HapticState>(Topic::HapticState)?;
     let pedal_sub = node.latest::<v1::Pedal>(Topic::CmdPedal)?;
-    if ctx.realtime {
-        realtime_priority("authority");
-    }
-    let mut figures = AuthorityFigures::default();
+    // The dead-sensor watchdog hears the sensor itself, not perception: a frame overdue is known
+    // a period after the last one, without waiting for an estimate to age past staleness.
+    let frames = node.latest::<foxglove::messages::PointCloud>(Topic::SensorPoints)?;
+    let clock = loop_clock("authority", ctx.realtime, ctx.wake);
+    let mut figures = AuthorityFigures {
+        loop_timing: clock.describe(),
+        ..AuthorityFigures::default()
+    };
     let mut estimate: Option<ReceivedEstimate> = None;
     let mut estimate_correct = None;
     let (mut last_est, mut last_hand) = (0, 0);
@@ -348,7 +352,7 @@ pub fn authority_loop(
         k += 1;
         figures
             .lateness_us
-            .add(sleep_until(t0 + Duration::from_millis(k)));
+            .add(clock.sleep_until(t0 + Duration::from_millis(k)));
         let now = wall_clock_ns();
         let mut published_ns = None;
         if let Some((m, received)) = estimate_sub.newer_than(last_est) {
@@ -399,6 +403,7 @@ pub fn authority_loop(
             robot: robot.as_ref(),
             pedal,
             fixture_disturbance_m: (hooks.disturbance)(now),
+            newest_frame_ns: frames.received_ns(),
         });
         wrench_pub.put(&wrench_to_wire(now, "world", &out.wrench));
         state_pub.put(&authority_state_to_wire(now, &out.decision, out.mode));

@@ -25,6 +25,7 @@ mod replay;
 mod ros2_link;
 mod ros2_robot;
 mod rule_args;
+mod sched;
 mod setup;
 mod timing;
 mod workers;
@@ -47,7 +48,9 @@ pub use ros2_link::Ros2Link;
 pub use ros2_robot::{RosRobotPorts, RosSensorPort, SIM_BASE_FRAME};
 pub use rule_args::{AuthorityRuleArgs, RuleName};
 pub use setup::{DEMO_VOXEL_M, DemoSetup, RunNodes};
-pub use timing::{Histogram, lateness_probe, realtime_priority};
+pub use timing::{
+    Histogram, LoopClock, LoopWake, SPIN_US, lateness_probe, loop_clock, realtime_priority,
+};
 pub use workers::{perception_workers, sensor_workers};
 
 /// Locks `m`, taking the data of a poisoned mutex: a loop that panicked has already ended the

@@ -39,6 +39,13 @@ pub struct AuthorityRuleArgs {
         arg(long, default_value_t = 200.0, value_name = "MS")
     )]
     pub ramp_ms: f64,
+    /// The dead-sensor watchdog: a sensor frame this much (ms) later than one learned period
+    /// is a fail-safe (`sensor_silent`); `off` leaves only the staleness limit.
+    #[cfg_attr(
+        feature = "clap",
+        arg(long, default_value = "20", value_name = "MS|off")
+    )]
+    pub frame_tolerance_ms: String,
 }
 
 impl Default for AuthorityRuleArgs {
@@ -48,11 +55,28 @@ impl Default for AuthorityRuleArgs {
             dwell_ms: 250.0,
             dwell_estimates: 2,
             ramp_ms: 200.0,
+            frame_tolerance_ms: "20".into(),
         }
     }
 }
 
 impl AuthorityRuleArgs {
+    /// The watchdog's tolerance (ns), `None` for `off`, or an error naming the flag.
+    pub fn frame_tolerance_ns(&self) -> Result<Option<i64>, String> {
+        let text = self.frame_tolerance_ms.trim();
+        if text == "off" {
+            return Ok(None);
+        }
+        match text.parse::<f64>() {
+            Ok(v) if v.is_finite() && (0.0..=1000.0).contains(&v) => {
+                Ok(Some((v * 1e6).round() as i64))
+            }
+            _ => Err(format!(
+                "--frame-tolerance-ms must be a number of milliseconds in 0–1000 or `off`, got {text:?}"
+            )),
+        }
+    }
+
     /// The rule, or an error naming the flag that is out of range.
     pub fn rule(&self) -> Result<AuthorityRule, String> {
         let max_ms = MAX_DWELL_OR_RAMP_NS as f64 * 1e-6;

@@ -83,6 +83,7 @@ fn inputs<'a>(
         robot,
         pedal: None,
         fixture_disturbance_m: Vector3::zeros(),
+        newest_frame_ns: None,
     }
 }
 

@@ -9,12 +9,15 @@
 //!   and dropout, returning clouds in the sensor frame.
 //! - [`sample_views`]: the paper's per-regime viewpoints; [`corrupt_ood`]: its OOD corruption.
 //! - [`mesh_io`]: export to and load from a directory (PLY meshes + `twin.json`).
+//! - [`generated`]: seeded scenes unlike the mock-up (a room, a plant, clutter) for benchmarks
+//!   that must not fit it.
 
 mod bvh;
 mod corruption;
 mod depth_camera;
 mod depth_image;
 mod error;
+pub mod generated;
 mod mesh;
 pub mod mesh_io;
 pub mod mockup;
