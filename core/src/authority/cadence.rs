@@ -7,12 +7,16 @@
 //! Arrival times, not the frames' stamps: both are this host's clock, so a sensor whose clock
 //! disagrees cannot hide or fake a silence, and the capture's own latency cancels out of the
 //! intervals. The period is the median of the last intervals, so a single late or dropped
-//! frame does not move it. The cost: one frame later than the tolerance is guidance lost until
-//! frames return and the estimate is trusted again — on loopback a frame is never that late
+//! frame does not move it. The tolerance grows with the lateness the sensor has shown: a frame
+//! may be late by the configured tolerance or by 1.5 × the latest of the last intervals
+//! (gaps of two periods or more excluded), whichever is more, up to half a period — on a
+//! machine loaded by a software rasteriser frames arrive tens of ms apart from their schedule,
+//! and a fixed 20 ms would switch guidance off every few seconds. The cost that stays: a frame
+//! later than that is guidance lost until frames return and the estimate is trusted again
 //! (BENCHMARKS.md, issue #19).
 
-/// Intervals kept to learn the period (the median of these).
-const INTERVALS: usize = 15;
+/// Intervals kept to learn the period (their median) and the lateness (6.4 s at 10 Hz).
+const INTERVALS: usize = 64;
 
 /// Intervals needed before the watchdog arms: until then only the staleness limit applies.
 const MIN_INTERVALS: usize = 4;
@@ -22,7 +26,7 @@ const MIN_INTERVALS: usize = 4;
 pub const DEFAULT_FRAME_TOLERANCE_NS: i64 = 20_000_000;
 
 /// The watchdog's state: the last arrivals of sensor frames (ns, this host's clock).
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct FrameCadence {
     intervals_ns: [i64; INTERVALS],
     count: usize,
@@ -37,6 +41,17 @@ pub struct Silence {
     pub silent_ns: i64,
     /// The learned period (ns).
     pub period_ns: i64,
+}
+
+impl Default for FrameCadence {
+    fn default() -> Self {
+        Self {
+            intervals_ns: [0; INTERVALS],
+            count: 0,
+            next: 0,
+            last_arrival_ns: None,
+        }
+    }
 }
 
 impl FrameCadence {
@@ -55,7 +70,10 @@ impl FrameCadence {
         }
     }
 
-    /// The learned period (ns): the median of the last intervals, once there are enough.
+    /// The learned period (ns), once there are enough intervals: the mean of those within
+    /// ½–1½ × their median. The median alone rejects gaps and doubled frames but is biased by
+    /// skewed lateness (a late frame makes one long interval and one short); the mean of the
+    /// intervals around it is not, because lateness telescopes.
     pub fn period_ns(&self) -> Option<i64> {
         if self.count < MIN_INTERVALS {
             return None;
@@ -63,16 +81,40 @@ impl FrameCadence {
         let mut v = self.intervals_ns;
         let v = &mut v[..self.count];
         let mid = v.len() / 2;
-        Some(*v.select_nth_unstable(mid).1)
+        let median = *v.select_nth_unstable(mid).1;
+        let (sum, n) = v
+            .iter()
+            .filter(|&&i| 2 * i >= median && 2 * i <= 3 * median)
+            .fold((0i64, 0i64), |(s, n), &i| (s.saturating_add(i), n + 1));
+        Some(if n > 0 { sum / n } else { median })
     }
 
-    /// `Some` when, at `now_ns`, the next frame is more than `tolerance_ns` past one period
-    /// after the last one.
-    pub fn silence(&self, now_ns: i64, tolerance_ns: i64) -> Option<Silence> {
+    /// The tolerance in force for a configured `base_ns` (ns): `base_ns`, or 1.5 × the largest
+    /// lateness of the kept intervals (those under two periods: longer ones are gaps, not
+    /// lateness) capped at half a period, whichever is more. `base_ns` before the period is
+    /// known.
+    pub fn tolerance_ns(&self, base_ns: i64) -> i64 {
+        let Some(period) = self.period_ns() else {
+            return base_ns;
+        };
+        let late = self.intervals_ns[..self.count]
+            .iter()
+            .filter(|&&i| i < 2 * period)
+            .map(|&i| i - period)
+            .max()
+            .unwrap_or(0)
+            .max(0);
+        base_ns.max((late.saturating_mul(3) / 2).min(period / 2))
+    }
+
+    /// `Some` when, at `now_ns`, the next frame is more than [`Self::tolerance_ns`] of
+    /// `base_tolerance_ns` past one period after the last one.
+    pub fn silence(&self, now_ns: i64, base_tolerance_ns: i64) -> Option<Silence> {
         let last = self.last_arrival_ns?;
         let period_ns = self.period_ns()?;
         let silent_ns = now_ns.saturating_sub(last);
-        (silent_ns > period_ns.saturating_add(tolerance_ns)).then_some(Silence {
+        let tolerance = self.tolerance_ns(base_tolerance_ns);
+        (silent_ns > period_ns.saturating_add(tolerance)).then_some(Silence {
             silent_ns,
             period_ns,
         })
@@ -105,8 +147,12 @@ mod tests {
         }
         let period = c.period_ns().expect("armed");
         assert!((95 * MS..=105 * MS).contains(&period), "{period}");
+        // The longest interval is 114 ms: the tolerance in force is 1.5 × its lateness.
+        let tolerance = (20 * MS).max(((114 * MS - period) * 3 / 2).min(period / 2));
+        assert_eq!(c.tolerance_ns(20 * MS), tolerance);
+        assert_eq!(c.tolerance_ns(60 * MS), 60 * MS);
         // The sensor stops: silent from one period + tolerance after the last frame, not before.
-        let bound = last + period + 20 * MS;
+        let bound = last + period + tolerance;
         assert_eq!(c.silence(bound, 20 * MS), None);
         assert_eq!(
             c.silence(bound + 1, 20 * MS),
@@ -138,5 +184,38 @@ mod tests {
         assert_eq!(c.period_ns(), Some(33 * MS));
         assert!(c.silence(4 * 33 * MS + 54 * MS, 20 * MS).is_some());
         assert!(c.silence(4 * 33 * MS + 53 * MS, 20 * MS).is_none());
+    }
+
+    /// A sensor on a loaded machine (frames up to 30 ms off their schedule, as beside a software
+    /// rasteriser): never silent with a 20 ms base, because the tolerance follows the lateness
+    /// (up to half a period); a dead-sensor gap does not widen it; a stop is still known within
+    /// one period + that tolerance.
+    #[test]
+    fn the_tolerance_follows_the_lateness_a_sensor_shows_but_not_its_gaps() {
+        let mut c = FrameCadence::default();
+        let late = [0, 30, 2, 25, 0, 12, 28, 5, 0, 18];
+        let mut t = 0;
+        for k in 0..100i64 {
+            t = k * 100 * MS + late[(k % 10) as usize] * MS;
+            c.observe(t);
+            let next = (k + 1) * 100 * MS + late[((k + 1) % 10) as usize] * MS;
+            if k >= 30 {
+                assert!(c.silence(next - 1, 20 * MS).is_none(), "frame {k}");
+            }
+        }
+        let period = c.period_ns().expect("armed");
+        let tolerance = c.tolerance_ns(20 * MS);
+        assert!((40 * MS..=period / 2).contains(&tolerance), "{tolerance}");
+        assert!(c.silence(t + period + tolerance + 1, 20 * MS).is_some());
+        // A 1.5 s gap, then steady frames: the gap is not lateness.
+        let mut c = FrameCadence::default();
+        for k in 0..20i64 {
+            c.observe(k * 100 * MS);
+        }
+        for k in 35..45i64 {
+            c.observe(k * 100 * MS);
+        }
+        assert_eq!(c.period_ns(), Some(100 * MS));
+        assert_eq!(c.tolerance_ns(20 * MS), 20 * MS);
     }
 }

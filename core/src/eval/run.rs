@@ -580,7 +580,9 @@ pub struct DemoSummary {
 
 /// The bound a dead-sensor detection must meet (ms), from the failure's onset: with the
 /// watchdog (`frame_tolerance_ns`), the last frame arrives at most one capture time after its
-/// stamp (which precedes the onset) and is known missing one period plus the tolerance later;
+/// stamp (which precedes the onset) and is known missing one period plus the tolerance in
+/// force later (`authority::FrameCadence::tolerance_ns`: at most the larger of the configured
+/// one and half a period);
 /// the staleness limit bounds it either way. One control tick (`tick_ns`) more for the
 /// decision.
 pub fn dead_sensor_bound_ms(
@@ -591,8 +593,9 @@ pub fn dead_sensor_bound_ms(
     tick_ns: i64,
 ) -> f64 {
     let staleness_ms = staleness_ns as f64 * 1e-6;
+    // The tolerance in force may grow with the sensor's lateness, up to half a period.
     let watchdog_ms = frame_tolerance_ns.map_or(f64::INFINITY, |t| {
-        (period_ns.saturating_add(t)) as f64 * 1e-6 + capture_max_ms
+        (period_ns.saturating_add(t.max(period_ns / 2))) as f64 * 1e-6 + capture_max_ms
     });
     staleness_ms.min(watchdog_ms) + tick_ns as f64 * 1e-6
 }
