@@ -32,6 +32,9 @@ pub struct FrameCadence {
     count: usize,
     next: usize,
     last_arrival_ns: Option<i64>,
+    /// [`Self::period_ns`] and the largest lateness, recomputed per frame (10 Hz), not per
+    /// check (1 kHz).
+    learned: Option<(i64, i64)>,
 }
 
 /// A sensor that went silent: how long since its last frame, against its learned period.
@@ -50,6 +53,7 @@ impl Default for FrameCadence {
             count: 0,
             next: 0,
             last_arrival_ns: None,
+            learned: None,
         }
     }
 }
@@ -65,6 +69,7 @@ impl FrameCadence {
                 self.next = (self.next + 1) % INTERVALS;
                 self.count = (self.count + 1).min(INTERVALS);
                 self.last_arrival_ns = Some(arrival_ns);
+                self.learned = self.learn();
             }
             None => self.last_arrival_ns = Some(arrival_ns),
         }
@@ -75,6 +80,11 @@ impl FrameCadence {
     /// skewed lateness (a late frame makes one long interval and one short); the mean of the
     /// intervals around it is not, because lateness telescopes.
     pub fn period_ns(&self) -> Option<i64> {
+        self.learned.map(|(period, _)| period)
+    }
+
+    /// The period and the largest lateness of the kept intervals under two periods.
+    fn learn(&self) -> Option<(i64, i64)> {
         if self.count < MIN_INTERVALS {
             return None;
         }
@@ -86,7 +96,15 @@ impl FrameCadence {
             .iter()
             .filter(|&&i| 2 * i >= median && 2 * i <= 3 * median)
             .fold((0i64, 0i64), |(s, n), &i| (s.saturating_add(i), n + 1));
-        Some(if n > 0 { sum / n } else { median })
+        let period = if n > 0 { sum / n } else { median };
+        let late = v
+            .iter()
+            .filter(|&&i| i < 2 * period)
+            .map(|&i| i - period)
+            .max()
+            .unwrap_or(0)
+            .max(0);
+        Some((period, late))
     }
 
     /// The tolerance in force for a configured `base_ns` (ns): `base_ns`, or 1.5 × the largest
@@ -94,16 +112,9 @@ impl FrameCadence {
     /// lateness) capped at half a period, whichever is more. `base_ns` before the period is
     /// known.
     pub fn tolerance_ns(&self, base_ns: i64) -> i64 {
-        let Some(period) = self.period_ns() else {
+        let Some((period, late)) = self.learned else {
             return base_ns;
         };
-        let late = self.intervals_ns[..self.count]
-            .iter()
-            .filter(|&&i| i < 2 * period)
-            .map(|&i| i - period)
-            .max()
-            .unwrap_or(0)
-            .max(0);
         base_ns.max((late.saturating_mul(3) / 2).min(period / 2))
     }
 

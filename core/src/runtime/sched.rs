@@ -31,27 +31,13 @@ struct SchedAttr {
 /// back (0 on kernels before 6.12, which ignore the request), or the OS error.
 #[cfg(target_os = "linux")]
 pub(crate) fn request_short_slice(slice_ns: u64) -> std::io::Result<u64> {
-    let size = size_of::<SchedAttr>() as u32;
-    let mut current = SchedAttr::default();
-    // SAFETY: `current` is a valid, writable `sched_attr` of `size` bytes; pid 0 is this thread.
-    let r = unsafe {
-        libc::syscall(
-            libc::SYS_sched_getattr,
-            0,
-            std::ptr::from_mut(&mut current),
-            size,
-            0,
-        )
-    };
-    if r < 0 {
-        return Err(std::io::Error::last_os_error());
-    }
+    let current = current_attr()?;
     if current.sched_policy != libc::SCHED_OTHER as u32 {
         // A real-time thread keeps its policy; a slice means nothing there.
         return Ok(0);
     }
     let wanted = SchedAttr {
-        size,
+        size: size_of::<SchedAttr>() as u32,
         sched_policy: libc::SCHED_OTHER as u32,
         sched_nice: current.sched_nice,
         sched_runtime: slice_ns,
@@ -62,21 +48,27 @@ pub(crate) fn request_short_slice(slice_ns: u64) -> std::io::Result<u64> {
     if r < 0 {
         return Err(std::io::Error::last_os_error());
     }
-    let mut after = SchedAttr::default();
-    // SAFETY: as above.
+    Ok(current_attr()?.sched_runtime)
+}
+
+/// The calling thread's `sched_attr`.
+#[cfg(target_os = "linux")]
+fn current_attr() -> std::io::Result<SchedAttr> {
+    let mut attr = SchedAttr::default();
+    // SAFETY: `attr` is a valid, writable `sched_attr` of the size passed; pid 0 is this thread.
     let r = unsafe {
         libc::syscall(
             libc::SYS_sched_getattr,
             0,
-            std::ptr::from_mut(&mut after),
-            size,
+            std::ptr::from_mut(&mut attr),
+            size_of::<SchedAttr>() as u32,
             0,
         )
     };
     if r < 0 {
         return Err(std::io::Error::last_os_error());
     }
-    Ok(after.sched_runtime)
+    Ok(attr)
 }
 
 /// Sets the calling thread's timer slack to 1 ns (the least; 0 would mean "the default").
