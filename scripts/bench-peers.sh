@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Point-to-plane ICP beside Open3D 0.20 and small_gicp on generated scenes (issue #19), in one run:
+# Point-to-plane ICP beside Open3D 0.20 and small_gicp, and global registration (RANSAC + ICP)
+# beside Open3D, on generated scenes (issue #19), in one run:
 #   bash scripts/bench-peers.sh [DIR]
-# The Rust bench writes the cases and spirit's figures to DIR (default target/peer-scenes); the
+# The Rust benches write the cases and spirit's figures to DIR (default target/peer-scenes); the
 # peers then run on the same files. The peers' venv is target/peers-venv (or $PEERS_VENV).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -17,3 +18,5 @@ if [ ! -x "$venv/bin/python" ]; then
 fi
 cargo bench -p spirit-core --bench icp_scenes -- "$dir"
 "$venv/bin/python" core/benches/peers.py --scenes "$dir"
+cargo bench -p spirit-core --bench global_scenes -- "$dir"
+"$venv/bin/python" core/benches/peers.py --global "$dir"

@@ -11,7 +11,7 @@ use anyhow::{Context as _, bail};
 use clap::Parser;
 use spirit_console::app::{ConsoleApp, Feed, GpuInfo};
 use spirit_console::headless::{AdapterPreference, HeadlessRenderer, wgpu_setup};
-use spirit_console::model::{ConsoleModel, TwinView};
+use spirit_console::model::{ConsoleModel, Deployment, TwinView};
 use spirit_console::pacing::{AntialiasChoice, FpsLimit, FramePacer, VsyncChoice};
 use spirit_console::pedal::{KeyPedal, PedalController, PedalInput};
 use spirit_console::render::BackendChoice;
@@ -56,6 +56,13 @@ struct Args {
     #[arg(long, value_name = "FILE.toml", num_args = 0..=1, default_missing_value = "",
           conflicts_with = "replay")]
     ros2: Option<String>,
+    /// What the deployment must have, a TOML file: `nodes = ["sim", …]` (liveliness names that
+    /// must be alive) and `[topics]` minimum rates (`"sensor/points" = 5.0`). The link panel
+    /// flags a required node that is not alive and a topic under its rate. Without it the nodes
+    /// are those alive and each topic is judged by its own rhythm; `--demo` requires the nodes
+    /// it starts.
+    #[arg(long, value_name = "FILE.toml", conflicts_with = "replay")]
+    deployment: Option<PathBuf>,
     /// Who sits at the console: only an operator publishes the pedal.
     #[arg(long, value_enum, default_value = "operator")]
     role: Role,
@@ -301,7 +308,20 @@ fn main() -> anyhow::Result<()> {
     let robot = replay
         .as_ref()
         .map_or(args.robot.clone(), |r| r.robot.clone());
-    let model = Arc::new(Mutex::new(ConsoleModel::new(robot.clone(), twin)));
+    let mut model = ConsoleModel::new(robot.clone(), twin);
+    if let Some(path) = &args.deployment {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("reading --deployment {}", path.display()))?;
+        model.link.deployment =
+            Deployment::parse(&text, &format!("--deployment {}", path.display()))
+                .map_err(anyhow::Error::msg)?;
+    } else if args.demo {
+        model.link.deployment.nodes = spirit_core::runtime::demo_node_names(args.ros2.is_some())
+            .iter()
+            .map(|n| (*n).to_string())
+            .collect();
+    }
+    let model = Arc::new(Mutex::new(model));
     let pedal = match args.role {
         Role::Operator if replay.is_none() => Some(pedal_controller(&args, pedal_config)?),
         _ => None,

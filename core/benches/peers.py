@@ -2,6 +2,7 @@
 
     python3 core/benches/peers.py DIR             # the mock-up frames of `--bench perception -- export DIR`
     python3 core/benches/peers.py --scenes DIR    # the generated scenes of `--bench icp_scenes -- DIR`
+    python3 core/benches/peers.py --global DIR    # whole scenes of `--bench global_scenes -- DIR`
 Needs `pip install open3d-cpu==0.20.* small_gicp`. Same settings as spirit's bench: point-to-plane
 ICP, 0.3 m correspondence distance, at most 30 iterations; FPFH 0.25 m / 100 nn.
 
@@ -125,6 +126,95 @@ def scenes(d):
               f"{np.median([e[1] for e in errs]) * 1e3:.2f} mm")
 
 
+def global_cases(d):
+    out = []
+    for src_path in sorted(glob.glob(os.path.join(d, "global_*_source.ply"))):
+        k = src_path.split("_")[-2]
+        out.append((
+            int(k),
+            o3d.io.read_point_cloud(src_path),
+            o3d.io.read_point_cloud(os.path.join(d, f"global_{k}_target.ply")),
+            np.loadtxt(os.path.join(d, f"global_{k}_truth.txt")),
+        ))
+    return out
+
+
+def o3d_global_worker(d, mutual):
+    """Open3D's tutorial global registration per frame, the target prepared once: the source's
+    voxel down-sampling, normals (2 voxels, 30) facing the sensor, FPFH (5 voxels, 100), RANSAC on
+    feature matches (1.5 voxels, edge-length 0.9 and distance checkers, 100 000 samples, 0.999)
+    and point-to-plane ICP (2 voxels, 30 iterations), as JSON on stdout."""
+    spirit = {r["case"]: r for r in json.load(open(os.path.join(d, "global.json")))}
+    reg = o3d.pipelines.registration
+    rows = []
+    for k, src, tgt, truth in global_cases(d):
+        v = spirit[k]["voxel_m"]
+        tgt_fpfh = reg.compute_fpfh_feature(tgt, o3d.geometry.KDTreeSearchParamHybrid(radius=5 * v, max_nn=100))
+
+        def run():
+            s = src.voxel_down_sample(v)
+            s.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=2 * v, max_nn=30))
+            s.orient_normals_towards_camera_location(np.zeros(3))
+            f = reg.compute_fpfh_feature(s, o3d.geometry.KDTreeSearchParamHybrid(radius=5 * v, max_nn=100))
+            g = reg.registration_ransac_based_on_feature_matching(
+                s, tgt, f, tgt_fpfh, mutual, 1.5 * v, reg.TransformationEstimationPointToPoint(False), 3,
+                [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9), reg.CorrespondenceCheckerBasedOnDistance(1.5 * v)],
+                reg.RANSACConvergenceCriteria(100000, 0.999))
+            return reg.registration_icp(s, tgt, 2 * v, g.transformation,
+                                        reg.TransformationEstimationPointToPlane(),
+                                        reg.ICPConvergenceCriteria(1e-6, 1e-6, 30))
+
+        o3d.utility.random.seed(k)
+        ms, res = timed(run, reps=int(os.environ.get("PEERS_REPS", "3")))
+        rows.append({"case": k, "ms": ms, "rot": rot_err_deg(res.transformation, truth),
+                     "trans": float(np.linalg.norm(res.transformation[:3, 3] - truth[:3, 3]))})
+        print(json.dumps(rows[-1]), file=sys.stderr)
+    print(json.dumps(rows))
+
+
+def global_scenes(d):
+    import subprocess
+    # A failed registration's errors are NaN in Rust, null in JSON.
+    spirit = {r["case"]: {k: (float("nan") if v is None else v) for k, v in r.items()}
+              for r in json.load(open(os.path.join(d, "global.json")))}
+    peers = {}
+    for t in (1, 2):
+        for mutual in (True,):
+            env = dict(os.environ, OMP_NUM_THREADS=str(t))
+            out = subprocess.run([sys.executable, __file__, "--o3d-global-worker", d, str(int(mutual))], env=env,
+                                 check=True, capture_output=True, text=True).stdout
+            peers[f"open3d_{'mutual' if mutual else 'all'}_{t}"] = {
+                r["case"]: r for r in json.loads(out.strip().splitlines()[-1])}
+    ks = sorted(spirit)
+    print(f"{'case':<22}{'raw src':>8}{'tgt':>8}  {'spirit ransac+icp 1/2 thr':>30}  "
+          + "  ".join(f"{p:>28}" for p in peers))
+    for k in ks:
+        s = spirit[k]
+        line = (f"{s['name']:<22}{s['raw_source_points']:>8}{s['target_points']:>8}  "
+                f"{s['ransac_icp_ms_1']:>7.0f} {s['ransac_icp_ms_2']:>6.0f} {s['ransac_icp_rot_err_deg']:>6.2f}° "
+                f"{s['ransac_icp_trans_err_m']:>6.3f} m")
+        for p in peers:
+            o = peers[p][k]
+            line += f"  {o['ms']:>8.0f} ms {o['rot']:>6.2f}° {o['trans']:>6.3f} m"
+        print(line)
+    for t in (1, 2):
+        sp = np.array([spirit[k][f"ransac_icp_ms_{t}"] for k in ks])
+        good = sum(ok(spirit[k]["ransac_icp_rot_err_deg"], spirit[k]["ransac_icp_trans_err_m"]) for k in ks)
+        line = f"{t} thread{'s' if t > 1 else ' '}: spirit ransac+icp {good}/{len(ks)}, {sp.mean():.0f} ms/frame"
+        for p in peers:
+            if p.endswith(f"_{t}"):
+                o = np.array([peers[p][k]["ms"] for k in ks])
+                g = sum(ok(peers[p][k]["rot"], peers[p][k]["trans"]) for k in ks)
+                line += f"; {p} {g}/{len(ks)}, {o.mean():.0f} ms/frame (spirit/peer {sp.sum() / o.sum():.3f})"
+        print(line)
+
+
+if len(sys.argv) > 3 and sys.argv[1] == "--o3d-global-worker":
+    o3d_global_worker(sys.argv[2], sys.argv[3] == "1")
+    sys.exit(0)
+if len(sys.argv) > 2 and sys.argv[1] == "--global":
+    global_scenes(sys.argv[2])
+    sys.exit(0)
 if len(sys.argv) > 2 and sys.argv[1] == "--o3d-worker":
     o3d_worker(sys.argv[2])
     sys.exit(0)

@@ -1,5 +1,7 @@
 //! [`LinkHealth`]: per-topic message rates, latencies and decode errors, and which nodes are
-//! alive — the console's view of the zenoh link.
+//! alive — the console's view of the zenoh link. Nothing here knows a node's or a topic's name:
+//! nodes are the liveliness tokens that are present (and those a [`Deployment`] requires), and a
+//! topic is judged by its own rhythm ([`TopicHealth::state`]) or by the rate a deployment asks.
 
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
 
@@ -23,6 +25,49 @@ pub struct TopicHealth {
     latencies: VecDeque<(i64, f64)>,
     /// Receive time of the latest message (ns).
     pub last_received_ns: Option<i64>,
+    /// The last [`RHYTHM_INTERVALS`] intervals between messages (ns), for the topic's rhythm.
+    intervals_ns: VecDeque<i64>,
+}
+
+/// Intervals a topic's rhythm is learned from.
+pub const RHYTHM_INTERVALS: usize = 32;
+
+/// A topic is late once its newest message is older than this many of its typical intervals…
+pub const LATE_INTERVALS: i64 = 3;
+
+/// …plus this grace (ns): the console polls and draws at a few tens of Hz, and a 1 kHz topic is
+/// not late because one frame of the console's came between two of its messages.
+pub const LATE_GRACE_NS: i64 = 250_000_000;
+
+/// How a topic stands against its own rhythm (and a deployment's minimum rate).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TopicState {
+    /// One message so far: no rhythm to judge it by.
+    Once,
+    /// Arriving as it has been.
+    Live,
+    /// Its newest message is `age_ns` old: more than [`LATE_INTERVALS`] typical intervals
+    /// (`interval_ns`) plus [`LATE_GRACE_NS`].
+    Late {
+        /// Age of the newest message (ns).
+        age_ns: i64,
+        /// The topic's typical interval (ns).
+        interval_ns: i64,
+    },
+    /// Arriving, but under the rate the deployment requires.
+    Slow {
+        /// Rate over the last second (Hz).
+        rate_hz: f64,
+        /// The deployment's minimum (Hz).
+        min_hz: f64,
+    },
+}
+
+impl TopicState {
+    /// True when the topic is as it should be (or too new to judge).
+    pub fn is_healthy(&self) -> bool {
+        matches!(self, Self::Once | Self::Live)
+    }
 }
 
 impl TopicHealth {
@@ -38,6 +83,95 @@ impl TopicHealth {
     pub fn rejected_total(&self) -> u64 {
         self.rejected.values().sum()
     }
+
+    /// The topic's typical interval between messages (ns): the median of the last
+    /// [`RHYTHM_INTERVALS`] (robust to the odd gap and burst). None before two messages.
+    pub fn typical_interval_ns(&self) -> Option<i64> {
+        let mut v: Vec<i64> = self.intervals_ns.iter().copied().collect();
+        if v.is_empty() {
+            return None;
+        }
+        let mid = v.len() / 2;
+        Some(*v.select_nth_unstable(mid).1)
+    }
+
+    /// The topic's state at `now_ns`, by its own rhythm — late once its newest message is older
+    /// than [`LATE_INTERVALS`] typical intervals plus [`LATE_GRACE_NS`] — and, when the
+    /// deployment names one, by a minimum rate over the last second.
+    pub fn state(&self, now_ns: i64, min_hz: Option<f64>) -> TopicState {
+        let Some(last) = self.last_received_ns else {
+            return TopicState::Once;
+        };
+        let age_ns = now_ns.saturating_sub(last);
+        if let Some(interval_ns) = self.typical_interval_ns() {
+            if age_ns > LATE_INTERVALS.saturating_mul(interval_ns) + LATE_GRACE_NS {
+                return TopicState::Late {
+                    age_ns,
+                    interval_ns,
+                };
+            }
+        } else if min_hz.is_none() {
+            return TopicState::Once;
+        }
+        if let Some(min_hz) = min_hz {
+            let rate_hz = self.rate_hz(now_ns);
+            // A rate needs a second of messages before it means anything.
+            if self.received > 1 && rate_hz < min_hz {
+                return TopicState::Slow { rate_hz, min_hz };
+            }
+        }
+        TopicState::Live
+    }
+}
+
+/// What a deployment declares: nodes that must be alive and topics' minimum rates. Empty (the
+/// default) means "whatever is there": every present node is shown, every topic is judged by its
+/// own rhythm. `spirit-console --deployment FILE.toml`, or what the embedded demo starts.
+#[derive(Debug, Clone, Default, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Deployment {
+    /// Node names (the `<node>` of `spirit/<robot>/alive/<node>`) that must be alive.
+    #[serde(default)]
+    pub nodes: BTreeSet<String>,
+    /// Minimum rate (Hz) per topic suffix (`sensor/points = 5.0`).
+    #[serde(default)]
+    pub topics: BTreeMap<String, f64>,
+}
+
+impl Deployment {
+    /// Parses a deployment file's text; `source` names it in errors.
+    pub fn parse(text: &str, source: &str) -> Result<Self, String> {
+        let d: Self = toml::from_str(text).map_err(|e| format!("{source}: {e}"))?;
+        if let Some((topic, hz)) = d
+            .topics
+            .iter()
+            .find(|(_, hz)| !(hz.is_finite() && **hz > 0.0))
+        {
+            return Err(format!(
+                "{source}: topics.\"{topic}\" = {hz}: a minimum rate must be a positive number of Hz"
+            ));
+        }
+        if let Some(n) = d.nodes.iter().find(|n| n.is_empty() || n.contains('/')) {
+            return Err(format!(
+                "{source}: node {n:?}: a node name is one non-empty key segment (no '/')"
+            ));
+        }
+        Ok(d)
+    }
+}
+
+/// A node as the link panel shows it.
+#[derive(Debug, Clone, PartialEq)]
+pub enum NodeState {
+    /// Its liveliness token is present.
+    Up,
+    /// It was alive and its token went away at `last_seen_ns` (the last poll that saw it).
+    Gone {
+        /// Last time it was seen alive (ns, the console's clock).
+        last_seen_ns: i64,
+    },
+    /// The deployment requires it and it was never seen.
+    NeverSeen,
 }
 
 /// The link as the console sees it.
@@ -47,8 +181,12 @@ pub struct LinkHealth {
     pub topics: BTreeMap<String, TopicHealth>,
     /// Nodes whose liveliness token is up.
     pub alive: BTreeSet<String>,
-    /// Nodes seen alive once and now gone.
-    pub lost: BTreeSet<String>,
+    /// Nodes seen alive once and now gone, with the last time they were seen (ns).
+    pub lost: BTreeMap<String, i64>,
+    /// What the deployment requires (empty: nothing beyond what is there).
+    pub deployment: Deployment,
+    /// The last poll that saw each alive node (ns).
+    last_seen_ns: BTreeMap<String, i64>,
 }
 
 impl LinkHealth {
@@ -59,6 +197,13 @@ impl LinkHealth {
             None => self.topics.entry(topic.to_string()).or_default(),
         };
         t.received += 1;
+        if let Some(prev) = t.last_received_ns {
+            if t.intervals_ns.len() == RHYTHM_INTERVALS {
+                t.intervals_ns.pop_front();
+            }
+            t.intervals_ns
+                .push_back(received_ns.saturating_sub(prev).max(0));
+        }
         t.last_received_ns = Some(received_ns);
         t.recent_ns.push_back(received_ns);
         while t
@@ -96,18 +241,61 @@ impl LinkHealth {
             .or_default() += 1;
     }
 
-    /// Replaces the alive set; returns (joined, left) nodes since the last update.
-    pub fn set_alive(&mut self, now_alive: BTreeSet<String>) -> (Vec<String>, Vec<String>) {
+    /// Replaces the alive set seen by a poll at `now_ns`; returns (joined, left) nodes since the
+    /// last poll. A node that left keeps the time of the last poll that saw it.
+    pub fn set_alive(
+        &mut self,
+        now_alive: BTreeSet<String>,
+        now_ns: i64,
+    ) -> (Vec<String>, Vec<String>) {
         let joined: Vec<String> = now_alive.difference(&self.alive).cloned().collect();
         let left: Vec<String> = self.alive.difference(&now_alive).cloned().collect();
         for n in &left {
-            self.lost.insert(n.clone());
+            let seen = self.last_seen_ns.remove(n).unwrap_or(now_ns);
+            self.lost.insert(n.clone(), seen);
         }
         for n in &joined {
             self.lost.remove(n);
         }
+        for n in &now_alive {
+            self.last_seen_ns.insert(n.clone(), now_ns);
+        }
         self.alive = now_alive;
         (joined, left)
+    }
+
+    /// Every node worth showing, by name: the alive ones, the gone ones and those the
+    /// deployment requires. None are hard-coded: a ROS 2 robot's or a router deployment's nodes
+    /// show as they are.
+    pub fn nodes(&self) -> BTreeMap<&str, NodeState> {
+        let mut out: BTreeMap<&str, NodeState> = self
+            .deployment
+            .nodes
+            .iter()
+            .map(|n| (n.as_str(), NodeState::NeverSeen))
+            .collect();
+        for (n, &last_seen_ns) in &self.lost {
+            out.insert(n, NodeState::Gone { last_seen_ns });
+        }
+        for n in &self.alive {
+            out.insert(n, NodeState::Up);
+        }
+        out
+    }
+
+    /// A topic's state at `now_ns` (its own rhythm and the deployment's minimum rate).
+    pub fn topic_state(&self, topic: &str, now_ns: i64) -> Option<TopicState> {
+        let min_hz = self.deployment.topics.get(topic).copied();
+        self.topics.get(topic).map(|t| t.state(now_ns, min_hz))
+    }
+
+    /// Topics the deployment names that never arrived.
+    pub fn missing_topics(&self) -> impl Iterator<Item = &str> {
+        self.deployment
+            .topics
+            .keys()
+            .filter(|t| self.topics.get(*t).is_none_or(|h| h.received == 0))
+            .map(String::as_str)
     }
 }
 
@@ -128,11 +316,119 @@ mod tests {
         assert_eq!(h.rejected_total(), 1);
         assert!((h.rate_hz(6_000_000_000) - 30.0).abs() < 1.5);
         assert!((h.last_latency_ms.unwrap_or(0.0) - 2.0).abs() < 1e-9);
-        let (joined, left) = l.set_alive(["sim".to_string(), "perceive".to_string()].into());
+        let (joined, left) = l.set_alive(["sim".to_string(), "perceive".to_string()].into(), 10);
         assert_eq!((joined.len(), left.len()), (2, 0));
-        let (_, left) = l.set_alive(["sim".to_string()].into());
+        let (_, left) = l.set_alive(["sim".to_string(), "perceive".to_string()].into(), 20);
+        assert!(left.is_empty());
+        let (_, left) = l.set_alive(["sim".to_string()].into(), 30);
         assert_eq!(left, vec!["perceive".to_string()]);
-        assert!(l.lost.contains("perceive"));
+        // Gone, with the last poll that saw it.
+        assert_eq!(l.lost.get("perceive"), Some(&20));
+        assert_eq!(
+            l.nodes().get("perceive"),
+            Some(&NodeState::Gone { last_seen_ns: 20 })
+        );
+        // Back: up again, no longer gone.
+        l.set_alive(["sim".to_string(), "perceive".to_string()].into(), 40);
+        assert_eq!(l.nodes().get("perceive"), Some(&NodeState::Up));
+    }
+
+    #[test]
+    fn nodes_are_what_is_there_plus_what_the_deployment_requires() {
+        let mut l = LinkHealth {
+            deployment: Deployment::parse("nodes = [\"camera_driver\"]", "test").expect("parse"),
+            ..LinkHealth::default()
+        };
+        // Nothing the console was built with: a ROS 2 robot's own names.
+        l.set_alive(["ros2".to_string(), "router_bridge".to_string()].into(), 5);
+        let nodes = l.nodes();
+        assert_eq!(nodes.len(), 3);
+        assert_eq!(nodes.get("ros2"), Some(&NodeState::Up));
+        assert_eq!(nodes.get("camera_driver"), Some(&NodeState::NeverSeen));
+        assert!(!nodes.contains_key("sensor"), "no hard-coded demo names");
+    }
+
+    #[test]
+    fn a_topic_is_judged_by_its_own_rhythm() {
+        let mut l = LinkHealth::default();
+        // 7 Hz points (the router deployment of issue #20) and 1 kHz state.
+        for i in 0..20 {
+            l.accept("sensor/points", i * 142_857_142, None);
+        }
+        for i in 0..3000 {
+            l.accept("robot/state", i * 1_000_000, None);
+        }
+        let last_points = 19 * 142_857_142;
+        // Within 3 intervals + grace: live, whatever the rate.
+        assert_eq!(
+            l.topic_state("sensor/points", last_points + 600_000_000),
+            Some(TopicState::Live)
+        );
+        // Past it: late, with its age and rhythm.
+        match l.topic_state("sensor/points", last_points + 700_000_000) {
+            Some(TopicState::Late {
+                age_ns,
+                interval_ns,
+            }) => {
+                assert_eq!(age_ns, 700_000_000);
+                assert_eq!(interval_ns, 142_857_142);
+            }
+            other => panic!("expected late, got {other:?}"),
+        }
+        // The 1 kHz topic is late after 3 ms + grace, not after the points' 0.68 s.
+        let last_state = 2999 * 1_000_000;
+        assert!(matches!(
+            l.topic_state("robot/state", last_state + 260_000_000),
+            Some(TopicState::Late { .. })
+        ));
+        assert_eq!(
+            l.topic_state("robot/state", last_state + 200_000_000),
+            Some(TopicState::Live)
+        );
+        // One message: nothing to judge by.
+        l.accept("task/mode", 0, None);
+        assert_eq!(
+            l.topic_state("task/mode", 10_000_000_000),
+            Some(TopicState::Once)
+        );
+    }
+
+    #[test]
+    fn a_deployment_sets_minimum_rates_and_names_missing_topics() {
+        let mut l = LinkHealth {
+            deployment: Deployment::parse(
+                "nodes = []\n[topics]\n\"sensor/points\" = 10.0\n\"camera/depth\" = 1.0\n",
+                "d.toml",
+            )
+            .expect("parse"),
+            ..LinkHealth::default()
+        };
+        for i in 0..20 {
+            l.accept("sensor/points", i * 142_857_142, None);
+        }
+        let now = 19 * 142_857_142 + 1;
+        match l.topic_state("sensor/points", now) {
+            Some(TopicState::Slow { rate_hz, min_hz }) => {
+                assert!((rate_hz - 7.0).abs() < 1.5, "{rate_hz}");
+                assert!((min_hz - 10.0).abs() < 1e-12);
+            }
+            other => panic!("expected slow, got {other:?}"),
+        }
+        assert_eq!(l.missing_topics().collect::<Vec<_>>(), vec!["camera/depth"]);
+    }
+
+    #[test]
+    fn bad_deployment_files_are_named_errors() {
+        for (text, needle) in [
+            ("nodes = 3", "d.toml"),
+            ("[topics]\n\"sensor/points\" = -1.0", "positive"),
+            ("[topics]\n\"sensor/points\" = nan", "positive"),
+            ("nodes = [\"a/b\"]", "one non-empty key segment"),
+            ("robots = []", "unknown field"),
+        ] {
+            let e = Deployment::parse(text, "d.toml").expect_err(text);
+            assert!(e.contains(needle) && e.contains("d.toml"), "{text}: {e}");
+        }
     }
 
     #[test]

@@ -13,7 +13,7 @@ mod switches;
 mod twin_view;
 
 pub use events::{Event, EventKind, EventLog};
-pub use link::{LinkHealth, TopicHealth};
+pub use link::{Deployment, LinkHealth, NodeState, TopicHealth, TopicState};
 pub use scene::{EstimateView, SceneState};
 pub use series::TimeSeries;
 pub use spirit_core::lie::covariance_glyph::{
@@ -148,19 +148,26 @@ impl ConsoleModel {
 
     /// Updates the alive node set (from zenoh liveliness); joins and departures are events.
     pub fn set_alive(&mut self, alive: BTreeSet<String>, now_ns: i64) {
-        let (joined, left) = self.link.set_alive(alive);
+        let (joined, left) = self.link.set_alive(alive, now_ns);
         for n in joined {
             self.events
                 .push(now_ns, EventKind::Link, format!("node {n} is alive"));
             self.clear_notice(&format!("node {n}"));
         }
         for n in left {
-            self.events
-                .push(now_ns, EventKind::Link, format!("node {n} disappeared"));
+            let seen = self.link.lost.get(&n).copied().unwrap_or(now_ns);
+            let ago_s = now_ns.saturating_sub(seen) as f64 * 1e-9;
+            self.events.push(
+                now_ns,
+                EventKind::Link,
+                format!("node {n} disappeared (last seen {ago_s:.1} s before)"),
+            );
             self.notice(
                 &format!("node {n}"),
                 now_ns,
-                format!("node {n} disappeared (liveliness token gone)"),
+                format!(
+                    "node {n} disappeared (liveliness token gone; last seen {ago_s:.1} s before)"
+                ),
             );
         }
     }

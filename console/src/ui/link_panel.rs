@@ -3,10 +3,7 @@
 use eframe::egui::{self, RichText};
 
 use super::theme;
-use crate::model::ConsoleModel;
-
-/// Nodes a complete system has (the demo's five).
-pub const EXPECTED_NODES: [&str; 5] = ["sim", "sensor", "haptic", "perceive", "authority"];
+use crate::model::{ConsoleModel, NodeState, TopicState};
 
 /// The ROS 2 link this console runs (`--connect … --ros2 FILE`): what it heard and made, and
 /// every refusal by topic and cause (a cloud without TF, a sample without attachment, …).
@@ -47,25 +44,39 @@ pub fn show(ui: &mut egui::Ui, model: &ConsoleModel, now_ns: i64, ingest_dropped
         if !live {
             return;
         }
-        ui.label("nodes:");
-        for n in EXPECTED_NODES {
-            let alive = model.link.alive.contains(n);
-            let (state, color) = if alive {
-                ("up", theme::OK)
-            } else {
-                ("DOWN", theme::ALARM)
-            };
-            ui.label(RichText::new(format!("{n} {state}")).color(color));
+        // The nodes whose liveliness tokens are there, those that went away, and those the
+        // deployment requires: no names are built in (issue #20).
+        let nodes = model.link.nodes();
+        if nodes.is_empty() {
+            ui.label(RichText::new("nodes: none alive on this robot").color(theme::TELEOP));
+            return;
         }
-        for n in model
-            .link
-            .alive
-            .iter()
-            .filter(|n| !EXPECTED_NODES.contains(&n.as_str()))
-        {
-            ui.label(RichText::new(format!("{n} up")).color(theme::MUTED));
+        ui.label("nodes:");
+        for (n, state) in nodes {
+            let (text, color) = match state {
+                NodeState::Up => (format!("{n} up"), theme::OK),
+                NodeState::Gone { last_seen_ns } => (
+                    format!(
+                        "{n} GONE {:.0} s",
+                        now_ns.saturating_sub(last_seen_ns) as f64 * 1e-9
+                    ),
+                    theme::ALARM,
+                ),
+                NodeState::NeverSeen => (format!("{n} NOT SEEN"), theme::ALARM),
+            };
+            ui.label(RichText::new(text).color(color));
         }
     });
+    let missing: Vec<&str> = model.link.missing_topics().collect();
+    if live && !missing.is_empty() {
+        ui.label(
+            RichText::new(format!(
+                "the deployment's topics never heard: {}",
+                missing.join(", ")
+            ))
+            .color(theme::ALARM),
+        );
+    }
     if live {
         guidance_and_perception(ui, model, now_ns);
     }
@@ -78,21 +89,49 @@ pub fn show(ui: &mut egui::Ui, model: &ConsoleModel, now_ns: i64, ingest_dropped
         );
     }
     ui.label(
-        RichText::new("rate (Hz); latency stamp to receipt (ms): last, max over 1 s")
-            .small()
-            .color(theme::MUTED),
+        RichText::new(
+            "rate (Hz); age of the newest message, red when late for the topic's own rhythm \
+             (or under the deployment's rate); latency stamp to receipt (ms): last, max over 1 s",
+        )
+        .small()
+        .color(theme::MUTED),
     );
     egui::Grid::new("link_topics")
-        .num_columns(5)
+        .num_columns(6)
         .striped(true)
         .show(ui, |ui| {
-            for h in ["topic", "Hz", "ms", "max", "refused"] {
+            for h in ["topic", "Hz", "age", "ms", "max", "refused"] {
                 ui.label(RichText::new(h).strong());
             }
             ui.end_row();
             for (topic, t) in &model.link.topics {
                 ui.label(topic);
-                ui.label(format!("{:.0}", t.rate_hz(now_ns)));
+                let rate = t.rate_hz(now_ns);
+                let age_s = t
+                    .last_received_ns
+                    .map(|r| now_ns.saturating_sub(r) as f64 * 1e-9);
+                // A replay's clock is its log time: ages mean nothing against the wall.
+                let state =
+                    live.then(|| t.state(now_ns, model.link.deployment.topics.get(topic).copied()));
+                let color = match state {
+                    Some(s) if !s.is_healthy() => theme::ALARM,
+                    _ => ui.visuals().text_color(),
+                };
+                let rate_text = match state {
+                    Some(TopicState::Slow { min_hz, .. }) => format!("{rate:.0} < {min_hz:.0}"),
+                    _ => format!("{rate:.0}"),
+                };
+                ui.label(RichText::new(rate_text).color(color));
+                ui.label(
+                    RichText::new(age_s.map_or("–".into(), |a| {
+                        if a < 1.0 {
+                            format!("{:.0} ms", a * 1e3)
+                        } else {
+                            format!("{a:.1} s")
+                        }
+                    }))
+                    .color(color),
+                );
                 ui.label(t.last_latency_ms.map_or("–".into(), |l| format!("{l:.1}")));
                 ui.label(format!("{:.1}", t.max_latency_ms));
                 let refused = t.rejected_total();

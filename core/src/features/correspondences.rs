@@ -1,6 +1,5 @@
 //! Correspondences by nearest neighbour in descriptor space.
 
-use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use rayon::prelude::*;
 
 use super::{FPFH_BINS, Fpfh};
@@ -18,13 +17,137 @@ pub struct Correspondence {
 /// (Open3D's `mutual_consistent_ratio`, 0.1).
 pub const MUTUAL_MIN_FRACTION: f64 = 0.1;
 
-type FeatureTree = ImmutableKdTree<f32, FPFH_BINS>;
+/// Descriptors at most this many go into the principal axes' covariance (a stride subsample).
+const PCA_SAMPLES: usize = 4096;
 
-fn nearest_in(tree: &FeatureTree, f: &Fpfh) -> usize {
-    tree.query(f)
-        .nearest_one::<SquaredEuclidean<f32>>()
-        .execute()
-        .item as usize
+/// Exact nearest-descriptor search (L2): the descriptors in their principal axes, sorted along
+/// the first, searched outward from the query's place on it with partial distances.
+///
+/// Written here because the k-d trees at hand are poor in 33-D: kiddo's (and scipy's) visit most
+/// buckets, 0.7 ms per query on a 30k-descriptor target, 6 × nanoflann's on the same descriptors
+/// (`core/benches/global_scenes.rs`). A rotation keeps every distance, so the search stays exact,
+/// and FPFH's variance sits in few directions (eight principal axes hold 99 % of it on the
+/// generated scenes): a candidate whose first-axis gap alone exceeds the best distance ends that
+/// side of the sweep, and a distance summed axis by axis in variance order stops as soon as it
+/// exceeds the best.
+pub struct FeatureIndex {
+    mean: Fpfh,
+    /// Rows: principal axes, largest variance first.
+    axes: Box<[[f32; FPFH_BINS]; FPFH_BINS]>,
+    /// The rotated descriptors, sorted by their first coordinate.
+    rotated: Vec<Fpfh>,
+    /// `rotated[i]` is descriptor `original[i]`.
+    original: Vec<usize>,
+}
+
+impl FeatureIndex {
+    /// Builds the index of `descriptors`.
+    pub fn build(descriptors: &[Fpfh]) -> Self {
+        let n = descriptors.len();
+        let mut mean64 = [0f64; FPFH_BINS];
+        for f in descriptors {
+            for (m, &x) in mean64.iter_mut().zip(f) {
+                *m += f64::from(x);
+            }
+        }
+        let inv = 1.0 / n.max(1) as f64;
+        for m in &mut mean64 {
+            *m *= inv;
+        }
+        let stride = n.div_ceil(PCA_SAMPLES).max(1);
+        let mut cov = nalgebra::SMatrix::<f64, FPFH_BINS, FPFH_BINS>::zeros();
+        for f in descriptors.iter().step_by(stride) {
+            let d =
+                nalgebra::SVector::<f64, FPFH_BINS>::from_fn(|i, _| f64::from(f[i]) - mean64[i]);
+            cov.ger(1.0, &d, &d, 1.0);
+        }
+        let eigen = cov.symmetric_eigen();
+        let mut order: Vec<usize> = (0..FPFH_BINS).collect();
+        order.sort_by(|&a, &b| eigen.eigenvalues[b].total_cmp(&eigen.eigenvalues[a]));
+        let mut axes = Box::new([[0f32; FPFH_BINS]; FPFH_BINS]);
+        for (row, &k) in axes.iter_mut().zip(&order) {
+            for (i, a) in row.iter_mut().enumerate() {
+                *a = eigen.eigenvectors[(i, k)] as f32;
+            }
+        }
+        let mut index = Self {
+            mean: mean64.map(|m| m as f32),
+            axes,
+            rotated: Vec::new(),
+            original: Vec::new(),
+        };
+        let rotated: Vec<Fpfh> = descriptors.iter().map(|f| index.rotate(f)).collect();
+        let mut original: Vec<usize> = (0..n).collect();
+        original.sort_by(|&a, &b| rotated[a][0].total_cmp(&rotated[b][0]));
+        index.rotated = original.iter().map(|&i| rotated[i]).collect();
+        index.original = original;
+        index
+    }
+
+    fn rotate(&self, f: &Fpfh) -> Fpfh {
+        let d: Fpfh = std::array::from_fn(|i| f[i] - self.mean[i]);
+        std::array::from_fn(|r| self.axes[r].iter().zip(&d).map(|(a, x)| a * x).sum())
+    }
+
+    /// Index of the descriptor nearest `f` (L2; the lowest index among exact ties is not
+    /// guaranteed); None for an empty index.
+    pub fn nearest(&self, f: &Fpfh) -> Option<usize> {
+        if self.rotated.is_empty() {
+            return None;
+        }
+        let q = self.rotate(f);
+        let start = self.rotated.partition_point(|r| r[0] < q[0]);
+        let mut best = f32::INFINITY;
+        let mut best_at = start.min(self.rotated.len() - 1);
+        // Squared distance, abandoned once it passes `bound`.
+        let partial = |r: &Fpfh, bound: f32| -> Option<f32> {
+            let mut d = 0.0f32;
+            for (chunk_r, chunk_q) in r.chunks(4).zip(q.chunks(4)) {
+                d += chunk_r
+                    .iter()
+                    .zip(chunk_q)
+                    .map(|(a, b)| (a - b) * (a - b))
+                    .sum::<f32>();
+                if d >= bound {
+                    return None;
+                }
+            }
+            Some(d)
+        };
+        let (mut lo, mut hi) = (start, start);
+        let (mut lo_open, mut hi_open) = (lo > 0, hi < self.rotated.len());
+        while lo_open || hi_open {
+            if hi_open {
+                let r = &self.rotated[hi];
+                let gap = r[0] - q[0];
+                if gap * gap >= best {
+                    hi_open = false;
+                } else {
+                    if let Some(d) = partial(r, best) {
+                        best = d;
+                        best_at = hi;
+                    }
+                    hi += 1;
+                    hi_open = hi < self.rotated.len();
+                }
+            }
+            if lo_open {
+                let r = &self.rotated[lo - 1];
+                let gap = q[0] - r[0];
+                if gap * gap >= best {
+                    lo_open = false;
+                } else {
+                    if let Some(d) = partial(r, best) {
+                        best = d;
+                        best_at = lo - 1;
+                    }
+                    lo -= 1;
+                    lo_open = lo > 0;
+                }
+            }
+        }
+        Some(self.original[best_at])
+    }
 }
 
 /// For each source descriptor, the nearest target descriptor (L2, exact, a k-d tree in 33-D);
@@ -33,19 +156,19 @@ fn nearest_in(tree: &FeatureTree, f: &Fpfh) -> usize {
 /// returned (Open3D's `CorrespondencesFromFeatures` does the same: too few mutual matches starve
 /// the estimator). Correspondences come out in source order. Either side empty gives none.
 ///
-/// `kiddo` stays exact in 33 dimensions; FPFH's low intrinsic dimension keeps it several times
-/// faster than brute force here (the tests compare both).
+/// The search is exact ([`FeatureIndex`]; the tests compare it with brute force).
 pub fn match_features(source: &[Fpfh], target: &[Fpfh], mutual: bool) -> Vec<Correspondence> {
     if source.is_empty() || target.is_empty() {
         return Vec::new();
     }
-    let Ok(target_tree) = FeatureTree::new_from_slice(target) else {
+    let target_index = FeatureIndex::build(target);
+    let Some(forward) = source
+        .par_iter()
+        .map(|f| target_index.nearest(f))
+        .collect::<Option<Vec<usize>>>()
+    else {
         return Vec::new();
     };
-    let forward: Vec<usize> = source
-        .par_iter()
-        .map(|f| nearest_in(&target_tree, f))
-        .collect();
     if !mutual {
         return forward
             .into_iter()
@@ -53,9 +176,7 @@ pub fn match_features(source: &[Fpfh], target: &[Fpfh], mutual: bool) -> Vec<Cor
             .map(|(source, target)| Correspondence { source, target })
             .collect();
     }
-    let Ok(source_tree) = FeatureTree::new_from_slice(source) else {
-        return Vec::new();
-    };
+    let source_index = FeatureIndex::build(source);
     let all: Vec<Correspondence> = forward
         .into_iter()
         .enumerate()
@@ -64,7 +185,7 @@ pub fn match_features(source: &[Fpfh], target: &[Fpfh], mutual: bool) -> Vec<Cor
     let mutual: Vec<Correspondence> = all
         .par_iter()
         .copied()
-        .filter(|c| nearest_in(&source_tree, &target[c.target]) == c.source)
+        .filter(|c| source_index.nearest(&target[c.target]) == Some(c.source))
         .collect();
     if (mutual.len() as f64) < MUTUAL_MIN_FRACTION * source.len() as f64 {
         tracing::debug!(

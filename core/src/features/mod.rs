@@ -7,7 +7,7 @@
 mod correspondences;
 pub(crate) mod fpfh;
 
-pub use correspondences::{Correspondence, MUTUAL_MIN_FRACTION, match_features};
+pub use correspondences::{Correspondence, FeatureIndex, MUTUAL_MIN_FRACTION, match_features};
 pub use fpfh::{FPFH_BINS, Fpfh, FpfhParams, compute_fpfh, pair_features};
 
 #[cfg(test)]

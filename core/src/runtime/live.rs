@@ -105,6 +105,13 @@ struct Shared {
     status: Mutex<String>,
 }
 
+/// The embedded demo's nodes (their liveliness names), in the order they open; with `ros2`, the
+/// simulated robot speaks ROS 2 and a `ros2` link node joins.
+pub fn demo_node_names(ros2: bool) -> &'static [&'static str] {
+    const NAMES: [&str; 6] = ["sim", "sensor", "haptic", "perceive", "authority", "ros2"];
+    if ros2 { &NAMES } else { &NAMES[..5] }
+}
+
 /// Runs `config` with every node on zenoh until the tasks are done or the duration passes.
 pub fn run_zenoh(
     setup: &DemoSetup,
@@ -112,10 +119,7 @@ pub fn run_zenoh(
     mut estimator: Box<dyn PoseEstimator>,
     options: &LiveOptions,
 ) -> Result<DemoSummary, String> {
-    let mut names = vec!["sim", "sensor", "haptic", "perceive", "authority"];
-    if options.ros2.is_some() {
-        names.push("ros2");
-    }
+    let names = demo_node_names(options.ros2.is_some());
     let ports = names
         .iter()
         .map(|_| free_loopback_port())

@@ -32,7 +32,7 @@ mod workers;
 
 pub use crate::ros2::link::Ros2LinkStats;
 pub use counted::{Counted, Counters};
-pub use live::{DEMO_ROBOT, LiveOptions, free_loopback_port, run_zenoh};
+pub use live::{DEMO_ROBOT, LiveOptions, demo_node_names, free_loopback_port, run_zenoh};
 pub use lockstep::{TICK_NS, run_lockstep};
 pub use loops::{
     AuthorityFigures, AuthorityHooks, FrameTruth, LoopContext, authority_loop, haptic_loop,
