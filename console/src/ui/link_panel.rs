@@ -97,10 +97,10 @@ pub fn show(ui: &mut egui::Ui, model: &ConsoleModel, now_ns: i64, ingest_dropped
         .color(theme::MUTED),
     );
     egui::Grid::new("link_topics")
-        .num_columns(6)
+        .num_columns(5)
         .striped(true)
         .show(ui, |ui| {
-            for h in ["topic", "Hz", "age", "ms", "max", "refused"] {
+            for h in ["topic", "Hz", "age", "ms / max", "refused"] {
                 ui.label(RichText::new(h).strong());
             }
             ui.end_row();
@@ -132,8 +132,11 @@ pub fn show(ui: &mut egui::Ui, model: &ConsoleModel, now_ns: i64, ingest_dropped
                     }))
                     .color(color),
                 );
-                ui.label(t.last_latency_ms.map_or("–".into(), |l| format!("{l:.1}")));
-                ui.label(format!("{:.1}", t.max_latency_ms));
+                ui.label(format!(
+                    "{} / {:.1}",
+                    t.last_latency_ms.map_or("–".into(), |l| format!("{l:.1}")),
+                    t.max_latency_ms
+                ));
                 let refused = t.rejected_total();
                 if refused > 0 {
                     let causes: Vec<String> =
