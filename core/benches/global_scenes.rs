@@ -8,7 +8,9 @@
 //! sees; the frame's pose inside it is unknown), voxel-downsampled with the mesh's normals and
 //! FPFH, as the target (world frame): the twin is prepared once, as the product does. The timed work per frame is
 //! what runs per frame: the source's down-sampling, normals and FPFH, matching, the global
-//! method and ICP. Voxels alternate 3 and 5 cm. Spirit runs in a one- and a two-thread pool;
+//! method and ICP. Voxels alternate 3 and 5 cm. RANSAC runs once per seed (`--seeds 5`): on
+//! scenes where a few in a thousand feature matches are right, one run's success is a draw, and
+//! a success rate is what compares. Spirit runs in a one- and a two-thread pool;
 //! writes every case (raw source, prepared target with normals, truth) as PLY + text and
 //! spirit's figures as `global.json` in DIR.
 
@@ -150,8 +152,9 @@ fn export(dir: &Path, cases: &[Case]) {
 }
 
 /// One frame's work: the source prepared, then matching, the global method and ICP.
-fn register_frame(c: &Case, method: Method) -> (f64, Option<PipelineOutput>) {
-    let params = PipelineParams::for_voxel(c.voxel_m);
+fn register_frame(c: &Case, method: Method, seed: u64) -> (f64, Option<PipelineOutput>) {
+    let mut params = PipelineParams::for_voxel(c.voxel_m);
+    params.ransac.seed = seed;
     let t = Instant::now();
     let mut timings = StageTimings::default();
     let out = PreparedCloud::prepare(
@@ -199,6 +202,12 @@ fn main() {
         .and_then(|i| args.get(i + 1))
         .and_then(|v| v.parse().ok())
         .unwrap_or(3);
+    let seeds: u64 = args
+        .iter()
+        .position(|a| a == "--seeds")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(5);
     let dir = args
         .iter()
         .find(|a| !a.starts_with("--") && a.parse::<usize>().is_err())
@@ -206,7 +215,8 @@ fn main() {
     let cases = cases(n);
     export(&dir, &cases);
     let mut rows = Vec::new();
-    let mut successes = [0usize; 2];
+    // Per method: successful runs at 1 thread, and runs.
+    let mut successes = [(0usize, 0usize); 2];
     for (k, c) in cases.iter().enumerate() {
         let mut row = serde_json::json!({
             "case": k,
@@ -258,11 +268,35 @@ fn main() {
                     .num_threads(threads)
                     .build()
                     .expect("pool");
-                // Seeded: every repetition gives the same pose; the time is their median.
-                let runs: Vec<(f64, Option<PipelineOutput>)> =
-                    pool.install(|| (0..reps).map(|_| register_frame(c, method)).collect());
+                // RANSAC's success depends on its draws: one run per seed (after a warm-up),
+                // success counted over them. FGR is deterministic: repetitions of one. The time
+                // is the median of the runs.
+                let seeded: Vec<u64> = if method == Method::RansacIcp {
+                    (0..seeds).collect()
+                } else {
+                    vec![0; reps]
+                };
+                let runs: Vec<(f64, Option<PipelineOutput>)> = pool.install(|| {
+                    register_frame(c, method, 0);
+                    seeded
+                        .iter()
+                        .map(|&seed| register_frame(c, method, seed))
+                        .collect()
+                });
                 let ms = quantile(&runs.iter().map(|r| r.0).collect::<Vec<_>>(), 0.5);
                 row[format!("{key}_ms_{threads}")] = ms.into();
+                let ok = |o: &PipelineOutput| {
+                    rotation_angle_between(&o.result.target_from_source, &c.truth).to_degrees()
+                        < SUCCESS_DEG
+                        && translation_between(&o.result.target_from_source, &c.truth) < SUCCESS_M
+                };
+                let good = runs.iter().filter(|r| r.1.as_ref().is_some_and(ok)).count();
+                row[format!("{key}_successes_{threads}")] = good.into();
+                row[format!("{key}_runs_{threads}")] = runs.len().into();
+                if threads == 1 {
+                    successes[m].0 += good;
+                    successes[m].1 += runs.len();
+                }
                 let Some(o) = runs.into_iter().find_map(|r| r.1) else {
                     row[format!("{key}_rot_err_deg")] = f64::NAN.into();
                     row[format!("{key}_trans_err_m")] = f64::NAN.into();
@@ -276,13 +310,10 @@ fn main() {
                 row["source_points"] = o.source_points.into();
                 row[format!("{key}_correspondences")] = o.correspondences.into();
                 row[format!("{key}_stages_ms")] = serde_json::to_value(o.timings).expect("timings");
-                if threads == 1 && rot < SUCCESS_DEG && tr < SUCCESS_M {
-                    successes[m] += 1;
-                }
             }
         }
         println!(
-            "{:<22} src {:>6} → {:>5} tgt {:>6} (prep {:>6.0} ms)  ransac+icp {:>6.1}/{:>6.1} ms {:>7.2}° {:>6.3} m   fgr+icp {:>6.1}/{:>6.1} ms {:>7.2}° {:>6.3} m",
+            "{:<22} src {:>6} → {:>5} tgt {:>6} (prep {:>6.0} ms)  ransac+icp {:>6.1}/{:>6.1} ms {}/{} ok, seed 0 {:>7.2}° {:>6.3} m   fgr+icp {:>6.1}/{:>6.1} ms {:>7.2}° {:>6.3} m",
             c.name,
             c.source.len(),
             row["source_points"],
@@ -290,6 +321,8 @@ fn main() {
             c.target_prepare_ms,
             row["ransac_icp_ms_1"].as_f64().unwrap_or(f64::NAN),
             row["ransac_icp_ms_2"].as_f64().unwrap_or(f64::NAN),
+            row["ransac_icp_successes_1"],
+            row["ransac_icp_runs_1"],
             row["ransac_icp_rot_err_deg"].as_f64().unwrap_or(f64::NAN),
             row["ransac_icp_trans_err_m"].as_f64().unwrap_or(f64::NAN),
             row["fgr_icp_ms_1"].as_f64().unwrap_or(f64::NAN),
@@ -300,8 +333,8 @@ fn main() {
         rows.push(row);
     }
     println!(
-        "success ({SUCCESS_DEG}°, {SUCCESS_M} m): ransac+icp {}/{n}, fgr+icp {}/{n}",
-        successes[0], successes[1]
+        "success ({SUCCESS_DEG}°, {SUCCESS_M} m, 1 thread): ransac+icp {}/{} runs ({seeds} seeds × {n} cases), fgr+icp {}/{}",
+        successes[0].0, successes[0].1, successes[1].0, successes[1].1
     );
     std::fs::write(
         dir.join("global.json"),

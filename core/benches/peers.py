@@ -164,10 +164,18 @@ def o3d_global_worker(d, mutual):
                                         reg.TransformationEstimationPointToPlane(),
                                         reg.ICPConvergenceCriteria(1e-6, 1e-6, 30))
 
-        o3d.utility.random.seed(k)
-        ms, res = timed(run, reps=int(os.environ.get("PEERS_REPS", "3")))
-        rows.append({"case": k, "ms": ms, "rot": rot_err_deg(res.transformation, truth),
-                     "trans": float(np.linalg.norm(res.transformation[:3, 3] - truth[:3, 3]))})
+        # One run per seed after a warm-up (RANSAC's success is a draw), as spirit's bench.
+        run()
+        times, results = [], []
+        for seed in range(int(os.environ.get("PEERS_SEEDS", "5"))):
+            o3d.utility.random.seed(1000 * k + seed)
+            t = time.perf_counter()
+            res = run()
+            times.append((time.perf_counter() - t) * 1e3)
+            results.append((rot_err_deg(res.transformation, truth),
+                            float(np.linalg.norm(res.transformation[:3, 3] - truth[:3, 3]))))
+        rows.append({"case": k, "ms": float(np.median(times)), "rot": results[0][0], "trans": results[0][1],
+                     "successes": sum(ok(r, t) for r, t in results), "runs": len(results)})
         print(json.dumps(rows[-1]), file=sys.stderr)
     print(json.dumps(rows))
 
@@ -191,21 +199,27 @@ def global_scenes(d):
     for k in ks:
         s = spirit[k]
         line = (f"{s['name']:<22}{s['raw_source_points']:>8}{s['target_points']:>8}  "
-                f"{s['ransac_icp_ms_1']:>7.0f} {s['ransac_icp_ms_2']:>6.0f} {s['ransac_icp_rot_err_deg']:>6.2f}° "
-                f"{s['ransac_icp_trans_err_m']:>6.3f} m")
+                f"{s['ransac_icp_ms_1']:>7.0f} {s['ransac_icp_ms_2']:>6.0f} ms "
+                f"{s['ransac_icp_successes_1']}/{s['ransac_icp_runs_1']} ok")
         for p in peers:
             o = peers[p][k]
-            line += f"  {o['ms']:>8.0f} ms {o['rot']:>6.2f}° {o['trans']:>6.3f} m"
+            line += f"  {o['ms']:>8.0f} ms {o['successes']}/{o['runs']} ok"
         print(line)
     for t in (1, 2):
         sp = np.array([spirit[k][f"ransac_icp_ms_{t}"] for k in ks])
-        good = sum(ok(spirit[k]["ransac_icp_rot_err_deg"], spirit[k]["ransac_icp_trans_err_m"]) for k in ks)
-        line = f"{t} thread{'s' if t > 1 else ' '}: spirit ransac+icp {good}/{len(ks)}, {sp.mean():.0f} ms/frame"
+        good = sum(spirit[k][f"ransac_icp_successes_{t}"] for k in ks)
+        runs = sum(spirit[k][f"ransac_icp_runs_{t}"] for k in ks)
+        solved = sum(spirit[k][f"ransac_icp_successes_{t}"] > 0 for k in ks)
+        line = (f"{t} thread{'s' if t > 1 else ' '}: spirit ransac+icp {good}/{runs} runs ({solved} cases ever), "
+                f"{sp.mean():.0f} ms/frame")
         for p in peers:
             if p.endswith(f"_{t}"):
                 o = np.array([peers[p][k]["ms"] for k in ks])
-                g = sum(ok(peers[p][k]["rot"], peers[p][k]["trans"]) for k in ks)
-                line += f"; {p} {g}/{len(ks)}, {o.mean():.0f} ms/frame (spirit/peer {sp.sum() / o.sum():.3f})"
+                g = sum(peers[p][k]["successes"] for k in ks)
+                r = sum(peers[p][k]["runs"] for k in ks)
+                sv = sum(peers[p][k]["successes"] > 0 for k in ks)
+                line += (f"; {p} {g}/{r} runs ({sv} cases ever), {o.mean():.0f} ms/frame "
+                         f"(spirit/peer {sp.sum() / o.sum():.3f})")
         print(line)
 
 

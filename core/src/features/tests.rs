@@ -195,3 +195,46 @@ fn fpfh_is_the_same_with_and_without_kept_neighbour_lists() {
     let searched = fpfh::compute_fpfh_keeping(&cloud, &index, params, 0).expect("normals");
     assert_eq!(kept, searched);
 }
+
+#[test]
+fn feature_index_finds_the_brute_force_nearest() {
+    // Histogram-like descriptors of low intrinsic dimension (mixtures of three shapes) plus
+    // noise, as FPFH is, and queries near and far from them: the sweep must stay exact.
+    let mut rng = ChaCha8Rng::seed_from_u64(33);
+    let shapes: Vec<Fpfh> = (0..3)
+        .map(|s| std::array::from_fn(|k| (((k + 7 * s) % 11) as f32 * 9.0).max(1.0)))
+        .collect();
+    let descriptor = |rng: &mut ChaCha8Rng, noise: f32| -> Fpfh {
+        let w: [f32; 3] = std::array::from_fn(|_| rng.random::<f32>());
+        std::array::from_fn(|k| {
+            (0..3).map(|s| w[s] * shapes[s][k]).sum::<f32>() + noise * rng.random::<f32>()
+        })
+    };
+    let target: Vec<Fpfh> = (0..3000).map(|_| descriptor(&mut rng, 2.0)).collect();
+    let index = FeatureIndex::build(&target);
+    let d = |f: &Fpfh, g: &Fpfh| f.iter().zip(g).map(|(a, b)| (a - b) * (a - b)).sum::<f32>();
+    for q in 0..300 {
+        let query = descriptor(&mut rng, if q % 3 == 0 { 40.0 } else { 2.0 });
+        let found = index.nearest(&query).expect("non-empty");
+        let brute = brute_nearest(&target, &query);
+        let (df, db) = (d(&query, &target[found]), d(&query, &target[brute]));
+        assert!(
+            (df - db).abs() <= 1e-4 * db.max(1.0),
+            "query {q}: found {found} at {df}, nearest is {brute} at {db}"
+        );
+    }
+    // A descriptor of the target finds itself; an empty index finds nothing.
+    assert_eq!(index.nearest(&target[1234]), Some(1234));
+    assert_eq!(FeatureIndex::build(&[]).nearest(&target[0]), None);
+    // One descriptor, or all equal: that one.
+    assert_eq!(
+        FeatureIndex::build(&target[..1]).nearest(&target[9]),
+        Some(0)
+    );
+    let same = vec![target[5]; 40];
+    assert!(
+        FeatureIndex::build(&same)
+            .nearest(&target[9])
+            .is_some_and(|i| i < 40)
+    );
+}
