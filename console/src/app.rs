@@ -280,7 +280,10 @@ impl ConsoleApp {
                 if poll_due {
                     self.last_alive_poll = Some(now);
                     let alive = link.alive();
-                    lock(&self.model).set_alive(alive, wall_clock_ns());
+                    let robots = link.robots();
+                    let mut model = lock(&self.model);
+                    model.set_alive(alive, wall_clock_ns());
+                    model.set_robots(robots, wall_clock_ns());
                 }
                 if let Some(d) = demo.as_mut()
                     && !d.is_running()
@@ -494,6 +497,26 @@ impl ConsoleApp {
                 ui.label(role);
                 ui.label(format!("robot {}", model.robot));
                 ui.label(egui::RichText::new(source_label).color(theme::MUTED));
+                // Which estimator the robot runs (the estimate's method: ransac+icp, rt+gp, …).
+                if let Some(e) = &model.scene.estimate {
+                    ui.label(
+                        egui::RichText::new(format!("estimator {}", e.method)).color(theme::MUTED),
+                    );
+                }
+                // Every robot this identity hears of on the network, with its alive nodes:
+                // watching another one is a `--robot NAME` away (switching in place is not built).
+                let others: Vec<String> = model
+                    .robots
+                    .iter()
+                    .filter(|(r, _)| **r != model.robot)
+                    .map(|(r, nodes)| format!("{r} ({} nodes)", nodes.len()))
+                    .collect();
+                if !others.is_empty() {
+                    ui.label(
+                        egui::RichText::new(format!("also on the network: {}", others.join(", ")))
+                            .color(theme::MUTED),
+                    );
+                }
                 if let Feed::Live { link, .. } = &self.feed {
                     ui.separator();
                     recording_panel::show(ui, link.recording_path(), &mut commands);

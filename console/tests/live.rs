@@ -8,10 +8,11 @@ mod support;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use spirit_console::model::ConsoleModel;
+use spirit_console::model::{ConsoleModel, NodeState, TopicState};
 use spirit_console::source::{DemoOptions, EmbeddedDemo, LiveLink, ReplayPlayer, Role, lock};
 use spirit_core::authority::PedalRequest;
-use spirit_core::net::NetArgs;
+use spirit_core::net::{NetArgs, wall_clock_ns};
+use spirit_core::runtime::demo_node_names;
 use spirit_core::sim::Scenario;
 
 fn wait_until(what: &str, timeout: Duration, mut ok: impl FnMut() -> bool) {
@@ -52,6 +53,45 @@ fn operator_and_supervisor_consoles_on_the_embedded_demo() {
             .iter()
             .all(|n| alive.contains(*n))
     });
+    // The robots on the network as a supervisor hears them: this one, with its nodes.
+    let robots = supervisor.robots();
+    assert!(
+        robots.get("demo").is_some_and(|n| n.contains("perceive")),
+        "{robots:?}"
+    );
+    // Link health from what the deployment declares (the demo's nodes): all up, and every topic
+    // the demo publishes live by its own rhythm.
+    {
+        let mut m = lock(&op_model);
+        m.link.deployment.nodes = demo_node_names(false)
+            .iter()
+            .map(|n| (*n).to_string())
+            .collect();
+        m.set_alive(operator.alive(), wall_clock_ns());
+        let nodes = m.link.nodes();
+        assert!(
+            demo_node_names(false)
+                .iter()
+                .all(|n| nodes.get(n) == Some(&NodeState::Up)),
+            "{nodes:?}"
+        );
+    }
+    wait_until(
+        "the demo's topics live by their own rhythm",
+        timeout,
+        || {
+            let m = lock(&op_model);
+            let now = wall_clock_ns();
+            [
+                "sensor/points",
+                "robot/state",
+                "perception/estimate",
+                "authority/state",
+            ]
+            .iter()
+            .all(|t| m.link.topic_state(t, now) == Some(TopicState::Live))
+        },
+    );
 
     let dir = std::env::temp_dir().join(format!("spirit-console-live-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");

@@ -135,6 +135,45 @@ fn liveliness_shows_who_is_alive_and_who_left() {
 }
 
 #[test]
+fn a_watcher_sees_every_robot_on_the_network_and_robots_that_go() {
+    // Two robots' nodes on one loopback network and a watcher of a third name: it hears both
+    // robots' liveliness (what a supervisor console lists), not only its own robot's.
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let r1 = Node::open(
+        &NetArgs::loopback(Some(endpoint.clone()), None),
+        "r1",
+        "sim",
+    )
+    .expect("listener opens");
+    let r2 = Node::open(
+        &NetArgs::loopback(None, Some(endpoint.clone())),
+        "r2",
+        "perceive",
+    )
+    .expect("connects");
+    let watcher =
+        Node::open(&NetArgs::loopback(None, Some(endpoint)), "demo", "console").expect("connects");
+    let robots = watcher.alive_robots().expect("subscribes");
+    let seen = wait_for(Duration::from_secs(10), || {
+        let map = robots.snapshot();
+        (map.contains_key("r1") && map.contains_key("r2")).then_some(map)
+    })
+    .expect("both robots show up");
+    assert!(seen["r1"].contains("sim") && seen["r2"].contains("perceive"));
+    assert!(
+        seen["demo"].contains("console"),
+        "the watcher's own robot too"
+    );
+    drop(r2);
+    wait_for(Duration::from_secs(10), || {
+        (!robots.snapshot().contains_key("r2")).then_some(())
+    })
+    .expect("a robot whose last node closed is gone");
+    assert!(robots.snapshot().contains_key("r1"));
+    drop(r1);
+}
+
+#[test]
 fn topics_follow_design_section_4() {
     assert_eq!(Topic::CmdPedal.key("r1"), "spirit/r1/cmd/pedal");
     assert!(Topic::CmdWrench.is_reliable() && Topic::AuthorityEvents.is_reliable());

@@ -5,6 +5,8 @@
 
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
 
+use spirit_core::msg::Topic;
+
 /// Counters of one topic.
 #[derive(Debug, Clone, Default)]
 pub struct TopicHealth {
@@ -96,14 +98,18 @@ impl TopicHealth {
     }
 
     /// The topic's state at `now_ns`, by its own rhythm — late once its newest message is older
-    /// than [`LATE_INTERVALS`] typical intervals plus [`LATE_GRACE_NS`] — and, when the
-    /// deployment names one, by a minimum rate over the last second.
-    pub fn state(&self, now_ns: i64, min_hz: Option<f64>) -> TopicState {
+    /// than [`LATE_INTERVALS`] typical intervals plus [`LATE_GRACE_NS`] (only for a `periodic`
+    /// topic: an event stream's silence is not a fault) — and, when the deployment names one,
+    /// by a minimum rate over the last second.
+    pub fn state(&self, now_ns: i64, periodic: bool, min_hz: Option<f64>) -> TopicState {
         let Some(last) = self.last_received_ns else {
             return TopicState::Once;
         };
         let age_ns = now_ns.saturating_sub(last);
-        if let Some(interval_ns) = self.typical_interval_ns() {
+        if !periodic && min_hz.is_none() {
+            return TopicState::Live;
+        }
+        if let Some(interval_ns) = self.typical_interval_ns().filter(|_| periodic) {
             if age_ns > LATE_INTERVALS.saturating_mul(interval_ns) + LATE_GRACE_NS {
                 return TopicState::Late {
                     age_ns,
@@ -283,10 +289,15 @@ impl LinkHealth {
         out
     }
 
-    /// A topic's state at `now_ns` (its own rhythm and the deployment's minimum rate).
+    /// A topic's state at `now_ns` (its own rhythm and the deployment's minimum rate). spirit's
+    /// event topics ([`Topic::is_periodic`]) are not judged by rhythm; a topic spirit does not
+    /// know (a ROS 2 robot's) is.
     pub fn topic_state(&self, topic: &str, now_ns: i64) -> Option<TopicState> {
         let min_hz = self.deployment.topics.get(topic).copied();
-        self.topics.get(topic).map(|t| t.state(now_ns, min_hz))
+        let periodic = Topic::from_suffix(topic).is_none_or(Topic::is_periodic);
+        self.topics
+            .get(topic)
+            .map(|t| t.state(now_ns, periodic, min_hz))
     }
 
     /// Topics the deployment names that never arrived.
@@ -386,11 +397,27 @@ mod tests {
             Some(TopicState::Live)
         );
         // One message: nothing to judge by.
-        l.accept("task/mode", 0, None);
+        l.accept("camera/depth", 0, None);
         assert_eq!(
-            l.topic_state("task/mode", 10_000_000_000),
+            l.topic_state("camera/depth", 10_000_000_000),
             Some(TopicState::Once)
         );
+        // Events come when something happens: a quiet minute after a burst is not late.
+        for i in 0..10 {
+            l.accept("authority/events", i * 1_000_000, None);
+        }
+        assert_eq!(
+            l.topic_state("authority/events", 60_000_000_000),
+            Some(TopicState::Live)
+        );
+        // A topic spirit does not know (a ROS 2 robot's) is judged by its rhythm.
+        for i in 0..10 {
+            l.accept("ros/odom", i * 20_000_000, None);
+        }
+        assert!(matches!(
+            l.topic_state("ros/odom", 2_000_000_000),
+            Some(TopicState::Late { .. })
+        ));
     }
 
     #[test]

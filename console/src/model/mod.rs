@@ -100,6 +100,8 @@ pub struct ConsoleModel {
     pub pending_cues: std::collections::VecDeque<f64>,
     /// Guidance switches and flicker, from the authority events.
     pub switches: GuidanceSwitches,
+    /// Robots with nodes alive on the network, and their nodes (live links; empty in replays).
+    pub robots: BTreeMap<String, BTreeSet<String>>,
 }
 
 impl ConsoleModel {
@@ -117,6 +119,7 @@ impl ConsoleModel {
             latest_ns: None,
             pending_cues: std::collections::VecDeque::new(),
             switches: GuidanceSwitches::default(),
+            robots: BTreeMap::new(),
         }
     }
 
@@ -144,6 +147,30 @@ impl ConsoleModel {
 
     fn clear_notice(&mut self, area: &str) {
         self.notices.remove(area);
+    }
+
+    /// Updates the robots seen on the network (robot → its alive nodes); a robot that appears
+    /// or whose last node goes is an event.
+    pub fn set_robots(&mut self, robots: BTreeMap<String, BTreeSet<String>>, now_ns: i64) {
+        for r in robots.keys().filter(|r| !self.robots.contains_key(*r)) {
+            if *r != self.robot {
+                self.events.push(
+                    now_ns,
+                    EventKind::Link,
+                    format!("robot {r} is on the network"),
+                );
+            }
+        }
+        for r in self.robots.keys().filter(|r| !robots.contains_key(*r)) {
+            if *r != self.robot {
+                self.events.push(
+                    now_ns,
+                    EventKind::Link,
+                    format!("robot {r} left the network"),
+                );
+            }
+        }
+        self.robots = robots;
     }
 
     /// Updates the alive node set (from zenoh liveliness); joins and departures are events.

@@ -17,7 +17,7 @@ use spirit_core::msg::Topic;
 use spirit_core::msg::convert::pedal_to_wire;
 use spirit_core::msg::v1;
 use spirit_core::net::wall_clock_ns;
-use spirit_core::net::{AliveNodes, NetArgs, Node, RawSubscriber, TypedPublisher};
+use spirit_core::net::{AliveNodes, AliveRobots, NetArgs, Node, RawSubscriber, TypedPublisher};
 use spirit_core::record::RecorderOptions;
 use spirit_core::ros2::link::Ros2Config;
 use spirit_core::runtime::{RecorderNode, Ros2Link};
@@ -52,6 +52,7 @@ pub struct LiveLink {
     node: Node,
     _subscriber: RawSubscriber,
     alive: AliveNodes,
+    robots: AliveRobots,
     pedal: Option<TypedPublisher<v1::Pedal>>,
     recorder: Option<RecorderNode>,
     recording_path: Option<PathBuf>,
@@ -125,6 +126,9 @@ impl LiveLink {
         let alive = node
             .alive_nodes()
             .map_err(|e| format!("zenoh liveliness: {e}"))?;
+        let robots = node
+            .alive_robots()
+            .map_err(|e| format!("zenoh liveliness: {e}"))?;
         let pedal = match role {
             Role::Operator => Some(
                 node.publisher::<v1::Pedal>(Topic::CmdPedal)
@@ -144,6 +148,7 @@ impl LiveLink {
             node,
             _subscriber: subscriber,
             alive,
+            robots,
             pedal,
             recorder: None,
             recording_path: None,
@@ -205,6 +210,12 @@ impl LiveLink {
     /// Nodes alive now.
     pub fn alive(&self) -> std::collections::BTreeSet<String> {
         self.alive.names().into_iter().collect()
+    }
+
+    /// The robots with nodes alive on this network, and their nodes (what the ACL lets this
+    /// identity hear).
+    pub fn robots(&self) -> std::collections::BTreeMap<String, std::collections::BTreeSet<String>> {
+        self.robots.snapshot()
     }
 
     /// Publishes the pedal; a supervisor link refuses (and the router's ACL would too).

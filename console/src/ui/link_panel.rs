@@ -91,7 +91,7 @@ pub fn show(ui: &mut egui::Ui, model: &ConsoleModel, now_ns: i64, ingest_dropped
     ui.label(
         RichText::new(
             "rate (Hz); age of the newest message, red when late for the topic's own rhythm \
-             (or under the deployment's rate); latency stamp to receipt (ms): last, max over 1 s",
+             (or under the deployment's rate); latency stamp to receipt (ms): last/max over 1 s",
         )
         .small()
         .color(theme::MUTED),
@@ -100,19 +100,22 @@ pub fn show(ui: &mut egui::Ui, model: &ConsoleModel, now_ns: i64, ingest_dropped
         .num_columns(5)
         .striped(true)
         .show(ui, |ui| {
-            for h in ["topic", "Hz", "age", "ms / max", "refused"] {
+            for h in ["topic", "Hz", "age", "ms", "refused"] {
                 ui.label(RichText::new(h).strong());
             }
             ui.end_row();
             for (topic, t) in &model.link.topics {
                 ui.label(topic);
                 let rate = t.rate_hz(now_ns);
+                // A replay's clock is its log time: ages and rhythm mean nothing against it. A
+                // sample stamped a hair after this frame's clock is 0 ms old, not negative.
                 let age_s = t
                     .last_received_ns
-                    .map(|r| now_ns.saturating_sub(r) as f64 * 1e-9);
-                // A replay's clock is its log time: ages mean nothing against the wall.
-                let state =
-                    live.then(|| t.state(now_ns, model.link.deployment.topics.get(topic).copied()));
+                    .filter(|_| live)
+                    .map(|r| now_ns.saturating_sub(r).max(0) as f64 * 1e-9);
+                let state = live
+                    .then(|| model.link.topic_state(topic, now_ns))
+                    .flatten();
                 let color = match state {
                     Some(s) if !s.is_healthy() => theme::ALARM,
                     _ => ui.visuals().text_color(),
@@ -133,7 +136,7 @@ pub fn show(ui: &mut egui::Ui, model: &ConsoleModel, now_ns: i64, ingest_dropped
                     .color(color),
                 );
                 ui.label(format!(
-                    "{} / {:.1}",
+                    "{}/{:.1}",
                     t.last_latency_ms.map_or("–".into(), |l| format!("{l:.1}")),
                     t.max_latency_ms
                 ));

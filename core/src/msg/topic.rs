@@ -97,6 +97,12 @@ impl Topic {
         format!("spirit/{robot}/{}", self.suffix())
     }
 
+    /// Published at a steady rate (state streams, commands re-sent, camera), so a silence longer
+    /// than its rhythm means something; events and task changes come when something happens.
+    pub fn is_periodic(self) -> bool {
+        !matches!(self, Self::AuthorityEvents | Self::TaskMode)
+    }
+
     /// Events and commands must not be lost (block under congestion); state streams keep only
     /// the latest value (drop under congestion: a newer one follows).
     pub fn is_reliable(self) -> bool {

@@ -1,6 +1,6 @@
 //! [`Node`], [`TypedPublisher`], [`Latest`], [`AliveNodes`].
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::marker::PhantomData;
 use std::sync::{Arc, Mutex, PoisonError};
 
@@ -219,6 +219,44 @@ impl Node {
         })
     }
 
+    /// Tracks which robots have nodes alive on this network (`spirit/*/alive/**`), and which
+    /// nodes: what a supervisor may watch. The router's ACL decides which robots an identity
+    /// hears about (a supervisor every one, a robot's identities their own).
+    pub fn alive_robots(&self) -> Result<AliveRobots, NetError> {
+        let robots = Arc::new(Mutex::new(BTreeMap::<String, BTreeSet<String>>::new()));
+        let sink = Arc::clone(&robots);
+        let subscriber = self
+            .session
+            .liveliness()
+            .declare_subscriber("spirit/*/alive/**")
+            .history(true)
+            .callback(move |sample: Sample| {
+                let key = sample.key_expr().as_str();
+                let Some((robot, node)) = key
+                    .strip_prefix("spirit/")
+                    .and_then(|rest| rest.split_once("/alive/"))
+                else {
+                    return;
+                };
+                let mut map = sink.lock().unwrap_or_else(PoisonError::into_inner);
+                if sample.kind() == SampleKind::Put {
+                    map.entry(robot.to_string())
+                        .or_default()
+                        .insert(node.to_string());
+                } else if let Some(nodes) = map.get_mut(robot) {
+                    nodes.remove(node);
+                    if nodes.is_empty() {
+                        map.remove(robot);
+                    }
+                }
+            })
+            .wait()?;
+        Ok(AliveRobots {
+            robots,
+            _subscriber: subscriber,
+        })
+    }
+
     /// Tracks which nodes of this robot are alive.
     pub fn alive_nodes(&self) -> Result<AliveNodes, NetError> {
         let names = Arc::new(Mutex::new(BTreeSet::new()));
@@ -351,6 +389,22 @@ impl<M: Clone> Latest<M> {
 pub struct AliveNodes {
     names: Arc<Mutex<BTreeSet<String>>>,
     _subscriber: zenoh::pubsub::Subscriber<()>,
+}
+
+/// The robots with nodes alive, from [`Node::alive_robots`] (keeps its subscriber).
+pub struct AliveRobots {
+    robots: Arc<Mutex<BTreeMap<String, BTreeSet<String>>>>,
+    _subscriber: zenoh::pubsub::Subscriber<()>,
+}
+
+impl AliveRobots {
+    /// Each robot with at least one node alive, and its nodes, sorted.
+    pub fn snapshot(&self) -> BTreeMap<String, BTreeSet<String>> {
+        self.robots
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .clone()
+    }
 }
 
 impl AliveNodes {
