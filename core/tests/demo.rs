@@ -19,11 +19,17 @@ fn calibrated_setup() -> DemoSetup {
     let cal: BetaCalibration =
         serde_json::from_str(include_str!("../../assets/authority/beta.json"))
             .expect("calibration");
-    DemoSetup::new(
+    let mut setup = DemoSetup::new(
         DigitalTwin::mockup().expect("twin"),
         cal.betas().expect("β"),
     )
-    .expect("setup")
+    .expect("setup");
+    // These runs assert that no switch goes unexplained. A debug build on a 2-core CI machine
+    // shows a sensor frame 20 ms late about once a minute (twice in CI, 2026-12-23: a false
+    // `sensor_silent` at 0.5 s and at 9.7 s), so the watchdog gets 40 ms here; the 20 ms default
+    // is measured in release (BENCHMARKS.md, issue #19).
+    setup.control.authority.frame_tolerance_ns = Some(40_000_000);
+    setup
 }
 
 #[test]

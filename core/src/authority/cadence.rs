@@ -21,6 +21,11 @@ const INTERVALS: usize = 64;
 /// Intervals needed before the watchdog arms: until then only the staleness limit applies.
 const MIN_INTERVALS: usize = 4;
 
+/// Until this many intervals are kept the lateness seen so far says little (a sensor starting
+/// up, a process still warming its caches): the tolerance in force is half a period. Seen in CI:
+/// a frame 20 ms late half a second into a run, with 4 intervals learned.
+const WARM_INTERVALS: usize = 16;
+
 /// The default tolerance beyond one period (ns): what a frame may be late before it counts as
 /// missing.
 pub const DEFAULT_FRAME_TOLERANCE_NS: i64 = 20_000_000;
@@ -109,12 +114,15 @@ impl FrameCadence {
 
     /// The tolerance in force for a configured `base_ns` (ns): `base_ns`, or 1.5 × the largest
     /// lateness of the kept intervals (those under two periods: longer ones are gaps, not
-    /// lateness) capped at half a period, whichever is more. `base_ns` before the period is
-    /// known.
+    /// lateness) capped at half a period, whichever is more; half a period (at least `base_ns`)
+    /// while fewer than [`WARM_INTERVALS`] are kept. `base_ns` before the period is known.
     pub fn tolerance_ns(&self, base_ns: i64) -> i64 {
         let Some((period, late)) = self.learned else {
             return base_ns;
         };
+        if self.count < WARM_INTERVALS {
+            return base_ns.max(period / 2);
+        }
         base_ns.max((late.saturating_mul(3) / 2).min(period / 2))
     }
 
@@ -228,5 +236,23 @@ mod tests {
         }
         assert_eq!(c.period_ns(), Some(100 * MS));
         assert_eq!(c.tolerance_ns(20 * MS), 20 * MS);
+    }
+
+    /// Half a second into a run the lateness learned from four intervals says little: a frame
+    /// 40 ms late is not a dead sensor then; once 16 steady intervals are kept, the base holds.
+    #[test]
+    fn while_warming_up_the_tolerance_is_half_a_period() {
+        let mut c = FrameCadence::default();
+        for k in 0..6i64 {
+            c.observe(k * 100 * MS);
+        }
+        assert_eq!(c.tolerance_ns(20 * MS), 50 * MS);
+        assert!(c.silence(5 * 100 * MS + 140 * MS, 20 * MS).is_none());
+        assert!(c.silence(5 * 100 * MS + 151 * MS, 20 * MS).is_some());
+        for k in 6..18i64 {
+            c.observe(k * 100 * MS);
+        }
+        assert_eq!(c.tolerance_ns(20 * MS), 20 * MS);
+        assert!(c.silence(17 * 100 * MS + 121 * MS, 20 * MS).is_some());
     }
 }
