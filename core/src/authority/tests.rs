@@ -1073,17 +1073,18 @@ fn a_silent_sensor_is_caught_one_period_after_its_last_frame() {
         .expect("valid");
         let mut first_teleop = None;
         let mut back_on = None;
-        for now_ms in 0..3000i64 {
-            // Frames until 1000 ms (the last at 1000) and again from 1500 ms.
-            let frame_ms = if now_ms <= 1000 || now_ms >= 1500 {
+        for now_ms in 0..4000i64 {
+            // Frames until 2000 ms (the last at 2000; 20 intervals, past the warm-up) and again
+            // from 2500 ms.
+            let frame_ms = if now_ms <= 2000 || now_ms >= 2500 {
                 now_ms / 100 * 100
             } else {
-                1000
+                2000
             };
             // Each frame's estimate arrives 30 ms after it.
             let e_ms = (now_ms - 30).max(0) / 100 * 100;
-            let e_ms = if (1100..1500).contains(&e_ms) {
-                1000
+            let e_ms = if (2100..2500).contains(&e_ms) {
+                2000
             } else {
                 e_ms
             };
@@ -1098,10 +1099,10 @@ fn a_silent_sensor_is_caught_one_period_after_its_last_frame() {
                     newest_frame_ns: Some(frame_ms * MS),
                 })
                 .0;
-            if now_ms > 1000 && d.alpha == 1.0 && first_teleop.is_none() {
+            if now_ms > 2000 && d.alpha == 1.0 && first_teleop.is_none() {
                 first_teleop = Some((now_ms, d.reason.clone(), d.refused.clone()));
             }
-            if now_ms > 1500 && first_teleop.is_some() && d.alpha < 1.0 && back_on.is_none() {
+            if now_ms > 2500 && first_teleop.is_some() && d.alpha < 1.0 && back_on.is_none() {
                 back_on = Some(now_ms);
             }
         }
@@ -1111,7 +1112,7 @@ fn a_silent_sensor_is_caught_one_period_after_its_last_frame() {
     let (at, reason, _) = off.expect("guidance goes off");
     assert_eq!(
         at,
-        1000 + 100 + 20 + 1,
+        2000 + 100 + 20 + 1,
         "one period + tolerance after the last frame"
     );
     assert!(
@@ -1119,19 +1120,19 @@ fn a_silent_sensor_is_caught_one_period_after_its_last_frame() {
             if silent_ns == 121 * MS && period_ns == 100 * MS),
         "{reason:?}"
     );
-    // Back with the first estimate of a frame after the silence (1500 + 30 ms), not before.
-    assert_eq!(on, Some(1530));
+    // Back with the first estimate of a frame after the silence (2500 + 30 ms), not before.
+    assert_eq!(on, Some(2530));
     // The pedal cannot force guidance onto a silent sensor.
     let (off, _) = run(Some(20 * MS), PedalRequest::ForceAssist);
     let (at, _, refused) = off.expect("refused");
-    assert_eq!(at, 1121);
+    assert_eq!(at, 2121);
     assert!(
         matches!(refused, Some(Reason::SensorSilent { .. })),
         "{refused:?}"
     );
-    // Without the watchdog: the estimate of the 1000 ms frame goes stale 200 ms after it.
+    // Without the watchdog: the estimate of the 2000 ms frame goes stale 200 ms after it.
     let (off, _) = run(None, PedalRequest::None);
     let (at, reason, _) = off.expect("stale");
-    assert_eq!(at, 1201);
+    assert_eq!(at, 2201);
     assert!(matches!(reason, Reason::StaleEstimate { .. }), "{reason:?}");
 }
