@@ -50,6 +50,7 @@ pub mod net;
 pub mod perception;
 pub mod record;
 pub mod registration;
+pub mod report;
 pub mod ros2;
 pub mod runtime;
 pub mod seed;

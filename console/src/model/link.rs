@@ -34,13 +34,6 @@ pub struct TopicHealth {
 /// Intervals a topic's rhythm is learned from.
 pub const RHYTHM_INTERVALS: usize = 32;
 
-/// A topic is late once its newest message is older than this many of its typical intervals…
-pub const LATE_INTERVALS: i64 = 3;
-
-/// …plus this grace (ns): the console polls and draws at a few tens of Hz, and a 1 kHz topic is
-/// not late because one frame of the console's came between two of its messages.
-pub const LATE_GRACE_NS: i64 = 250_000_000;
-
 /// How a topic stands against its own rhythm (and a deployment's minimum rate).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum TopicState {
@@ -48,8 +41,8 @@ pub enum TopicState {
     Once,
     /// Arriving as it has been.
     Live,
-    /// Its newest message is `age_ns` old: more than [`LATE_INTERVALS`] typical intervals
-    /// (`interval_ns`) plus [`LATE_GRACE_NS`].
+    /// Its newest message is `age_ns` old: more than [`LATE_INTERVALS`](spirit_core::viewer::rhythm::LATE_INTERVALS) typical intervals
+    /// (`interval_ns`) plus [`LATE_GRACE_NS`](spirit_core::viewer::rhythm::LATE_GRACE_NS).
     Late {
         /// Age of the newest message (ns).
         age_ns: i64,
@@ -98,7 +91,7 @@ impl TopicHealth {
     }
 
     /// The topic's state at `now_ns`, by its own rhythm — late once its newest message is older
-    /// than [`LATE_INTERVALS`] typical intervals plus [`LATE_GRACE_NS`] (only for a `periodic`
+    /// than [`LATE_INTERVALS`](spirit_core::viewer::rhythm::LATE_INTERVALS) typical intervals plus [`LATE_GRACE_NS`](spirit_core::viewer::rhythm::LATE_GRACE_NS) (only for a `periodic`
     /// topic: an event stream's silence is not a fault) — and, when the deployment names one,
     /// by a minimum rate over the last second.
     pub fn state(&self, now_ns: i64, periodic: bool, min_hz: Option<f64>) -> TopicState {
@@ -110,7 +103,7 @@ impl TopicHealth {
             return TopicState::Live;
         }
         if let Some(interval_ns) = self.typical_interval_ns().filter(|_| periodic) {
-            if age_ns > LATE_INTERVALS.saturating_mul(interval_ns) + LATE_GRACE_NS {
+            if spirit_core::viewer::rhythm::is_late(age_ns, interval_ns) {
                 return TopicState::Late {
                     age_ns,
                     interval_ns,

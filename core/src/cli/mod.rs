@@ -15,6 +15,9 @@ mod record;
 mod recover;
 mod register;
 mod replay;
+mod report;
+mod report_html;
+mod report_plot;
 mod ros2;
 mod router;
 pub mod settings;
@@ -69,6 +72,9 @@ enum Command {
     Export(export::ExportArgs),
     /// Publish a recording back onto zenoh.
     Replay(replay::ReplayArgs),
+    /// A session report from recordings: one HTML page (α, tr Σ against β, detections, forces,
+    /// tasks, pedal, link gaps), `--json` for the figures.
+    Report(report::ReportArgs),
     /// Run the deployment zenoh router (user/password or mTLS identities, default-deny ACL).
     Router(router::RouterArgs),
     /// Make a deployment's CA, router and client certificates (mutual TLS).
@@ -115,6 +121,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Perceive(a) => node::run(node::Role::Perceive, &a),
         Command::Authority(a) => node::run(node::Role::Authority, &a),
         Command::Replay(a) => replay::run(&a),
+        Command::Report(a) => report::run(&a),
     }
 }
 

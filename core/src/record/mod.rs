@@ -4,8 +4,8 @@
 //!
 //! - [`Recorder`]: writes to any `Write + Seek` (a file in the CLI, memory in tests).
 //! - [`recover`]: reads a truncated recording's intact prefix and writes a valid file.
-//! - [`read_messages`]: every reader of recordings (recovery, replay, the console's timeline)
-//!   reads through it, with record lengths bounded.
+//! - [`read_records`] / [`read_messages`]: every reader of recordings (recovery, replay, the
+//!   console's timeline, `spirit report`) reads through them, with record lengths bounded.
 //!
 //! The recorder *node* (zenoh subscriptions) is `runtime::RecorderNode`.
 
@@ -14,7 +14,7 @@ mod recorder;
 mod recovery;
 mod ros2_export;
 
-pub use read::{MAX_RECORD_BYTES, read_messages};
+pub use read::{MAX_RECORD_BYTES, Recorded, read_messages, read_records};
 pub use recorder::{ChannelId, Recorder, RecorderOptions};
 pub use recovery::{RecoveryReport, recover};
 pub use ros2_export::{Ros2Bag, export_ros2};

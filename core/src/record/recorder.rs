@@ -174,6 +174,20 @@ impl<W: Write + Seek> Recorder<W> {
         self.maybe_flush(i64::try_from(log_time_ns).unwrap_or(i64::MAX))
     }
 
+    /// Writes a metadata record `name` (MCAP: outside any chunk; readers list it in the summary's
+    /// metadata index), e.g. `spirit.session`: what the session was, for `spirit report`.
+    pub fn write_metadata(
+        &mut self,
+        name: &str,
+        metadata: BTreeMap<String, String>,
+    ) -> Result<(), RecordError> {
+        self.writer.write_metadata(&mcap::records::Metadata {
+            name: name.to_string(),
+            metadata,
+        })?;
+        Ok(())
+    }
+
     /// Flushes if `flush_interval_ns` has passed since the last flush (or none happened yet).
     pub fn maybe_flush(&mut self, now_ns: i64) -> Result<(), RecordError> {
         let start = *self.last_flush_ns.get_or_insert(now_ns);

@@ -28,6 +28,7 @@ use crate::eval::{DemoSummary, Monitor, Quantiles, RunFigures, dead_sensor_bound
 use crate::net::{NetArgs, Node, wall_clock_ns};
 use crate::perception::PoseEstimator;
 use crate::record::RecorderOptions;
+use crate::report::{BOUNDS_METADATA, SESSION_METADATA, SessionBounds, SessionInfo};
 use crate::sim::FailureKind;
 use crate::sim::ScenarioConfig;
 
@@ -271,6 +272,19 @@ pub fn run_zenoh(
     let staleness_ns = control.params().authority.staleness_ns;
     let frame_tolerance_ns = control.params().authority.frame_tolerance_ns;
     let grace = period + 200_000_000;
+    // What `spirit report` needs to time detections: the truth about the failures.
+    if let Some((r, _)) = &recorder {
+        let info = SessionInfo {
+            robot: DEMO_ROBOT.into(),
+            start_ns,
+            scenario: config.scenario,
+            variant: config.variant,
+            seed: config.seed,
+            failure_windows: schedule.windows.clone(),
+            grace_ns: grace,
+        };
+        r.annotate(SESSION_METADATA, info.to_metadata());
+    }
     let world_from_partition = setup.world_from_partition;
     let (c, sh, sc) = (ctx.clone(), Arc::clone(&shared), Arc::clone(&schedule));
     let authority = spawn("authority")
@@ -333,20 +347,27 @@ pub fn run_zenoh(
     let (monitor, loop_figures) = authority.join().map_err(|_| joined("authority"))??;
     let end_ns = wall_clock_ns();
     let ros2 = ros_link.map(|(link, _node)| link.stop());
-    let recording = match recorder {
-        Some((r, _node)) => Some(r.stop().map_err(|e| format!("recording: {e}"))?),
-        None => None,
-    };
-    let figures = RunFigures {
-        recording,
-        detection_bound_ms: (period + TICK_NS) as f64 * 1e-6 + log.compute_max_ms(),
-        detection_bound_dead_sensor_ms: dead_sensor_bound_ms(
+    let bounds = SessionBounds {
+        noise_burst_ms: (period + TICK_NS) as f64 * 1e-6 + log.compute_max_ms(),
+        dead_sensor_ms: dead_sensor_bound_ms(
             staleness_ns,
             frame_tolerance_ns,
             period,
             log.capture_ms.iter().copied().fold(0.0, f64::max),
             TICK_NS,
         ),
+    };
+    let recording = match recorder {
+        Some((r, _node)) => {
+            r.annotate(BOUNDS_METADATA, bounds.to_metadata());
+            Some(r.stop().map_err(|e| format!("recording: {e}"))?)
+        }
+        None => None,
+    };
+    let figures = RunFigures {
+        recording,
+        detection_bound_ms: bounds.noise_burst_ms,
+        detection_bound_dead_sensor_ms: bounds.dead_sensor_ms,
         perception: Some(log.figures()),
         loop_jitter_us: Some(loop_figures.lateness_us.quantiles()),
         loop_timing: Some(loop_figures.loop_timing),

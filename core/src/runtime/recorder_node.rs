@@ -26,9 +26,17 @@ pub const RECORDER_QUEUE: usize = 8192;
 /// A running recording.
 pub struct RecorderNode {
     subscriber: Option<RawSubscriber>,
-    sender: Option<SyncSender<RawSample>>,
+    sender: Option<SyncSender<Entry>>,
     writer: Option<JoinHandle<Result<RecordingStats, RecordError>>>,
     dropped: Arc<AtomicU64>,
+}
+
+/// What the writer thread is given.
+enum Entry {
+    /// A sample from zenoh.
+    Sample(RawSample),
+    /// A metadata record: name, key/value pairs.
+    Metadata(String, BTreeMap<String, String>),
 }
 
 /// Why a recording could not start.
@@ -65,7 +73,7 @@ impl RecorderNode {
             cause: source,
         })?;
         let recorder = Recorder::new(BufWriter::new(file), options)?;
-        let (sender, receiver) = sync_channel::<RawSample>(RECORDER_QUEUE);
+        let (sender, receiver) = sync_channel::<Entry>(RECORDER_QUEUE);
         let dropped = Arc::new(AtomicU64::new(0));
         let callback_sender = Mutex::new(sender.clone());
         let callback_dropped = Arc::clone(&dropped);
@@ -73,7 +81,7 @@ impl RecorderNode {
             let s = callback_sender
                 .lock()
                 .unwrap_or_else(PoisonError::into_inner);
-            if let Err(TrySendError::Full(_)) = s.try_send(sample) {
+            if let Err(TrySendError::Full(_)) = s.try_send(Entry::Sample(sample)) {
                 callback_dropped.fetch_add(1, Ordering::Relaxed);
             }
         })?;
@@ -89,6 +97,15 @@ impl RecorderNode {
             writer: Some(writer),
             dropped,
         })
+    }
+
+    /// Adds a metadata record `name` to the recording (after what is queued; it waits for room,
+    /// never dropped): what the session was (`spirit.session`: the scenario, the failure
+    /// windows), which `spirit report` reads. False when the writer has stopped.
+    pub fn annotate(&self, name: &str, metadata: BTreeMap<String, String>) -> bool {
+        self.sender
+            .as_ref()
+            .is_some_and(|s| s.send(Entry::Metadata(name.to_string(), metadata)).is_ok())
     }
 
     /// Samples dropped so far because the writer fell behind.
@@ -110,7 +127,7 @@ impl RecorderNode {
 
 fn write_loop(
     mut recorder: Recorder<BufWriter<File>>,
-    receiver: &Receiver<RawSample>,
+    receiver: &Receiver<Entry>,
     path: PathBuf,
     dropped: &AtomicU64,
 ) -> Result<RecordingStats, RecordError> {
@@ -121,7 +138,11 @@ fn write_loop(
     };
     loop {
         let sample = match receiver.recv_timeout(Duration::from_millis(100)) {
-            Ok(s) => s,
+            Ok(Entry::Sample(s)) => s,
+            Ok(Entry::Metadata(name, metadata)) => {
+                recorder.write_metadata(&name, metadata)?;
+                continue;
+            }
             Err(RecvTimeoutError::Timeout) => {
                 recorder.maybe_flush(wall_clock_ns())?;
                 continue;
