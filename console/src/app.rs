@@ -536,7 +536,15 @@ impl ConsoleApp {
                     event_filter,
                     ..
                 } = &mut self.settings;
-                events_panel::show(ui, &model, event_kinds, event_filter);
+                let seekable = matches!(self.feed, Feed::Replay(_));
+                events_panel::show(
+                    ui,
+                    &model,
+                    event_kinds,
+                    event_filter,
+                    seekable,
+                    &mut commands,
+                );
             });
         egui::Panel::left("authority")
             .exact_size(330.0)
@@ -570,7 +578,12 @@ impl ConsoleApp {
                 } else {
                     &model
                 };
-                plots::show(ui, shown, self.settings.plots_paused, &mut commands);
+                if let Feed::Replay(player) = &self.feed {
+                    // A recording is reviewed whole: its plots span it, with the play head.
+                    plots::show_recording(ui, &timeline_view(player), &mut commands);
+                } else {
+                    plots::show(ui, shown, self.settings.plots_paused, &mut commands);
+                }
             });
         egui::CentralPanel::default().show(ui, |ui| {
             self.view.show(ui, &model, &mut self.settings);
@@ -625,5 +638,6 @@ fn timeline_view(player: &ReplayPlayer) -> TimelineView<'_> {
         applied: player.applied(),
         len: player.len(),
         truncated: player.truncated.as_deref(),
+        overview: &player.overview,
     }
 }

@@ -60,4 +60,6 @@ pub struct TimelineView<'a> {
     pub len: usize,
     /// Why the recording ends early, when it was cut short.
     pub truncated: Option<&'a str>,
+    /// The whole session's figures and series (`spirit_core::report`).
+    pub overview: &'a spirit_core::report::SessionReport,
 }

@@ -137,3 +137,79 @@ fn every_authority_change_is_cued_once() {
         [Cue::GuidanceOn, Cue::GuidanceOff, Cue::GuidanceOn]
     );
 }
+
+/// Replay review: the plots span the whole recording, and a switch in the recording's list is a
+/// place to go — clicking it moves the play head there (forward, past what has been played), and
+/// an event in the events panel takes it back.
+#[test]
+fn a_replayed_switch_is_a_click_away_and_so_is_an_event() {
+    use spirit_console::command::Command;
+    use spirit_console::model::ConsoleModel;
+    use spirit_console::source::ReplayPlayer;
+    let samples = messages(&SyntheticSession {
+        duration_s: 12.0,
+        failure_s: Some(8.0..13.0),
+        ..SyntheticSession::default()
+    });
+    let bytes = spirit_console::synthetic::to_mcap(&samples).expect("mcap");
+    let player = ReplayPlayer::from_bytes("session.mcap", &bytes).expect("replay");
+    let switch = player
+        .overview
+        .authority
+        .as_ref()
+        .and_then(|a| a.switches.iter().find(|s| s.new_alpha >= 1.0))
+        .cloned()
+        .expect("the failure switches guidance off");
+    let t0 = player.overview.start_ns;
+    let model = ConsoleModel::new(player.robot.clone(), support::twin());
+    let mut app = app_of(model, Feed::Replay(player), Role::Supervisor);
+    app.push_command(Command::Seek(t0 + 1_000_000_000));
+    app.push_command(Command::SetPlaying(false));
+    let mut h = harness(app);
+    h.run();
+    assert!(
+        h.query_by_label_contains("plots: the whole recording")
+            .is_some()
+    );
+    let position = |h: &Harness<'static, ConsoleApp>| match &h.state().feed {
+        Feed::Replay(p) => p.position_ns,
+        _ => panic!("not a replay"),
+    };
+    assert!(position(&h) < t0 + 2_000_000_000);
+    let row = format!("{:>8.3} s  α 0.50 -> 1.00", switch.at_s);
+    h.get_by_label_contains(&row).click();
+    h.run();
+    let at = position(&h);
+    let want = t0 + (switch.received_at_s * 1e9) as i64;
+    assert!((at - want).abs() <= 1_000, "head at {at}, switch at {want}");
+    {
+        let m = spirit_console::source::lock(&h.state().model);
+        assert_eq!(m.scene.authority.as_ref().map(|a| a.alpha), Some(1.0));
+    }
+    // The events panel now holds that change; clicking an earlier event goes back to it.
+    let (first, label) = {
+        let m = spirit_console::source::lock(&h.state().model);
+        let e = m
+            .events
+            .filtered(&spirit_console::model::EventKind::ALL, "")
+            .last()
+            .cloned()
+            .expect("an event");
+        let t = (e.stamp_ns - m.t0_ns.unwrap_or(0)) as f64 * 1e-9;
+        (e.stamp_ns, format!("{t:>8.3} s  {:<9}", e.kind.label()))
+    };
+    h.get_all_by_label_contains(&label)
+        .next()
+        .expect("the event's row")
+        .click();
+    h.run();
+    let back = first + spirit_console::ui::events_panel::SEEK_PAST_EVENT_NS;
+    assert_eq!(position(&h), back);
+    let m = spirit_console::source::lock(&h.state().model);
+    assert!(
+        m.events
+            .filtered(&spirit_console::model::EventKind::ALL, "")
+            .any(|e| e.stamp_ns == first),
+        "the event clicked is shown"
+    );
+}

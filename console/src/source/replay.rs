@@ -1,10 +1,14 @@
 //! [`ReplayPlayer`]: a recording loaded into memory and played into the model on a timeline —
 //! play, pause, speed, scrub. Scrubbing back rebuilds the model from the start of the file
 //! (decoding is ~1 µs per message, so a minute of 1 kHz data takes a fraction of a second).
+//! Loading also reads the whole session's figures (`spirit_core::report`, what `spirit report`
+//! prints), so the plots span the recording and its switches can be jumped to.
 
 use std::path::Path;
 
 use spirit_core::msg::RawSample;
+use spirit_core::record::{Recorded, read_records};
+use spirit_core::report::{ReportBuilder, SessionReport};
 
 use crate::model::ConsoleModel;
 
@@ -48,6 +52,9 @@ pub struct ReplayPlayer {
     pub truncated: Option<String>,
     /// Messages skipped (not spirit topics, no schema, a log time past `i64::MAX` ns).
     pub skipped: u64,
+    /// The whole session's figures and series, read once at load: the plots over the whole
+    /// recording and its list of switches.
+    pub overview: SessionReport,
 }
 
 impl ReplayPlayer {
@@ -72,19 +79,31 @@ impl ReplayPlayer {
                 "not an MCAP file (no magic bytes at the start)".into(),
             ));
         }
-        let stream = spirit_core::record::read_messages(bytes, false);
+        let stream = read_records(std::io::Cursor::new(bytes), false);
         let mut samples = Vec::new();
         let mut truncated = None;
         let mut skipped = 0;
         let mut robot = None;
+        let mut overview = ReportBuilder::new(name);
         for m in stream {
             let m = match m {
-                Ok(m) => m,
+                Ok(Recorded::Message(m)) => m,
+                Ok(Recorded::Metadata(m)) => {
+                    overview.metadata(&m.name, &m.metadata);
+                    continue;
+                }
                 Err(e) => {
+                    overview.cut(e.clone());
                     truncated = Some(e);
                     break;
                 }
             };
+            overview.message(
+                &m.channel.topic,
+                m.channel.schema.as_ref().map(|s| s.name.as_str()),
+                m.log_time,
+                &m.data,
+            );
             // The model's clocks are i64 ns; a log time past 2262 is damage, not a moment.
             let Ok(received_ns) = i64::try_from(m.log_time) else {
                 skipped += 1;
@@ -129,6 +148,7 @@ impl ReplayPlayer {
             speed: 1.0,
             truncated,
             skipped,
+            overview: overview.finish(),
         })
     }
 

@@ -3,14 +3,23 @@
 use eframe::egui::{self, RichText};
 
 use super::theme;
+use crate::command::Command;
 use crate::model::{ConsoleModel, EventKind};
 
-/// Draws the panel; `kinds` and `filter` are the user's filter (edited here).
+/// How far past an event's stamp a click seeks (ns): the play head runs on receive times, which
+/// trail a message's stamp by its delivery, so landing at the stamp would show the moment before
+/// the event; 50 ms after it shows it applied, well inside one sensor period.
+pub const SEEK_PAST_EVENT_NS: i64 = 50_000_000;
+
+/// Draws the panel; `kinds` and `filter` are the user's filter (edited here). With `seekable` (a
+/// replay) a click on an event seeks the recording to it.
 pub fn show(
     ui: &mut egui::Ui,
     model: &ConsoleModel,
     kinds: &mut Vec<EventKind>,
     filter: &mut String,
+    seekable: bool,
+    commands: &mut Vec<Command>,
 ) {
     for n in model.notices.values() {
         ui.label(
@@ -46,16 +55,23 @@ pub fn show(
                     EventKind::Authority => theme::TELEOP,
                     _ => theme::MUTED,
                 };
-                ui.label(
-                    RichText::new(theme::displayable(&format!(
-                        "{:>8.3} s  {:<9} {}",
-                        (e.stamp_ns - t0) as f64 * 1e-9,
-                        e.kind.label(),
-                        e.text
-                    )))
-                    .monospace()
-                    .color(color),
-                );
+                let text = RichText::new(theme::displayable(&format!(
+                    "{:>8.3} s  {:<9} {}",
+                    (e.stamp_ns - t0) as f64 * 1e-9,
+                    e.kind.label(),
+                    e.text
+                )))
+                .monospace()
+                .color(color);
+                if seekable {
+                    // In a replay an event is a place in the recording: a click goes there.
+                    let row = ui.add(egui::Label::new(text).sense(egui::Sense::click()));
+                    if row.on_hover_text("jump here").clicked() {
+                        commands.push(Command::Seek(e.stamp_ns + SEEK_PAST_EVENT_NS));
+                    }
+                } else {
+                    ui.label(text);
+                }
             }
         });
 }

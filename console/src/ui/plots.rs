@@ -73,3 +73,114 @@ pub fn show(ui: &mut egui::Ui, model: &ConsoleModel, paused: bool, commands: &mu
         pu.line(line("angle (rad)", &p.angle_rad, now, buckets));
     });
 }
+
+/// A report series as plot points over `[0, span_s]`, `buckets` min/max pairs at most.
+fn recorded(s: &spirit_core::report::Series, span_s: f64, buckets: usize) -> Vec<[f64; 2]> {
+    s.min_max_bins(0.0, span_s.max(1e-3), buckets)
+        .into_iter()
+        .map(|(t, v)| [t, v])
+        .collect()
+}
+
+/// The replay's plots: the whole recording (`spirit_core::report`'s series, read at load) with
+/// the play head as a vertical line; a click on a plot, or on a switch in the list below them,
+/// seeks there. Time is seconds from the recording's first message.
+pub fn show_recording(
+    ui: &mut egui::Ui,
+    player: &crate::command::TimelineView<'_>,
+    commands: &mut Vec<Command>,
+) {
+    let overview = player.overview;
+    let t0_ns = overview.start_ns;
+    let span_s = overview.duration_s;
+    let head_s = (player.position_ns - t0_ns) as f64 * 1e-9;
+    ui.label(format!(
+        "plots: the whole recording ({span_s:.1} s); click to jump"
+    ));
+    let height = ((ui.available_height() - 150.0) / 3.0).max(50.0);
+    let buckets = buckets_for(ui.available_width() * ui.ctx().pixels_per_point());
+    let s = &overview.series;
+    let plot = |id: &str| {
+        Plot::new(id.to_string())
+            .height(height)
+            .legend(Legend::default())
+            .include_x(0.0)
+            .include_x(span_s.max(1e-3))
+            .allow_drag(false)
+            .allow_zoom(false)
+            .allow_scroll(false)
+    };
+    let mut seek_to = None;
+    let mut jump = |pu: &egui_plot::PlotUi<'_>| {
+        if pu.response().clicked()
+            && let Some(p) = pu.pointer_coordinate()
+        {
+            seek_to = Some(p.x);
+        }
+    };
+    plot("recording_trace").include_y(0.0).show(ui, |pu| {
+        for (i, mode) in spirit_core::task_mode::TaskMode::ALL.iter().enumerate() {
+            let pts = recorded(&s.metric_by_mode[i], span_s, buckets);
+            if !pts.is_empty() {
+                pu.points(egui_plot::Points::new(format!("tr Σ {}", mode.name()), pts).radius(1.5));
+            }
+        }
+        pu.points(egui_plot::Points::new("β", recorded(&s.beta, span_s, buckets)).radius(1.0));
+        pu.vline(egui_plot::VLine::new("", head_s));
+        jump(pu);
+    });
+    plot("recording_alpha")
+        .include_y(0.0)
+        .include_y(1.05)
+        .show(ui, |pu| {
+            pu.line(
+                Line::new("α", PlotPoints::from(recorded(&s.alpha, span_s, buckets)))
+                    .allow_band(false),
+            );
+            pu.vline(egui_plot::VLine::new("", head_s));
+            jump(pu);
+        });
+    plot("recording_wrench").include_y(0.0).show(ui, |pu| {
+        pu.line(
+            Line::new(
+                "|F| commanded (N)",
+                PlotPoints::from(recorded(&s.commanded_force_n, span_s, buckets)),
+            )
+            .allow_band(false),
+        );
+        pu.line(
+            Line::new(
+                "|F| felt (N)",
+                PlotPoints::from(recorded(&s.felt_force_n, span_s, buckets)),
+            )
+            .allow_band(false),
+        );
+        pu.vline(egui_plot::VLine::new("", head_s));
+        jump(pu);
+    });
+    if let Some(authority) = &overview.authority {
+        ui.label(format!(
+            "α switches in the recording ({}); click to jump",
+            authority.switches.len()
+        ));
+        egui::ScrollArea::vertical()
+            .id_salt("recording_switches")
+            .auto_shrink([false, false])
+            .show(ui, |ui| {
+                for sw in &authority.switches {
+                    let text = egui::RichText::new(crate::ui::theme::displayable(&format!(
+                        "{:>8.3} s  α {:.2} → {:.2}  {} {}",
+                        sw.at_s, sw.old_alpha, sw.new_alpha, sw.source, sw.reason
+                    )))
+                    .monospace();
+                    let row = ui.add(egui::Label::new(text).sense(egui::Sense::click()));
+                    if row.on_hover_text(sw.detail.as_str()).clicked() {
+                        seek_to = Some(sw.received_at_s);
+                    }
+                }
+            });
+    }
+    if let Some(t) = seek_to {
+        commands.push(Command::Seek(t0_ns + (t * 1e9) as i64));
+    }
+}

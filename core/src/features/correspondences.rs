@@ -30,6 +30,7 @@ const PCA_SAMPLES: usize = 4096;
 /// generated scenes): a candidate whose first-axis gap alone exceeds the best distance ends that
 /// side of the sweep, and a distance summed axis by axis in variance order stops as soon as it
 /// exceeds the best.
+#[derive(Debug, Clone)]
 pub struct FeatureIndex {
     mean: Fpfh,
     /// Rows: principal axes, largest variance first.
@@ -114,36 +115,34 @@ impl FeatureIndex {
             }
             Some(d)
         };
+        // One step of the sweep at `i`, either side: false once the first-axis gap alone
+        // exceeds the best distance (that side is done).
+        let visit = |i: usize, best: &mut f32, best_at: &mut usize| -> bool {
+            let r = &self.rotated[i];
+            let gap = r[0] - q[0];
+            if gap * gap >= *best {
+                return false;
+            }
+            if let Some(d) = partial(r, *best) {
+                *best = d;
+                *best_at = i;
+            }
+            true
+        };
         let (mut lo, mut hi) = (start, start);
         let (mut lo_open, mut hi_open) = (lo > 0, hi < self.rotated.len());
         while lo_open || hi_open {
             if hi_open {
-                let r = &self.rotated[hi];
-                let gap = r[0] - q[0];
-                if gap * gap >= best {
-                    hi_open = false;
-                } else {
-                    if let Some(d) = partial(r, best) {
-                        best = d;
-                        best_at = hi;
-                    }
+                hi_open = visit(hi, &mut best, &mut best_at) && {
                     hi += 1;
-                    hi_open = hi < self.rotated.len();
-                }
+                    hi < self.rotated.len()
+                };
             }
             if lo_open {
-                let r = &self.rotated[lo - 1];
-                let gap = q[0] - r[0];
-                if gap * gap >= best {
-                    lo_open = false;
-                } else {
-                    if let Some(d) = partial(r, best) {
-                        best = d;
-                        best_at = lo - 1;
-                    }
+                lo_open = visit(lo - 1, &mut best, &mut best_at) && {
                     lo -= 1;
-                    lo_open = lo > 0;
-                }
+                    lo > 0
+                };
             }
         }
         Some(self.original[best_at])
@@ -161,7 +160,21 @@ pub fn match_features(source: &[Fpfh], target: &[Fpfh], mutual: bool) -> Vec<Cor
     if source.is_empty() || target.is_empty() {
         return Vec::new();
     }
-    let target_index = FeatureIndex::build(target);
+    match_features_indexed(source, target, &FeatureIndex::build(target), mutual)
+}
+
+/// [`match_features`] with the target's index built once beforehand (a prepared target:
+/// `registration::PreparedCloud::feature_index`), so a frame pays only for its own source.
+/// `target_index` must be `FeatureIndex::build(target)`.
+pub fn match_features_indexed(
+    source: &[Fpfh],
+    target: &[Fpfh],
+    target_index: &FeatureIndex,
+    mutual: bool,
+) -> Vec<Correspondence> {
+    if source.is_empty() || target.is_empty() {
+        return Vec::new();
+    }
     let Some(forward) = source
         .par_iter()
         .map(|f| target_index.nearest(f))

@@ -7,7 +7,9 @@
 mod correspondences;
 pub(crate) mod fpfh;
 
-pub use correspondences::{Correspondence, FeatureIndex, MUTUAL_MIN_FRACTION, match_features};
+pub use correspondences::{
+    Correspondence, FeatureIndex, MUTUAL_MIN_FRACTION, match_features, match_features_indexed,
+};
 pub use fpfh::{FPFH_BINS, Fpfh, FpfhParams, compute_fpfh, pair_features};
 
 #[cfg(test)]

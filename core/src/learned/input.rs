@@ -7,7 +7,7 @@ use nalgebra::{DMatrix, Point3};
 use super::LearnedError;
 use super::network::INPUT_DIM;
 use crate::cloud::PointCloud;
-use crate::features::{FPFH_BINS, match_features};
+use crate::features::{FPFH_BINS, match_features, match_features_indexed};
 use crate::registration::CloudRole;
 use crate::registration::pipeline::{PipelineParams, PreparedCloud, StageTimings};
 
@@ -90,7 +90,10 @@ pub fn correspondences_prepared(
     let (Some(fs), Some(ft)) = (&source.features, &target.features) else {
         return Err(LearnedError::NoCorrespondences);
     };
-    let matches = match_features(fs, ft, false);
+    let matches = match &target.feature_index {
+        Some(index) => match_features_indexed(fs, ft, index, false),
+        None => match_features(fs, ft, false),
+    };
     if matches.is_empty() || params.correspondences == 0 {
         return Err(LearnedError::NoCorrespondences);
     }

@@ -16,7 +16,9 @@ use super::{
     evaluate_alignment, geometric_covariance,
 };
 use crate::cloud::{NormalsParams, PointCloud, SpatialIndex, estimate_normals, voxel_downsample};
-use crate::features::{Fpfh, FpfhParams, compute_fpfh, match_features};
+use crate::features::{
+    FeatureIndex, Fpfh, FpfhParams, compute_fpfh, match_features, match_features_indexed,
+};
 use crate::lie::{rotation_angle_between, translation_between};
 
 /// A registration method of `spirit register` (and the paper's ablation names).
@@ -156,6 +158,10 @@ pub struct PreparedCloud {
     pub index: SpatialIndex,
     /// FPFH per point, when requested.
     pub features: Option<Vec<Fpfh>>,
+    /// The nearest-descriptor index over `features`, built once for a target (the twin's
+    /// partitions are prepared once and matched every frame); None for a source, which is
+    /// matched from, never into.
+    pub feature_index: Option<FeatureIndex>,
 }
 
 /// ICP iterations each RANSAC runner-up gets before it must beat the best refinement's score to
@@ -217,10 +223,20 @@ impl PreparedCloud {
         } else {
             None
         };
+        let feature_index = match (&features, role) {
+            (Some(f), CloudRole::Target) => {
+                let t = Instant::now();
+                let index = FeatureIndex::build(f);
+                timings.features += ms_since(t);
+                Some(index)
+            }
+            _ => None,
+        };
         Ok(Self {
             cloud,
             index,
             features,
+            feature_index,
         })
     }
 }
@@ -313,7 +329,10 @@ pub fn register_prepared(
             Method::Fgr | Method::FgrIcp => params.fgr.crosscheck,
             _ => params.mutual_filter,
         };
-        let corr = match_features(fs, ft, mutual);
+        let corr = match &target.feature_index {
+            Some(index) => match_features_indexed(fs, ft, index, mutual),
+            None => match_features(fs, ft, mutual),
+        };
         timings.features += ms_since(t);
         correspondences = corr.len();
         let t = Instant::now();

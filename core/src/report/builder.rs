@@ -45,7 +45,8 @@ struct RobotLog {
     decode_problems: BTreeMap<String, DecodeProblem>,
     /// (stamp ns, α, source, reason, mode, metric, β) per authority state.
     states: Vec<StateSample>,
-    events: Vec<(i64, crate::msg::v1::AuthorityEvent)>,
+    /// (stamp ns, log time ns, event).
+    events: Vec<(i64, i64, crate::msg::v1::AuthorityEvent)>,
     /// (stamp ns, ‖F‖, ‖τ‖).
     commanded: Vec<(i64, f64, f64)>,
     felt: Vec<(i64, f64, f64)>,
@@ -153,7 +154,7 @@ impl ReportBuilder {
             return;
         }
         match decode(topic, schema, payload) {
-            Ok(decoded) => log.take(decoded),
+            Ok(decoded) => log.take(decoded, log_ns),
             Err(e) => {
                 log.decode_problems
                     .entry(suffix.to_string())
@@ -378,7 +379,7 @@ impl TopicLog {
 }
 
 impl RobotLog {
-    fn take(&mut self, decoded: Decoded) {
+    fn take(&mut self, decoded: Decoded, log_ns: i64) {
         match decoded {
             Decoded::Authority(a) => self.states.push(StateSample {
                 stamp_ns: a.stamp_ns,
@@ -389,7 +390,9 @@ impl RobotLog {
                 metric: a.metric,
                 beta: a.beta,
             }),
-            Decoded::AuthorityEvent { stamp_ns, event } => self.events.push((stamp_ns, event)),
+            Decoded::AuthorityEvent { stamp_ns, event } => {
+                self.events.push((stamp_ns, log_ns, event));
+            }
             Decoded::Wrench { stamp_ns, wrench } => self.commanded.push((
                 stamp_ns,
                 wrench.fixed_rows::<3>(0).norm(),
@@ -484,9 +487,10 @@ fn authority_figures(
     }
     let mut switches = Vec::new();
     let mut refusals = Vec::new();
-    for (stamp, e) in &log.events {
+    for (stamp, logged, e) in &log.events {
         let s = Switch {
             at_s: t(*stamp),
+            received_at_s: t(*logged),
             old_alpha: e.old_alpha,
             new_alpha: e.new_alpha,
             source: crate::viewer::SourceView::from_wire(e.source)

@@ -73,8 +73,10 @@ pub struct DecodeProblem {
 /// One change of α, or one refusal, from `authority/events`.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Switch {
-    /// When (s).
+    /// When (s): the event's own stamp.
     pub at_s: f64,
+    /// When the recording received it (s, its log time): where a replay has it applied.
+    pub received_at_s: f64,
     /// α before.
     pub old_alpha: f64,
     /// α after.
