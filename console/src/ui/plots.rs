@@ -118,14 +118,31 @@ pub fn show_recording(
             seek_to = Some(p.x);
         }
     };
-    plot("recording_trace").include_y(0.0).show(ui, |pu| {
+    // tr Σ spans decades (nominal 1e-5, a failure 1e-1): drawn as log10, labelled as powers.
+    let log10 = |pts: Vec<[f64; 2]>| -> Vec<[f64; 2]> {
+        pts.into_iter()
+            .filter(|p| p[1] > 0.0)
+            .map(|[t, v]| [t, v.log10()])
+            .collect()
+    };
+    let trace_plot = plot("recording_trace").y_axis_formatter(|mark, _| {
+        // Whole decades only: a mark between two would read as one of them.
+        if (mark.value - mark.value.round()).abs() < 1e-9 {
+            format!("1e{:.0}", mark.value)
+        } else {
+            String::new()
+        }
+    });
+    trace_plot.show(ui, |pu| {
         for (i, mode) in spirit_core::task_mode::TaskMode::ALL.iter().enumerate() {
-            let pts = recorded(&s.metric_by_mode[i], span_s, buckets);
+            let pts = log10(recorded(&s.metric_by_mode[i], span_s, buckets));
             if !pts.is_empty() {
                 pu.points(egui_plot::Points::new(format!("tr Σ {}", mode.name()), pts).radius(1.5));
             }
         }
-        pu.points(egui_plot::Points::new("β", recorded(&s.beta, span_s, buckets)).radius(1.0));
+        pu.points(
+            egui_plot::Points::new("β", log10(recorded(&s.beta, span_s, buckets))).radius(1.0),
+        );
         pu.vline(egui_plot::VLine::new("", head_s));
         jump(pu);
     });
