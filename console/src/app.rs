@@ -281,9 +281,11 @@ impl ConsoleApp {
                     self.last_alive_poll = Some(now);
                     let alive = link.alive();
                     let robots = link.robots();
+                    let fleet = link.fleet();
                     let mut model = lock(&self.model);
                     model.set_alive(alive, wall_clock_ns());
                     model.set_robots(robots, wall_clock_ns());
+                    model.fleet = fleet;
                 }
                 if let Some(d) = demo.as_mut()
                     && !d.is_running()
@@ -503,20 +505,10 @@ impl ConsoleApp {
                         egui::RichText::new(format!("estimator {}", e.method)).color(theme::MUTED),
                     );
                 }
-                // Every robot this identity hears of on the network, with its alive nodes:
-                // watching another one is a `--robot NAME` away (switching in place is not built).
-                let others: Vec<String> = model
-                    .robots
-                    .iter()
-                    .filter(|(r, _)| **r != model.robot)
-                    .map(|(r, nodes)| format!("{r} ({} nodes)", nodes.len()))
-                    .collect();
-                if !others.is_empty() {
-                    ui.label(
-                        egui::RichText::new(format!("also on the network: {}", others.join(", ")))
-                            .color(theme::MUTED),
-                    );
-                }
+                // Every other robot this identity hears of, at a glance: its alive nodes and its
+                // authority (α, source, reason; how old when it is not current). Watching one is
+                // a `--robot NAME` away (switching in place is not built).
+                fleet_strip(ui, &model, wall_clock_ns());
                 if let Feed::Live { link, .. } = &self.feed {
                     ui.separator();
                     recording_panel::show(ui, link.recording_path(), &mut commands);
@@ -624,6 +616,70 @@ impl eframe::App for ConsoleApp {
         if let Err(e) = std::fs::write(&path, text) {
             tracing::error!("writing the report {}: {e}", path.display());
         }
+    }
+}
+
+/// An authority state older than this (ns) is shown with its age: the robot's authority node
+/// (or the link to it) is silent.
+const FLEET_STALE_NS: i64 = 1_000_000_000;
+
+/// The header's strip of the other robots on the network: name, alive nodes, α with its source
+/// and reason (orange when guidance is off, red when the state is refused or stale).
+fn fleet_strip(ui: &mut egui::Ui, model: &ConsoleModel, now_ns: i64) {
+    let names: std::collections::BTreeSet<&String> = model
+        .robots
+        .keys()
+        .chain(model.fleet.keys())
+        .filter(|r| **r != model.robot)
+        .collect();
+    if names.is_empty() {
+        return;
+    }
+    ui.label(egui::RichText::new("also on the network:").color(theme::MUTED));
+    for r in names {
+        let nodes = model
+            .robots
+            .get(r)
+            .map_or(0, std::collections::BTreeSet::len);
+        let (text, colour) = match model.fleet.get(r) {
+            None => (
+                format!("{r} ({nodes} nodes) · no authority state"),
+                theme::MUTED,
+            ),
+            Some(a) => match &a.state {
+                Err(e) => (format!("{r} · authority state refused: {e}"), theme::ALARM),
+                Ok(s) => {
+                    let alpha = if s.is_teleop() {
+                        "1".to_string()
+                    } else if (s.alpha - 0.5).abs() < 1e-9 {
+                        "½".to_string()
+                    } else {
+                        format!("{:.2}", s.alpha)
+                    };
+                    let age_ns = now_ns - a.received_ns;
+                    let stale = age_ns > FLEET_STALE_NS;
+                    let text = format!(
+                        "{r} ({nodes} nodes) · α {alpha} {} {}{}",
+                        s.source.label(),
+                        s.reason,
+                        if stale {
+                            format!(" · {:.1} s old", age_ns as f64 * 1e-9)
+                        } else {
+                            String::new()
+                        }
+                    );
+                    let colour = if stale {
+                        theme::ALARM
+                    } else if s.is_teleop() {
+                        theme::TELEOP
+                    } else {
+                        theme::MUTED
+                    };
+                    (text, colour)
+                }
+            },
+        };
+        ui.label(egui::RichText::new(theme::displayable(&text)).color(colour));
     }
 }
 

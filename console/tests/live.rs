@@ -59,6 +59,17 @@ fn operator_and_supervisor_consoles_on_the_embedded_demo() {
         robots.get("demo").is_some_and(|n| n.contains("perceive")),
         "{robots:?}"
     );
+    // And the robot's authority as the fleet strip shows it: heard, decoded, current.
+    wait_until(
+        "the demo's authority state in the fleet view",
+        timeout,
+        || {
+            supervisor
+                .fleet()
+                .get("demo")
+                .is_some_and(|a| a.state.is_ok() && wall_clock_ns() - a.received_ns < 1_000_000_000)
+        },
+    );
     // Link health from what the deployment declares (the demo's nodes): all up, and every topic
     // the demo publishes live by its own rhythm.
     {

@@ -174,6 +174,72 @@ fn a_watcher_sees_every_robot_on_the_network_and_robots_that_go() {
 }
 
 #[test]
+fn a_supervisor_hears_every_robots_authority_and_a_bad_one_is_named() {
+    // Three robots on one network: two publish their α, one garbage; the watcher (another
+    // robot's name, as a supervisor console) keeps each one's newest state.
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let r1 = Node::open(
+        &NetArgs::loopback(Some(endpoint.clone()), None),
+        "r1",
+        "authority",
+    )
+    .expect("listener opens");
+    let r2 = Node::open(
+        &NetArgs::loopback(None, Some(endpoint.clone())),
+        "r2",
+        "authority",
+    )
+    .expect("connects");
+    let r3 = Node::open(
+        &NetArgs::loopback(None, Some(endpoint.clone())),
+        "r3",
+        "authority",
+    )
+    .expect("connects");
+    let watcher =
+        Node::open(&NetArgs::loopback(None, Some(endpoint)), "demo", "console").expect("connects");
+    let fleet = watcher.robots_authority().expect("subscribes");
+    let state = |alpha: f64, reason: &str| v1::AuthorityState {
+        timestamp: Some(spirit_core::msg::convert::timestamp(
+            spirit_core::net::wall_clock_ns(),
+        )),
+        alpha,
+        source: v1::AuthoritySource::Failsafe as i32,
+        reason: reason.into(),
+        ..Default::default()
+    };
+    let p1 = r1
+        .publisher::<v1::AuthorityState>(Topic::AuthorityState)
+        .expect("declares");
+    let p2 = r2
+        .publisher::<v1::AuthorityState>(Topic::AuthorityState)
+        .expect("declares");
+    let seen = wait_for(Duration::from_secs(10), || {
+        p1.put(&state(0.5, "below_threshold")).expect("put");
+        p2.put(&state(1.0, "sensor_silent")).expect("put");
+        r3.put_raw(
+            Topic::AuthorityState,
+            vec![0xff, 0xff],
+            Encoding::APPLICATION_PROTOBUF.with_schema("spirit.v1.AuthorityState"),
+        )
+        .expect("put");
+        let map = fleet.snapshot();
+        (["r1", "r2", "r3"].iter().all(|r| map.contains_key(*r))).then_some(map)
+    })
+    .expect("every robot's state arrives");
+    let r1_state = seen["r1"].state.as_ref().expect("r1 decodes");
+    assert!((r1_state.alpha - 0.5).abs() < 1e-12 && r1_state.reason == "below_threshold");
+    let r2_state = seen["r2"].state.as_ref().expect("r2 decodes");
+    assert!(r2_state.is_teleop() && r2_state.reason == "sensor_silent");
+    let bad = seen["r3"].state.as_ref().expect_err("garbage is refused");
+    assert!(bad.contains("authority/state"), "{bad}");
+    assert!(
+        !seen.contains_key("demo"),
+        "no state from the watcher's own robot was sent"
+    );
+}
+
+#[test]
 fn topics_follow_design_section_4() {
     assert_eq!(Topic::CmdPedal.key("r1"), "spirit/r1/cmd/pedal");
     assert!(Topic::CmdWrench.is_reliable() && Topic::AuthorityEvents.is_reliable());

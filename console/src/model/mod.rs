@@ -102,6 +102,9 @@ pub struct ConsoleModel {
     pub switches: GuidanceSwitches,
     /// Robots with nodes alive on the network, and their nodes (live links; empty in replays).
     pub robots: BTreeMap<String, BTreeSet<String>>,
+    /// Every robot's newest authority state heard (live links; empty in replays): the header's
+    /// strip.
+    pub fleet: BTreeMap<String, spirit_core::net::RobotAuthority>,
 }
 
 impl ConsoleModel {
@@ -120,6 +123,7 @@ impl ConsoleModel {
             pending_cues: std::collections::VecDeque::new(),
             switches: GuidanceSwitches::default(),
             robots: BTreeMap::new(),
+            fleet: BTreeMap::new(),
         }
     }
 

@@ -17,7 +17,9 @@ use spirit_core::msg::Topic;
 use spirit_core::msg::convert::pedal_to_wire;
 use spirit_core::msg::v1;
 use spirit_core::net::wall_clock_ns;
-use spirit_core::net::{AliveNodes, AliveRobots, NetArgs, Node, RawSubscriber, TypedPublisher};
+use spirit_core::net::{
+    AliveNodes, AliveRobots, NetArgs, Node, RawSubscriber, RobotsAuthority, TypedPublisher,
+};
 use spirit_core::record::RecorderOptions;
 use spirit_core::ros2::link::Ros2Config;
 use spirit_core::runtime::{RecorderNode, Ros2Link};
@@ -53,6 +55,7 @@ pub struct LiveLink {
     _subscriber: RawSubscriber,
     alive: AliveNodes,
     robots: AliveRobots,
+    fleet: RobotsAuthority,
     pedal: Option<TypedPublisher<v1::Pedal>>,
     recorder: Option<RecorderNode>,
     recording_path: Option<PathBuf>,
@@ -129,6 +132,9 @@ impl LiveLink {
         let robots = node
             .alive_robots()
             .map_err(|e| format!("zenoh liveliness: {e}"))?;
+        let fleet = node
+            .robots_authority()
+            .map_err(|e| format!("zenoh subscriber (every robot's authority state): {e}"))?;
         let pedal = match role {
             Role::Operator => Some(
                 node.publisher::<v1::Pedal>(Topic::CmdPedal)
@@ -149,6 +155,7 @@ impl LiveLink {
             _subscriber: subscriber,
             alive,
             robots,
+            fleet,
             pedal,
             recorder: None,
             recording_path: None,
@@ -210,6 +217,12 @@ impl LiveLink {
     /// Nodes alive now.
     pub fn alive(&self) -> std::collections::BTreeSet<String> {
         self.alive.names().into_iter().collect()
+    }
+
+    /// Every robot's newest authority state heard on this network (what the ACL lets this
+    /// identity hear), for the header's strip.
+    pub fn fleet(&self) -> std::collections::BTreeMap<String, spirit_core::net::RobotAuthority> {
+        self.fleet.snapshot()
     }
 
     /// The robots with nodes alive on this network, and their nodes (what the ACL lets this

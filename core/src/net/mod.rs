@@ -22,7 +22,8 @@ pub use acl::{AccessControl, Identify, Identity, Role};
 pub use args::{NetArgs, TlsArgs, ZenohMode};
 pub use certs::{Certificates, IssuedCert};
 pub use node::{
-    AliveNodes, AliveRobots, Latest, Node, RawSubscriber, TypedPublisher, wall_clock_ns,
+    AliveNodes, AliveRobots, Latest, Node, RawSubscriber, RobotAuthority, RobotsAuthority,
+    TypedPublisher, wall_clock_ns,
 };
 pub use ros2::{Ros2Node, Ros2Publisher, Ros2Sample, Ros2Subscriber};
 pub use router::open_router;

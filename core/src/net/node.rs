@@ -257,6 +257,48 @@ impl Node {
         })
     }
 
+    /// Keeps every robot's newest `authority/state` (`spirit/*/authority/state`, what the ACL lets
+    /// this identity hear), raw with its receive time: a supervisor's view of the fleet at a
+    /// glance. The callback only stores bytes (1 kHz per robot); [`RobotsAuthority::snapshot`]
+    /// decodes.
+    pub fn robots_authority(&self) -> Result<RobotsAuthority, NetError> {
+        let latest = Arc::new(Mutex::new(BTreeMap::<String, RawSample>::new()));
+        let sink = Arc::clone(&latest);
+        let suffix = format!("/{}", Topic::AuthorityState.suffix());
+        let subscriber = self
+            .session
+            .declare_subscriber(format!("spirit/*{suffix}"))
+            .callback(move |sample: Sample| {
+                if sample.kind() != SampleKind::Put {
+                    return;
+                }
+                let key = sample.key_expr().as_str();
+                let Some(robot) = key
+                    .strip_prefix("spirit/")
+                    .and_then(|rest| rest.strip_suffix(suffix.as_str()))
+                else {
+                    return;
+                };
+                let encoding = sample.encoding().to_string();
+                let raw = RawSample {
+                    key: key.to_string(),
+                    schema: encoding
+                        .strip_prefix("application/protobuf;")
+                        .map(str::to_string),
+                    payload: sample.payload().to_bytes().into_owned(),
+                    received_ns: wall_clock_ns(),
+                };
+                sink.lock()
+                    .unwrap_or_else(PoisonError::into_inner)
+                    .insert(robot.to_string(), raw);
+            })
+            .wait()?;
+        Ok(RobotsAuthority {
+            latest,
+            _subscriber: subscriber,
+        })
+    }
+
     /// Tracks which nodes of this robot are alive.
     pub fn alive_nodes(&self) -> Result<AliveNodes, NetError> {
         let names = Arc::new(Mutex::new(BTreeSet::new()));
@@ -404,6 +446,53 @@ impl AliveRobots {
             .lock()
             .unwrap_or_else(PoisonError::into_inner)
             .clone()
+    }
+}
+
+/// Every robot's newest authority state ([`Node::robots_authority`]).
+pub struct RobotsAuthority {
+    latest: Arc<Mutex<BTreeMap<String, RawSample>>>,
+    _subscriber: zenoh::pubsub::Subscriber<()>,
+}
+
+/// One robot's newest authority state as heard.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotAuthority {
+    /// The state, or why its bytes were refused (schema, garbage, α out of range).
+    pub state: Result<crate::viewer::AuthorityView, String>,
+    /// When it arrived (ns, this machine's clock).
+    pub received_ns: i64,
+}
+
+impl RobotsAuthority {
+    /// Each robot heard from, with its newest state decoded (`viewer::decode`'s checks).
+    pub fn snapshot(&self) -> BTreeMap<String, RobotAuthority> {
+        let latest = self
+            .latest
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .clone();
+        latest
+            .into_iter()
+            .map(|(robot, raw)| {
+                let state = match crate::viewer::decode(
+                    Topic::AuthorityState,
+                    raw.schema.as_deref(),
+                    &raw.payload,
+                ) {
+                    Ok(crate::viewer::Decoded::Authority(a)) => Ok(a),
+                    Ok(_) => Err("not an authority state".to_string()),
+                    Err(e) => Err(e.to_string()),
+                };
+                (
+                    robot,
+                    RobotAuthority {
+                        state,
+                        received_ns: raw.received_ns,
+                    },
+                )
+            })
+            .collect()
     }
 }
 
