@@ -352,3 +352,36 @@ fn missing_topics_and_garbage_are_named() {
     assert_eq!(r.decode_problems["cmd/wrench"].count, 1);
     assert_eq!(r.commanded.as_ref().map(|c| c.samples), Some(1));
 }
+
+#[test]
+fn a_robot_that_goes_silent_mid_session_is_named() {
+    // demo: wrenches for 1 s, nothing for 3 s, 1 s more, then nothing while r2 goes on 2 s.
+    let mut rec = Recorder::new(Cursor::new(Vec::new()), RecorderOptions::default()).expect("rec");
+    let wr = rec
+        .spirit_channel::<v1::Wrench>("spirit/demo/cmd/wrench")
+        .expect("c");
+    let other = rec
+        .spirit_channel::<v1::Wrench>("spirit/r2/cmd/wrench")
+        .expect("c");
+    let w = wrench_to_wire(T0, "world", &Twist6::zeros()).encode_to_vec();
+    for k in (0..1000i64).chain(4000..5000) {
+        rec.write(wr, T0 + k * MS, T0 + k * MS, &w).expect("w");
+    }
+    for k in 0..7000i64 {
+        if k % 10 == 0 {
+            rec.write(other, T0 + k * MS, T0 + k * MS, &w).expect("w");
+        }
+    }
+    let bytes = rec.finish().expect("finish").into_inner();
+    let r = report_of(&bytes);
+    assert_eq!(r.robot.as_deref(), Some("demo"));
+    let text = r.problems.join("\n");
+    assert!(
+        text.contains("demo sent nothing on any topic for 3.0 s from 1.0 s"),
+        "{text}"
+    );
+    assert!(
+        text.contains("demo's last message is 2.0 s before the recording's end (at 5.0 s)"),
+        "{text}"
+    );
+}

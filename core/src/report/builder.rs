@@ -37,10 +37,19 @@ pub struct ReportBuilder {
     cut: Option<String>,
 }
 
+/// A robot that sends nothing at all on any topic for longer than this (ns) was gone: its
+/// nodes, or the link to them, stopped — named in the report (the demo's slowest periodic topic
+/// is the 10 Hz cloud; 1 s is ten of its periods).
+const ROBOT_SILENCE_NS: i64 = 1_000_000_000;
+
 /// What one robot's topics left, kept small (no clouds, no images).
 #[derive(Debug, Default)]
 struct RobotLog {
     messages: u64,
+    /// Log time of its newest message, any topic.
+    last_log_ns: Option<i64>,
+    /// Stretches with no message from it at all: (start, length) ns.
+    silences: Vec<(i64, i64)>,
     topics: BTreeMap<String, TopicLog>,
     decode_problems: BTreeMap<String, DecodeProblem>,
     /// (stamp ns, α, source, reason, mode, metric, β) per authority state.
@@ -62,7 +71,9 @@ struct StateSample {
     stamp_ns: i64,
     alpha: f64,
     source: &'static str,
-    reason: String,
+    /// Shared with the previous state's when equal (it nearly always is: one allocation per
+    /// change of reason, not per 1 kHz state).
+    reason: std::sync::Arc<str>,
     mode: Option<TaskMode>,
     metric: f64,
     beta: f64,
@@ -139,6 +150,12 @@ impl ReportBuilder {
         };
         let log = self.robots.entry(robot.to_string()).or_default();
         log.messages += 1;
+        if let Some(last) = log.last_log_ns
+            && log_ns - last > ROBOT_SILENCE_NS
+        {
+            log.silences.push((last, log_ns - last));
+        }
+        log.last_log_ns = Some(log.last_log_ns.map_or(log_ns, |l| l.max(log_ns)));
         log.topics
             .entry(suffix.to_string())
             .or_default()
@@ -226,6 +243,32 @@ impl ReportBuilder {
                 "{} messages on {topic} could not be used, the first because: {}",
                 p.count, p.first
             ));
+        }
+        if let Some(r) = &robot {
+            for &(at, length) in log.silences.iter().take(5) {
+                problems.push(format!(
+                    "{r} sent nothing on any topic for {:.1} s from {:.1} s: its nodes or the link \
+                     to them were gone",
+                    length as f64 * 1e-9,
+                    t(at)
+                ));
+            }
+            if log.silences.len() > 5 {
+                problems.push(format!(
+                    "{r} went silent {} more times (the link table has every topic's gaps)",
+                    log.silences.len() - 5
+                ));
+            }
+            // The file goes on (another robot, a recorder still running) after this one stopped.
+            if let Some(last) = log.last_log_ns
+                && self.last_ns - last > ROBOT_SILENCE_NS
+            {
+                problems.push(format!(
+                    "{r}'s last message is {:.1} s before the recording's end (at {:.1} s)",
+                    (self.last_ns - last) as f64 * 1e-9,
+                    t(last)
+                ));
+            }
         }
         let has = |topic: Topic| log.topics.contains_key(topic.suffix());
         if robot.is_some() {
@@ -385,7 +428,10 @@ impl RobotLog {
                 stamp_ns: a.stamp_ns,
                 alpha: a.alpha,
                 source: a.source.label(),
-                reason: a.reason,
+                reason: match self.states.last() {
+                    Some(last) if *last.reason == *a.reason => std::sync::Arc::clone(&last.reason),
+                    _ => a.reason.as_str().into(),
+                },
                 mode: a.mode,
                 metric: a.metric,
                 beta: a.beta,
@@ -468,7 +514,13 @@ fn authority_figures(
             assist_ns += dt;
         }
         if s.alpha >= crate::authority::ALPHA_TELEOP {
-            *teleop_s_by_reason.entry(s.reason.clone()).or_default() += dt as f64 * 1e-9;
+            let dt_s = dt as f64 * 1e-9;
+            match teleop_s_by_reason.get_mut(&*s.reason) {
+                Some(total) => *total += dt_s,
+                None => {
+                    teleop_s_by_reason.insert(s.reason.to_string(), dt_s);
+                }
+            }
         }
         *time_s_by_source.entry(s.source.to_string()).or_default() += dt as f64 * 1e-9;
     }
