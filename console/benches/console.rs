@@ -2,6 +2,7 @@
 //! frame with all panels and 60 s of 1 kHz data, and peak memory with 1 M points.
 //!
 //! `cargo bench -p spirit-console --bench console -- [view N…] [ui] [latency] [memory] [--gpu]`
+//! (`fleet [ROBOTS] [SECONDS]`: a supervisor's console on several robots through a router)
 //! (no arguments: all of them, `view 200000 1000000`, on the software rasteriser).
 
 use std::sync::{Arc, Mutex};
@@ -202,6 +203,189 @@ fn ui() -> Result<(), String> {
     Ok(())
 }
 
+/// A supervisor's console on `robots` robots replayed at real time through one zenoh router
+/// (each robot a client publishing a synthetic 1 kHz session with 10 Hz clouds, as
+/// `spirit replay` does; the console a client too), for `seconds`: the UI thread's CPU time per
+/// frame at 30 frames/s (egui pass with every panel and the 3D view's layers, plus
+/// tessellation; no painting), and every 2 s a switch to the next robot, counted in frames until
+/// a frame shows that robot with its authority state and its cloud.
+fn fleet(robots: usize, seconds: f64) -> Result<(), String> {
+    use spirit_console::command::Command;
+    use spirit_console::source::{LiveLink, lock};
+    use spirit_core::net::{NetArgs, Node, ZenohMode};
+    let twin = Arc::new(TwinView::mockup()?);
+    let port = spirit_core::runtime::free_loopback_port().map_err(|e| e.to_string())?;
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let dir = std::env::temp_dir().join(format!("spirit-fleet-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
+    let router_config = dir.join("router.json5");
+    std::fs::write(
+        &router_config,
+        format!(
+            "{{ mode: \"router\", listen: {{ endpoints: [\"{endpoint}\"] }}, \
+             scouting: {{ multicast: {{ enabled: false }} }} }}"
+        ),
+    )
+    .map_err(|e| e.to_string())?;
+    let router = Node::open(
+        &NetArgs {
+            zenoh_config: Some(router_config),
+            ..NetArgs::default()
+        },
+        "router",
+        "router",
+    )
+    .map_err(|e| format!("router: {e}"))?;
+    let client = NetArgs {
+        mode: Some(ZenohMode::Client),
+        connect: vec![endpoint],
+        no_multicast_scouting: true,
+        ..NetArgs::default()
+    };
+    let names: Vec<String> = (1..=robots).map(|i| format!("r{i}")).collect();
+    let mut replays = Vec::new();
+    for (i, name) in names.iter().enumerate() {
+        let session = SyntheticSession {
+            duration_s: seconds + 10.0,
+            // Each robot fails at another time: their α differ on screen.
+            failure_s: Some((3.0 + 2.0 * i as f64)..(5.0 + 2.0 * i as f64)),
+            ..SyntheticSession::default()
+        };
+        let bytes = spirit_console::synthetic::to_mcap(&session.messages(&twin)?)?;
+        let node = Node::open(&client, name, "replay").map_err(|e| format!("{name}: {e}"))?;
+        let replay = std::thread::Builder::new()
+            .name(format!("replay-{name}"))
+            .spawn(move || {
+                spirit_core::runtime::replay(
+                    &node,
+                    &bytes,
+                    spirit_core::runtime::ReplayOptions { speed: 1.0 },
+                )
+            })
+            .map_err(|e| format!("replay thread: {e}"))?;
+        replays.push(replay);
+    }
+    let model = Arc::new(Mutex::new(ConsoleModel::new(names[0].clone(), twin)));
+    let link = LiveLink::connect(&client, &names[0], Role::Supervisor, Arc::clone(&model))?;
+    let mut app = ConsoleApp::new(
+        model,
+        Feed::Live { link, demo: None },
+        Role::Supervisor,
+        None,
+        PedalConfig::default(),
+    );
+    let ctx = egui::Context::default();
+    let input = || egui::RawInput {
+        screen_rect: Some(egui::Rect::from_min_size(
+            egui::Pos2::ZERO,
+            egui::vec2(1600.0, 900.0),
+        )),
+        ..egui::RawInput::default()
+    };
+    let frame = |app: &mut ConsoleApp| {
+        let wall = Instant::now();
+        let cpu = spirit_console::os::thread_cpu_secs().unwrap_or(f64::NAN);
+        let out = ctx.run_ui(input(), |ui| {
+            app.logic(ui.ctx());
+            app.show(ui);
+        });
+        let _ = ctx.tessellate(out.shapes, 1.0);
+        (
+            (spirit_console::os::thread_cpu_secs().unwrap_or(f64::NAN) - cpu) * 1e3,
+            wall.elapsed().as_secs_f64() * 1e3,
+        )
+    };
+    let interval = std::time::Duration::from_secs_f64(1.0 / 30.0);
+    // Until every robot is watched and has sent its authority state and a cloud.
+    let ready = |app: &ConsoleApp| match &app.feed {
+        Feed::Live { link, .. } => names.iter().all(|r| {
+            link.model_of(r).is_some_and(|m| {
+                let m = lock(&m);
+                m.scene.authority.is_some() && m.scene.cloud.is_some()
+            })
+        }),
+        _ => false,
+    };
+    let start = Instant::now();
+    while !ready(&app) {
+        if start.elapsed().as_secs_f64() > 20.0 {
+            return Err("the robots did not all arrive within 20 s".into());
+        }
+        frame(&mut app);
+        std::thread::sleep(interval);
+    }
+    let (mut cpu_ms, mut wall_ms, mut switch_frames, mut switch_cpu_ms) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let start = Instant::now();
+    let mut n = 0usize;
+    let mut next = 1 % robots;
+    while start.elapsed().as_secs_f64() < seconds {
+        n += 1;
+        let t = Instant::now();
+        if n.is_multiple_of(60) {
+            let want = &names[next];
+            app.push_command(Command::WatchRobot(want.clone()));
+            let mut frames = 0;
+            loop {
+                let (c, w) = frame(&mut app);
+                frames += 1;
+                if frames == 1 {
+                    switch_cpu_ms.push(c);
+                }
+                cpu_ms.push(c);
+                wall_ms.push(w);
+                let m = lock(&app.model);
+                if m.robot == *want && m.scene.authority.is_some() && m.scene.cloud.is_some() {
+                    break;
+                }
+                drop(m);
+                if frames > 300 {
+                    return Err(format!("robot {want} never shown"));
+                }
+                std::thread::sleep(interval);
+            }
+            switch_frames.push(frames);
+            next = (next + 1) % robots;
+        } else {
+            let (c, w) = frame(&mut app);
+            cpu_ms.push(c);
+            wall_ms.push(w);
+        }
+        std::thread::sleep(interval.saturating_sub(t.elapsed()));
+    }
+    let dropped = match &app.feed {
+        Feed::Live { link, .. } => link.dropped(),
+        _ => 0,
+    };
+    let q = |v: &mut Vec<f64>, p: f64| {
+        v.sort_by(f64::total_cmp);
+        v[((v.len() - 1) as f64 * p) as usize]
+    };
+    println!(
+        "fleet: {robots} robots replayed through one router, supervisor console 1600x900, \
+         {} frames: UI thread CPU per frame median {:.2} ms, p95 {:.2} ms, max {:.2} ms \
+         (wall median {:.2} ms, p95 {:.2} ms); {} switches, frames until the robot switched to \
+         is shown: max {} (CPU of that frame median {:.2} ms, max {:.2} ms); samples dropped {dropped}",
+        cpu_ms.len(),
+        q(&mut cpu_ms, 0.5),
+        q(&mut cpu_ms, 0.95),
+        q(&mut cpu_ms, 1.0),
+        q(&mut wall_ms, 0.5),
+        q(&mut wall_ms, 0.95),
+        switch_frames.len(),
+        switch_frames.iter().max().copied().unwrap_or(0),
+        q(&mut switch_cpu_ms, 0.5),
+        q(&mut switch_cpu_ms, 1.0),
+    );
+    drop(app);
+    for r in replays {
+        let _ = r.join();
+    }
+    drop(router);
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}
+
 /// A new estimate → the first frame that shows it: ingest, UI, 3D view, readback (the frame is
 /// compared with the previous one to check the estimate is visible, not only processed).
 fn estimate_latency(preference: AdapterPreference) -> Result<(), String> {
@@ -382,13 +566,19 @@ fn main() -> Result<(), String> {
                 let seconds = it.peek().and_then(|n| n.parse().ok()).unwrap_or(600);
                 return soak_ingest(seconds);
             }
+            "fleet" => {
+                let robots = it.peek().and_then(|n| n.parse().ok()).unwrap_or(4);
+                it.next();
+                let seconds = it.peek().and_then(|n| n.parse().ok()).unwrap_or(20.0);
+                return fleet(robots, seconds);
+            }
             "soak" => {
                 let frames = it.peek().and_then(|n| n.parse().ok()).unwrap_or(1000);
                 return soak(frames, preference);
             }
             other => {
                 return Err(format!(
-                    "unknown argument {other}: use view N…, ui, latency, memory, --gpu"
+                    "unknown argument {other}: use view N…, ui, latency, memory, fleet [ROBOTS] [SECONDS], soak N, soak-ingest S, --gpu"
                 ));
             }
         }

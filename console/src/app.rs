@@ -19,8 +19,8 @@ use crate::render::{GpuErrors, PointPath};
 use crate::source::{EmbeddedDemo, LiveLink, ReplayPlayer, Role, lock, log_recording};
 use crate::ui::view3d::View3d;
 use crate::ui::{
-    ViewSettings, authority_panel, events_panel, link_panel, plots, recording_panel, theme,
-    timeline,
+    ViewSettings, authority_panel, events_panel, fleet_strip, link_panel, plots, recording_panel,
+    theme, timeline,
 };
 
 /// Where the data comes from.
@@ -279,13 +279,7 @@ impl ConsoleApp {
                     .is_none_or(|t| (now - t).as_secs_f64() > 0.2);
                 if poll_due {
                     self.last_alive_poll = Some(now);
-                    let alive = link.alive();
-                    let robots = link.robots();
-                    let fleet = link.fleet();
-                    let mut model = lock(&self.model);
-                    model.set_alive(alive, wall_clock_ns());
-                    model.set_robots(robots, wall_clock_ns());
-                    model.fleet = fleet;
+                    poll_network(link, &self.model);
                 }
                 if let Some(d) = demo.as_mut()
                     && !d.is_running()
@@ -370,11 +364,14 @@ impl ConsoleApp {
             }
             Command::StartRecording => {
                 if let Feed::Live { link, .. } = &mut self.feed {
-                    let name = format!("spirit-{}.mcap", now / 1_000_000_000);
+                    // The robot shown is the one recorded (a supervisor may show another than
+                    // its own); the name says which.
+                    let robot = lock(&self.model).robot.clone();
+                    let name = format!("spirit-{robot}-{}.mcap", now / 1_000_000_000);
                     let path = self.record_dir.join(name);
                     let result = std::fs::create_dir_all(&self.record_dir)
                         .map_err(|e| format!("{}: {e}", self.record_dir.display()))
-                        .and_then(|()| link.start_recording(&path));
+                        .and_then(|()| link.start_recording(&robot, &path));
                     let text = match result {
                         Ok(()) => format!("recording started: {}", path.display()),
                         Err(e) => format!("recording refused: {e}"),
@@ -406,6 +403,60 @@ impl ConsoleApp {
                     player.seek(t, &mut lock(&self.model));
                 }
             }
+            Command::WatchRobot(robot) => self.watch_robot(&robot, now),
+        }
+    }
+
+    /// Shows `robot` instead of the robot shown now: the link already keeps its model (a
+    /// supervisor's link watches every robot it hears of), so the next frame draws it — its
+    /// last minute of plots, its newest cloud and estimate, its events. An operator's console
+    /// refuses (its pedal drives its own robot), and says so.
+    fn watch_robot(&mut self, robot: &str, now: i64) {
+        let Feed::Live { link, .. } = &self.feed else {
+            return;
+        };
+        if !link.can_switch() {
+            lock(&self.model).log(
+                now,
+                EventKind::Link,
+                format!(
+                    "showing robot {robot} refused: an operator console stays on robot {}",
+                    link.home_robot()
+                ),
+            );
+            return;
+        }
+        let Some(next) = link.model_of(robot) else {
+            lock(&self.model).log(
+                now,
+                EventKind::Link,
+                format!("robot {robot} is not watched (see the events of when it appeared)"),
+            );
+            return;
+        };
+        if Arc::ptr_eq(&next, &self.model) {
+            return;
+        }
+        let previous = std::mem::replace(&mut self.model, next);
+        let previous = lock(&previous).robot.clone();
+        // The cloud layer is keyed by the model's cloud generation: another model's may
+        // coincide.
+        self.view.forget_cloud();
+        self.frozen_plots = None;
+        self.settings.plots_paused = false;
+        let recording = link.recording_path().map(|p| p.display().to_string());
+        let mut m = lock(&self.model);
+        m.log(
+            now,
+            EventKind::Link,
+            format!("showing robot {robot} (was {previous})"),
+        );
+        if let Some(path) = recording {
+            m.log(
+                now,
+                EventKind::Recording,
+                format!("still recording robot {previous} to {path}"),
+            );
         }
     }
 
@@ -505,10 +556,11 @@ impl ConsoleApp {
                         egui::RichText::new(format!("estimator {}", e.method)).color(theme::MUTED),
                     );
                 }
-                // Every other robot this identity hears of, at a glance: its alive nodes and its
-                // authority (α, source, reason; how old when it is not current). Watching one is
-                // a `--robot NAME` away (switching in place is not built).
-                fleet_strip(ui, &model, wall_clock_ns());
+                // Every robot this identity hears of, at a glance: its alive nodes and its
+                // authority (α, source, reason; how old when it is not current); a supervisor
+                // clicks one to show it.
+                let switchable = matches!(&self.feed, Feed::Live { link, .. } if link.can_switch());
+                fleet_strip::show(ui, &model, wall_clock_ns(), switchable, &mut commands);
                 if let Feed::Live { link, .. } = &self.feed {
                     ui.separator();
                     recording_panel::show(ui, link.recording_path(), &mut commands);
@@ -619,67 +671,36 @@ impl eframe::App for ConsoleApp {
     }
 }
 
-/// An authority state older than this (ns) is shown with its age: the robot's authority node
-/// (or the link to it) is silent.
-const FLEET_STALE_NS: i64 = 1_000_000_000;
-
-/// The header's strip of the other robots on the network: name, alive nodes, α with its source
-/// and reason (orange when guidance is off, red when the state is refused or stale).
-fn fleet_strip(ui: &mut egui::Ui, model: &ConsoleModel, now_ns: i64) {
-    let names: std::collections::BTreeSet<&String> = model
-        .robots
-        .keys()
-        .chain(model.fleet.keys())
-        .filter(|r| **r != model.robot)
-        .collect();
-    if names.is_empty() {
-        return;
-    }
-    ui.label(egui::RichText::new("also on the network:").color(theme::MUTED));
-    for r in names {
-        let nodes = model
-            .robots
-            .get(r)
-            .map_or(0, std::collections::BTreeSet::len);
-        let (text, colour) = match model.fleet.get(r) {
-            None => (
-                format!("{r} ({nodes} nodes) · no authority state"),
-                theme::MUTED,
-            ),
-            Some(a) => match &a.state {
-                Err(e) => (format!("{r} · authority state refused: {e}"), theme::ALARM),
-                Ok(s) => {
-                    let alpha = if s.is_teleop() {
-                        "1".to_string()
-                    } else if (s.alpha - 0.5).abs() < 1e-9 {
-                        "½".to_string()
-                    } else {
-                        format!("{:.2}", s.alpha)
-                    };
-                    let age_ns = now_ns - a.received_ns;
-                    let stale = age_ns > FLEET_STALE_NS;
-                    let text = format!(
-                        "{r} ({nodes} nodes) · α {alpha} {} {}{}",
-                        s.source.label(),
-                        s.reason,
-                        if stale {
-                            format!(" · {:.1} s old", age_ns as f64 * 1e-9)
-                        } else {
-                            String::new()
-                        }
-                    );
-                    let colour = if stale {
-                        theme::ALARM
-                    } else if s.is_teleop() {
-                        theme::TELEOP
-                    } else {
-                        theme::MUTED
-                    };
-                    (text, colour)
-                }
-            },
+/// The network's state into every model the link keeps: which robots and nodes are alive, every
+/// robot's newest authority state; a supervisor's link starts watching the robots it has not
+/// seen before (said in the shown model's events).
+fn poll_network(link: &mut LiveLink, shown: &Arc<Mutex<ConsoleModel>>) {
+    let now = wall_clock_ns();
+    let alive = link.alive();
+    let robots = link.robots();
+    let fleet = link.fleet();
+    let heard: std::collections::BTreeSet<String> =
+        robots.keys().chain(fleet.keys()).cloned().collect();
+    let said = link.watch(heard);
+    let home = link.home_robot().to_string();
+    for (robot, model) in link.models() {
+        // The home robot's nodes come from its own liveliness subscription (an operator's ACL
+        // may not let it hear `spirit/*/alive/**`); the others' from the fleet's.
+        let nodes = if robot == home {
+            alive.clone()
+        } else {
+            robots.get(&robot).cloned().unwrap_or_default()
         };
-        ui.label(egui::RichText::new(theme::displayable(&text)).color(colour));
+        let mut m = lock(&model);
+        m.set_alive(nodes, now);
+        m.set_robots(robots.clone(), now);
+        m.fleet.clone_from(&fleet);
+    }
+    if !said.is_empty() {
+        let mut m = lock(shown);
+        for text in said {
+            m.log(now, EventKind::Link, text);
+        }
     }
 }
 

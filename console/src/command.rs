@@ -21,6 +21,8 @@ pub enum Command {
     SetSpeed(f64),
     /// Replay: move the head (ns, log time).
     Seek(i64),
+    /// Show this robot instead (a supervisor's live console: no reconnect).
+    WatchRobot(String),
 }
 
 /// The pedal as the authority panel shows it.

@@ -1,5 +1,5 @@
 //! The two things the console asks of the operating system for its CPU budget: its own CPU time
-//! (what the frame pacer measures) and a lower scheduling priority for its threads (so the robot
+//! (what the frame pacer measures; per thread for benchmarks) and a lower scheduling priority for its threads (so the robot
 //! stack beside it wins). Unix only; elsewhere both are unavailable and say so.
 
 /// CPU time this process has used, all threads (s), or `None` where it cannot be read.
@@ -7,6 +7,20 @@ pub fn process_cpu_secs() -> Option<f64> {
     #[cfg(unix)]
     {
         let t = rustix::time::clock_gettime(rustix::time::ClockId::ProcessCPUTime);
+        Some(t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9)
+    }
+    #[cfg(not(unix))]
+    {
+        None
+    }
+}
+
+/// CPU time the calling thread has used (s), or `None` where it cannot be read: the UI
+/// thread's own work, apart from the ingest, zenoh and rasteriser threads beside it.
+pub fn thread_cpu_secs() -> Option<f64> {
+    #[cfg(unix)]
+    {
+        let t = rustix::time::clock_gettime(rustix::time::ClockId::ThreadCPUTime);
         Some(t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9)
     }
     #[cfg(not(unix))]

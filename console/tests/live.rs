@@ -107,7 +107,7 @@ fn operator_and_supervisor_consoles_on_the_embedded_demo() {
     let dir = std::env::temp_dir().join(format!("spirit-console-live-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
     let file = dir.join("session.mcap");
-    operator.start_recording(&file).expect("recording");
+    operator.start_recording("demo", &file).expect("recording");
 
     // The operator holds the pedal (teleop) for a while: the authority node says so.
     wait_until("authority source pedal", timeout, || {
@@ -196,4 +196,157 @@ fn the_embedded_demo_runs_the_learned_perception_refined_by_icp() {
         "{e}"
     );
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_supervisor_switches_robots_in_place_and_an_operator_stays_on_its_own() {
+    use egui_kittest::Harness;
+    use egui_kittest::kittest::Queryable;
+    use spirit_console::app::{ConsoleApp, Feed};
+    use spirit_console::command::Command;
+    use spirit_core::authority::PedalConfig;
+    use spirit_core::msg::Topic;
+    use spirit_core::msg::v1;
+    use spirit_core::net::Node;
+
+    // Two robots' authority nodes on one real zenoh network, each with its own α; a supervisor
+    // console and an operator console of r1 connect to it.
+    let endpoint = format!(
+        "tcp/127.0.0.1:{}",
+        spirit_core::runtime::free_loopback_port().expect("a free port")
+    );
+    let r1 = Node::open(
+        &NetArgs::loopback(Some(endpoint.clone()), None),
+        "r1",
+        "authority",
+    )
+    .expect("listener opens");
+    let r2 = Node::open(
+        &NetArgs::loopback(None, Some(endpoint.clone())),
+        "r2",
+        "authority",
+    )
+    .expect("connects");
+    let p1 = r1
+        .publisher::<v1::AuthorityState>(Topic::AuthorityState)
+        .expect("declares");
+    let p2 = r2
+        .publisher::<v1::AuthorityState>(Topic::AuthorityState)
+        .expect("declares");
+    let state = |alpha: f64, source: v1::AuthoritySource, reason: &str| v1::AuthorityState {
+        timestamp: Some(spirit_core::msg::convert::timestamp(wall_clock_ns())),
+        alpha,
+        source: source as i32,
+        reason: reason.into(),
+        ..Default::default()
+    };
+    let publish = || {
+        p1.put(&state(
+            0.5,
+            v1::AuthoritySource::Uncertainty,
+            "below_threshold",
+        ))
+        .expect("put");
+        p2.put(&state(1.0, v1::AuthoritySource::Failsafe, "sensor_silent"))
+            .expect("put");
+    };
+    let console = |role: Role| {
+        let model = Arc::new(Mutex::new(ConsoleModel::new("r1", support::twin())));
+        let args = NetArgs::loopback(None, Some(endpoint.clone()));
+        let link = LiveLink::connect(&args, "r1", role, Arc::clone(&model)).expect("console");
+        let app = ConsoleApp::new(
+            model,
+            Feed::Live { link, demo: None },
+            role,
+            None,
+            PedalConfig::default(),
+        );
+        Harness::builder()
+            .with_size([1600.0, 900.0])
+            .build_ui_state(
+                |ui, app: &mut ConsoleApp| {
+                    app.logic(ui.ctx());
+                    app.show(ui);
+                },
+                app,
+            )
+    };
+    let mut sup = console(Role::Supervisor);
+    let mut op = console(Role::Operator);
+    let r2_model = |h: &Harness<'static, ConsoleApp>| match &h.state().feed {
+        Feed::Live { link, .. } => link.model_of("r2"),
+        _ => None,
+    };
+    // The supervisor's link starts watching r2 once it hears of it, and r2's α fills r2's model
+    // while r1 is the robot shown.
+    wait_until(
+        "the supervisor watching r2, with its α",
+        Duration::from_secs(20),
+        || {
+            publish();
+            sup.step();
+            op.step();
+            std::thread::sleep(Duration::from_millis(30));
+            r2_model(&sup).is_some_and(|m| lock(&m).scene.authority.is_some())
+                && lock(&sup.state().model).scene.authority.is_some()
+        },
+    );
+    assert!(
+        r2_model(&op).is_none(),
+        "an operator's link watches its own robot only"
+    );
+    sup.step();
+    assert_eq!(lock(&sup.state().model).robot, "r1");
+    assert!(sup.query_by_label("below_threshold").is_some());
+    assert!(sup.query_by_label("sensor_silent").is_none());
+    // One click on r2 in the strip: the frame after it shows r2 — its name, its α 1 and why.
+    sup.get_by_label_contains("r2 (").click();
+    sup.step(); // the click's frame: the strip asks for r2
+    sup.step(); // the next frame shows it
+    {
+        let m = lock(&sup.state().model);
+        assert_eq!(m.robot, "r2");
+        let a = m
+            .scene
+            .authority
+            .as_ref()
+            .expect("r2's authority already held");
+        assert!(a.is_teleop() && a.reason == "sensor_silent", "{a:?}");
+    }
+    assert!(
+        sup.query_by_label("robot r2").is_some(),
+        "the header names r2"
+    );
+    assert!(
+        sup.query_by_label("sensor_silent").is_some(),
+        "the authority panel gives r2's reason"
+    );
+    // And back to r1, whose model kept going meanwhile.
+    sup.get_by_label_contains("r1 (").click();
+    sup.step();
+    sup.step();
+    assert_eq!(lock(&sup.state().model).robot, "r1");
+
+    // The operator's strip lists r2 as a label; asking to show it is refused, and said.
+    wait_until(
+        "the operator hearing of r2",
+        Duration::from_secs(20),
+        || {
+            publish();
+            op.step();
+            std::thread::sleep(Duration::from_millis(30));
+            op.query_by_label_contains("r2 (").is_some()
+        },
+    );
+    op.state_mut()
+        .push_command(Command::WatchRobot("r2".into()));
+    op.step();
+    let m = lock(&op.state().model);
+    assert_eq!(m.robot, "r1");
+    assert!(
+        m.events
+            .filtered(&spirit_console::model::EventKind::ALL, "refused")
+            .any(|e| e.text.contains("stays on robot r1")),
+        "the refusal is an event"
+    );
 }

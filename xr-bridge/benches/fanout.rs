@@ -163,6 +163,7 @@ fn main() {
     let _sub = hub.subscribe(&bridge_node).expect("subscribe");
     let stats = Arc::new(SessionStats::default());
     let state = ServerState {
+        others: Arc::default(),
         channels: hub.channels(),
         tokens: TokenSet::new(vec![token.clone()]),
         limits: SessionLimits {

@@ -65,8 +65,35 @@ pub async fn connect(
     trusted_pem: &[u8],
     token: &str,
 ) -> Result<ClientSocket, ClientError> {
+    connect_path(
+        addr,
+        server_name,
+        trusted_pem,
+        &format!("/ws?token={token}"),
+    )
+    .await
+}
+
+/// [`connect`] to one of the robots a bridge serves, by its path `/robots/<robot>/ws`.
+pub async fn connect_robot(
+    addr: SocketAddr,
+    server_name: &str,
+    trusted_pem: &[u8],
+    token: &str,
+    robot: &str,
+) -> Result<ClientSocket, ClientError> {
+    let path = format!("/robots/{robot}/ws?token={token}");
+    connect_path(addr, server_name, trusted_pem, &path).await
+}
+
+async fn connect_path(
+    addr: SocketAddr,
+    server_name: &str,
+    trusted_pem: &[u8],
+    path_and_query: &str,
+) -> Result<ClientSocket, ClientError> {
     let tls = connect_tls(addr, server_name, trusted_pem).await?;
-    let url = format!("wss://{server_name}:{}/ws?token={token}", addr.port());
+    let url = format!("wss://{server_name}:{}{path_and_query}", addr.port());
     let (socket, _) = tokio_tungstenite::client_async(url, tls)
         .await
         .map_err(|e| match e {

@@ -355,12 +355,14 @@ impl Hub {
         }
     }
 
-    /// Subscribes `node` to `spirit/<robot>/**` (raw, read-only) and feeds this hub.
+    /// Subscribes `node` to this hub's robot's `spirit/<robot>/**` (raw, read-only; the node
+    /// may be another robot's: one bridge node serves several hubs) and feeds this hub.
     pub fn subscribe(&self, node: &Node) -> Result<RawSubscriber, String> {
         let queue = self.queue.clone();
         let stats = Arc::clone(&self.channels.stats);
-        node.raw_subscriber(move |sample| push(&queue, &stats, sample))
-            .map_err(|e| format!("subscribing to spirit/{}/**: {e}", node.robot()))
+        let robot = &self.channels.robot;
+        node.raw_subscriber_of(robot, move |sample| push(&queue, &stats, sample))
+            .map_err(|e| format!("subscribing to spirit/{robot}/**: {e}"))
     }
 }
 

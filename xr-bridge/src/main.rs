@@ -38,9 +38,13 @@ struct Args {
     /// Address to serve HTTPS and WebSocket on.
     #[arg(long, value_name = "ADDR", default_value = "127.0.0.1:8443")]
     listen: SocketAddr,
-    /// Robot name (`spirit/<robot>/…`).
+    /// Robot name (`spirit/<robot>/…`): the robot of `/ws` and of the Foxglove endpoint.
     #[arg(long, default_value = "demo")]
     robot: String,
+    /// Another robot to serve (repeatable), each with its own hub: clients pick it with
+    /// `/robots/<name>/ws` or `/ws?robot=<name>` (the page: `#robot=<name>&token=…`).
+    #[arg(long, value_name = "NAME")]
+    also_robot: Vec<String>,
     /// The access token file: one token per line (`#` comments); one is generated (random, 0600)
     /// on first run if missing. SIGHUP re-reads it: add a line to rotate, remove one to revoke
     /// (its sessions are closed). [default: STATE_DIR/token]
@@ -203,9 +207,25 @@ fn main() -> anyhow::Result<()> {
     let hub = Hub::start(&args.robot, scene, foxglove).map_err(anyhow::Error::msg)?;
     let node = open_node(&net, &args.robot).map_err(anyhow::Error::msg)?;
     let _subscriber = hub.subscribe(&node).map_err(anyhow::Error::msg)?;
+    // Every other robot: its own hub (scene, slots, counters) on the same zenoh node.
+    let mut others = std::collections::BTreeMap::new();
+    let mut other_hubs = Vec::new();
+    for robot in &args.also_robot {
+        if *robot == args.robot || others.contains_key(robot) {
+            anyhow::bail!("--also-robot {robot}: that robot is already served");
+        }
+        let scene = BridgeScene::new(&twin, args.k_sigma).map_err(anyhow::Error::msg)?;
+        let hub = Hub::start(robot, scene, None).map_err(anyhow::Error::msg)?;
+        let subscriber = hub
+            .subscribe(&node)
+            .map_err(|e| anyhow::anyhow!("--also-robot {robot}: {e}"))?;
+        others.insert(robot.clone(), hub.channels());
+        other_hubs.push((hub, subscriber));
+    }
 
     let state = ServerState {
         channels: hub.channels(),
+        others: Arc::new(others),
         tokens: tokens.clone(),
         limits: SessionLimits {
             max_point_budget: args.max_points,
@@ -227,11 +247,14 @@ fn main() -> anyhow::Result<()> {
         } else {
             local.ip().to_string()
         };
-        println!(
-            "serving https://{host}:{}/#token={}",
-            local.port(),
-            tokens.first().map(|t| t.as_str().to_string()).unwrap_or_default()
-        );
+        let token = tokens.first().map(|t| t.as_str().to_string()).unwrap_or_default();
+        println!("serving https://{host}:{}/#token={token}", local.port());
+        for robot in &args.also_robot {
+            println!(
+                "serving robot {robot} at https://{host}:{}/#robot={robot}&token={token}",
+                local.port()
+            );
+        }
         // SIGHUP re-reads the token file: rotation (a second line) and revocation (a line
         // removed: its sessions are closed) without a restart.
         let mut hangup = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::hangup())
@@ -279,6 +302,7 @@ fn main() -> anyhow::Result<()> {
         let _ = server.await;
         anyhow::Ok(())
     })?;
+    drop(other_hubs);
     drop(node);
     drop(hub);
     Ok(())

@@ -2,6 +2,10 @@
 //! (same origin, so the page's WebSocket needs no CORS), `/ws` for the XR protocol behind the
 //! token, and `/status` (token too). TLS or HTTP errors close that one connection and are
 //! logged; the server keeps accepting.
+//!
+//! One bridge may serve several robots, one hub each: `/ws` is the first robot's,
+//! `/robots/<name>/ws` or `/ws?robot=<name>` another's (the page passes its own `robot=` on),
+//! and `/status?robot=<name>` its counters.
 
 use std::collections::HashMap;
 use std::net::SocketAddr;
@@ -11,6 +15,7 @@ use std::time::Duration;
 
 use axum::Router;
 use axum::extract::ws::WebSocketUpgrade;
+use axum::extract::ws::rejection::WebSocketUpgradeRejection;
 use axum::extract::{ConnectInfo, Query, Request, State};
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Response};
@@ -35,8 +40,11 @@ const SEND_BUFFER_BYTES: usize = 256 * 1024;
 /// What every request handler shares.
 #[derive(Clone)]
 pub struct ServerState {
-    /// The hub's channels.
+    /// The first robot's hub channels (`/ws`).
     pub channels: Arc<Channels>,
+    /// The other robots served, by name, each with its own hub (`/robots/<name>/ws`,
+    /// `?robot=<name>`).
+    pub others: Arc<std::collections::BTreeMap<String, Arc<Channels>>>,
     /// The access tokens in force (reloaded on SIGHUP by the binary).
     pub tokens: TokenSet,
     /// Per-client limits.
@@ -90,6 +98,7 @@ const PAGES: &[(&str, &str, &str)] = &[
 pub fn router(state: ServerState) -> Router {
     let mut r = Router::new()
         .route("/ws", get(ws_handler))
+        .route("/robots/{robot}/ws", get(robot_ws_handler))
         .route("/status", get(status_handler));
     for &(path, mime, body) in PAGES {
         r = r.route(
@@ -121,17 +130,78 @@ fn presented_token<'a>(
     })
 }
 
+impl ServerState {
+    /// Every robot served, the first one's first.
+    pub fn robot_names(&self) -> Vec<String> {
+        std::iter::once(self.channels.robot.clone())
+            .chain(self.others.keys().cloned())
+            .collect()
+    }
+
+    /// The channels of `robot` (None: the first robot's), or a 404 naming the robots served.
+    #[allow(clippy::result_large_err)] // the error is the response itself
+    fn channels_of(&self, robot: Option<&str>) -> Result<Arc<Channels>, Response> {
+        match robot {
+            None => Ok(Arc::clone(&self.channels)),
+            Some(r) if r == self.channels.robot => Ok(Arc::clone(&self.channels)),
+            Some(r) => self.others.get(r).cloned().ok_or_else(|| {
+                (
+                    StatusCode::NOT_FOUND,
+                    format!(
+                        "robot {r:?} is not served by this bridge (served: {})",
+                        self.robot_names().join(", ")
+                    ),
+                )
+                    .into_response()
+            }),
+        }
+    }
+}
+
+async fn robot_ws_handler(
+    State(state): State<ServerState>,
+    ConnectInfo(peer): ConnectInfo<SocketAddr>,
+    axum::extract::Path(robot): axum::extract::Path<String>,
+    Query(query): Query<HashMap<String, String>>,
+    headers: HeaderMap,
+    ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
+) -> Response {
+    upgrade(state, Some(&robot), peer, &query, &headers, ws)
+}
+
 async fn ws_handler(
     State(state): State<ServerState>,
     ConnectInfo(peer): ConnectInfo<SocketAddr>,
     Query(query): Query<HashMap<String, String>>,
     headers: HeaderMap,
-    ws: WebSocketUpgrade,
+    ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
 ) -> Response {
-    let Some(token) = presented_token(&query, &headers).and_then(|t| state.tokens.matching(t))
-    else {
+    let robot = query.get("robot").cloned();
+    upgrade(state, robot.as_deref(), peer, &query, &headers, ws)
+}
+
+/// The WebSocket of one client on `robot`'s hub (None: the first robot's), behind the token
+/// (checked first: the robots served are named to a client with the token only) and the
+/// client limit.
+fn upgrade(
+    state: ServerState,
+    robot: Option<&str>,
+    peer: SocketAddr,
+    query: &HashMap<String, String>,
+    headers: &HeaderMap,
+    ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
+) -> Response {
+    let Some(token) = presented_token(query, headers).and_then(|t| state.tokens.matching(t)) else {
         tracing::warn!(%peer, "refused a WebSocket without the right token");
         return (StatusCode::UNAUTHORIZED, "missing or wrong token").into_response();
+    };
+    let channels = match state.channels_of(robot) {
+        Ok(c) => c,
+        Err(refused) => return refused,
+    };
+    let ws = match ws {
+        Ok(ws) => ws,
+        Err(rejection) => return rejection.into_response(),
     };
     if state.stats.open.load(Ordering::Relaxed) >= state.max_clients {
         tracing::warn!(%peer, max = state.max_clients, "refused a client: too many");
@@ -147,7 +217,7 @@ async fn ws_handler(
             session::run(
                 socket,
                 peer.to_string(),
-                state.channels,
+                channels,
                 state.limits,
                 state.stats,
                 (state.tokens, token),
@@ -166,11 +236,16 @@ async fn status_handler(
     {
         return (StatusCode::UNAUTHORIZED, "missing or wrong token").into_response();
     }
+    let channels = match state.channels_of(query.get("robot").map(String::as_str)) {
+        Ok(c) => c,
+        Err(refused) => return refused,
+    };
     let s = &state.stats;
-    let h = &state.channels.stats;
+    let h = &channels.stats;
     let load = |a: &std::sync::atomic::AtomicU64| a.load(Ordering::Relaxed);
     let body = serde_json::json!({
-        "robot": state.channels.robot,
+        "robot": channels.robot,
+        "robots": state.robot_names(),
         "clients_open": load(&s.open),
         "clients_opened": load(&s.opened),
         "messages_sent": load(&s.messages),

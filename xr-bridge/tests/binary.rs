@@ -201,3 +201,132 @@ async fn first_run_generates_identity_and_a_second_run_reuses_it() {
         "{e}"
     );
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn one_bridge_serves_several_robots_each_at_its_own_path() {
+    use spirit_core::msg::Topic;
+    use spirit_core::msg::v1;
+    use spirit_xr_bridge::client;
+    use spirit_xr_bridge::protocol::ServerMessage;
+    // Two robots' authority nodes on one network, each with its own α; one bridge serves both.
+    let endpoint = format!("tcp/127.0.0.1:{}", free_loopback_port().expect("port"));
+    let r1 = Node::open(
+        &NetArgs::loopback(Some(endpoint.clone()), None),
+        "r1",
+        "authority",
+    )
+    .expect("peer");
+    let r2 = Node::open(
+        &NetArgs::loopback(None, Some(endpoint.clone())),
+        "r2",
+        "authority",
+    )
+    .expect("peer");
+    let state = std::env::temp_dir().join(format!("spirit-xr-robots-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&state);
+    let port = free_loopback_port().expect("port");
+    let listen = format!("127.0.0.1:{port}");
+    let (_bridge, url) = start(&[
+        "--connect",
+        endpoint.as_str(),
+        "--listen",
+        listen.as_str(),
+        "--state-dir",
+        state.to_str().expect("utf-8 path"),
+        "--robot",
+        "r1",
+        "--also-robot",
+        "r2",
+    ]);
+    let token = url.split("#token=").nth(1).expect("token").to_string();
+    let cert = std::fs::read(state.join("cert.pem")).expect("generated certificate");
+    let publish = {
+        let p1 = r1
+            .publisher::<v1::AuthorityState>(Topic::AuthorityState)
+            .expect("declares");
+        let p2 = r2
+            .publisher::<v1::AuthorityState>(Topic::AuthorityState)
+            .expect("declares");
+        move || {
+            let state = |alpha: f64, reason: &str| v1::AuthorityState {
+                timestamp: Some(spirit_core::msg::convert::timestamp(
+                    spirit_core::net::wall_clock_ns(),
+                )),
+                alpha,
+                source: v1::AuthoritySource::Failsafe as i32,
+                reason: reason.into(),
+                ..Default::default()
+            };
+            p1.put(&state(0.5, "uncertainty_low")).expect("put");
+            p2.put(&state(1.0, "sensor_silent")).expect("put");
+        }
+    };
+    let addr = std::net::SocketAddr::from(([127, 0, 0, 1], port));
+    // Each client gets its robot: the hello names it, the telemetry is that robot's α.
+    for (robot, by_path, reason) in [
+        ("r2", true, "sensor_silent"),
+        ("r1", false, "uncertainty_low"),
+    ] {
+        let mut socket = if by_path {
+            client::connect_robot(addr, "localhost", &cert, &token, robot).await
+        } else {
+            client::connect(addr, "localhost", &cert, &format!("{token}&robot={robot}")).await
+        }
+        .expect("connects");
+        client::send(
+            &mut socket,
+            &spirit_xr_bridge::protocol::ClientMessage::Hello {
+                point_budget: 1000,
+                max_cloud_rate_hz: 10.0,
+                camera_rate_hz: 0.0,
+                name: "test".into(),
+                cloud_codings: vec![spirit_xr_bridge::protocol::CloudCoding::Box16],
+            },
+        )
+        .await
+        .expect("hello");
+        let deadline = std::time::Instant::now() + Duration::from_secs(20);
+        let mut hello = None;
+        loop {
+            publish();
+            let next = tokio::time::timeout(Duration::from_millis(200), client::recv(&mut socket));
+            if let Ok(m) = next.await {
+                match m.expect("message").1 {
+                    ServerMessage::Hello(h) => hello = Some(h.robot),
+                    ServerMessage::Telemetry(t) if t.reason == reason => break,
+                    ServerMessage::Telemetry(t) => {
+                        panic!("{robot}'s client got another robot's telemetry: {t:?}")
+                    }
+                    _ => {}
+                }
+            }
+            assert!(
+                std::time::Instant::now() < deadline,
+                "no telemetry of {robot}"
+            );
+        }
+        assert_eq!(hello.as_deref(), Some(robot));
+    }
+    // Each robot's counters, and a robot not served named with those that are.
+    let (status, body) = get(port, &cert, &format!("/status?token={token}&robot=r2")).await;
+    assert!(status.contains("200"), "{status}");
+    let s: serde_json::Value = serde_json::from_str(&body).expect("status JSON");
+    assert_eq!(s["robot"], "r2");
+    assert_eq!(s["robots"], serde_json::json!(["r1", "r2"]));
+    assert!(s["samples_received"].as_u64() > Some(0), "{body}");
+    let (status, body) = get(port, &cert, &format!("/robots/r9/ws?token={token}")).await;
+    assert!(status.contains("404"), "{status}");
+    assert!(body.contains("\"r9\"") && body.contains("r1, r2"), "{body}");
+    let refused = client::connect_robot(addr, "localhost", &cert, &token, "r9").await;
+    assert!(
+        matches!(&refused, Err(client::ClientError::Handshake(e)) if e.contains("404")),
+        "{:?}",
+        refused.err()
+    );
+    // Without the token, nothing about the robots served.
+    let (status, body) = get(port, &cert, "/robots/r9/ws").await;
+    assert!(
+        status.contains("401") && !body.contains("r1"),
+        "{status} {body}"
+    );
+}

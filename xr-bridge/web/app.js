@@ -103,7 +103,9 @@ setInterval(() => {
 }, 1000);
 let cameraUrl = null;
 function connect() {
-  const url = `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/ws?token=${encodeURIComponent(token)}`;
+  // `robot=` picks one of the robots the bridge serves (its first without one).
+  const robot = params.get("robot");
+  const url = `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/ws?token=${encodeURIComponent(token)}${robot ? `&robot=${encodeURIComponent(robot)}` : ""}`;
   socket = new WebSocket(url);
   socket.binaryType = "arraybuffer";
   socket.onopen = () => { state.connected = true; $("link").textContent = "connected"; socket.send(encodeHello(settings)); };

@@ -1,6 +1,11 @@
 //! [`LiveLink`]: the console as a zenoh node — a raw subscription to `spirit/<robot>/**`
 //! decoded on an ingest thread into the shared model, liveliness of the other nodes, the pedal
 //! publisher (operator only) and recording to MCAP.
+//!
+//! A supervisor's link also watches every other robot it hears of (`spirit/*/alive/**`): one
+//! subscription and one [`ConsoleModel`] per robot, all fed by the same ingest thread, so the
+//! console switches between robots by showing another model — no reconnect, nothing to wait
+//! for, and the last minute of the robot switched to is already plotted.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU64, Ordering};
@@ -49,10 +54,25 @@ impl Role {
 /// over a second of slack; a full queue is counted, never blocks zenoh.
 const INGEST_QUEUE: usize = 16_384;
 
+/// Robots a supervisor's link watches at most (its own included): each costs a subscription, a
+/// model (a minute of plots, the newest cloud) and its share of the ingest thread. Robots beyond
+/// it still show in the header's strip, with their authority state.
+pub const MAX_WATCHED_ROBOTS: usize = 16;
+
+/// Each watched robot's model, by name (the ingest thread routes samples by their key).
+type Models = Arc<Mutex<std::collections::BTreeMap<String, Arc<Mutex<ConsoleModel>>>>>;
+
 /// A live link to a running system.
 pub struct LiveLink {
     node: Node,
     _subscriber: RawSubscriber,
+    /// The other robots' subscriptions (supervisor), by robot.
+    watching: std::collections::BTreeMap<String, RawSubscriber>,
+    /// Robots heard of but not watched (over [`MAX_WATCHED_ROBOTS`], or refused): said once.
+    unwatched: std::collections::BTreeSet<String>,
+    models: Models,
+    /// The ingest queue's sender, for the subscriptions declared later.
+    ingest_tx: SyncSender<RawSample>,
     alive: AliveNodes,
     robots: AliveRobots,
     fleet: RobotsAuthority,
@@ -118,13 +138,8 @@ impl LiveLink {
         let node = Node::open(args, robot, &name).map_err(|e| format!("zenoh: {e}"))?;
         let (tx, rx): (SyncSender<RawSample>, Receiver<RawSample>) = sync_channel(INGEST_QUEUE);
         let dropped = Arc::new(AtomicU64::new(0));
-        let d = Arc::clone(&dropped);
         let subscriber = node
-            .raw_subscriber(move |s| {
-                if let Err(TrySendError::Full(_)) = tx.try_send(s) {
-                    d.fetch_add(1, Ordering::Relaxed);
-                }
-            })
+            .raw_subscriber(enqueue(tx.clone(), Arc::clone(&dropped)))
             .map_err(|e| format!("zenoh subscriber: {e}"))?;
         let alive = node
             .alive_nodes()
@@ -146,13 +161,22 @@ impl LiveLink {
         let s = Arc::clone(&stop);
         let wake = Arc::new(Wake::default());
         let w = Arc::clone(&wake);
+        let models: Models = Arc::new(Mutex::new(std::collections::BTreeMap::from([(
+            robot.to_string(),
+            model,
+        )])));
+        let m = Arc::clone(&models);
         let ingest = std::thread::Builder::new()
             .name("console-ingest".into())
-            .spawn(move || ingest_loop(&rx, &model, &w, &s))
+            .spawn(move || ingest_loop(&rx, &m, &w, &s))
             .map_err(|e| format!("ingest thread: {e}"))?;
         Ok(Self {
             node,
             _subscriber: subscriber,
+            watching: std::collections::BTreeMap::new(),
+            unwatched: std::collections::BTreeSet::new(),
+            models,
+            ingest_tx: tx,
             alive,
             robots,
             fleet,
@@ -209,6 +233,90 @@ impl LiveLink {
         self.role
     }
 
+    /// The robot this link's node belongs to (`--robot`): an operator's, the only one it shows.
+    pub fn home_robot(&self) -> &str {
+        self.node.robot()
+    }
+
+    /// Whether this console may show another robot than its own: a supervisor may; an
+    /// operator console stays bound to the robot its pedal drives.
+    pub fn can_switch(&self) -> bool {
+        self.role == Role::Supervisor
+    }
+
+    /// Starts watching every robot in `robots` not watched yet (a supervisor's link; an
+    /// operator's watches its own only), up to [`MAX_WATCHED_ROBOTS`]. Returns what to log:
+    /// each robot now watched, or why one could not be.
+    pub fn watch(&mut self, robots: impl IntoIterator<Item = String>) -> Vec<String> {
+        let mut said = Vec::new();
+        if !self.can_switch() {
+            return said;
+        }
+        let twin = {
+            let models = self.models.lock().unwrap_or_else(PoisonError::into_inner);
+            match models.get(self.node.robot()) {
+                Some(m) => Arc::clone(&lock(m).twin),
+                None => return said,
+            }
+        };
+        for robot in robots {
+            let mut models = self.models.lock().unwrap_or_else(PoisonError::into_inner);
+            if models.contains_key(&robot) || self.unwatched.contains(&robot) {
+                continue;
+            }
+            if models.len() >= MAX_WATCHED_ROBOTS {
+                said.push(format!(
+                    "robot {robot} not watched: {MAX_WATCHED_ROBOTS} robots are already \
+                     (its authority state stays in the strip)"
+                ));
+                self.unwatched.insert(robot);
+                continue;
+            }
+            match self.node.raw_subscriber_of(
+                &robot,
+                enqueue(self.ingest_tx.clone(), Arc::clone(&self.dropped)),
+            ) {
+                Ok(sub) => {
+                    models.insert(
+                        robot.clone(),
+                        Arc::new(Mutex::new(ConsoleModel::new(
+                            robot.clone(),
+                            Arc::clone(&twin),
+                        ))),
+                    );
+                    self.watching.insert(robot.clone(), sub);
+                    said.push(format!(
+                        "watching robot {robot}: one click away in the strip"
+                    ));
+                }
+                Err(e) => {
+                    said.push(format!("robot {robot} not watched: {e}"));
+                    self.unwatched.insert(robot);
+                }
+            }
+        }
+        said
+    }
+
+    /// The model of `robot`, if this link watches it.
+    pub fn model_of(&self, robot: &str) -> Option<Arc<Mutex<ConsoleModel>>> {
+        self.models
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .get(robot)
+            .cloned()
+    }
+
+    /// Every watched robot's model, by robot name.
+    pub fn models(&self) -> Vec<(String, Arc<Mutex<ConsoleModel>>)> {
+        self.models
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .iter()
+            .map(|(r, m)| (r.clone(), Arc::clone(m)))
+            .collect()
+    }
+
     /// Samples dropped because the ingest queue was full.
     pub fn dropped(&self) -> u64 {
         self.dropped.load(Ordering::Relaxed)
@@ -240,12 +348,12 @@ impl LiveLink {
             .map_err(|e| format!("publishing cmd/pedal: {e}"))
     }
 
-    /// Starts recording every topic to `path` (MCAP).
-    pub fn start_recording(&mut self, path: &Path) -> Result<(), String> {
+    /// Starts recording every topic of `robot` (the one shown) to `path` (MCAP).
+    pub fn start_recording(&mut self, robot: &str, path: &Path) -> Result<(), String> {
         if self.recorder.is_some() {
             return Err("already recording".into());
         }
-        let r = RecorderNode::start(&self.node, path, RecorderOptions::default())
+        let r = RecorderNode::start_for(&self.node, robot, path, RecorderOptions::default())
             .map_err(|e| format!("recording to {}: {e}", path.display()))?;
         self.recorder = Some(r);
         self.recording_path = Some(path.to_path_buf());
@@ -267,6 +375,21 @@ impl LiveLink {
     }
 }
 
+/// zenoh's callback: queue the sample for the ingest thread, count it when the queue is full
+/// (never block zenoh).
+fn enqueue(tx: SyncSender<RawSample>, dropped: Arc<AtomicU64>) -> impl Fn(RawSample) + Send + Sync {
+    move |s| {
+        if let Err(TrySendError::Full(_)) = tx.try_send(s) {
+            dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+}
+
+/// The robot of a key `spirit/<robot>/…`.
+fn robot_of(key: &str) -> Option<&str> {
+    key.strip_prefix("spirit/")?.split('/').next()
+}
+
 impl Drop for LiveLink {
     fn drop(&mut self) {
         if let Some(r) = self.recorder.take()
@@ -281,24 +404,44 @@ impl Drop for LiveLink {
     }
 }
 
-fn ingest_loop(
-    rx: &Receiver<RawSample>,
-    model: &Mutex<ConsoleModel>,
-    wake: &Wake,
-    stop: &AtomicBool,
-) {
+fn ingest_loop(rx: &Receiver<RawSample>, models: &Models, wake: &Wake, stop: &AtomicBool) {
+    // Samples of one drain, by robot: each robot's model is locked once per drain.
+    let mut by_robot: std::collections::BTreeMap<String, Vec<RawSample>> =
+        std::collections::BTreeMap::new();
     while !stop.load(Ordering::Relaxed) {
         let first = match rx.recv_timeout(Duration::from_millis(50)) {
             Ok(s) => s,
             Err(RecvTimeoutError::Timeout) => continue,
             Err(RecvTimeoutError::Disconnected) => return,
         };
+        for s in std::iter::once(first).chain(rx.try_iter().take(4096)) {
+            if let Some(r) = robot_of(&s.key) {
+                if let Some(v) = by_robot.get_mut(r) {
+                    v.push(s);
+                } else {
+                    let r = r.to_string();
+                    by_robot.insert(r, vec![s]);
+                }
+            }
+        }
         let mut urgent = false;
         let mut any = false;
-        {
+        for (robot, samples) in &mut by_robot {
+            if samples.is_empty() {
+                continue;
+            }
+            let model = models
+                .lock()
+                .unwrap_or_else(PoisonError::into_inner)
+                .get(robot)
+                .cloned();
+            let Some(model) = model else {
+                samples.clear();
+                continue;
+            };
             // Drain what is queued under one lock: fewer lock round trips at 1 kHz.
-            let mut m = lock(model);
-            for s in std::iter::once(first).chain(rx.try_iter().take(4096)) {
+            let mut m = lock(&model);
+            for s in samples.drain(..) {
                 let changed = m.ingest(&s);
                 // Only an authority change is drawn at once (the operator must see guidance
                 // go off without waiting); clouds and estimates come at the paced rate.

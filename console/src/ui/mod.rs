@@ -5,6 +5,7 @@
 
 pub mod authority_panel;
 pub mod events_panel;
+pub mod fleet_strip;
 pub mod link_panel;
 pub mod plots;
 pub mod recording_panel;

@@ -64,6 +64,12 @@ impl View3d {
         }
     }
 
+    /// Rebuilds the cloud layer on the next frame: the model shown changed (another robot's,
+    /// whose cloud generation may equal the one drawn).
+    pub fn forget_cloud(&mut self) {
+        self.cloud_key = None;
+    }
+
     /// Draws at most `budget` points of the clouds (an even stride over each), or all (`None`):
     /// the frame pacer's last resort on a slow adapter.
     pub fn set_point_budget(&mut self, budget: Option<usize>) {

@@ -176,7 +176,18 @@ impl Node {
         &self,
         on_sample: impl Fn(RawSample) + Send + Sync + 'static,
     ) -> Result<RawSubscriber, NetError> {
-        self.raw_subscriber_from(zenoh::sample::Locality::Any, on_sample)
+        self.raw_subscriber_from(&self.robot, zenoh::sample::Locality::Any, on_sample)
+    }
+
+    /// [`Node::raw_subscriber`] for another robot's `spirit/<robot>/**`: a supervisor console
+    /// watching several robots on one session (the router's ACL decides what arrives).
+    pub fn raw_subscriber_of(
+        &self,
+        robot: &str,
+        on_sample: impl Fn(RawSample) + Send + Sync + 'static,
+    ) -> Result<RawSubscriber, NetError> {
+        super::acl::check_name("robot name", robot).map_err(NetError::Name)?;
+        self.raw_subscriber_from(robot, zenoh::sample::Locality::Any, on_sample)
     }
 
     /// [`Node::raw_subscriber`] for samples from other sessions only: a bridge that also
@@ -185,15 +196,16 @@ impl Node {
         &self,
         on_sample: impl Fn(RawSample) + Send + Sync + 'static,
     ) -> Result<RawSubscriber, NetError> {
-        self.raw_subscriber_from(zenoh::sample::Locality::Remote, on_sample)
+        self.raw_subscriber_from(&self.robot, zenoh::sample::Locality::Remote, on_sample)
     }
 
     fn raw_subscriber_from(
         &self,
+        robot: &str,
         origin: zenoh::sample::Locality,
         on_sample: impl Fn(RawSample) + Send + Sync + 'static,
     ) -> Result<RawSubscriber, NetError> {
-        let prefix = format!("spirit/{}/", self.robot);
+        let prefix = format!("spirit/{robot}/");
         let subscriber = self
             .session
             .declare_subscriber(format!("{prefix}**"))

@@ -68,6 +68,17 @@ impl RecorderNode {
         path: &Path,
         options: RecorderOptions,
     ) -> Result<Self, RecorderNodeError> {
+        Self::start_for(node, node.robot(), path, options)
+    }
+
+    /// Starts recording everything `node` sees under `spirit/<robot>/**` into `path`: a
+    /// supervisor console records the robot it watches, which need not be its node's.
+    pub fn start_for(
+        node: &Node,
+        robot: &str,
+        path: &Path,
+        options: RecorderOptions,
+    ) -> Result<Self, RecorderNodeError> {
         let file = File::create(path).map_err(|source| RecorderNodeError::Create {
             path: path.to_path_buf(),
             cause: source,
@@ -77,7 +88,7 @@ impl RecorderNode {
         let dropped = Arc::new(AtomicU64::new(0));
         let callback_sender = Mutex::new(sender.clone());
         let callback_dropped = Arc::clone(&dropped);
-        let subscriber = node.raw_subscriber(move |sample| {
+        let subscriber = node.raw_subscriber_of(robot, move |sample| {
             let s = callback_sender
                 .lock()
                 .unwrap_or_else(PoisonError::into_inner);

@@ -52,6 +52,7 @@ impl TestBridge {
             Hub::start("demo", BridgeScene::new(&twin, 3.0).expect("scene"), None).expect("hub");
         let stats = Arc::new(SessionStats::default());
         let state = ServerState {
+            others: Arc::default(),
             channels: hub.channels(),
             tokens: tokens.clone(),
             limits,
