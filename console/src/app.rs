@@ -679,6 +679,7 @@ fn poll_network(link: &mut LiveLink, shown: &Arc<Mutex<ConsoleModel>>) {
     let alive = link.alive();
     let robots = link.robots();
     let fleet = link.fleet();
+    let same_name = link.same_name();
     let heard: std::collections::BTreeSet<String> =
         robots.keys().chain(fleet.keys()).cloned().collect();
     let said = link.watch(heard);
@@ -695,6 +696,7 @@ fn poll_network(link: &mut LiveLink, shown: &Arc<Mutex<ConsoleModel>>) {
         m.set_alive(nodes, now);
         m.set_robots(robots.clone(), now);
         m.fleet.clone_from(&fleet);
+        m.set_same_name(same_name.clone(), now);
     }
     if !said.is_empty() {
         let mut m = lock(shown);

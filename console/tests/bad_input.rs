@@ -202,6 +202,39 @@ fn a_peer_that_disappears_is_an_event_and_a_notice() {
 }
 
 #[test]
+fn two_robots_with_the_same_name_are_a_notice_while_it_lasts() {
+    let mut m = model_of(&good());
+    let same = |n: usize| {
+        std::collections::BTreeMap::from([(
+            "demo".to_string(),
+            std::collections::BTreeMap::from([("authority".to_string(), n)]),
+        )])
+    };
+    m.set_same_name(same(2), 1);
+    let text = &m.notices["same name authority"].text;
+    assert!(
+        text.contains("2 processes are node authority of robot demo") && text.contains("mix"),
+        "{text}"
+    );
+    // Another robot's same-name trouble is its own model's notice, not this one's.
+    m.set_same_name(
+        std::collections::BTreeMap::from([(
+            "r2".to_string(),
+            std::collections::BTreeMap::from([("sim".to_string(), 2)]),
+        )]),
+        2,
+    );
+    assert!(!m.notices.contains_key("same name authority"));
+    assert!(!m.notices.contains_key("same name sim"));
+    assert!(
+        m.events
+            .filtered(&spirit_console::model::EventKind::ALL, "one process again")
+            .next()
+            .is_some()
+    );
+}
+
+#[test]
 fn missing_corrupt_and_truncated_recordings() {
     let missing = ReplayPlayer::open(std::path::Path::new("/nonexistent/x.mcap"));
     let e = missing.err().map(|e| e.to_string()).unwrap_or_default();

@@ -174,6 +174,52 @@ fn a_watcher_sees_every_robot_on_the_network_and_robots_that_go() {
 }
 
 #[test]
+fn two_robots_started_with_the_same_name_are_told_apart() {
+    // Two processes both calling themselves r1's `authority` (two robots given one name): the
+    // watcher hears one node name held by two sessions, and one again when a copy closes.
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let first = Node::open(
+        &NetArgs::loopback(Some(endpoint.clone()), None),
+        "r1",
+        "authority",
+    )
+    .expect("listener opens");
+    let second = Node::open(
+        &NetArgs::loopback(None, Some(endpoint.clone())),
+        "r1",
+        "authority",
+    )
+    .expect("connects");
+    let own =
+        Node::open(&NetArgs::loopback(None, Some(endpoint)), "r1", "console").expect("connects");
+    let robots = own.alive_robots().expect("subscribes");
+    let nodes = own.alive_nodes().expect("subscribes");
+    let seen = wait_for(Duration::from_secs(10), || {
+        let d = robots.same_name();
+        (d.get("r1").and_then(|n| n.get("authority")) == Some(&2)
+            && nodes.same_name().get("authority") == Some(&2))
+        .then_some(d)
+    })
+    .expect("the same name twice is seen, by both kinds of watcher");
+    assert_eq!(seen.len(), 1, "{seen:?}");
+    assert_eq!(
+        nodes.names(),
+        vec!["authority".to_string(), "console".to_string()],
+        "still one node name"
+    );
+    drop(second);
+    wait_for(Duration::from_secs(10), || {
+        (robots.same_name().is_empty() && nodes.same_name().is_empty()).then_some(())
+    })
+    .expect("one copy left: nothing to say");
+    assert!(
+        robots.snapshot()["r1"].contains("authority"),
+        "the other stays"
+    );
+    drop(first);
+}
+
+#[test]
 fn a_supervisor_hears_every_robots_authority_and_a_bad_one_is_named() {
     // Three robots on one network: two publish their α, one garbage; the watcher (another
     // robot's name, as a supervisor console) keeps each one's newest state.

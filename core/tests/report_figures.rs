@@ -11,7 +11,7 @@ use prost::Message as _;
 use spirit_core::authority::{PedalRequest, Twist6};
 use spirit_core::msg::convert::{pedal_to_wire, robot_state_to_wire, timestamp, wrench_to_wire};
 use spirit_core::msg::v1;
-use spirit_core::record::{Recorded, Recorder, RecorderOptions, read_records};
+use spirit_core::record::{Recorder, RecorderOptions, feed_report, read_records};
 use spirit_core::report::{
     BOUNDS_METADATA, ReportBuilder, SESSION_METADATA, SessionBounds, SessionInfo, SessionReport,
 };
@@ -178,16 +178,7 @@ fn session_recording(with_session: bool) -> Vec<u8> {
 fn report_of(bytes: &[u8]) -> SessionReport {
     let mut b = ReportBuilder::new("test.mcap");
     for record in read_records(Cursor::new(bytes), false) {
-        match record {
-            Ok(Recorded::Message(m)) => b.message(
-                &m.channel.topic,
-                m.channel.schema.as_ref().map(|s| s.name.as_str()),
-                m.log_time,
-                &m.data,
-            ),
-            Ok(Recorded::Metadata(m)) => b.metadata(&m.name, &m.metadata),
-            Err(e) => b.cut(e),
-        }
+        feed_report(&mut b, &record);
     }
     b.finish()
 }

@@ -105,6 +105,9 @@ pub struct ConsoleModel {
     /// Every robot's newest authority state heard (live links; empty in replays): the header's
     /// strip.
     pub fleet: BTreeMap<String, spirit_core::net::RobotAuthority>,
+    /// Per robot, node names held by more than one process (zenoh session), and how many: two
+    /// robots started with the same name (live links; empty in replays).
+    pub same_name: BTreeMap<String, BTreeMap<String, usize>>,
 }
 
 impl ConsoleModel {
@@ -124,6 +127,7 @@ impl ConsoleModel {
             switches: GuidanceSwitches::default(),
             robots: BTreeMap::new(),
             fleet: BTreeMap::new(),
+            same_name: BTreeMap::new(),
         }
     }
 
@@ -201,6 +205,36 @@ impl ConsoleModel {
                 ),
             );
         }
+    }
+
+    /// Updates which node names are held by more than one process, per robot
+    /// ([`spirit_core::net::AliveRobots::same_name`]). For this model's robot each such name is
+    /// an event and a notice while it lasts: two processes publish under one name, so what the
+    /// console shows of it mixes two sources.
+    pub fn set_same_name(&mut self, same: BTreeMap<String, BTreeMap<String, usize>>, now_ns: i64) {
+        let empty = BTreeMap::new();
+        let before = self.same_name.get(&self.robot).unwrap_or(&empty).clone();
+        let after = same.get(&self.robot).unwrap_or(&empty).clone();
+        for (node, n) in &after {
+            if before.get(node) != Some(n) {
+                let text = format!(
+                    "{n} processes are node {node} of robot {}: two robots (or two copies of a \
+                     node) started with the same name — their messages mix on spirit/{}/**",
+                    self.robot, self.robot
+                );
+                self.events.push(now_ns, EventKind::Link, text.clone());
+                self.notice(&format!("same name {node}"), now_ns, text);
+            }
+        }
+        for node in before.keys().filter(|n| !after.contains_key(*n)) {
+            self.events.push(
+                now_ns,
+                EventKind::Link,
+                format!("node {node} of robot {} is one process again", self.robot),
+            );
+            self.clear_notice(&format!("same name {node}"));
+        }
+        self.same_name = same;
     }
 
     /// Logs a console-side event (recording, pedal).

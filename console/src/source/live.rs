@@ -333,6 +333,21 @@ impl LiveLink {
         self.fleet.snapshot()
     }
 
+    /// Per robot, the node names more than one process holds (two robots given one name), this
+    /// link's own robot from its own liveliness subscription.
+    pub fn same_name(
+        &self,
+    ) -> std::collections::BTreeMap<String, std::collections::BTreeMap<String, usize>> {
+        let mut same = self.robots.same_name();
+        let own = self.alive.same_name();
+        if own.is_empty() {
+            same.remove(self.node.robot());
+        } else {
+            same.insert(self.node.robot().to_string(), own);
+        }
+        same
+    }
+
     /// The robots with nodes alive on this network, and their nodes (what the ACL lets this
     /// identity hear).
     pub fn robots(&self) -> std::collections::BTreeMap<String, std::collections::BTreeSet<String>> {

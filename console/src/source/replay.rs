@@ -7,7 +7,7 @@
 use std::path::Path;
 
 use spirit_core::msg::RawSample;
-use spirit_core::record::{Recorded, read_records};
+use spirit_core::record::{Recorded, feed_report, read_records};
 use spirit_core::report::{ReportBuilder, SessionReport};
 
 use crate::model::ConsoleModel;
@@ -85,25 +85,16 @@ impl ReplayPlayer {
         let mut skipped = 0;
         let mut robot = None;
         let mut overview = ReportBuilder::new(name);
-        for m in stream {
-            let m = match m {
+        for record in stream {
+            feed_report(&mut overview, &record);
+            let m = match record {
                 Ok(Recorded::Message(m)) => m,
-                Ok(Recorded::Metadata(m)) => {
-                    overview.metadata(&m.name, &m.metadata);
-                    continue;
-                }
+                Ok(Recorded::Metadata(_)) => continue,
                 Err(e) => {
-                    overview.cut(e.clone());
                     truncated = Some(e);
                     break;
                 }
             };
-            overview.message(
-                &m.channel.topic,
-                m.channel.schema.as_ref().map(|s| s.name.as_str()),
-                m.log_time,
-                &m.data,
-            );
             // The model's clocks are i64 ns; a log time past 2262 is damage, not a moment.
             let Ok(received_ns) = i64::try_from(m.log_time) else {
                 skipped += 1;

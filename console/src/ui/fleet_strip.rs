@@ -4,6 +4,7 @@
 //! operator's console lists the others and stays on its own.
 
 use std::collections::BTreeSet;
+use std::fmt::Write as _;
 
 use eframe::egui;
 
@@ -43,7 +44,13 @@ pub fn show(
         .color(theme::MUTED),
     );
     for r in names {
-        let (text, colour) = entry(model, r, now_ns);
+        let (mut text, mut colour) = entry(model, r, now_ns);
+        if let Some(same) = model.same_name.get(r.as_str()) {
+            for (node, n) in same {
+                let _ = write!(text, " · {n}× {node}: same name");
+            }
+            colour = theme::ALARM;
+        }
         let text = egui::RichText::new(theme::displayable(&text)).color(colour);
         if switchable {
             let shown = *r == model.robot;

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context as _;
-use spirit_core::record::{Recorded, read_records};
+use spirit_core::record::{feed_report, read_records};
 use spirit_core::report::{ReportBuilder, SessionReport};
 
 use super::report_html::page;
@@ -37,16 +37,7 @@ pub fn read_report(path: &Path) -> anyhow::Result<SessionReport> {
     let file = File::open(path).with_context(|| format!("opening {}", path.display()))?;
     let mut builder = ReportBuilder::new(&path.display().to_string());
     for record in read_records(BufReader::with_capacity(1 << 20, file), false) {
-        match record {
-            Ok(Recorded::Message(m)) => builder.message(
-                &m.channel.topic,
-                m.channel.schema.as_ref().map(|s| s.name.as_str()),
-                m.log_time,
-                &m.data,
-            ),
-            Ok(Recorded::Metadata(m)) => builder.metadata(&m.name, &m.metadata),
-            Err(e) => builder.cut(e),
-        }
+        feed_report(&mut builder, &record);
     }
     Ok(builder.finish())
 }

@@ -34,7 +34,9 @@ pub struct Node {
 }
 
 impl Node {
-    /// Opens a session with `args` and declares `spirit/<robot>/alive/<name>`.
+    /// Opens a session with `args` and declares `spirit/<robot>/alive/<name>/<session>` (the
+    /// session's zenoh id last: two processes that both call themselves `<name>` of `<robot>` —
+    /// two robots started with the same name — hold two tokens, and watchers can say so).
     pub fn open(args: &NetArgs, robot: &str, name: &str) -> Result<Self, NetError> {
         // A name is spliced into key expressions: `--robot '*'` would subscribe to every robot
         // and publish on a wildcard, so only the ACL's name characters are accepted.
@@ -43,7 +45,7 @@ impl Node {
         let session = zenoh::open(args.to_config()?).wait()?;
         let alive = session
             .liveliness()
-            .declare_token(format!("spirit/{robot}/alive/{name}"))
+            .declare_token(format!("spirit/{robot}/alive/{name}/{}", session.zid()))
             .wait()?;
         Ok(Self {
             session,
@@ -235,7 +237,7 @@ impl Node {
     /// nodes: what a supervisor may watch. The router's ACL decides which robots an identity
     /// hears about (a supervisor every one, a robot's identities their own).
     pub fn alive_robots(&self) -> Result<AliveRobots, NetError> {
-        let robots = Arc::new(Mutex::new(BTreeMap::<String, BTreeSet<String>>::new()));
+        let robots = Arc::new(Mutex::new(BTreeMap::<String, NodeSessions>::new()));
         let sink = Arc::clone(&robots);
         let subscriber = self
             .session
@@ -244,22 +246,17 @@ impl Node {
             .history(true)
             .callback(move |sample: Sample| {
                 let key = sample.key_expr().as_str();
-                let Some((robot, node)) = key
+                let Some((robot, token)) = key
                     .strip_prefix("spirit/")
                     .and_then(|rest| rest.split_once("/alive/"))
                 else {
                     return;
                 };
                 let mut map = sink.lock().unwrap_or_else(PoisonError::into_inner);
-                if sample.kind() == SampleKind::Put {
-                    map.entry(robot.to_string())
-                        .or_default()
-                        .insert(node.to_string());
-                } else if let Some(nodes) = map.get_mut(robot) {
-                    nodes.remove(node);
-                    if nodes.is_empty() {
-                        map.remove(robot);
-                    }
+                let nodes = map.entry(robot.to_string()).or_default();
+                track_token(nodes, token, sample.kind() == SampleKind::Put);
+                if nodes.is_empty() {
+                    map.remove(robot);
                 }
             })
             .wait()?;
@@ -313,7 +310,7 @@ impl Node {
 
     /// Tracks which nodes of this robot are alive.
     pub fn alive_nodes(&self) -> Result<AliveNodes, NetError> {
-        let names = Arc::new(Mutex::new(BTreeSet::new()));
+        let names = Arc::new(Mutex::new(NodeSessions::new()));
         let sink = Arc::clone(&names);
         let prefix = format!("spirit/{}/alive/", self.robot);
         let subscriber = self
@@ -323,13 +320,9 @@ impl Node {
             .history(true)
             .callback(move |sample: Sample| {
                 let key = sample.key_expr().as_str();
-                let name = key.strip_prefix(&prefix).unwrap_or(key).to_string();
-                let mut set = sink.lock().unwrap_or_else(PoisonError::into_inner);
-                if sample.kind() == SampleKind::Put {
-                    set.insert(name);
-                } else {
-                    set.remove(&name);
-                }
+                let token = key.strip_prefix(&prefix).unwrap_or(key);
+                let mut nodes = sink.lock().unwrap_or_else(PoisonError::into_inner);
+                track_token(&mut nodes, token, sample.kind() == SampleKind::Put);
             })
             .wait()?;
         Ok(AliveNodes {
@@ -439,15 +432,45 @@ impl<M: Clone> Latest<M> {
     }
 }
 
+/// One robot's alive nodes: node name → the sessions (zenoh ids) holding a token of that name.
+/// More than one session is two processes with the same robot and node name.
+type NodeSessions = BTreeMap<String, BTreeSet<String>>;
+
+/// A token `<node>/<session>` (after `spirit/<robot>/alive/`) appeared (`put`) or went. A token
+/// without a session part (an older spirit, another tool) counts as a session of its own.
+fn track_token(nodes: &mut NodeSessions, token: &str, put: bool) {
+    let (node, session) = token.split_once('/').unwrap_or((token, ""));
+    if put {
+        nodes
+            .entry(node.to_string())
+            .or_default()
+            .insert(session.to_string());
+    } else if let Some(sessions) = nodes.get_mut(node) {
+        sessions.remove(session);
+        if sessions.is_empty() {
+            nodes.remove(node);
+        }
+    }
+}
+
+/// Nodes of `nodes` declared by more than one session, with how many.
+fn same_name(nodes: &NodeSessions) -> BTreeMap<String, usize> {
+    nodes
+        .iter()
+        .filter(|(_, s)| s.len() > 1)
+        .map(|(n, s)| (n.clone(), s.len()))
+        .collect()
+}
+
 /// Names of this robot's live nodes.
 pub struct AliveNodes {
-    names: Arc<Mutex<BTreeSet<String>>>,
+    names: Arc<Mutex<NodeSessions>>,
     _subscriber: zenoh::pubsub::Subscriber<()>,
 }
 
 /// The robots with nodes alive, from [`Node::alive_robots`] (keeps its subscriber).
 pub struct AliveRobots {
-    robots: Arc<Mutex<BTreeMap<String, BTreeSet<String>>>>,
+    robots: Arc<Mutex<BTreeMap<String, NodeSessions>>>,
     _subscriber: zenoh::pubsub::Subscriber<()>,
 }
 
@@ -457,7 +480,22 @@ impl AliveRobots {
         self.robots
             .lock()
             .unwrap_or_else(PoisonError::into_inner)
-            .clone()
+            .iter()
+            .map(|(r, nodes)| (r.clone(), nodes.keys().cloned().collect()))
+            .collect()
+    }
+
+    /// Per robot, its node names declared by more than one session and how many: two robots
+    /// (or two copies of a node) started under the same name, whose messages mix on
+    /// `spirit/<robot>/**`. Robots without such a node are left out.
+    pub fn same_name(&self) -> BTreeMap<String, BTreeMap<String, usize>> {
+        self.robots
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .iter()
+            .map(|(r, nodes)| (r.clone(), same_name(nodes)))
+            .filter(|(_, d)| !d.is_empty())
+            .collect()
     }
 }
 
@@ -514,9 +552,15 @@ impl AliveNodes {
         self.names
             .lock()
             .unwrap_or_else(PoisonError::into_inner)
-            .iter()
+            .keys()
             .cloned()
             .collect()
+    }
+
+    /// This robot's node names declared by more than one session, and how many
+    /// ([`AliveRobots::same_name`]).
+    pub fn same_name(&self) -> BTreeMap<String, usize> {
+        same_name(&self.names.lock().unwrap_or_else(PoisonError::into_inner))
     }
 }
 

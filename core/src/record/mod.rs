@@ -14,7 +14,7 @@ mod recorder;
 mod recovery;
 mod ros2_export;
 
-pub use read::{MAX_RECORD_BYTES, Recorded, read_messages, read_records};
+pub use read::{MAX_RECORD_BYTES, Recorded, feed_report, read_messages, read_records};
 pub use recorder::{ChannelId, Recorder, RecorderOptions};
 pub use recovery::{RecoveryReport, recover};
 pub use ros2_export::{Ros2Bag, export_ros2};

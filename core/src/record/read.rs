@@ -24,6 +24,22 @@ pub enum Recorded {
     Metadata(mcap::records::Metadata),
 }
 
+/// Feeds one item of [`read_records`] into a session report: a message as a message, a metadata
+/// record as metadata, a read error as where the file is cut. Here, not in `report`, which stays
+/// pure and knows no MCAP.
+pub fn feed_report(builder: &mut crate::report::ReportBuilder, record: &Result<Recorded, String>) {
+    match record {
+        Ok(Recorded::Message(m)) => builder.message(
+            &m.channel.topic,
+            m.channel.schema.as_ref().map(|s| s.name.as_str()),
+            m.log_time,
+            &m.data,
+        ),
+        Ok(Recorded::Metadata(m)) => builder.metadata(&m.name, &m.metadata),
+        Err(e) => builder.cut(e.clone()),
+    }
+}
+
 /// The messages of the MCAP file `bytes` in file order: [`read_records`] over memory, metadata
 /// left out.
 pub fn read_messages(
