@@ -605,7 +605,7 @@ impl ConsoleApp {
                     matches!(self.feed, Feed::Live { .. }),
                 );
                 if let Some(stats) = &ros2 {
-                    link_panel::ros2(ui, stats);
+                    link_panel::ros2(ui, stats, model.ros2_nodes.as_ref());
                 }
             });
         egui::Panel::right("plots")
@@ -680,6 +680,7 @@ fn poll_network(link: &mut LiveLink, shown: &Arc<Mutex<ConsoleModel>>) {
     let robots = link.robots();
     let fleet = link.fleet();
     let same_name = link.same_name();
+    let ros2_nodes = link.ros2_nodes();
     let heard: std::collections::BTreeSet<String> =
         robots.keys().chain(fleet.keys()).cloned().collect();
     let said = link.watch(heard);
@@ -697,6 +698,12 @@ fn poll_network(link: &mut LiveLink, shown: &Arc<Mutex<ConsoleModel>>) {
         m.set_robots(robots.clone(), now);
         m.fleet.clone_from(&fleet);
         m.set_same_name(same_name.clone(), now);
+        // The ROS 2 link belongs to the console's own robot.
+        if robot == home
+            && let Some(nodes) = &ros2_nodes
+        {
+            m.set_ros2_nodes(nodes.clone(), now);
+        }
     }
     if !said.is_empty() {
         let mut m = lock(shown);

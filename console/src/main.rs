@@ -344,7 +344,7 @@ fn main() -> anyhow::Result<()> {
                 args.scenario,
                 args.duration,
                 args.seed,
-                &args.perception.beta,
+                std::path::Path::new(spirit_core::runtime::DEFAULT_BETA_PATH),
             )
         };
         // Its own process: the robot stack keeps its priority when the console lowers its own.

@@ -228,7 +228,7 @@ fn two_robots_with_the_same_name_are_a_notice_while_it_lasts() {
     assert!(!m.notices.contains_key("same name sim"));
     assert!(
         m.events
-            .filtered(&spirit_console::model::EventKind::ALL, "one process again")
+            .filtered(&EventKind::ALL, "one process again")
             .next()
             .is_some()
     );

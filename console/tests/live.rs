@@ -147,11 +147,7 @@ fn operator_and_supervisor_consoles_on_the_embedded_demo() {
 fn the_embedded_demo_runs_the_learned_perception_refined_by_icp() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let learned = |dir: &std::path::Path| DemoOptions {
-        perception: spirit_core::runtime::PerceptionSource {
-            beta: root.join("assets/authority/beta.json"),
-            models: Some(dir.to_path_buf()),
-            icp_refine: true,
-        },
+        perception: spirit_core::runtime::PerceptionSource::learned(dir, true),
         ..DemoOptions::new(
             Scenario::Nominal,
             60.0,

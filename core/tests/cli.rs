@@ -579,8 +579,15 @@ fn the_lockstep_demo_runs_on_the_committed_learned_experts() {
     let frames = v["perception"]["frames"].as_u64().expect("frames");
     let failures = v["perception"]["failed"].as_u64().expect("failed");
     assert!(frames >= 25 && failures * 10 <= frames, "{v}");
-    let e = fails(&["demo", "--lockstep", "--icp-refine", "--duration", "1"]);
-    assert!(e.contains("--models"), "{e}");
+    let e = fails(&[
+        "demo",
+        "--lockstep",
+        "--classical",
+        "--no-icp-refine",
+        "--duration",
+        "1",
+    ]);
+    assert!(e.contains("--classical"), "{e}");
     let e = fails(&[
         "demo",
         "--lockstep",

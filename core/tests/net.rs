@@ -352,3 +352,34 @@ fn a_late_sample_stamped_before_the_held_one_does_not_replace_it() {
         "a real sample replaces one stamped an hour ahead"
     );
 }
+
+#[test]
+fn the_ros_2_graphs_nodes_are_heard_from_their_tokens() {
+    // A ROS node (rmw_zenoh's `NN` token) on one session, another in another domain, and a
+    // watcher of domain 0: it lists the first by its fully qualified name, as `ros2 node list`.
+    let (a, b) = pair("r-graph");
+    let driver = a.ros2_node(0, "/spirit/arm", "driver").expect("ros node");
+    let _elsewhere = a.ros2_node(7, "/", "other_domain").expect("ros node");
+    let graph = b.ros2_graph_nodes(0).expect("subscribes");
+    let seen = wait_for(Duration::from_secs(10), || {
+        let names: Vec<String> = graph
+            .snapshot()
+            .iter()
+            .map(spirit_core::ros2::key::AnnouncedNode::fully_qualified)
+            .collect();
+        names
+            .contains(&"/spirit/arm/driver".to_string())
+            .then_some(names)
+    })
+    .expect("the node is heard");
+    assert_eq!(
+        seen,
+        vec!["/spirit/arm/driver".to_string()],
+        "domain 0 only"
+    );
+    drop(driver);
+    wait_for(Duration::from_secs(10), || {
+        graph.snapshot().is_empty().then_some(())
+    })
+    .expect("a node that goes is gone");
+}

@@ -108,6 +108,9 @@ pub struct ConsoleModel {
     /// Per robot, node names held by more than one process (zenoh session), and how many: two
     /// robots started with the same name (live links; empty in replays).
     pub same_name: BTreeMap<String, BTreeMap<String, usize>>,
+    /// The ROS 2 nodes alive in the linked robot's domain (a live link with `--ros2`; None
+    /// otherwise), by fully qualified name.
+    pub ros2_nodes: Option<BTreeSet<String>>,
 }
 
 impl ConsoleModel {
@@ -128,6 +131,7 @@ impl ConsoleModel {
             robots: BTreeMap::new(),
             fleet: BTreeMap::new(),
             same_name: BTreeMap::new(),
+            ros2_nodes: None,
         }
     }
 
@@ -235,6 +239,24 @@ impl ConsoleModel {
             self.clear_notice(&format!("same name {node}"));
         }
         self.same_name = same;
+    }
+
+    /// Updates the ROS 2 nodes alive in the linked robot's domain; one that appears or goes is
+    /// an event (the ROS side of the robot: its driver, its camera, `robot_state_publisher`).
+    pub fn set_ros2_nodes(&mut self, nodes: BTreeSet<String>, now_ns: i64) {
+        let before = self.ros2_nodes.take().unwrap_or_default();
+        for n in nodes.difference(&before) {
+            self.events
+                .push(now_ns, EventKind::Link, format!("ROS 2 node {n} is alive"));
+        }
+        for n in before.difference(&nodes) {
+            self.events.push(
+                now_ns,
+                EventKind::Link,
+                format!("ROS 2 node {n} disappeared"),
+            );
+        }
+        self.ros2_nodes = Some(nodes);
     }
 
     /// Logs a console-side event (recording, pedal).

@@ -62,10 +62,7 @@ impl DemoOptions {
             scenario,
             duration_s,
             seed,
-            perception: PerceptionSource {
-                beta: beta_path.to_path_buf(),
-                ..PerceptionSource::default()
-            },
+            perception: PerceptionSource::classical(beta_path),
             realtime: false,
             extra_listen: Vec::new(),
             rule: AuthorityRule::default(),

@@ -85,6 +85,8 @@ pub struct LiveLink {
     role: Role,
     wake: Arc<Wake>,
     ros2: Option<Ros2Link>,
+    /// The ROS 2 nodes of the linked robot's domain (`--ros2`).
+    ros2_nodes: Option<spirit_core::net::Ros2GraphNodes>,
 }
 
 /// Wakes the GUI when samples arrive, with at most two outstanding requests between frames:
@@ -189,6 +191,7 @@ impl LiveLink {
             role,
             wake,
             ros2: None,
+            ros2_nodes: None,
         })
     }
 
@@ -199,7 +202,22 @@ impl LiveLink {
     pub fn with_ros2(mut self, config: &Ros2Config) -> Result<Self, String> {
         self.ros2 =
             Some(Ros2Link::start(&self.node, config).map_err(|e| format!("ROS 2 link: {e}"))?);
+        self.ros2_nodes =
+            Some(self.node.ros2_graph_nodes(config.domain).map_err(|e| {
+                format!("ROS 2 graph (liveliness of domain {}): {e}", config.domain)
+            })?);
         Ok(self)
+    }
+
+    /// The ROS 2 nodes alive in the linked robot's domain, by fully qualified name (this
+    /// console's own link node included), if there is a ROS 2 link.
+    pub fn ros2_nodes(&self) -> Option<std::collections::BTreeSet<String>> {
+        self.ros2_nodes.as_ref().map(|g| {
+            g.snapshot()
+                .iter()
+                .map(spirit_core::ros2::key::AnnouncedNode::fully_qualified)
+                .collect()
+        })
     }
 
     /// What the ROS 2 link has done, if there is one.

@@ -5,9 +5,14 @@ use eframe::egui::{self, RichText};
 use super::theme;
 use crate::model::{ConsoleModel, NodeState, TopicState};
 
-/// The ROS 2 link this console runs (`--connect … --ros2 FILE`): what it heard and made, and
+/// The ROS 2 link this console runs (`--connect … --ros2 FILE`): the ROS 2 nodes alive in its
+/// domain, what it heard and made, and
 /// every refusal by topic and cause (a cloud without TF, a sample without attachment, …).
-pub fn ros2(ui: &mut egui::Ui, stats: &spirit_core::ros2::link::Ros2LinkStats) {
+pub fn ros2(
+    ui: &mut egui::Ui,
+    stats: &spirit_core::ros2::link::Ros2LinkStats,
+    nodes: Option<&std::collections::BTreeSet<String>>,
+) {
     let received: u64 = stats.received.values().sum();
     let made: u64 = stats.ingested.values().sum();
     let sent: u64 = stats.published.values().sum();
@@ -19,6 +24,18 @@ pub fn ros2(ui: &mut egui::Ui, stats: &spirit_core::ros2::link::Ros2LinkStats) {
     }
     for (cause, n) in stats.ros_refused.iter().chain(&stats.refused) {
         ui.label(RichText::new(format!("ROS 2 refused {n}× {cause}")).color(theme::ALARM));
+    }
+    if let Some(nodes) = nodes {
+        // The ROS side of the robot, as `ros2 node list` would show it.
+        let names: Vec<&str> = nodes.iter().map(String::as_str).collect();
+        ui.label(
+            RichText::new(if names.is_empty() {
+                "ROS 2 nodes: none alive in the domain".to_string()
+            } else {
+                format!("ROS 2 nodes: {}", names.join(", "))
+            })
+            .color(theme::MUTED),
+        );
     }
     if stats.dropped_queue_full > 0 {
         ui.label(

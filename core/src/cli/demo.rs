@@ -3,7 +3,9 @@
 use std::path::PathBuf;
 
 use spirit_core::eval::DemoSummary;
-use spirit_core::runtime::{LiveOptions, LoopWake, PerceptionSource, run_lockstep, run_zenoh};
+use spirit_core::runtime::{
+    EstimatorChoice, LiveOptions, LoopWake, PerceptionSource, run_lockstep, run_zenoh,
+};
 use spirit_core::sim::{Scenario, ScenarioConfig, Variant};
 
 use super::TwinSource;
@@ -104,6 +106,14 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         .transpose()?;
     let rule = args.rule.rule().map_err(anyhow::Error::msg)?;
     let (mut setup, mut estimator) = args.perception.prepare(args.twin.load()?)?;
+    eprintln!(
+        "perception: {} ({})",
+        args.perception.label(),
+        match args.perception.choice() {
+            EstimatorChoice::Learned { models, .. } => format!("experts in {}", models.display()),
+            EstimatorChoice::Classical { beta } => format!("β from {}", beta.display()),
+        }
+    );
     setup.control.authority.rule = rule;
     setup.control.authority.frame_tolerance_ns =
         args.rule.frame_tolerance_ns().map_err(anyhow::Error::msg)?;

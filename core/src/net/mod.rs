@@ -25,7 +25,7 @@ pub use node::{
     AliveNodes, AliveRobots, Latest, Node, RawSubscriber, RobotAuthority, RobotsAuthority,
     TypedPublisher, wall_clock_ns,
 };
-pub use ros2::{Ros2Node, Ros2Publisher, Ros2Sample, Ros2Subscriber};
+pub use ros2::{Ros2GraphNodes, Ros2Node, Ros2Publisher, Ros2Sample, Ros2Subscriber};
 pub use router::open_router;
 
 /// What went wrong opening a session or declaring an entity.

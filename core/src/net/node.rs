@@ -66,6 +66,12 @@ impl Node {
         super::ros2::Ros2Node::new(&self.session, domain, namespace, name)
     }
 
+    /// The ROS 2 nodes alive in domain `domain` of this session's network (their `NN`
+    /// liveliness tokens).
+    pub fn ros2_graph_nodes(&self, domain: u32) -> Result<super::ros2::Ros2GraphNodes, NetError> {
+        super::ros2::Ros2GraphNodes::subscribe(&self.session, domain)
+    }
+
     /// The node's name.
     pub fn name(&self) -> &str {
         &self.name

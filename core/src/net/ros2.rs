@@ -14,7 +14,8 @@ use zenoh::sample::{Sample, SampleKind};
 use super::{NetError, wall_clock_ns};
 use crate::ros2::attachment::{Attachment, AttachmentError};
 use crate::ros2::key::{
-    EntityKind, NameError, Qos, Reliability, RosNode, data_key, data_key_any_hash,
+    AnnouncedNode, EntityKind, LIVELINESS_PREFIX, NameError, Qos, Reliability, RosNode, data_key,
+    data_key_any_hash, parse_node_token,
 };
 use crate::ros2::type_hash::rihs01;
 
@@ -65,6 +66,51 @@ pub struct Ros2Publisher {
 pub struct Ros2Subscriber {
     _subscriber: zenoh::pubsub::Subscriber<()>,
     _token: zenoh::liveliness::LivelinessToken,
+}
+
+/// The ROS 2 nodes alive in one domain, from their `NN` liveliness tokens (what `ros2 node
+/// list` shows): a robot's own ROS nodes in the console's link panel.
+pub struct Ros2GraphNodes {
+    nodes: std::sync::Arc<std::sync::Mutex<std::collections::BTreeSet<AnnouncedNode>>>,
+    _subscriber: zenoh::pubsub::Subscriber<()>,
+}
+
+impl Ros2GraphNodes {
+    /// Subscribes to `@ros2_lv/<domain>/**` on `session` (with the tokens already present).
+    pub(super) fn subscribe(session: &zenoh::Session, domain: u32) -> Result<Self, NetError> {
+        let nodes = std::sync::Arc::new(std::sync::Mutex::new(std::collections::BTreeSet::new()));
+        let sink = std::sync::Arc::clone(&nodes);
+        let subscriber = session
+            .liveliness()
+            .declare_subscriber(format!("{LIVELINESS_PREFIX}/{domain}/**"))
+            .history(true)
+            .callback(move |sample: Sample| {
+                let Some(node) = parse_node_token(domain, sample.key_expr().as_str()) else {
+                    return;
+                };
+                let mut set = sink
+                    .lock()
+                    .unwrap_or_else(std::sync::PoisonError::into_inner);
+                if sample.kind() == SampleKind::Put {
+                    set.insert(node);
+                } else {
+                    set.remove(&node);
+                }
+            })
+            .wait()?;
+        Ok(Self {
+            nodes,
+            _subscriber: subscriber,
+        })
+    }
+
+    /// The nodes alive now (every session's, this process's own included).
+    pub fn snapshot(&self) -> std::collections::BTreeSet<AnnouncedNode> {
+        self.nodes
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .clone()
+    }
 }
 
 impl Ros2Node {

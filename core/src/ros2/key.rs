@@ -244,9 +244,101 @@ impl RosNode {
     }
 }
 
+/// A ROS node as another session's `NN` token announces it.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
+pub struct AnnouncedNode {
+    /// The announcing zenoh session (as zenoh prints it).
+    pub zid: String,
+    /// Namespace, unmangled (`/` or e.g. `/spirit`).
+    pub namespace: String,
+    /// Node name.
+    pub name: String,
+}
+
+impl AnnouncedNode {
+    /// The fully qualified name, `/spirit/sim_robot` (what `ros2 node list` prints).
+    pub fn fully_qualified(&self) -> String {
+        format!("{}/{}", self.namespace.trim_end_matches('/'), self.name)
+    }
+}
+
+/// The node announced by an `NN` liveliness token of domain `domain`
+/// (`@ros2_lv/<domain>/<zid>/<node id>/<entity id>/NN/<enclave>/<namespace>/<node>`, rmw_zenoh's
+/// `liveliness_utils.cpp`); `None` for any other token (an endpoint, another domain, not
+/// rmw_zenoh's).
+pub fn parse_node_token(domain: u32, key: &str) -> Option<AnnouncedNode> {
+    let mut parts = key.split('/');
+    if parts.next()? != LIVELINESS_PREFIX || parts.next()?.parse::<u32>().ok()? != domain {
+        return None;
+    }
+    let zid = parts.next()?.to_string();
+    let (_node_id, _entity_id) = (parts.next()?, parts.next()?);
+    if parts.next()? != EntityKind::Node.code() {
+        return None;
+    }
+    let _enclave = parts.next()?;
+    let namespace = parts.next()?.replace('%', "/");
+    let name = parts.next()?.to_string();
+    if parts.next().is_some() || name.is_empty() {
+        return None;
+    }
+    Some(AnnouncedNode {
+        zid,
+        namespace: if namespace.is_empty() {
+            "/".into()
+        } else {
+            namespace
+        },
+        name,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn node_tokens_parse_back_and_others_are_not_nodes() {
+        // rmw_zenoh's design document's talker, and a namespaced node of our own making.
+        let talker = parse_node_token(
+            0,
+            "@ros2_lv/0/22363ddafe5dc19901b95b42cce0393b/0/0/NN/%/%/talker",
+        )
+        .expect("a node");
+        assert_eq!(talker.fully_qualified(), "/talker");
+        assert_eq!(talker.zid, "22363ddafe5dc19901b95b42cce0393b");
+        let ns = RosNode::new(3, "ab".into(), "/spirit/arm", "driver").expect("names");
+        let parsed = parse_node_token(3, &ns.node_token()).expect("our own token parses");
+        assert_eq!(parsed.fully_qualified(), "/spirit/arm/driver");
+        assert_eq!(parsed.namespace, "/spirit/arm");
+        assert!(
+            parse_node_token(0, &ns.node_token()).is_none(),
+            "another domain"
+        );
+        let endpoint = RosNode::new(0, "ab".into(), "/", "talker")
+            .expect("names")
+            .endpoint_token(
+                EntityKind::Publisher,
+                10,
+                "/chatter",
+                "std_msgs/msg/String",
+                "RIHS01_x",
+                Qos::DEFAULT,
+            )
+            .expect("token");
+        assert!(
+            parse_node_token(0, &endpoint).is_none(),
+            "a publisher is no node"
+        );
+        for junk in [
+            "",
+            "@ros2_lv",
+            "@ros2_lv/x/a/0/0/NN/%/%/n",
+            "spirit/demo/alive/sim",
+        ] {
+            assert!(parse_node_token(0, junk).is_none(), "{junk:?}");
+        }
+    }
 
     const HASH: &str = "RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18";
 

@@ -40,7 +40,8 @@ pub use loops::{
 };
 pub use perceive::{PerceptionOutput, perceive};
 pub use perception_source::{
-    DEFAULT_BETA_PATH, PerceptionSource, PerceptionSourceError, load_beta,
+    DEFAULT_BETA_PATH, DEFAULT_MODELS_PATH, EstimatorChoice, PerceptionSource,
+    PerceptionSourceError, load_beta,
 };
 pub use recorder_node::{RECORDER_QUEUE, RecorderNode, RecorderNodeError};
 pub use replay::{MAX_REPLAY_GAP_SECS, REPLAY_SPEED_RANGE, ReplayOptions, ReplayStats, replay};
