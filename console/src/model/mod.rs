@@ -226,7 +226,7 @@ impl ConsoleModel {
                      node) started with the same name — their messages mix on spirit/{}/**",
                     self.robot, self.robot
                 );
-                self.events.push(now_ns, EventKind::Link, text.clone());
+                // The notice logs it as an event too (once per text).
                 self.notice(&format!("same name {node}"), now_ns, text);
             }
         }

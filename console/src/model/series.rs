@@ -2,6 +2,8 @@
 
 use std::collections::VecDeque;
 
+use spirit_core::viewer::decimate::{drop_inner_points_of_flat_runs, min_max_per_bucket};
+
 /// Samples `(t_secs, value)` in time order over the last `window_secs`.
 ///
 /// Everything inside the window is kept (60 s at 1 kHz is 60 000 pairs, under 1 MB); drawing
@@ -70,77 +72,8 @@ impl TimeSeries {
     }
 
     fn min_max_per_bucket(&self, buckets: usize) -> Vec<[f64; 2]> {
-        let n = self.samples.len();
-        if n <= 2 * buckets {
-            return self.samples.iter().copied().collect();
-        }
-        let (Some(first), Some(last)) = (self.samples.front(), self.samples.back()) else {
-            return Vec::new();
-        };
-        let (t0, t1) = (first[0], last[0]);
-        let width = ((t1 - t0) / buckets as f64).max(f64::MIN_POSITIVE);
-        let mut out = Vec::with_capacity(2 * buckets);
-        let mut current: Option<(usize, [f64; 2], [f64; 2])> = None;
-        let flush = |out: &mut Vec<[f64; 2]>, lo: [f64; 2], hi: [f64; 2]| {
-            if lo[0].total_cmp(&hi[0]).is_eq() {
-                out.push(lo);
-            } else if lo[0] <= hi[0] {
-                out.extend([lo, hi]);
-            } else {
-                out.extend([hi, lo]);
-            }
-        };
-        for s in &self.samples {
-            let b = (((s[0] - t0) / width) as usize).min(buckets - 1);
-            match &mut current {
-                Some((cb, lo, hi)) if *cb == b => {
-                    if s[1] < lo[1] {
-                        *lo = *s;
-                    }
-                    if s[1] > hi[1] {
-                        *hi = *s;
-                    }
-                }
-                _ => {
-                    if let Some((_, lo, hi)) = current.take() {
-                        flush(&mut out, lo, hi);
-                    }
-                    current = Some((b, *s, *s));
-                }
-            }
-        }
-        if let Some((_, lo, hi)) = current {
-            flush(&mut out, lo, hi);
-        }
-        // The line spans the whole window: its first and newest samples are always drawn.
-        if out.first() != Some(first) {
-            out.insert(0, *first);
-        }
-        if out.last() != Some(last) {
-            out.push(*last);
-        }
-        out
+        min_max_per_bucket(self.samples.iter().copied(), buckets)
     }
-}
-
-/// Keeps the first and last point of every run of equal values (in time order).
-fn drop_inner_points_of_flat_runs(points: &mut Vec<[f64; 2]>) {
-    if points.len() < 3 {
-        return;
-    }
-    // Exactly equal (bit for bit, as `total_cmp` orders): only then is the line unchanged.
-    let same = |a: [f64; 2], b: [f64; 2]| a[1].total_cmp(&b[1]).is_eq();
-    let mut kept = 1;
-    for i in 1..points.len() {
-        let is_inner = i + 1 < points.len()
-            && same(points[i], points[kept - 1])
-            && same(points[i], points[i + 1]);
-        if !is_inner {
-            points[kept] = points[i];
-            kept += 1;
-        }
-    }
-    points.truncate(kept);
 }
 
 #[cfg(test)]

@@ -74,9 +74,9 @@ pub fn show(ui: &mut egui::Ui, model: &ConsoleModel, paused: bool, commands: &mu
     });
 }
 
-/// A report series as plot points over `[0, span_s]`, `buckets` min/max pairs at most.
-fn recorded(s: &spirit_core::report::Series, span_s: f64, buckets: usize) -> Vec<[f64; 2]> {
-    s.min_max_bins(0.0, span_s.max(1e-3), buckets)
+/// A report series as plot points, `buckets` min/max pairs at most (and its ends).
+fn recorded(s: &spirit_core::report::Series, buckets: usize) -> Vec<[f64; 2]> {
+    s.min_max_bins(buckets)
         .into_iter()
         .map(|(t, v)| [t, v])
         .collect()
@@ -135,13 +135,13 @@ pub fn show_recording(
     });
     trace_plot.show(ui, |pu| {
         for (i, mode) in spirit_core::task_mode::TaskMode::ALL.iter().enumerate() {
-            let pts = log10(recorded(&s.metric_by_mode[i], span_s, buckets));
+            let pts = log10(recorded(&s.metric_by_mode[i], buckets));
             if !pts.is_empty() {
                 pu.points(egui_plot::Points::new(format!("tr Σ {}", mode.name()), pts).radius(1.5));
             }
         }
         pu.points(
-            egui_plot::Points::new("β", log10(recorded(&s.beta, span_s, buckets))).radius(1.0),
+            egui_plot::Points::new("β", log10(recorded(&s.beta, buckets))).radius(1.0),
         );
         pu.vline(egui_plot::VLine::new("", head_s));
         jump(pu);
@@ -151,7 +151,7 @@ pub fn show_recording(
         .include_y(1.05)
         .show(ui, |pu| {
             pu.line(
-                Line::new("α", PlotPoints::from(recorded(&s.alpha, span_s, buckets)))
+                Line::new("α", PlotPoints::from(recorded(&s.alpha, buckets)))
                     .allow_band(false),
             );
             pu.vline(egui_plot::VLine::new("", head_s));
@@ -161,14 +161,14 @@ pub fn show_recording(
         pu.line(
             Line::new(
                 "|F| commanded (N)",
-                PlotPoints::from(recorded(&s.commanded_force_n, span_s, buckets)),
+                PlotPoints::from(recorded(&s.commanded_force_n, buckets)),
             )
             .allow_band(false),
         );
         pu.line(
             Line::new(
                 "|F| felt (N)",
-                PlotPoints::from(recorded(&s.felt_force_n, span_s, buckets)),
+                PlotPoints::from(recorded(&s.felt_force_n, buckets)),
             )
             .allow_band(false),
         );

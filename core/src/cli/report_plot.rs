@@ -65,7 +65,7 @@ pub fn timeline_png(report: &SessionReport) -> anyhow::Result<Vec<u8>> {
         shade(&mut chart, &windows, 0.4, 1.05).map_err(|e| draw_err("α", &e))?;
         chart
             .draw_series(LineSeries::new(
-                s.alpha.min_max_bins(0.0, t1, BINS),
+                s.alpha.min_max_bins(BINS),
                 ALPHA.stroke_width(1),
             ))
             .map_err(|e| draw_err("α", &e))?;
@@ -93,7 +93,7 @@ pub fn timeline_png(report: &SessionReport) -> anyhow::Result<Vec<u8>> {
             chart
                 .draw_series(
                     series
-                        .min_max_bins(0.0, t1, BINS)
+                        .min_max_bins(BINS)
                         .into_iter()
                         .map(|p| Circle::new(clamp(p), 1, colour.filled())),
                 )
@@ -104,7 +104,7 @@ pub fn timeline_png(report: &SessionReport) -> anyhow::Result<Vec<u8>> {
         chart
             .draw_series(
                 s.beta
-                    .min_max_bins(0.0, t1, BINS)
+                    .min_max_bins(BINS)
                     .into_iter()
                     .map(|p| Circle::new(clamp(p), 1, BETA.filled())),
             )
@@ -139,7 +139,7 @@ pub fn timeline_png(report: &SessionReport) -> anyhow::Result<Vec<u8>> {
         for (series, colour) in [(&s.felt_force_n, FELT), (&s.commanded_force_n, COMMANDED)] {
             chart
                 .draw_series(LineSeries::new(
-                    series.min_max_bins(0.0, t1, BINS),
+                    series.min_max_bins(BINS),
                     colour.stroke_width(1),
                 ))
                 .map_err(|e| draw_err("force", &e))?;

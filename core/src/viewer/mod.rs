@@ -2,10 +2,11 @@
 //! same samples, kept once so the viewers cannot drift (issue #16), the way one entity store
 //! feeds rerun's native and web viewers: [`decode`] (a sample → [`Decoded`], schema checked and
 //! validated), the sensor-pose history that places clouds and estimates, the perceived partition
-//! and fixture target, the `scene` topic's content, and the authority state as shown, and when a topic's silence is a gap
-//! ([`rhythm`]). Pure: no I/O.
+//! and fixture target, the `scene` topic's content, and the authority state as shown, when a topic's silence is a gap
+//! ([`rhythm`]), and how a plot's samples are thinned for display ([`decimate`]). Pure: no I/O.
 
 mod authority;
+pub mod decimate;
 mod decode;
 mod perceived;
 mod pose_history;
