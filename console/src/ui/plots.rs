@@ -140,9 +140,7 @@ pub fn show_recording(
                 pu.points(egui_plot::Points::new(format!("tr Σ {}", mode.name()), pts).radius(1.5));
             }
         }
-        pu.points(
-            egui_plot::Points::new("β", log10(recorded(&s.beta, buckets))).radius(1.0),
-        );
+        pu.points(egui_plot::Points::new("β", log10(recorded(&s.beta, buckets))).radius(1.0));
         pu.vline(egui_plot::VLine::new("", head_s));
         jump(pu);
     });
@@ -151,8 +149,7 @@ pub fn show_recording(
         .include_y(1.05)
         .show(ui, |pu| {
             pu.line(
-                Line::new("α", PlotPoints::from(recorded(&s.alpha, buckets)))
-                    .allow_band(false),
+                Line::new("α", PlotPoints::from(recorded(&s.alpha, buckets))).allow_band(false),
             );
             pu.vline(egui_plot::VLine::new("", head_s));
             jump(pu);
