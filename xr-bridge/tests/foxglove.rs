@@ -16,18 +16,25 @@ use spirit_xr_bridge::hub::Hub;
 use spirit_xr_bridge::scene::BridgeScene;
 use spirit_xr_bridge::synthetic;
 
-/// Installs the client's npm packages once (the registry is reachable from CI).
+/// Installs the client's npm packages once (the registry is reachable from CI). Once per test
+/// binary, whichever test asks first: two `npm ci` at once in one folder delete each other's
+/// files (`ENOENT … node_modules/ws`).
 fn npm_client() -> std::path::PathBuf {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/foxglove-client");
-    if !dir.join("node_modules/@foxglove/ws-protocol").exists() {
-        let status = Command::new("npm")
-            .args(["ci", "--no-audit", "--no-fund", "--loglevel=error"])
-            .current_dir(&dir)
-            .status()
-            .expect("npm is installed (Node.js 18+)");
-        assert!(status.success(), "npm ci in {} failed", dir.display());
-    }
-    dir
+    static INSTALLED: std::sync::OnceLock<std::path::PathBuf> = std::sync::OnceLock::new();
+    INSTALLED
+        .get_or_init(|| {
+            let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/foxglove-client");
+            if !dir.join("node_modules/@foxglove/ws-protocol").exists() {
+                let status = Command::new("npm")
+                    .args(["ci", "--no-audit", "--no-fund", "--loglevel=error"])
+                    .current_dir(&dir)
+                    .status()
+                    .expect("npm is installed (Node.js 18+)");
+                assert!(status.success(), "npm ci in {} failed", dir.display());
+            }
+            dir
+        })
+        .clone()
 }
 
 /// Robot and authority states and 1234-point clouds at 20 Hz into `hub` until the flag is set.

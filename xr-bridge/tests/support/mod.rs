@@ -104,19 +104,24 @@ pub async fn until<T>(
     .unwrap_or_else(|_| panic!("timed out waiting for {what}"))
 }
 
-/// The emulator's npm package, installed once (the registry is reachable from CI).
+/// The emulator's npm package, installed once per test binary (the registry is reachable from
+/// CI): two `npm ci` at once in one folder delete each other's files.
 pub fn iwer_bundle() -> String {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/xr-emulator");
-    let bundle = dir.join("node_modules/iwer/build/iwer.min.js");
-    if !bundle.exists() {
-        let status = std::process::Command::new("npm")
-            .args(["ci", "--no-audit", "--no-fund"])
-            .current_dir(&dir)
-            .status()
-            .expect("npm is installed (Node.js 18+)");
-        assert!(status.success(), "npm ci in {} failed", dir.display());
-    }
-    std::fs::read_to_string(&bundle).expect("iwer's UMD bundle")
+    static INSTALLED: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    let bundle = INSTALLED.get_or_init(|| {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/xr-emulator");
+        let bundle = dir.join("node_modules/iwer/build/iwer.min.js");
+        if !bundle.exists() {
+            let status = std::process::Command::new("npm")
+                .args(["ci", "--no-audit", "--no-fund"])
+                .current_dir(&dir)
+                .status()
+                .expect("npm is installed (Node.js 18+)");
+            assert!(status.success(), "npm ci in {} failed", dir.display());
+        }
+        bundle
+    });
+    std::fs::read_to_string(bundle).expect("iwer's UMD bundle")
 }
 
 /// Waits until `expression` (JavaScript) is true in the page.
