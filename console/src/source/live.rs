@@ -71,6 +71,8 @@ pub struct LiveLink {
     /// Robots heard of but not watched (over [`MAX_WATCHED_ROBOTS`], or refused): said once.
     unwatched: std::collections::BTreeSet<String>,
     models: Models,
+    /// The twin every watched robot's model shows (the home model's).
+    twin: Arc<crate::model::TwinView>,
     /// The ingest queue's sender, for the subscriptions declared later.
     ingest_tx: SyncSender<RawSample>,
     alive: AliveNodes,
@@ -163,6 +165,7 @@ impl LiveLink {
         let s = Arc::clone(&stop);
         let wake = Arc::new(Wake::default());
         let w = Arc::clone(&wake);
+        let twin = Arc::clone(&lock(&model).twin);
         let models: Models = Arc::new(Mutex::new(std::collections::BTreeMap::from([(
             robot.to_string(),
             model,
@@ -178,6 +181,7 @@ impl LiveLink {
             watching: std::collections::BTreeMap::new(),
             unwatched: std::collections::BTreeSet::new(),
             models,
+            twin,
             ingest_tx: tx,
             alive,
             robots,
@@ -270,13 +274,6 @@ impl LiveLink {
         if !self.can_switch() {
             return said;
         }
-        let twin = {
-            let models = self.models.lock().unwrap_or_else(PoisonError::into_inner);
-            match models.get(self.node.robot()) {
-                Some(m) => Arc::clone(&lock(m).twin),
-                None => return said,
-            }
-        };
         for robot in robots {
             let mut models = self.models.lock().unwrap_or_else(PoisonError::into_inner);
             if models.contains_key(&robot) || self.unwatched.contains(&robot) {
@@ -299,7 +296,7 @@ impl LiveLink {
                         robot.clone(),
                         Arc::new(Mutex::new(ConsoleModel::new(
                             robot.clone(),
-                            Arc::clone(&twin),
+                            Arc::clone(&self.twin),
                         ))),
                     );
                     self.watching.insert(robot.clone(), sub);
@@ -418,11 +415,6 @@ fn enqueue(tx: SyncSender<RawSample>, dropped: Arc<AtomicU64>) -> impl Fn(RawSam
     }
 }
 
-/// The robot of a key `spirit/<robot>/…`.
-fn robot_of(key: &str) -> Option<&str> {
-    key.strip_prefix("spirit/")?.split('/').next()
-}
-
 impl Drop for LiveLink {
     fn drop(&mut self) {
         if let Some(r) = self.recorder.take()
@@ -448,7 +440,7 @@ fn ingest_loop(rx: &Receiver<RawSample>, models: &Models, wake: &Wake, stop: &At
             Err(RecvTimeoutError::Disconnected) => return,
         };
         for s in std::iter::once(first).chain(rx.try_iter().take(4096)) {
-            if let Some(r) = robot_of(&s.key) {
+            if let Some(r) = s.robot() {
                 if let Some(v) = by_robot.get_mut(r) {
                     v.push(s);
                 } else {

@@ -14,6 +14,14 @@ pub struct RawSample {
 }
 
 impl RawSample {
+    /// The `<robot>` of this sample's key `spirit/<robot>/…`, or None outside spirit's key space.
+    pub fn robot(&self) -> Option<&str> {
+        self.key
+            .strip_prefix("spirit/")?
+            .split_once('/')
+            .map(|(r, _)| r)
+    }
+
     /// The topic suffix of this sample's key under `spirit/<robot>/` (DESIGN §4), or None for a
     /// key of another robot or outside spirit's key space.
     pub fn suffix(&self, robot: &str) -> Option<&str> {
