@@ -26,6 +26,7 @@ use spirit_core::eval::registration::quantile;
 use spirit_core::features::match_features;
 use spirit_core::lie::{rotation_angle_between, translation_between};
 use spirit_core::registration::CloudRole;
+use spirit_core::registration::consistency::{ConsistencyParams, MatchedClouds, clique_hypotheses};
 use spirit_core::registration::pipeline::{
     Method, PipelineOutput, PipelineParams, PreparedCloud, StageTimings, register_prepared,
 };
@@ -260,6 +261,105 @@ fn main() {
                 c.name,
                 matches.len()
             );
+        }
+        if args.iter().any(|a| a == "--cliques") {
+            let params = PipelineParams::for_voxel(c.voxel_m);
+            let source = PreparedCloud::prepare(
+                &c.source,
+                CloudRole::Source,
+                &params,
+                &Point3::origin(),
+                true,
+                &mut StageTimings::default(),
+            )
+            .expect("source");
+            let (Some(fs), Some(ft)) = (&source.features, &c.target.features) else {
+                continue;
+            };
+            let matches = match_features(fs, ft, false);
+            let clouds = MatchedClouds {
+                source: source.cloud.points(),
+                source_normals: source.cloud.normals(),
+                target: c.target.cloud.points(),
+                target_normals: c.target.cloud.normals(),
+                target_index: &c.target.index,
+                target_occupancy: c.target.occupancy.as_ref(),
+            };
+            let cp = ConsistencyParams::for_voxel(c.voxel_m);
+            {
+                let truth_set: Vec<usize> = (0..matches.len())
+                    .filter(|&k| {
+                        let m = matches[k];
+                        (c.truth * source.cloud.points()[m.source]
+                            - c.target.cloud.points()[m.target])
+                            .norm()
+                            < params.ransac.max_distance_m
+                    })
+                    .collect();
+                let adj = spirit_core::registration::consistency::compatibility_graph(
+                    &clouds, &matches, &cp,
+                );
+                let inner: Vec<usize> = truth_set
+                    .iter()
+                    .map(|&a| {
+                        truth_set
+                            .iter()
+                            .filter(|&&b| adj[a].binary_search(&(b as u32)).is_ok())
+                            .count()
+                    })
+                    .collect();
+                let degs: Vec<usize> = truth_set.iter().map(|&a| adj[a].len()).collect();
+                let mut all: Vec<usize> = adj.iter().map(Vec::len).collect();
+                all.sort_unstable();
+                println!(
+                    "  true matches' edges among themselves {inner:?}, their degrees {degs:?}, degree median {} p90 {} max {}",
+                    all[all.len() / 2],
+                    all[all.len() * 9 / 10],
+                    all[all.len() - 1]
+                );
+            }
+            let t = Instant::now();
+            let (hyps, stats) = clique_hypotheses(&clouds, &matches, &cp);
+            let ms = t.elapsed().as_secs_f64() * 1e3;
+            let rank = hyps.iter().position(|h| {
+                rotation_angle_between(&h.target_from_source, &c.truth).to_degrees() < 10.0
+                    && translation_between(&h.target_from_source, &c.truth) < 0.2
+            });
+            let max = params.ransac.max_distance_m;
+            let inl = matches
+                .iter()
+                .filter(|m| {
+                    (c.truth * source.cloud.points()[m.source] - c.target.cloud.points()[m.target])
+                        .norm()
+                        < max
+                })
+                .count();
+            let near: Vec<(usize, usize, f64)> = hyps
+                .iter()
+                .enumerate()
+                .filter(|(_, h)| {
+                    rotation_angle_between(&h.target_from_source, &c.truth).to_degrees() < 10.0
+                        && translation_between(&h.target_from_source, &c.truth) < 0.2
+                })
+                .map(|(k, h)| (k, h.clique_size, (h.score.sqrt() * 1000.0).round()))
+                .take(5)
+                .collect();
+            println!(
+                "  of {} hypotheses, near the truth (rank, size, rms mm): {near:?}",
+                hyps.len()
+            );
+            println!(
+                "{}: {} matches ({inl} true), {} edges, {} cliques, largest {}, {ms:.0} ms; truth at rank {rank:?}; sizes/scores {:?}",
+                c.name,
+                stats.nodes,
+                stats.edges,
+                stats.cliques,
+                stats.largest_clique,
+                hyps.iter()
+                    .map(|h| (h.clique_size, (h.score.sqrt() * 1000.0).round()))
+                    .collect::<Vec<_>>()
+            );
+            continue;
         }
         for (m, method) in [Method::RansacIcp, Method::FgrIcp].into_iter().enumerate() {
             let key = method.name().replace('+', "_");

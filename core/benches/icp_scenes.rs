@@ -164,7 +164,8 @@ fn main() {
             "source_points": c.source.len(),
             "target_points": c.target.len(),
         });
-        // Both of the index's trees: kiddo's, and ICP's own (built on its first query).
+        // The index as ICP uses it: its 1-/2-NN tree, built on ICP's first query (kiddo's tree,
+        // for k-NN and radius queries, is built only when one is asked, which ICP never does).
         let tree_ms = median_ms(5, || {
             let index = SpatialIndex::build(c.target.points());
             std::hint::black_box(index.nearest_two_within(&Point3::origin(), 0.1));

@@ -89,6 +89,17 @@ fn sample_then_register_recovers_the_ground_truth() {
     assert!(spirit_core::lie::rotation_angle_between(&est, &gt).to_degrees() < 2.0);
     assert!(spirit_core::lie::translation_between(&est, &gt) < 0.05);
     assert_eq!(r["covariance"].as_array().expect("formed").len(), 36);
+    // RANSAC's hypotheses alone (no cliques) recover it too on a partition.
+    let plain = ok(&register_args(
+        s(&dir.join("source.ply")),
+        s(&dir.join("target.ply")),
+        "ransac+icp",
+        &["--json", "--no-cliques"],
+    ));
+    let plain: serde_json::Value = serde_json::from_str(&plain).expect("one JSON object");
+    let plain = matrix(&plain["target_from_source"]);
+    assert!(spirit_core::lie::rotation_angle_between(&plain, &gt).to_degrees() < 2.0);
+    assert!(spirit_core::lie::translation_between(&plain, &gt) < 0.05);
     for stage in [
         "downsample",
         "normals",

@@ -70,7 +70,11 @@ pub fn run(args: &AblationArgs) -> anyhow::Result<()> {
     for mode in modes {
         let data = read_dataset(&args.data, mode)?;
         let expert = read_expert(&args.models, mode)?;
-        let pipeline = PipelineParams::for_voxel(expert.input.voxel_m);
+        // The paper's RP/RG baselines are Open3D's RANSAC: its hypotheses alone.
+        let pipeline = PipelineParams {
+            consistency: None,
+            ..PipelineParams::for_voxel(expert.input.voxel_m)
+        };
         bar.set_message(format!("{mode}: preparing targets"));
         // The whole twin is prepared once per voxel size (every committed expert shares one).
         let global_target = match global.take() {

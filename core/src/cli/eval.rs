@@ -79,6 +79,8 @@ fn run_registration(args: RegistrationArgs) -> anyhow::Result<()> {
     params.fgr.seed = seed;
     params.fgr.crosscheck = !fgr_no_crosscheck;
     params.ransac.alternatives = ransac_alternatives;
+    // The paper's baselines (RG, RP, FG, FP) are Open3D's methods: RANSAC's hypotheses alone.
+    params.consistency = None;
     let setup = EvalSetup::new(twin.load()?, params, camera.camera())
         .context("preparing the twin's reference clouds")?;
     let ood_params = ood.then(OodParams::default);

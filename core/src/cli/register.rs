@@ -12,6 +12,10 @@ use super::row_major;
 
 /// Register SOURCE onto TARGET and print `target_from_source`, quality, covariance and timings.
 #[derive(Debug, clap::Args)]
+#[allow(
+    clippy::struct_excessive_bools,
+    reason = "each bool is an independent command-line switch"
+)]
 pub struct RegisterArgs {
     /// Source cloud (PLY), e.g. the sensor cloud in the sensor frame.
     #[arg(long, value_name = "S.ply")]
@@ -55,6 +59,10 @@ pub struct RegisterArgs {
     /// Keep only mutual nearest feature matches for RANSAC.
     #[arg(long)]
     mutual_filter: bool,
+    /// ransac+icp without the hypotheses from cliques of mutually consistent matches
+    /// (RANSAC's alone, as before issue #19).
+    #[arg(long)]
+    no_cliques: bool,
     /// Disable FGR's cross-check (mutual filter) of feature matches.
     #[arg(long)]
     fgr_no_crosscheck: bool,
@@ -92,6 +100,9 @@ impl RegisterArgs {
         p.ransac.alternatives = self.ransac_alternatives;
         p.fgr.seed = self.seed;
         p.mutual_filter = self.mutual_filter;
+        if self.no_cliques {
+            p.consistency = None;
+        }
         p.fgr.crosscheck = !self.fgr_no_crosscheck;
         if let Some(d) = self.icp_distance {
             p.icp_max_correspondence_m = d;

@@ -37,19 +37,23 @@ pub struct NearestTree {
 impl NearestTree {
     /// Builds the tree (O(n log n)); any point set, duplicates included.
     pub fn build(points: &[Point3<f64>]) -> Self {
-        let mut order: Vec<u32> = (0..points.len() as u32).collect();
+        // Points and their indices move together, so that every scan and selection below reads
+        // memory in order (an index permutation made each comparison a cache miss: the build was
+        // a third of ICP's time on a 136k-point target). The comparisons, and so the tree, are
+        // the same as over an index permutation.
+        let mut items: Vec<([f64; 3], u32)> = points
+            .iter()
+            .enumerate()
+            .map(|(i, p)| (p.coords.into(), i as u32))
+            .collect();
         let mut nodes = Vec::with_capacity(2 * points.len() / LEAF + 1);
         let mut boxes = Vec::with_capacity(2 * points.len() / LEAF + 1);
-        if !points.is_empty() {
-            build_node(points, &mut order, 0, &mut nodes, &mut boxes);
+        if !items.is_empty() {
+            build_node(&mut items, 0, &mut nodes, &mut boxes);
         }
-        let reordered = order
-            .iter()
-            .map(|&i| points[i as usize].coords.into())
-            .collect();
         Self {
-            points: reordered,
-            original: order,
+            points: items.iter().map(|x| x.0).collect(),
+            original: items.iter().map(|x| x.1).collect(),
             nodes,
             boxes,
         }
@@ -143,8 +147,7 @@ fn box_distance_sq(b: &[[f64; 3]; 2], q: &[f64; 3]) -> f64 {
 }
 
 fn build_node(
-    points: &[Point3<f64>],
-    order: &mut [u32],
+    order: &mut [([f64; 3], u32)],
     offset: usize,
     nodes: &mut Vec<Node>,
     boxes: &mut Vec<[[f64; 3]; 2]>,
@@ -155,10 +158,10 @@ fn build_node(
         end: (offset + order.len()) as u32,
     });
     let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
-    for &i in order.iter() {
+    for (p, _) in order.iter() {
         for k in 0..3 {
-            lo[k] = lo[k].min(points[i as usize][k]);
-            hi[k] = hi[k].max(points[i as usize][k]);
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
         }
     }
     boxes.push([lo, hi]);
@@ -172,12 +175,10 @@ fn build_node(
         return id as u32; // all points coincide: one (long) leaf
     }
     let mid = order.len() / 2;
-    order.select_nth_unstable_by(mid, |&a, &b| {
-        points[a as usize][dim].total_cmp(&points[b as usize][dim])
-    });
+    order.select_nth_unstable_by(mid, |a, b| a.0[dim].total_cmp(&b.0[dim]));
     let (l, r) = order.split_at_mut(mid);
-    let left = build_node(points, l, offset, nodes, boxes);
-    let right = build_node(points, r, offset + mid, nodes, boxes);
+    let left = build_node(l, offset, nodes, boxes);
+    let right = build_node(r, offset + mid, nodes, boxes);
     nodes[id] = Node::Split { left, right };
     id as u32
 }

@@ -37,31 +37,40 @@ impl From<kiddo::QueryResultItem<(), u32, f64>> for Neighbour {
 /// stated. Should the tree ever fail to build, queries fall back to exhaustive search (logged),
 /// so answers are always exact.
 pub struct SpatialIndex {
-    /// `None` for an empty set, or if construction failed (then `points` is searched).
-    tree: Option<Tree>,
+    /// kiddo's tree, built on the first k-NN or radius query (normals, FPFH): ICP asks only
+    /// the nearest tree below, so an index that only ICP queries never pays for this one.
+    /// `None` inside for an empty set, or if construction failed (then `points` is searched).
+    tree: std::sync::OnceLock<Option<Tree>>,
     /// Built on the first nearest/2-NN query (ICP), since many indices never need it.
     nearest: std::sync::OnceLock<NearestTree>,
     points: Vec<Point3<f64>>,
 }
 
 impl SpatialIndex {
-    /// Builds the tree. An empty slice gives an index whose queries return nothing.
+    /// An index over `points`; each tree is built on the first query that needs it. An empty
+    /// slice gives an index whose queries return nothing.
     pub fn build(points: &[Point3<f64>]) -> Self {
-        let coords: Vec<[f64; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
-        let tree = if coords.is_empty() {
-            None
-        } else {
-            Tree::new_from_slice(&coords)
-                .inspect_err(|e| {
-                    tracing::error!(points = points.len(), error = ?e, "k-d tree construction failed; using exhaustive search");
-                })
-                .ok()
-        };
         Self {
-            tree,
+            tree: std::sync::OnceLock::new(),
             nearest: std::sync::OnceLock::new(),
             points: points.to_vec(),
         }
+    }
+
+    fn kd_tree(&self) -> Option<&Tree> {
+        self.tree
+            .get_or_init(|| {
+                let coords: Vec<[f64; 3]> = self.points.iter().map(|p| [p.x, p.y, p.z]).collect();
+                if coords.is_empty() {
+                    return None;
+                }
+                Tree::new_from_slice(&coords)
+                    .inspect_err(|e| {
+                        tracing::error!(points = coords.len(), error = ?e, "k-d tree construction failed; using exhaustive search");
+                    })
+                    .ok()
+            })
+            .as_ref()
     }
 
     /// Number of indexed points.
@@ -92,8 +101,7 @@ impl SpatialIndex {
 
     /// The `k` nearest points, closest first (fewer if the index holds fewer).
     pub fn knn(&self, query: &Point3<f64>, k: usize) -> Vec<Neighbour> {
-        let (Some(tree), Some(k)) = (self.tree.as_ref(), NonZero::new(k.min(self.points.len())))
-        else {
+        let (Some(tree), Some(k)) = (self.kd_tree(), NonZero::new(k.min(self.points.len()))) else {
             return brute_force_knn(&self.points, query, k);
         };
         let q = [query.x, query.y, query.z];
@@ -109,10 +117,8 @@ impl SpatialIndex {
     /// strictly closer than `radius_m`, closest first. The strict bound is Open3D's (k-NN cut by
     /// `lower_bound(r²)`); FPFH then agrees with Open3D neighbour for neighbour.
     pub fn knn_within(&self, query: &Point3<f64>, radius_m: f64, max_nn: usize) -> Vec<Neighbour> {
-        let (Some(tree), Some(k)) = (
-            self.tree.as_ref(),
-            NonZero::new(max_nn.min(self.points.len())),
-        ) else {
+        let (Some(tree), Some(k)) = (self.kd_tree(), NonZero::new(max_nn.min(self.points.len())))
+        else {
             let mut v = brute_force_knn(&self.points, query, max_nn);
             v.retain(|n| n.distance_sq < radius_m * radius_m);
             return v;
@@ -153,7 +159,7 @@ impl SpatialIndex {
         out: &mut Vec<Neighbour>,
     ) {
         out.clear();
-        let Some(tree) = self.tree.as_ref() else {
+        let Some(tree) = self.kd_tree() else {
             out.extend(self.knn_within(query, radius_m, max_nn));
             return;
         };

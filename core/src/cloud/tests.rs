@@ -360,3 +360,46 @@ fn nearest_tree_matches_brute_force_including_duplicates_and_planes() {
     let one = NearestTree::build(&[Point3::origin()]);
     assert!(one.nearest_two(&Point3::origin())[1].is_none());
 }
+
+#[test]
+fn the_occupancy_grid_holds_the_cells_next_to_the_points() {
+    use super::OccupancyGrid;
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    let points: Vec<Point3<f64>> = (0..500)
+        .map(|_| {
+            Point3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                0.0,
+            )
+        })
+        .collect();
+    let cell = 0.05;
+    let grid = OccupancyGrid::build(&points, cell).expect("grid");
+    assert!((grid.cell_m() - cell).abs() < 1e-12);
+    let index = SpatialIndex::build(&points);
+    for _ in 0..5_000 {
+        let q = Point3::new(
+            rng.random_range(-1.3..1.3),
+            rng.random_range(-1.3..1.3),
+            rng.random_range(-0.2..0.2),
+        );
+        let d = index.nearest(&q).expect("nearest").distance_sq.sqrt();
+        // Within a cell of a point: always near; beyond two cells' diagonal: never.
+        if d < cell {
+            assert!(grid.is_near(&q), "{q:?} is {d} m from a point");
+        }
+        if d > 2.0 * 3f64.sqrt() * cell {
+            assert!(!grid.is_near(&q), "{q:?} is {d} m from every point");
+        }
+    }
+    assert!(!grid.is_near(&Point3::new(f64::NAN, 0.0, 0.0)));
+    assert!(!grid.is_near(&Point3::new(1e9, 0.0, 0.0)));
+    assert!(OccupancyGrid::build(&[], cell).is_none());
+    assert!(OccupancyGrid::build(&points, 0.0).is_none());
+    assert!(OccupancyGrid::build(&points, f64::NAN).is_none());
+    // An extent too large for 2²⁸ cells gets coarser cells instead of failing.
+    let far = [Point3::origin(), Point3::new(1e4, 1e4, 1e3)];
+    let coarse = OccupancyGrid::build(&far, 0.01).expect("coarse grid");
+    assert!(coarse.cell_m() > 1.0 && coarse.is_near(&far[1]));
+}

@@ -20,25 +20,139 @@ pub const MUTUAL_MIN_FRACTION: f64 = 0.1;
 /// Descriptors at most this many go into the principal axes' covariance (a stride subsample).
 const PCA_SAMPLES: usize = 4096;
 
-/// Exact nearest-descriptor search (L2): the descriptors in their principal axes, sorted along
-/// the first, searched outward from the query's place on it with partial distances.
+/// Exact nearest-descriptor search (L2): a k-d tree over the descriptors rotated into their
+/// principal axes, searched with incremental cell distances (Arya & Mount 1993) and partial
+/// distances.
 ///
 /// Written here because the k-d trees at hand are poor in 33-D: kiddo's (and scipy's) visit most
 /// buckets, 0.7 ms per query on a 30k-descriptor target, 6 × nanoflann's on the same descriptors
 /// (`core/benches/global_scenes.rs`). A rotation keeps every distance, so the search stays exact,
 /// and FPFH's variance sits in few directions (eight principal axes hold 99 % of it on the
-/// generated scenes): a candidate whose first-axis gap alone exceeds the best distance ends that
-/// side of the sweep, and a distance summed axis by axis in variance order stops as soon as it
-/// exceeds the best.
+/// generated scenes): splitting each cell on its widest axis then splits along those few, whose
+/// bounds prune, and a distance summed axis by axis in variance order stops as soon as it exceeds
+/// the best. (The sweep along the first axis alone that this replaced visited ~6 × more
+/// descriptors.)
 #[derive(Debug, Clone)]
 pub struct FeatureIndex {
     mean: Fpfh,
     /// Rows: principal axes, largest variance first.
     axes: Box<[[f32; FPFH_BINS]; FPFH_BINS]>,
-    /// The rotated descriptors, sorted by their first coordinate.
+    /// The rotated descriptors, in the tree's leaf order.
     rotated: Vec<Fpfh>,
     /// `rotated[i]` is descriptor `original[i]`.
     original: Vec<usize>,
+    /// The tree in pre-order: a split's left child follows it.
+    nodes: Vec<KdNode>,
+}
+
+/// Descriptors per leaf at most.
+const LEAF_SIZE: usize = 16;
+
+#[derive(Debug, Clone, Copy)]
+enum KdNode {
+    /// `rotated[start..end]`.
+    Leaf { start: u32, end: u32 },
+    /// Left: coordinate `axis` < `value` (at the node after this one); right: ≥, at `right`.
+    Split { axis: u8, value: f32, right: u32 },
+}
+
+/// Appends the subtree over `order` (indices into `rotated`) to `nodes`; `at` is where `order`
+/// starts in the final leaf order.
+#[allow(clippy::cast_possible_truncation)] // < 2³² descriptors, 33 axes
+fn build_subtree(rotated: &[Fpfh], order: &mut [usize], at: usize, nodes: &mut Vec<KdNode>) {
+    if order.len() <= LEAF_SIZE {
+        nodes.push(KdNode::Leaf {
+            start: at as u32,
+            end: (at + order.len()) as u32,
+        });
+        return;
+    }
+    let mut lo = [f32::INFINITY; FPFH_BINS];
+    let mut hi = [f32::NEG_INFINITY; FPFH_BINS];
+    for &i in order.iter() {
+        for (k, &x) in rotated[i].iter().enumerate() {
+            lo[k] = lo[k].min(x);
+            hi[k] = hi[k].max(x);
+        }
+    }
+    let axis = (0..FPFH_BINS)
+        .max_by(|&a, &b| (hi[a] - lo[a]).total_cmp(&(hi[b] - lo[b])))
+        .unwrap_or(0);
+    if hi[axis] <= lo[axis] {
+        // Every descriptor here is the same: one leaf, whatever its size.
+        nodes.push(KdNode::Leaf {
+            start: at as u32,
+            end: (at + order.len()) as u32,
+        });
+        return;
+    }
+    let mid = order.len() / 2;
+    order.select_nth_unstable_by(mid, |&a, &b| rotated[a][axis].total_cmp(&rotated[b][axis]));
+    let value = rotated[order[mid]][axis];
+    // Everything left of `mid` is ≤ value; move the ones equal to it right so that "left: <".
+    let (left, _) = order.split_at_mut(mid);
+    let mut split = 0;
+    for k in 0..left.len() {
+        if rotated[left[k]][axis] < value {
+            left.swap(split, k);
+            split += 1;
+        }
+    }
+    if split == 0 {
+        // All of the left half equals the median: split above it instead.
+        let (_, right) = order.split_at_mut(mid);
+        let mut s = 0;
+        for k in 0..right.len() {
+            if rotated[right[k]][axis] <= value {
+                right.swap(s, k);
+                s += 1;
+            }
+        }
+        split = mid + s;
+        if split == order.len() {
+            nodes.push(KdNode::Leaf {
+                start: at as u32,
+                end: (at + order.len()) as u32,
+            });
+            return;
+        }
+        // The least of the right side, so that left < value ≤ right holds exactly.
+        let value = order[split..]
+            .iter()
+            .map(|&i| rotated[i][axis])
+            .fold(f32::INFINITY, f32::min);
+        let here = nodes.len();
+        nodes.push(KdNode::Split {
+            axis: axis as u8,
+            value,
+            right: 0,
+        });
+        let (l, r) = order.split_at_mut(split);
+        build_subtree(rotated, l, at, nodes);
+        let right = nodes.len() as u32;
+        nodes[here] = KdNode::Split {
+            axis: axis as u8,
+            value,
+            right,
+        };
+        build_subtree(rotated, r, at + split, nodes);
+        return;
+    }
+    let here = nodes.len();
+    nodes.push(KdNode::Split {
+        axis: axis as u8,
+        value,
+        right: 0,
+    });
+    let (l, r) = order.split_at_mut(split);
+    build_subtree(rotated, l, at, nodes);
+    let right = nodes.len() as u32;
+    nodes[here] = KdNode::Split {
+        axis: axis as u8,
+        value,
+        right,
+    };
+    build_subtree(rotated, r, at + split, nodes);
 }
 
 impl FeatureIndex {
@@ -76,12 +190,17 @@ impl FeatureIndex {
             axes,
             rotated: Vec::new(),
             original: Vec::new(),
+            nodes: Vec::new(),
         };
         let rotated: Vec<Fpfh> = descriptors.iter().map(|f| index.rotate(f)).collect();
-        let mut original: Vec<usize> = (0..n).collect();
-        original.sort_by(|&a, &b| rotated[a][0].total_cmp(&rotated[b][0]));
-        index.rotated = original.iter().map(|&i| rotated[i]).collect();
-        index.original = original;
+        let mut order: Vec<usize> = (0..n).collect();
+        let mut nodes = Vec::new();
+        if n > 0 {
+            build_subtree(&rotated, &mut order, 0, &mut nodes);
+        }
+        index.rotated = order.iter().map(|&i| rotated[i]).collect();
+        index.original = order;
+        index.nodes = nodes;
         index
     }
 
@@ -90,63 +209,80 @@ impl FeatureIndex {
         std::array::from_fn(|r| self.axes[r].iter().zip(&d).map(|(a, x)| a * x).sum())
     }
 
-    /// Index of the descriptor nearest `f` (L2; the lowest index among exact ties is not
-    /// guaranteed); None for an empty index.
+    /// Index of the descriptor nearest `f` (L2 in the rotated coordinates; among exact ties, the
+    /// lowest index); None for an empty index.
     pub fn nearest(&self, f: &Fpfh) -> Option<usize> {
         if self.rotated.is_empty() {
             return None;
         }
         let q = self.rotate(f);
-        let start = self.rotated.partition_point(|r| r[0] < q[0]);
         let mut best = f32::INFINITY;
-        let mut best_at = start.min(self.rotated.len() - 1);
-        // Squared distance, abandoned once it passes `bound`.
-        let partial = |r: &Fpfh, bound: f32| -> Option<f32> {
-            let mut d = 0.0f32;
-            for (chunk_r, chunk_q) in r.chunks(4).zip(q.chunks(4)) {
-                d += chunk_r
-                    .iter()
-                    .zip(chunk_q)
-                    .map(|(a, b)| (a - b) * (a - b))
-                    .sum::<f32>();
-                if d >= bound {
-                    return None;
-                }
-            }
-            Some(d)
-        };
-        // One step of the sweep at `i`, either side: false once the first-axis gap alone
-        // exceeds the best distance (that side is done).
-        let visit = |i: usize, best: &mut f32, best_at: &mut usize| -> bool {
-            let r = &self.rotated[i];
-            let gap = r[0] - q[0];
-            if gap * gap >= *best {
-                return false;
-            }
-            if let Some(d) = partial(r, *best) {
-                *best = d;
-                *best_at = i;
-            }
-            true
-        };
-        let (mut lo, mut hi) = (start, start);
-        let (mut lo_open, mut hi_open) = (lo > 0, hi < self.rotated.len());
-        while lo_open || hi_open {
-            if hi_open {
-                hi_open = visit(hi, &mut best, &mut best_at) && {
-                    hi += 1;
-                    hi < self.rotated.len()
-                };
-            }
-            if lo_open {
-                lo_open = visit(lo - 1, &mut best, &mut best_at) && {
-                    lo -= 1;
-                    lo > 0
-                };
-            }
-        }
+        let mut best_at = 0;
+        let mut offset = [0f32; FPFH_BINS];
+        self.search(0, &q, &mut offset, 0.0, &mut best, &mut best_at);
         Some(self.original[best_at])
     }
+
+    /// Depth-first search of the subtree at `node`, whose cell lies `cell_sq` (squared) from `q`
+    /// along the per-axis offsets in `offset`.
+    fn search(
+        &self,
+        node: usize,
+        q: &Fpfh,
+        offset: &mut Fpfh,
+        cell_sq: f32,
+        best: &mut f32,
+        best_at: &mut usize,
+    ) {
+        match self.nodes[node] {
+            KdNode::Leaf { start, end } => {
+                for i in start as usize..end as usize {
+                    if let Some(d) = partial_distance_sq(&self.rotated[i], q, *best) {
+                        // An exact tie goes to the lowest original index, so the answer does not
+                        // depend on the tree's layout.
+                        if d < *best || self.original[i] < self.original[*best_at] {
+                            *best = d;
+                            *best_at = i;
+                        }
+                    }
+                }
+            }
+            KdNode::Split { axis, value, right } => {
+                let axis = axis as usize;
+                let diff = q[axis] - value;
+                let (near, far) = if diff < 0.0 {
+                    (node + 1, right as usize)
+                } else {
+                    (right as usize, node + 1)
+                };
+                self.search(near, q, offset, cell_sq, best, best_at);
+                let old = offset[axis];
+                let far_sq = cell_sq - old * old + diff * diff;
+                if far_sq <= *best {
+                    offset[axis] = diff;
+                    self.search(far, q, offset, far_sq, best, best_at);
+                    offset[axis] = old;
+                }
+            }
+        }
+    }
+}
+
+/// Squared distance of `r` to `q`, or None once it exceeds `bound` (summed four axes at a time,
+/// in variance order, so a far candidate is dropped after a few).
+fn partial_distance_sq(r: &Fpfh, q: &Fpfh, bound: f32) -> Option<f32> {
+    let mut d = 0.0f32;
+    for (chunk_r, chunk_q) in r.chunks(4).zip(q.chunks(4)) {
+        d += chunk_r
+            .iter()
+            .zip(chunk_q)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum::<f32>();
+        if d > bound {
+            return None;
+        }
+    }
+    Some(d)
 }
 
 /// For each source descriptor, the nearest target descriptor (L2, exact, a k-d tree in 33-D);

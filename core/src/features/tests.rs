@@ -238,3 +238,19 @@ fn feature_index_finds_the_brute_force_nearest() {
             .is_some_and(|i| i < 40)
     );
 }
+
+#[test]
+fn feature_index_breaks_exact_ties_towards_the_lowest_index() {
+    // Many copies of a few descriptors (flat walls give identical histograms): the answer must be
+    // the first copy, whatever the tree's layout.
+    let base: Vec<Fpfh> = (0..5)
+        .map(|s| std::array::from_fn(|k| ((k * 3 + s * 7) % 13) as f32))
+        .collect();
+    let target: Vec<Fpfh> = (0..400).map(|i| base[(i * 7) % 5]).collect();
+    let index = FeatureIndex::build(&target);
+    for (s, f) in base.iter().enumerate() {
+        // The copies are bit-identical by construction: `(i * 7) % 5` is first `s` at this `i`.
+        let first = (0..target.len()).find(|&i| (i * 7) % 5 == s).expect("present");
+        assert_eq!(index.nearest(f), Some(first), "descriptor {s}");
+    }
+}

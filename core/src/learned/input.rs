@@ -34,7 +34,11 @@ impl Default for InputParams {
 impl InputParams {
     /// The classical pipeline's parameters at this voxel size (normals, FPFH).
     pub fn pipeline(&self) -> PipelineParams {
-        PipelineParams::for_voxel(self.voxel_m)
+        // ICP refines the regressed pose; no global method runs, so no cliques (nor their grid).
+        PipelineParams {
+            consistency: None,
+            ..PipelineParams::for_voxel(self.voxel_m)
+        }
     }
 }
 

@@ -22,7 +22,13 @@ impl ClassicalEstimator {
     /// Prepares every mode's partition of `twin` once (seconds; the per-frame cost is the
     /// source's preparation and the registration).
     pub fn new(twin: &DigitalTwin, bvh: &Bvh, voxel_m: f64) -> Result<Self, PerceptionSetupError> {
-        let params = PipelineParams::for_voxel(voxel_m);
+        // RANSAC alone: on the twin's small partitions it already succeeds on every nominal view
+        // (`spirit eval registration`), and the cliques' exact scoring (~10–20 ms) would come out
+        // of a 100 ms frame.
+        let params = PipelineParams {
+            consistency: None,
+            ..PipelineParams::for_voxel(voxel_m)
+        };
         let mut timings = StageTimings::default();
         let targets = TaskMode::ALL
             .iter()

@@ -6,10 +6,12 @@
 //!   coordinates of DESIGN §2.
 //! - [`geometric_covariance`]: Σ = σ̂² H⁻¹ from the ICP Hessian (Fisher information).
 //! - [`ransac`]: RANSAC over FPFH correspondences (Open3D's checkers), the paper's RG/RP.
+//! - [`consistency`]: pose hypotheses from cliques of mutually consistent matches (TEASER++, MAC).
 //! - [`fgr`]: Fast Global Registration (Zhou, Park, Koltun, ECCV 2016), the paper's FG/FP.
 //! - [`pipeline`]: down-sampling → normals → features → global → refine, with stage timings.
 
 mod alignment;
+pub mod consistency;
 mod covariance;
 mod error;
 pub mod fgr;

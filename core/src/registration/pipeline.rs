@@ -8,6 +8,7 @@ use std::time::Instant;
 
 use nalgebra::{Isometry3, Point3};
 
+use super::consistency::{ConsistencyParams, MatchedClouds, clique_hypotheses, overlap_score};
 use super::fgr::{FgrParams, fgr};
 use super::icp::{IcpParams, IcpVariant, icp};
 use super::ransac::{RansacParams, ransac};
@@ -15,7 +16,9 @@ use super::{
     CloudRole, RegistrationError, RegistrationResult, ResidualKind, Termination,
     evaluate_alignment, geometric_covariance,
 };
-use crate::cloud::{NormalsParams, PointCloud, SpatialIndex, estimate_normals, voxel_downsample};
+use crate::cloud::{
+    NormalsParams, OccupancyGrid, PointCloud, SpatialIndex, estimate_normals, voxel_downsample,
+};
 use crate::features::{
     FeatureIndex, Fpfh, FpfhParams, compute_fpfh, match_features, match_features_indexed,
 };
@@ -97,6 +100,10 @@ pub struct PipelineParams {
     pub mutual_filter: bool,
     /// RANSAC settings.
     pub ransac: RansacParams,
+    /// Hypotheses from cliques of mutually consistent matches, refined beside RANSAC's by
+    /// `ransac+icp` (None: RANSAC's alone). On whole scenes RANSAC rarely draws three right
+    /// matches at once; the cliques find them (BENCHMARKS.md, issue #19).
+    pub consistency: Option<ConsistencyParams>,
     /// FGR settings.
     pub fgr: FgrParams,
     /// ICP correspondence distance (2 × voxel, the paper's refinement threshold 2ν).
@@ -120,6 +127,7 @@ impl PipelineParams {
             },
             mutual_filter: false,
             ransac: RansacParams::for_voxel(voxel_m),
+            consistency: Some(ConsistencyParams::for_voxel(voxel_m)),
             fgr: FgrParams::for_voxel(voxel_m),
             icp_max_correspondence_m: 2.0 * voxel_m,
             icp_max_iterations: 30,
@@ -162,6 +170,9 @@ pub struct PreparedCloud {
     /// partitions are prepared once and matched every frame); None for a source, which is
     /// matched from, never into.
     pub feature_index: Option<FeatureIndex>,
+    /// Which cells lie near the cloud (at 2 × voxel, the overlap score's truncation), built once
+    /// for a target with features: global registration screens thousands of poses with it.
+    pub occupancy: Option<OccupancyGrid>,
 }
 
 /// ICP iterations each RANSAC runner-up gets before it must beat the best refinement's score to
@@ -232,11 +243,21 @@ impl PreparedCloud {
             }
             _ => None,
         };
+        let occupancy = match (&feature_index, &params.consistency) {
+            (Some(_), Some(c)) => {
+                let t = Instant::now();
+                let grid = OccupancyGrid::build(cloud.points(), c.score_truncation_m);
+                timings.features += ms_since(t);
+                grid
+            }
+            _ => None,
+        };
         Ok(Self {
             cloud,
             index,
             features,
             feature_index,
+            occupancy,
         })
     }
 }
@@ -336,8 +357,60 @@ pub fn register_prepared(
         timings.features += ms_since(t);
         correspondences = corr.len();
         let t = Instant::now();
-        let out = match method {
-            Method::Ransac | Method::RansacIcp => {
+        let out = match (method, &params.consistency) {
+            (Method::RansacIcp, Some(consistency)) => {
+                let found = ransac(src_pts, dst_pts, &corr, &params.ransac);
+                let clouds = MatchedClouds {
+                    source: src_pts,
+                    source_normals: source.cloud.normals(),
+                    target: dst_pts,
+                    target_normals: dst_normals,
+                    target_index: &target.index,
+                    target_occupancy: target.occupancy.as_ref(),
+                };
+                let (cliques, _) = clique_hypotheses(&clouds, &corr, consistency);
+                // Every candidate, RANSAC's and the cliques', is ranked by the same overlap
+                // score; the best is refined fully and the rest are screened (below).
+                let (iterations, termination, mut candidates) = match found {
+                    Ok(o) => {
+                        let mut c = vec![o.target_from_source];
+                        c.extend(o.alternatives);
+                        (o.iterations, o.termination, c)
+                    }
+                    Err(e) if cliques.is_empty() => return Err(e),
+                    Err(_) => (0, Termination::Completed, Vec::new()),
+                };
+                let step = src_pts
+                    .len()
+                    .div_ceil(consistency.score_points.max(1))
+                    .max(1);
+                let scored: Vec<Point3<f64>> = src_pts.iter().step_by(step).copied().collect();
+                let mut ranked: Vec<(f64, Isometry3<f64>)> = candidates
+                    .drain(..)
+                    .map(|pose| {
+                        let score = overlap_score(
+                            &pose,
+                            &scored,
+                            &target.index,
+                            consistency.score_truncation_m,
+                        );
+                        (score, pose)
+                    })
+                    .chain(cliques.iter().map(|h| (h.score, h.target_from_source)))
+                    .collect();
+                ranked.sort_by(|a, b| a.0.total_cmp(&b.0));
+                let mut poses = ranked.into_iter().map(|(_, pose)| pose);
+                let Some(best) = poses.next() else {
+                    return Err(RegistrationError::TooFewCorrespondences {
+                        stage: "RANSAC and consistency cliques",
+                        found: corr.len(),
+                        needed: 3,
+                    });
+                };
+                alternatives = poses.collect();
+                (best, iterations, termination)
+            }
+            (Method::Ransac | Method::RansacIcp, _) => {
                 let o = ransac(src_pts, dst_pts, &corr, &params.ransac)?;
                 alternatives = o.alternatives;
                 (o.target_from_source, o.iterations, o.termination)
