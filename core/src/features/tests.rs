@@ -250,7 +250,9 @@ fn feature_index_breaks_exact_ties_towards_the_lowest_index() {
     let index = FeatureIndex::build(&target);
     for (s, f) in base.iter().enumerate() {
         // The copies are bit-identical by construction: `(i * 7) % 5` is first `s` at this `i`.
-        let first = (0..target.len()).find(|&i| (i * 7) % 5 == s).expect("present");
+        let first = (0..target.len())
+            .find(|&i| (i * 7) % 5 == s)
+            .expect("present");
         assert_eq!(index.nearest(f), Some(first), "descriptor {s}");
     }
 }
