@@ -23,10 +23,12 @@ use rand_chacha::ChaCha8Rng;
 use spirit_core::cloud::PointCloud;
 use spirit_core::cloud::ply::{PlyFormat, write_cloud};
 use spirit_core::eval::registration::quantile;
-use spirit_core::features::match_features;
+use spirit_core::features::{Correspondence, match_features};
 use spirit_core::lie::{rotation_angle_between, translation_between};
 use spirit_core::registration::CloudRole;
-use spirit_core::registration::consistency::{ConsistencyParams, MatchedClouds, clique_hypotheses};
+use spirit_core::registration::consistency::{
+    ConsistencyParams, MatchedClouds, clique_hypotheses, compatibility_graph,
+};
 use spirit_core::registration::pipeline::{
     Method, PipelineOutput, PipelineParams, PreparedCloud, StageTimings, register_prepared,
 };
@@ -186,6 +188,44 @@ fn register_frame(c: &Case, method: Method, seed: u64) -> (f64, Option<PipelineO
     }
 }
 
+/// The case's source prepared as a frame is, and its nearest-feature matches into the target.
+fn matched_source(c: &Case) -> Option<(PreparedCloud, Vec<Correspondence>)> {
+    let params = PipelineParams::for_voxel(c.voxel_m);
+    let source = PreparedCloud::prepare(
+        &c.source,
+        CloudRole::Source,
+        &params,
+        &Point3::origin(),
+        true,
+        &mut StageTimings::default(),
+    )
+    .ok()?;
+    let matches = match_features(
+        source.features.as_ref()?,
+        c.target.features.as_ref()?,
+        false,
+    );
+    Some((source, matches))
+}
+
+/// Indices of the matches that the true pose puts within RANSAC's inlier distance.
+fn right_matches(c: &Case, source: &PreparedCloud, matches: &[Correspondence]) -> Vec<usize> {
+    let max = PipelineParams::for_voxel(c.voxel_m).ransac.max_distance_m;
+    (0..matches.len())
+        .filter(|&k| {
+            let m = matches[k];
+            (c.truth * source.cloud.points()[m.source] - c.target.cloud.points()[m.target]).norm()
+                < max
+        })
+        .collect()
+}
+
+/// Close enough to the truth (10°, 0.2 m) for ICP to finish the job.
+fn near_truth(pose: &Isometry3<f64>, truth: &Isometry3<f64>) -> bool {
+    rotation_angle_between(pose, truth).to_degrees() < 10.0
+        && translation_between(pose, truth) < 0.2
+}
+
 fn main() {
     let args: Vec<String> = std::env::args()
         .skip(1)
@@ -229,54 +269,26 @@ fn main() {
         });
         if args.iter().any(|a| a == "--inliers") {
             // How hard the case is: the share of nearest-feature matches that the true pose puts
-            // within RANSAC's inlier distance (and of the top-k matches of each source point).
-            let params = PipelineParams::for_voxel(c.voxel_m);
-            let source = PreparedCloud::prepare(
-                &c.source,
-                CloudRole::Source,
-                &params,
-                &Point3::origin(),
-                true,
-                &mut StageTimings::default(),
-            )
-            .expect("source");
-            let (Some(fs), Some(ft)) = (&source.features, &c.target.features) else {
+            // within RANSAC's inlier distance.
+            let t = Instant::now();
+            let Some((source, matches)) = matched_source(c) else {
                 continue;
             };
-            let t = Instant::now();
-            let matches = match_features(fs, ft, false);
-            let match_ms = t.elapsed().as_secs_f64() * 1e3;
-            let max = params.ransac.max_distance_m;
-            let inliers = matches
-                .iter()
-                .filter(|m| {
-                    (c.truth * source.cloud.points()[m.source] - c.target.cloud.points()[m.target])
-                        .norm()
-                        < max
-                })
-                .count();
-            row["inlier_ratio_at_truth"] = (inliers as f64 / matches.len() as f64).into();
+            let ms = t.elapsed().as_secs_f64() * 1e3;
+            let right = right_matches(c, &source, &matches).len();
+            row["inlier_ratio_at_truth"] = (right as f64 / matches.len() as f64).into();
             println!(
-                "{}: {inliers} of {} nearest-feature matches are inliers at the truth (matched in {match_ms:.0} ms)",
+                "{}: {right} of {} nearest-feature matches are inliers at the truth (source prepared and matched in {ms:.0} ms)",
                 c.name,
                 matches.len()
             );
         }
         if args.iter().any(|a| a == "--cliques") {
-            let params = PipelineParams::for_voxel(c.voxel_m);
-            let source = PreparedCloud::prepare(
-                &c.source,
-                CloudRole::Source,
-                &params,
-                &Point3::origin(),
-                true,
-                &mut StageTimings::default(),
-            )
-            .expect("source");
-            let (Some(fs), Some(ft)) = (&source.features, &c.target.features) else {
+            // Where the truth ranks among the consistency cliques' hypotheses, and how the right
+            // matches sit in the graph (diagnostics only: the methods below do not run).
+            let Some((source, matches)) = matched_source(c) else {
                 continue;
             };
-            let matches = match_features(fs, ft, false);
             let clouds = MatchedClouds {
                 source: source.cloud.points(),
                 source_normals: source.cloud.normals(),
@@ -286,78 +298,43 @@ fn main() {
                 target_occupancy: c.target.occupancy.as_ref(),
             };
             let cp = ConsistencyParams::for_voxel(c.voxel_m);
-            {
-                let truth_set: Vec<usize> = (0..matches.len())
-                    .filter(|&k| {
-                        let m = matches[k];
-                        (c.truth * source.cloud.points()[m.source]
-                            - c.target.cloud.points()[m.target])
-                            .norm()
-                            < params.ransac.max_distance_m
-                    })
-                    .collect();
-                let adj = spirit_core::registration::consistency::compatibility_graph(
-                    &clouds, &matches, &cp,
-                );
-                let inner: Vec<usize> = truth_set
-                    .iter()
-                    .map(|&a| {
-                        truth_set
-                            .iter()
-                            .filter(|&&b| adj[a].binary_search(&(b as u32)).is_ok())
-                            .count()
-                    })
-                    .collect();
-                let degs: Vec<usize> = truth_set.iter().map(|&a| adj[a].len()).collect();
-                let mut all: Vec<usize> = adj.iter().map(Vec::len).collect();
-                all.sort_unstable();
-                println!(
-                    "  true matches' edges among themselves {inner:?}, their degrees {degs:?}, degree median {} p90 {} max {}",
-                    all[all.len() / 2],
-                    all[all.len() * 9 / 10],
-                    all[all.len() - 1]
-                );
-            }
+            let right = right_matches(c, &source, &matches);
+            let adj = compatibility_graph(&clouds, &matches, &cp);
+            let among: Vec<usize> = right
+                .iter()
+                .map(|&a| {
+                    right
+                        .iter()
+                        .filter(|&&b| adj[a].binary_search(&(b as u32)).is_ok())
+                        .count()
+                })
+                .collect();
+            let mut degrees: Vec<usize> = adj.iter().map(Vec::len).collect();
+            degrees.sort_unstable();
+            println!(
+                "  right matches' edges among themselves {among:?}, degree median {} p90 {} max {}",
+                degrees[degrees.len() / 2],
+                degrees[degrees.len() * 9 / 10],
+                degrees[degrees.len() - 1]
+            );
             let t = Instant::now();
             let (hyps, stats) = clique_hypotheses(&clouds, &matches, &cp);
             let ms = t.elapsed().as_secs_f64() * 1e3;
-            let rank = hyps.iter().position(|h| {
-                rotation_angle_between(&h.target_from_source, &c.truth).to_degrees() < 10.0
-                    && translation_between(&h.target_from_source, &c.truth) < 0.2
-            });
-            let max = params.ransac.max_distance_m;
-            let inl = matches
-                .iter()
-                .filter(|m| {
-                    (c.truth * source.cloud.points()[m.source] - c.target.cloud.points()[m.target])
-                        .norm()
-                        < max
-                })
-                .count();
             let near: Vec<(usize, usize, f64)> = hyps
                 .iter()
                 .enumerate()
-                .filter(|(_, h)| {
-                    rotation_angle_between(&h.target_from_source, &c.truth).to_degrees() < 10.0
-                        && translation_between(&h.target_from_source, &c.truth) < 0.2
-                })
+                .filter(|(_, h)| near_truth(&h.target_from_source, &c.truth))
                 .map(|(k, h)| (k, h.clique_size, (h.score.sqrt() * 1000.0).round()))
-                .take(5)
                 .collect();
             println!(
-                "  of {} hypotheses, near the truth (rank, size, rms mm): {near:?}",
-                hyps.len()
-            );
-            println!(
-                "{}: {} matches ({inl} true), {} edges, {} cliques, largest {}, {ms:.0} ms; truth at rank {rank:?}; sizes/scores {:?}",
+                "{}: {} matches ({} right), {} edges, {} cliques, largest {}, {ms:.0} ms; of {} hypotheses, near the truth (rank, size, rms mm): {near:?}",
                 c.name,
                 stats.nodes,
+                right.len(),
                 stats.edges,
                 stats.cliques,
                 stats.largest_clique,
-                hyps.iter()
-                    .map(|h| (h.clique_size, (h.score.sqrt() * 1000.0).round()))
-                    .collect::<Vec<_>>()
+                hyps.len()
             );
             continue;
         }

@@ -60,11 +60,12 @@ enum KdNode {
 /// starts in the final leaf order.
 #[allow(clippy::cast_possible_truncation)] // < 2³² descriptors, 33 axes
 fn build_subtree(rotated: &[Fpfh], order: &mut [usize], at: usize, nodes: &mut Vec<KdNode>) {
+    let leaf = KdNode::Leaf {
+        start: at as u32,
+        end: (at + order.len()) as u32,
+    };
     if order.len() <= LEAF_SIZE {
-        nodes.push(KdNode::Leaf {
-            start: at as u32,
-            end: (at + order.len()) as u32,
-        });
+        nodes.push(leaf);
         return;
     }
     let mut lo = [f32::INFINITY; FPFH_BINS];
@@ -78,66 +79,12 @@ fn build_subtree(rotated: &[Fpfh], order: &mut [usize], at: usize, nodes: &mut V
     let axis = (0..FPFH_BINS)
         .max_by(|&a, &b| (hi[a] - lo[a]).total_cmp(&(hi[b] - lo[b])))
         .unwrap_or(0);
-    if hi[axis] <= lo[axis] {
-        // Every descriptor here is the same: one leaf, whatever its size.
-        nodes.push(KdNode::Leaf {
-            start: at as u32,
-            end: (at + order.len()) as u32,
-        });
+    let Some((split, value)) = median_split(rotated, order, axis) else {
+        // Every descriptor here has one coordinate along its widest axis: they are all the
+        // same, one leaf whatever its size.
+        nodes.push(leaf);
         return;
-    }
-    let mid = order.len() / 2;
-    order.select_nth_unstable_by(mid, |&a, &b| rotated[a][axis].total_cmp(&rotated[b][axis]));
-    let value = rotated[order[mid]][axis];
-    // Everything left of `mid` is ≤ value; move the ones equal to it right so that "left: <".
-    let (left, _) = order.split_at_mut(mid);
-    let mut split = 0;
-    for k in 0..left.len() {
-        if rotated[left[k]][axis] < value {
-            left.swap(split, k);
-            split += 1;
-        }
-    }
-    if split == 0 {
-        // All of the left half equals the median: split above it instead.
-        let (_, right) = order.split_at_mut(mid);
-        let mut s = 0;
-        for k in 0..right.len() {
-            if rotated[right[k]][axis] <= value {
-                right.swap(s, k);
-                s += 1;
-            }
-        }
-        split = mid + s;
-        if split == order.len() {
-            nodes.push(KdNode::Leaf {
-                start: at as u32,
-                end: (at + order.len()) as u32,
-            });
-            return;
-        }
-        // The least of the right side, so that left < value ≤ right holds exactly.
-        let value = order[split..]
-            .iter()
-            .map(|&i| rotated[i][axis])
-            .fold(f32::INFINITY, f32::min);
-        let here = nodes.len();
-        nodes.push(KdNode::Split {
-            axis: axis as u8,
-            value,
-            right: 0,
-        });
-        let (l, r) = order.split_at_mut(split);
-        build_subtree(rotated, l, at, nodes);
-        let right = nodes.len() as u32;
-        nodes[here] = KdNode::Split {
-            axis: axis as u8,
-            value,
-            right,
-        };
-        build_subtree(rotated, r, at + split, nodes);
-        return;
-    }
+    };
     let here = nodes.len();
     nodes.push(KdNode::Split {
         axis: axis as u8,
@@ -153,6 +100,40 @@ fn build_subtree(rotated: &[Fpfh], order: &mut [usize], at: usize, nodes: &mut V
         right,
     };
     build_subtree(rotated, r, at + split, nodes);
+}
+
+/// Reorders `order` about the median along `axis` so that `order[..split]` lies strictly below
+/// `value` and `order[split..]` at or above it, with both sides non-empty; None when every
+/// coordinate along `axis` is equal (no split exists).
+fn median_split(rotated: &[Fpfh], order: &mut [usize], axis: usize) -> Option<(usize, f32)> {
+    let key = |i: usize| rotated[i][axis];
+    let mid = order.len() / 2;
+    order.select_nth_unstable_by(mid, |&a, &b| key(a).total_cmp(&key(b)));
+    let median = key(order[mid]);
+    // Moves the elements of `part` that pass `keep` to its front; returns how many.
+    let partition = |part: &mut [usize], keep: &dyn Fn(f32) -> bool| {
+        let mut n = 0;
+        for k in 0..part.len() {
+            if keep(key(part[k])) {
+                part.swap(n, k);
+                n += 1;
+            }
+        }
+        n
+    };
+    // Everything left of `mid` is ≤ the median: those equal to it go right, so that left < value.
+    let below = partition(&mut order[..mid], &|x| x < median);
+    if below > 0 {
+        return Some((below, median));
+    }
+    // The whole left half equals the median: split above it instead, at the least coordinate
+    // right of it (so that left < value ≤ right holds exactly).
+    let split = mid + partition(&mut order[mid..], &|x| x <= median);
+    let value = order[split..]
+        .iter()
+        .map(|&i| key(i))
+        .fold(f32::INFINITY, f32::min);
+    (split < order.len()).then_some((split, value))
 }
 
 impl FeatureIndex {

@@ -275,6 +275,13 @@ fn clique_around(adj: &[Vec<u32>], i: usize, marks: &mut [u64]) -> Vec<u32> {
     clique
 }
 
+/// At most `count` points of `points`, an even stride over them: the source points a pose is
+/// screened or scored on.
+pub fn even_sample(points: &[Point3<f64>], count: usize) -> Vec<Point3<f64>> {
+    let step = points.len().div_ceil(count.max(1)).max(1);
+    points.iter().step_by(step).copied().collect()
+}
+
 /// Mean truncated squared distance (m²) of `source` moved by `pose` to the indexed target:
 /// Σ min(dᵢ², τ²) / n, which rewards overlap and precision together (lower is better).
 pub fn overlap_score(
@@ -344,11 +351,7 @@ pub fn clique_hypotheses(
             None => return (Vec::new(), stats),
         },
     };
-    let strided = |count: usize| -> Vec<Point3<f64>> {
-        let step = clouds.source.len().div_ceil(count.max(1)).max(1);
-        clouds.source.iter().step_by(step).copied().collect()
-    };
-    let screen_points = strided(params.screen_points);
+    let screen_points = even_sample(clouds.source, params.screen_points);
     let mut screened: Vec<(usize, usize, Isometry3<f64>)> = cliques
         .par_iter()
         .take(params.max_cliques)
@@ -373,7 +376,7 @@ pub fn clique_hypotheses(
     // `par_iter().collect()` keeps, so the result does not depend on the thread count).
     screened.sort_by(|a, b| b.0.cmp(&a.0).then(b.1.cmp(&a.1)));
     screened.truncate(params.scored_hypotheses);
-    let score_points = strided(params.score_points);
+    let score_points = even_sample(clouds.source, params.score_points);
     let mut hypotheses: Vec<CliqueHypothesis> = screened
         .par_iter()
         .map(|&(_, clique_size, pose)| CliqueHypothesis {

@@ -8,7 +8,9 @@ use std::time::Instant;
 
 use nalgebra::{Isometry3, Point3};
 
-use super::consistency::{ConsistencyParams, MatchedClouds, clique_hypotheses, overlap_score};
+use super::consistency::{
+    ConsistencyParams, MatchedClouds, clique_hypotheses, even_sample, overlap_score,
+};
 use super::fgr::{FgrParams, fgr};
 use super::icp::{IcpParams, IcpVariant, icp};
 use super::ransac::{RansacParams, ransac};
@@ -380,11 +382,7 @@ pub fn register_prepared(
                     Err(e) if cliques.is_empty() => return Err(e),
                     Err(_) => (0, Termination::Completed, Vec::new()),
                 };
-                let step = src_pts
-                    .len()
-                    .div_ceil(consistency.score_points.max(1))
-                    .max(1);
-                let scored: Vec<Point3<f64>> = src_pts.iter().step_by(step).copied().collect();
+                let scored = even_sample(src_pts, consistency.score_points);
                 let mut ranked: Vec<(f64, Isometry3<f64>)> = candidates
                     .drain(..)
                     .map(|pose| {
