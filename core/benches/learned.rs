@@ -4,9 +4,10 @@
 //! to 5,000 points), single-threaded (a one-thread rayon pool; faer's solves are sequential):
 //! the full pipeline (down-sampling, normals, FPFH, correspondences, network, Σ) per frame, the
 //! estimate-only time (same without the GP), and their ratio — for the committed experts
-//! (`assets/models`, whole-head NTK, exact), for the same GP on 64 and 128 inducing views (DTC),
-//! and for the same networks with a last-layer GP; and the optional ICP refinement of the
-//! regressed pose (point-to-plane, from the regressed pose, against the partition).
+//! (`assets/models`, or the folder in `SPIRIT_BENCH_MODELS`), for the same GP on 64 inducing
+//! views evenly spaced and on 64 and 128 chosen greedily (DTC), and for the same networks with a
+//! last-layer GP; and the optional ICP refinement of the regressed pose (point-to-plane, from the
+//! regressed pose, against the partition).
 
 use std::path::Path;
 use std::time::Instant;
@@ -15,7 +16,9 @@ use spirit_core::cloud::{PointCloud, SpatialIndex};
 use spirit_core::eval::registration::{TWIN_DENSITY_PER_M2, quantile};
 use spirit_core::learned::input::{correspondences_prepared, prepare_source, prepare_target};
 use spirit_core::learned::refinement::refine_with_icp;
-use spirit_core::learned::{BayesianLayers, Expert, GpConfig, UncertaintyKind, model_file};
+use spirit_core::learned::{
+    BayesianLayers, Expert, GpConfig, InducingSelection, UncertaintyKind, model_file,
+};
 use spirit_core::twin::{DepthCamera, DigitalTwin, TaskMode, ViewSamplingParams, sample_views};
 
 const POINTS: usize = 5000;
@@ -31,7 +34,11 @@ fn thin(cloud: &PointCloud, n: usize) -> PointCloud {
 }
 
 fn main() {
-    let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/models");
+    let models = std::env::var_os("SPIRIT_BENCH_MODELS").map_or_else(
+        || Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/models"),
+        std::path::PathBuf::from,
+    );
+    println!("experts: {}", models.display());
     let twin = DigitalTwin::mockup().expect("twin");
     let bvh = twin.bvh().expect("bvh");
     let index = SpatialIndex::build(twin.sample_cloud(TWIN_DENSITY_PER_M2, 1).points());
@@ -40,15 +47,7 @@ fn main() {
         .num_threads(1)
         .build()
         .expect("pool");
-    let mut all = [
-        Vec::new(),
-        Vec::new(),
-        Vec::new(),
-        Vec::new(),
-        Vec::new(),
-        Vec::new(),
-        Vec::new(),
-    ];
+    let mut all: [Vec<f64>; 8] = Default::default();
     for mode in TaskMode::ALL {
         let path = models.join(format!("{mode}.safetensors"));
         let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
@@ -67,13 +66,17 @@ fn main() {
             layers: BayesianLayers::Last,
             ..expert.gp
         });
-        let sparse64 = variant(GpConfig {
-            inducing: Some(64),
-            ..expert.gp
-        });
-        let sparse128 = variant(GpConfig {
-            inducing: Some(128),
-            ..expert.gp
+        let sparse = [
+            (64, InducingSelection::Stride),
+            (64, InducingSelection::Greedy),
+            (128, InducingSelection::Greedy),
+        ]
+        .map(|(m, inducing_selection)| {
+            variant(GpConfig {
+                inducing: Some(m),
+                inducing_selection,
+                ..expert.gp
+            })
         });
         let target = prepare_target(&twin.partition_cloud(mode, &bvh).expect("q"), &expert.input)
             .expect("target");
@@ -115,15 +118,22 @@ fn main() {
                     let p = last.predict(&x).expect("predict");
                     let _ = std::hint::black_box(last.covariance(&p, UncertaintyKind::Gp));
                     let with_last = t.elapsed().as_secs_f64() * 1e3;
-                    let mut sparse = [0.0; 2];
-                    for (slot, e) in sparse.iter_mut().zip([&sparse64, &sparse128]) {
+                    let mut sparse_ms = [0.0; 3];
+                    for (slot, e) in sparse_ms.iter_mut().zip(&sparse) {
                         let t = Instant::now();
                         let p = e.predict(&x).expect("predict");
                         let _ = std::hint::black_box(e.covariance(&p, UncertaintyKind::Gp));
                         *slot = t.elapsed().as_secs_f64() * 1e3;
                     }
                     for (slot, v) in all.iter_mut().zip([
-                        features, network, with_gp, with_last, sparse[0], sparse[1], icp,
+                        features,
+                        network,
+                        with_gp,
+                        with_last,
+                        sparse_ms[0],
+                        sparse_ms[1],
+                        sparse_ms[2],
+                        icp,
                     ]) {
                         slot.push(v);
                     }
@@ -137,7 +147,8 @@ fn main() {
         with_gp,
         with_last,
         with_64,
-        with_128,
+        with_64_greedy,
+        with_128_greedy,
         icp,
     ] = &all;
     let median = |v: &[f64]| quantile(v, 0.5);
@@ -157,7 +168,7 @@ fn main() {
         median(network)
     );
     println!(
-        "  network + whole-head NTK GP + Σ   {:>8.3} ms",
+        "  network + the experts' GP + Σ     {:>8.3} ms",
         median(with_gp)
     );
     println!(
@@ -173,13 +184,14 @@ fn main() {
         1e3 / frame_rt
     );
     println!(
-        "  per frame: with whole-head GP Σ {frame_gp:.3} ms ({:.1} frames/s), ratio {:.3}",
+        "  per frame: with the experts' GP Σ {frame_gp:.3} ms ({:.1} frames/s), ratio {:.3}",
         1e3 / frame_gp,
         frame_gp / frame_rt
     );
     for (name, v) in [
-        ("sparse whole-head GP, M = 64 ", with_64),
-        ("sparse whole-head GP, M = 128", with_128),
+        ("sparse whole-head GP, M = 64 evenly spaced", with_64),
+        ("sparse whole-head GP, M = 64 greedy", with_64_greedy),
+        ("sparse whole-head GP, M = 128 greedy", with_128_greedy),
     ] {
         let frame = median(features) + median(v);
         println!(
@@ -195,7 +207,7 @@ fn main() {
     );
     let frame_icp = frame_gp + median(icp);
     println!(
-        "  per frame: with whole-head GP Σ and ICP refinement {frame_icp:.3} ms ({:.1} frames/s)",
+        "  per frame: with the experts' GP Σ and ICP refinement {frame_icp:.3} ms ({:.1} frames/s)",
         1e3 / frame_icp
     );
 }

@@ -483,6 +483,63 @@ fn train_calibrate_and_ablate_a_small_dataset_end_to_end() {
         .expect("a GP OOD record");
     assert_eq!(gp["error"].as_array().map(Vec::len), Some(6));
     assert_eq!(gp["covariance"].as_array().map(Vec::len), Some(36));
+    // The uncertainty methods alone over two dataset folders (here the same one twice: equal
+    // figures, a zero-width interval).
+    let out = ok(&[
+        "eval",
+        "ablation",
+        "--data",
+        s(&data),
+        "--data",
+        s(&data),
+        "--models",
+        s(&models),
+        "--mode",
+        "grasp-valve",
+        "--test-views",
+        "4",
+        "--uncertainty-only",
+        "--json",
+    ]);
+    let held: serde_json::Value = serde_json::from_str(&out).expect("ablation JSON");
+    let rows = held["held_out"].as_array().expect("held-out rows");
+    let methods: Vec<&str> = rows.iter().filter_map(|m| m["method"].as_str()).collect();
+    assert_eq!(
+        methods,
+        ["RT", "RT+ICP", "EL", "CP", "GP-homo", "GP", "GP+ICP"]
+    );
+    let gp = rows.iter().find(|r| r["method"] == "GP").expect("GP row");
+    let single = table["summaries"]
+        .as_array()
+        .and_then(|v| v.iter().find(|r| r["method"] == "GP"))
+        .expect("GP summary");
+    assert_eq!(gp["auroc"][0], single["auroc"], "same views, same figure");
+    assert_eq!(gp["auroc"][1].as_f64(), Some(0.0));
+    assert_eq!(held["datasets"].as_array().map(Vec::len), Some(2));
+    // Refitting the GP alone keeps the network and the GP's training views.
+    let refit = dir.join("refit");
+    ok(&[
+        "train",
+        "--data",
+        s(&data),
+        "--refit-gp",
+        s(&models),
+        "--out",
+        s(&refit),
+        "--mode",
+        "grasp-valve",
+        "--inducing",
+        "8",
+    ]);
+    let sparse = spirit_core::learned::model_file::decode(
+        &std::fs::read(refit.join("grasp_valve.safetensors")).expect("refitted expert"),
+    )
+    .expect("refitted expert reads back");
+    assert_eq!(sparse.net, expert.net, "the network is kept");
+    assert_eq!(sparse.gp_train_global(), expert.gp_train_global());
+    assert_eq!(sparse.gp.inducing, Some(8));
+    assert!(sparse.calibration.gp_scale > 0.0);
+    assert!(sparse.beta.is_none(), "β is calibrated again after a refit");
     // Bad inputs: a missing expert, a corrupt one, a dataset of another mode.
     let e = fails(&[
         "eval",

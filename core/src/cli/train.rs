@@ -5,11 +5,13 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context as _;
 use spirit_core::dataset::{ModeDataset, format};
-use spirit_core::learned::fit::fit_expert;
+use spirit_core::learned::fit::{fit_expert, refit_gp};
 use spirit_core::learned::input::prepare_target;
 use spirit_core::learned::model_file;
 use spirit_core::learned::train::TrainParams;
-use spirit_core::learned::{BayesianLayers, GpConfig, InputParams, LayerWeights};
+use spirit_core::learned::{
+    BayesianLayers, GpConfig, InducingSelection, InputParams, LayerWeights,
+};
 use spirit_core::twin::TaskMode;
 use spirit_core::uncertainty::PosteriorForm;
 
@@ -58,6 +60,15 @@ pub struct TrainArgs {
     /// instead of all of them.
     #[arg(long, value_name = "M")]
     inducing: Option<usize>,
+    /// How the inducing views are chosen: greedy variance selection (pivoted Cholesky of the
+    /// kernel) or every (N/M)-th view.
+    #[arg(long, value_enum, default_value = "greedy")]
+    inducing_selection: InducingSelection,
+    /// Keep the networks of the experts in this folder and fit only their GP and calibration
+    /// again (with the GP flags given here) on `--data` — which must be the dataset they were
+    /// trained on. Minutes instead of the networks' training; run `spirit calibrate` after.
+    #[arg(long, value_name = "DIR")]
+    refit_gp: Option<PathBuf>,
     /// Prior variances of H1's and H2's parameters relative to H3's, `λ1,λ2` (default: chosen
     /// per mode from 1e-2 … 1e2 by failure-detection AUROC on the validation views).
     #[arg(long, value_name = "L1,L2", value_delimiter = ',')]
@@ -128,6 +139,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         prior_variance: args.prior_variance,
         form: PosteriorForm::Auto,
         inducing: args.inducing,
+        inducing_selection: args.inducing_selection,
         layer_weights,
     };
     let command = std::env::args().collect::<Vec<_>>().join(" ");
@@ -139,23 +151,33 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         let data = read_dataset(&args.data, mode)?;
         bar.set_message(format!("{mode}: features"));
         let q = twin.partition_cloud(mode, &bvh)?;
-        let target = prepare_target(&q, &input)?;
-        let expert = fit_expert(
-            &data,
-            &target,
-            input,
-            &params,
-            gp,
-            command.clone(),
-            &mut |r| {
-                bar.set_message(format!(
-                    "{mode}: loss {:.4} (validation {:.4})",
-                    r.train_loss, r.validation_loss
-                ));
-                bar.inc(1);
-            },
-        )
-        .with_context(|| format!("training the {mode} expert"))?;
+        let expert = if let Some(from) = &args.refit_gp {
+            let old = super::models::read_expert(from, mode)?;
+            let target = prepare_target(&q, &old.input)?;
+            bar.set_message(format!("{mode}: refitting the GP"));
+            let e = refit_gp(&old, &data, &target, gp, &command)
+                .with_context(|| format!("refitting the {mode} expert's GP"))?;
+            bar.inc(params.epochs as u64);
+            e
+        } else {
+            let target = prepare_target(&q, &input)?;
+            fit_expert(
+                &data,
+                &target,
+                input,
+                &params,
+                gp,
+                command.clone(),
+                &mut |r| {
+                    bar.set_message(format!(
+                        "{mode}: loss {:.4} (validation {:.4})",
+                        r.train_loss, r.validation_loss
+                    ));
+                    bar.inc(1);
+                },
+            )
+            .with_context(|| format!("training the {mode} expert"))?
+        };
         let bytes = model_file::encode(&expert)?;
         let path = args.out.join(format!("{mode}.safetensors"));
         std::fs::write(&path, &bytes).with_context(|| format!("writing {}", path.display()))?;

@@ -165,6 +165,9 @@ pub struct AblationParams {
     pub seed: u64,
     /// The GR baseline's inlier head.
     pub inlier: InlierParams,
+    /// Only the methods that share the regressor's estimate (RT, RT+ICP, EL, CP, GP-homo, GP,
+    /// GP+ICP): the uncertainty comparison, without the registration baselines' cost.
+    pub uncertainty_only: bool,
 }
 
 fn ms(t: Instant) -> f64 {
@@ -246,7 +249,7 @@ pub fn run_mode(
         let Some((method, partitioned)) = m.classical() else {
             continue;
         };
-        if m == AblationMethod::RpIcpGeometric {
+        if m == AblationMethod::RpIcpGeometric || params.uncertainty_only {
             continue;
         }
         let errors: Vec<Vector6<f64>> = cal
@@ -278,6 +281,7 @@ pub fn run_mode(
     // The GR baseline's inlier head, on the expert's frozen encoder and the training views.
     let inlier_views: Vec<InlierView> = training_views
         .iter()
+        .filter(|_| !params.uncertainty_only)
         .filter_map(|v| {
             let raw = v.raw.as_ref().ok()?;
             let (local, global) = gr_features(expert, raw)?;
@@ -288,7 +292,11 @@ pub fn run_mode(
             })
         })
         .collect();
-    let inliers = InlierHead::fit(&inlier_views, &params.inlier);
+    let inliers = if params.uncertainty_only {
+        None
+    } else {
+        InlierHead::fit(&inlier_views, &params.inlier)
+    };
     on_view();
     let gr = |raw: &DMatrix<f64>| -> Option<Isometry3<f64>> {
         let (local, global) = gr_features(expert, raw)?;
@@ -371,6 +379,9 @@ pub fn run_mode(
                 let Some((method, partitioned)) = m.classical() else {
                     continue;
                 };
+                if params.uncertainty_only {
+                    continue;
+                }
                 let t = Instant::now();
                 let est = classical_estimate(setup, pipeline, &cloud, method, partitioned);
                 let time_ms = ms(t);
@@ -392,12 +403,14 @@ pub fn run_mode(
                 .as_ref()
                 .and_then(|s| correspondences_prepared(s, setup.partition, &expert.input).ok());
             let corr_ms = ms(t);
-            let t = Instant::now();
-            let est = raw.as_ref().and_then(&gr).and_then(|pose| {
-                let sigma = isotropic.get(&AblationMethod::GR).copied().flatten()?;
-                Some((pose, *sigma.matrix()))
-            });
-            push(AblationMethod::GR, est, corr_ms + ms(t));
+            if !params.uncertainty_only {
+                let t = Instant::now();
+                let est = raw.as_ref().and_then(&gr).and_then(|pose| {
+                    let sigma = isotropic.get(&AblationMethod::GR).copied().flatten()?;
+                    Some((pose, *sigma.matrix()))
+                });
+                push(AblationMethod::GR, est, corr_ms + ms(t));
+            }
             let t = Instant::now();
             let refined = source
                 .as_ref()
@@ -479,12 +492,16 @@ pub struct AblationSummary {
     pub id_translation_mse: f64,
     /// Mean Gaussian NLL on ID views.
     pub id_nll: f64,
+    /// Median Gaussian NLL on ID views (the mean is dominated by a few views).
+    pub id_nll_median: f64,
     /// Mean ‖δω‖² on OOD views (rad²).
     pub ood_rotation_mse: f64,
     /// Mean ‖δt‖² on OOD views (m²).
     pub ood_translation_mse: f64,
     /// Mean Gaussian NLL on OOD views.
     pub ood_nll: f64,
+    /// Median Gaussian NLL on OOD views.
+    pub ood_nll_median: f64,
     /// Failure detection: AUROC of tr Σ, OOD (failed estimates count as infinite) vs ID.
     pub auroc: f64,
     /// Fraction of ID errors inside the 1σ region (calibrated: 0.683).
@@ -497,15 +514,30 @@ pub struct AblationSummary {
     pub failures: usize,
 }
 
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
 fn mean(v: impl Iterator<Item = f64>) -> f64 {
     let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
     if n == 0 { f64::NAN } else { s / n as f64 }
 }
 
-/// The table from the records (what a reader of the dump can recompute).
+/// The table from the records (what a reader of the dump can recompute): one row per method
+/// that has records, in table order.
 pub fn summarize(records: &[AblationRecord]) -> Vec<AblationSummary> {
     AblationMethod::ALL
         .iter()
+        .filter(|m| records.iter().any(|r| r.method == m.label()))
         .map(|m| {
             let of = |split: &'static str| {
                 records
@@ -532,9 +564,12 @@ pub fn summarize(records: &[AblationRecord]) -> Vec<AblationSummary> {
                         .map(|e| e.fixed_rows::<3>(0).norm_squared()),
                 )
             };
-            let nll = |split| {
-                mean(of(split).filter_map(|r| Some(sigma(r)?.negative_log_likelihood(&err(r)?))))
+            let nlls = |split| -> Vec<f64> {
+                of(split)
+                    .filter_map(|r| Some(sigma(r)?.negative_log_likelihood(&err(r)?)))
+                    .collect()
             };
+            let nll = |split| mean(nlls(split).into_iter());
             let score = |r: &AblationRecord| sigma(r).map_or(f64::INFINITY, |s| s.trace());
             let id_scores: Vec<f64> = of("id").map(score).collect();
             let ood_scores: Vec<f64> = of("ood").map(score).collect();
@@ -546,9 +581,11 @@ pub fn summarize(records: &[AblationRecord]) -> Vec<AblationSummary> {
                 id_rotation_mse: rot("id"),
                 id_translation_mse: trans("id"),
                 id_nll: nll("id"),
+                id_nll_median: median(nlls("id")),
                 ood_rotation_mse: rot("ood"),
                 ood_translation_mse: trans("ood"),
                 ood_nll: nll("ood"),
+                ood_nll_median: median(nlls("ood")),
                 auroc: auroc(&ood_scores, &id_scores).unwrap_or(f64::NAN),
                 id_coverage_1sigma: coverage(&maha, 1.0).unwrap_or(f64::NAN),
                 id_coverage_2sigma: coverage(&maha, 2.0).unwrap_or(f64::NAN),

@@ -14,22 +14,28 @@ use crate::dataset::{ModeDataset, Split};
 use crate::registration::pipeline::PreparedCloud;
 use crate::twin::OodParams;
 
-/// Trains and calibrates the expert of `data`'s mode; `target` is that mode's prepared partition
-/// (at `input.voxel_m`). Views without correspondences are left out of training and counted in
-/// the record's view counts as absent.
-pub fn fit_expert(
+/// A mode's training, validation and stress (validation OOD-corrupted) views as examples, with
+/// the normaliser and coding they are expressed in: fitted on the training views (`None`) or an
+/// existing expert's (`Some`).
+struct ModeExamples {
+    normalizer: InputNormalizer,
+    coding: OutputCoding,
+    train: Examples,
+    validation: Examples,
+    stress: Examples,
+}
+
+fn mode_examples(
     data: &ModeDataset,
     target: &PreparedCloud,
-    input: InputParams,
-    params: &TrainParams,
-    gp: GpConfig,
-    command: String,
-    on_epoch: &mut dyn FnMut(EpochReport),
-) -> Result<Expert, LearnedError> {
+    input: &InputParams,
+    stress_seed: u64,
+    existing: Option<(&InputNormalizer, &OutputCoding)>,
+) -> Result<ModeExamples, LearnedError> {
     let views = view_inputs(
         data,
         target,
-        &input,
+        input,
         &[Split::Train, Split::Validation],
         None,
     );
@@ -44,9 +50,14 @@ pub fn fit_expert(
             val_raw.len()
         )));
     }
-    let normalizer = InputNormalizer::fit(train_raw.iter().filter_map(|v| v.raw.as_ref().ok()));
-    let truths: Vec<Isometry3<f64>> = train_raw.iter().map(|v| v.truth).collect();
-    let coding = OutputCoding::fit(&truths).ok_or(LearnedError::NoCorrespondences)?;
+    let (normalizer, coding) = if let Some((n, c)) = existing {
+        (n.clone(), c.clone())
+    } else {
+        let normalizer = InputNormalizer::fit(train_raw.iter().filter_map(|v| v.raw.as_ref().ok()));
+        let truths: Vec<Isometry3<f64>> = train_raw.iter().map(|v| v.truth).collect();
+        let coding = OutputCoding::fit(&truths).ok_or(LearnedError::NoCorrespondences)?;
+        (normalizer, coding)
+    };
     let examples = |vs: &[&ViewInput]| Examples {
         inputs: vs
             .iter()
@@ -54,19 +65,41 @@ pub fn fit_expert(
             .collect(),
         targets: vs.iter().map(|v| coding.encode(&v.truth)).collect(),
     };
-    let train_set = examples(&train_raw);
-    let val_set = examples(&val_raw);
+    let train = examples(&train_raw);
+    let validation = examples(&val_raw);
     let stress_views = view_inputs(
         data,
         target,
-        &input,
+        input,
         &[Split::Validation],
-        Some((&OodParams::default(), STRESS_SEED ^ params.seed)),
+        Some((&OodParams::default(), stress_seed)),
     );
     let stress_raw: Vec<&ViewInput> = stress_views.iter().filter(|v| v.raw.is_ok()).collect();
-    let stress_set = examples(&stress_raw);
+    let stress = examples(&stress_raw);
+    Ok(ModeExamples {
+        normalizer,
+        coding,
+        train,
+        validation,
+        stress,
+    })
+}
+
+/// Trains and calibrates the expert of `data`'s mode; `target` is that mode's prepared partition
+/// (at `input.voxel_m`). Views without correspondences are left out of training and counted in
+/// the record's view counts as absent.
+pub fn fit_expert(
+    data: &ModeDataset,
+    target: &PreparedCloud,
+    input: InputParams,
+    params: &TrainParams,
+    gp: GpConfig,
+    command: String,
+    on_epoch: &mut dyn FnMut(EpochReport),
+) -> Result<Expert, LearnedError> {
+    let ex = mode_examples(data, target, &input, STRESS_SEED ^ params.seed, None)?;
     let mut last = None;
-    let net = train(&train_set, &val_set, params, &mut |r| {
+    let net = train(&ex.train, &ex.validation, params, &mut |r| {
         last = Some(r);
         on_epoch(r);
     })
@@ -74,21 +107,61 @@ pub fn fit_expert(
     let record = TrainingRecord {
         params: *params,
         command,
-        train_views: train_set.inputs.len(),
-        validation_views: val_set.inputs.len(),
+        train_views: ex.train.inputs.len(),
+        validation_views: ex.validation.inputs.len(),
         final_train_loss: last.map_or(f64::NAN, |r| r.train_loss),
         final_validation_loss: last.map_or(f64::NAN, |r| r.validation_loss),
     };
     Expert::fit(
         data.header.mode,
         input,
-        normalizer,
-        coding,
+        ex.normalizer,
+        ex.coding,
         net,
         gp,
-        &train_set,
-        &val_set,
-        &stress_set,
+        &ex.train,
+        &ex.validation,
+        &ex.stress,
+        record,
+    )
+}
+
+/// Keeps `expert`'s network, normaliser and coding and fits its GP and calibration again with
+/// `gp` on `data` (the dataset it was trained on): what changing the GP alone costs, without
+/// the network's training. The record keeps the network's provenance, with `command` appended.
+/// β and the ICP combination are not carried over (`spirit calibrate` sets them again).
+pub fn refit_gp(
+    expert: &Expert,
+    data: &ModeDataset,
+    target: &PreparedCloud,
+    gp: GpConfig,
+    command: &str,
+) -> Result<Expert, LearnedError> {
+    if data.header.mode != expert.mode {
+        return Err(LearnedError::Calibration(format!(
+            "the {} expert cannot be refitted on a {} dataset",
+            expert.mode, data.header.mode
+        )));
+    }
+    let ex = mode_examples(
+        data,
+        target,
+        &expert.input,
+        STRESS_SEED ^ expert.training.params.seed,
+        Some((&expert.normalizer, &expert.coding)),
+    )?;
+    let mut record = expert.training.clone();
+    record.command = format!("{}; GP refitted: {command}", record.command);
+    Expert::fit(
+        data.header.mode,
+        expert.input,
+        ex.normalizer,
+        ex.coding,
+        expert.net.clone(),
+        gp,
+        &ex.train,
+        &ex.validation,
+        &ex.stress,
         record,
     )
 }

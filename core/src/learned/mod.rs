@@ -36,8 +36,8 @@ pub mod views;
 
 pub use coding::OutputCoding;
 pub use expert::{
-    Calibration, EncoderFeatures, Expert, ExpertConfig, GpConfig, Prediction, TrainingRecord,
-    UncertaintyKind,
+    Calibration, EncoderFeatures, Expert, ExpertConfig, GpConfig, InducingSelection, Prediction,
+    TrainingRecord, UncertaintyKind,
 };
 pub use input::{InputNormalizer, InputParams};
 pub use mixture::Mixture;

@@ -277,7 +277,7 @@ mod expert_on_the_twin {
     use safetensors::SafeTensors;
     use safetensors::tensor::TensorView;
 
-    use super::super::expert::{Expert, GpConfig, UncertaintyKind};
+    use super::super::expert::{Expert, GpConfig, InducingSelection, UncertaintyKind};
     use super::super::fit::fit_expert;
     use super::super::input::{InputParams, correspondences, prepare_target};
     use super::super::model_file::{self, ModelFileError};
@@ -370,6 +370,58 @@ mod expert_on_the_twin {
             let sigma = f.expert.covariance(&p, kind);
             crate::lie::Covariance6::new(sigma).unwrap_or_else(|e| panic!("{kind:?}: {e}"));
         }
+    }
+
+    #[test]
+    fn greedy_inducing_views_stay_closer_to_the_exact_gp_than_a_stride() {
+        let f = fixture();
+        let config = f.expert.config();
+        let n = f.expert.gp_train_global().len();
+        let variant = |inducing: Option<usize>, inducing_selection: InducingSelection| {
+            let mut h = config.clone();
+            h.gp = GpConfig {
+                inducing,
+                inducing_selection,
+                ..h.gp
+            };
+            Expert::from_config(h, f.expert.net.clone(), f.expert.gp_train_global().to_vec())
+                .expect("expert")
+        };
+        let exact = variant(None, InducingSelection::Greedy);
+        let inputs: Vec<_> = (0..f.data.samples.len())
+            .filter(|&i| f.data.samples[i].split == Split::Test)
+            .map(|i| {
+                correspondences(&sample_cloud(&f.data, i, None), &f.target, &f.expert.input)
+                    .expect("input")
+            })
+            .collect();
+        let epistemic = |e: &Expert| -> Vec<[f64; 6]> {
+            inputs
+                .iter()
+                .map(|x| e.predict(x).expect("predict").epistemic)
+                .collect()
+        };
+        let truth = epistemic(&exact);
+        // Mean |log(var_sparse / var_exact)| over test views and outputs.
+        let error = |e: &Expert| -> f64 {
+            let v = epistemic(e);
+            let logs: Vec<f64> = v
+                .iter()
+                .zip(&truth)
+                .flat_map(|(a, b)| (0..6).map(move |o| (a[o].max(1e-300) / b[o]).ln().abs()))
+                .collect();
+            logs.iter().sum::<f64>() / logs.len() as f64
+        };
+        let m = n / 4;
+        let greedy = error(&variant(Some(m), InducingSelection::Greedy));
+        let stride = error(&variant(Some(m), InducingSelection::Stride));
+        assert!(
+            greedy < stride,
+            "M = {m} of {n}: greedy {greedy:.4} against stride {stride:.4}"
+        );
+        // All but one view: greedy leaves out the one the others explain best.
+        let almost = error(&variant(Some(n - 1), InducingSelection::Greedy));
+        assert!(almost < 0.05 * stride, "M = N − 1: {almost:.5}");
     }
 
     #[test]

@@ -140,3 +140,40 @@ pub fn coverage(mahalanobis_sq: &[f64], k: f64) -> Option<f64> {
         mahalanobis_sq.iter().filter(|&&d| d <= bound).count() as f64 / mahalanobis_sq.len() as f64,
     )
 }
+
+/// The 0.975 quantile of Student's t with `df` degrees of freedom: the factor of a two-sided 95 %
+/// confidence interval of a mean from `df + 1` values. Published table values for df ≤ 30
+/// (Fisher & Yates), the Cornish–Fisher expansion `z + (z³ + z)/4ν + (5z⁵ + 16z³ + 3z)/96ν²`
+/// above; `None` for df = 0.
+pub fn student_t_975(df: usize) -> Option<f64> {
+    const TABLE: [f64; 30] = [
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
+        2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
+        2.052, 2.048, 2.045, 2.042,
+    ];
+    match df {
+        0 => None,
+        1..=30 => Some(TABLE[df - 1]),
+        _ => {
+            let z = standard_normal_quantile(0.975);
+            let nu = df as f64;
+            Some(
+                z + (z.powi(3) + z) / (4.0 * nu)
+                    + (5.0 * z.powi(5) + 16.0 * z.powi(3) + 3.0 * z) / (96.0 * nu * nu),
+            )
+        }
+    }
+}
+
+/// Mean and the half-width of its two-sided 95 % Student-t confidence interval, over values
+/// that are independent replicates (e.g. one figure per held-out dataset seed); `None` with
+/// fewer than two values or a NaN among them.
+pub fn mean_with_ci95(values: &[f64]) -> Option<(f64, f64)> {
+    if values.len() < 2 || values.iter().any(|v| v.is_nan()) {
+        return None;
+    }
+    let n = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    Some((mean, student_t_975(values.len() - 1)? * (var / n).sqrt()))
+}

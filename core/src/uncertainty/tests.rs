@@ -7,7 +7,8 @@ use super::conformal::{conformal_quantile, conformal_std};
 use super::gp::{GpPosterior, PosteriorForm};
 use super::isotropic::fit_isotropic;
 use super::metrics::{
-    auroc, chi2_6_cdf, chi2_6_quantile, coverage, sigma_mass, standard_normal_quantile,
+    auroc, chi2_6_cdf, chi2_6_quantile, coverage, mean_with_ci95, sigma_mass,
+    standard_normal_quantile, student_t_975,
 };
 
 fn gauss(rng: &mut ChaCha8Rng) -> f64 {
@@ -145,6 +146,31 @@ fn normal_and_chi_square_quantiles_match_published_values() {
     assert!((chi2_6_quantile(0.95) - 12.591_587_243_743_977).abs() < 1e-9);
     assert!((chi2_6_quantile(0.99) - 16.811_893_829_770_927).abs() < 1e-9);
     assert!((chi2_6_cdf(chi2_6_quantile(0.3)) - 0.3).abs() < 1e-12);
+}
+
+#[test]
+fn student_t_quantiles_match_published_values_and_cover() {
+    // The expansion above the table meets the table at df = 30 and the published df = 60, 120.
+    assert_eq!(student_t_975(0), None);
+    assert!((student_t_975(31).expect("31") - 2.040).abs() < 1e-3);
+    assert!((student_t_975(60).expect("60") - 2.000).abs() < 1e-3);
+    assert!((student_t_975(120).expect("120") - 1.980).abs() < 1e-3);
+    // A 95 % interval from three normal draws covers the true mean 95 % of the time.
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let trials = 20_000;
+    let covered = (0..trials)
+        .filter(|_| {
+            let v: Vec<f64> = (0..3).map(|_| 2.0 + 0.5 * gauss(&mut rng)).collect();
+            let (m, h) = mean_with_ci95(&v).expect("ci");
+            (m - 2.0).abs() <= h
+        })
+        .count();
+    assert!(
+        (covered as f64 / f64::from(trials) - 0.95).abs() < 0.006,
+        "{covered}"
+    );
+    assert_eq!(mean_with_ci95(&[1.0]), None);
+    assert_eq!(mean_with_ci95(&[1.0, f64::NAN]), None);
 }
 
 #[test]

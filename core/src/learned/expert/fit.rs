@@ -263,6 +263,31 @@ impl WeightSearch<'_> {
     }
 }
 
+/// The maximum-likelihood scale κ of the GP's pose covariances on the validation views: for
+/// `Σ_i(κ) = κ Σ_i` the Gaussian NLL `½ Σ (6 ln κ + δᵢᵀΣᵢ⁻¹δᵢ / κ) + const` is least at
+/// `κ = mean(δᵢᵀΣᵢ⁻¹δᵢ) / 6`. Clamped to [10⁻³, 10³]; `None` when no view has a finite distance.
+fn pose_scale(
+    expert: &Expert,
+    predictions: &[super::Prediction],
+    errors: &[Vector6<f64>],
+) -> Option<f64> {
+    let distances: Vec<f64> = predictions
+        .iter()
+        .zip(errors)
+        .filter_map(|(p, e)| {
+            let sigma =
+                crate::lie::Covariance6::new(expert.covariance(p, super::UncertaintyKind::Gp))
+                    .ok()?;
+            Some(sigma.mahalanobis_sq(e)).filter(|d| d.is_finite())
+        })
+        .collect();
+    if distances.is_empty() {
+        return None;
+    }
+    let kappa = distances.iter().sum::<f64>() / (6.0 * distances.len() as f64);
+    Some(kappa.clamp(1e-3, 1e3))
+}
+
 impl Expert {
     /// Fits the GP on the training views and calibrates the noise, the conformal and the
     /// isotropic baselines on the validation views; `stress` (the validation views OOD-corrupted,
@@ -355,6 +380,7 @@ impl Expert {
                 }; OUTPUT_DIM],
                 conformal_std: [1.0; OUTPUT_DIM],
                 isotropic: [1.0, 1.0],
+                gp_scale: 1.0,
             },
             beta: None,
             icp: None,
@@ -366,6 +392,7 @@ impl Expert {
         let mut epistemic = vec![Vec::new(); OUTPUT_DIM];
         let mut kernel = vec![Vec::new(); OUTPUT_DIM];
         let mut errors: Vec<Vector6<f64>> = Vec::new();
+        let mut predictions = Vec::with_capacity(validation.inputs.len());
         for (x, y) in validation.inputs.iter().zip(&validation.targets) {
             let p = expert.predict_normalised(x)?;
             for o in 0..OUTPUT_DIM {
@@ -377,6 +404,7 @@ impl Expert {
                 &p.partition_from_sensor,
                 &expert.coding.decode(y),
             ));
+            predictions.push(p);
         }
         let bad = |what: &str| {
             LearnedError::Calibration(format!("{what} could not be fitted (non-finite residuals)"))
@@ -400,6 +428,8 @@ impl Expert {
         }
         let iso = fit_isotropic(&errors).ok_or_else(|| bad("the isotropic covariance"))?;
         expert.calibration.isotropic = [iso.matrix()[(0, 0)], iso.matrix()[(3, 3)]];
+        expert.calibration.gp_scale = pose_scale(&expert, &predictions, &errors)
+            .ok_or_else(|| bad("the GP's pose covariance scale"))?;
         Ok(expert)
     }
 }

@@ -4,7 +4,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use super::GpConfig;
+use super::{GpConfig, InducingSelection};
 use crate::learned::LearnedError;
 use crate::learned::network::{HeadActivations, OUTPUT_DIM, Regressor};
 use crate::learned::ntk::{
@@ -145,7 +145,14 @@ pub(super) fn build_gp(
         .collect();
     let rows = KernelRows::new(&summaries);
     if let Some(m) = gp.inducing.filter(|&m| m > 0 && m < n) {
-        let picked: Vec<TangentSummary> = (0..m).map(|k| summaries[k * n / m].clone()).collect();
+        let picked: Vec<TangentSummary> = match gp.inducing_selection {
+            InducingSelection::Stride => (0..m).map(|k| summaries[k * n / m].clone()).collect(),
+            InducingSelection::Greedy => greedy_inducing(&rows, &summaries, m)
+                .into_iter()
+                .map(|i| summaries[i].clone())
+                .collect(),
+        };
+        let m = picked.len();
         let inducing = KernelRows::new(&picked);
         let posteriors = (0..OUTPUT_DIM)
             .map(|o| {
@@ -185,6 +192,76 @@ pub(super) fn build_gp(
         kernel: Some(rows),
         weights,
     })
+}
+
+/// Up to `m` inducing views by greedy variance selection: pivoted Cholesky (Harbrecht, Peters &
+/// Schneider 2012; the "greedy" Nyström of Fine & Scheinberg 2001) on the six outputs' kernels at
+/// once. Each step takes the view with the largest residual `Σ_o r_o(i) / mean_i K_o(i, i)` — the
+/// prior variance the views picked so far leave unexplained, each output's in its own scale —
+/// and updates every output's partial factor with that view's kernel columns. The residual trace
+/// is what bounds the Nyström error `‖K − K_nm K_mm⁻¹ K_mn‖_*`, so this is the selection that
+/// keeps the sparse GP closest to the exact one; an evenly spaced subsample ignores where the
+/// kernel puts the views. Ties go to the lowest index; stops early when nothing is left
+/// (residual ≤ 1e-12 of the prior), so it may return fewer than `m`.
+fn greedy_inducing(rows: &KernelRows, summaries: &[TangentSummary], m: usize) -> Vec<usize> {
+    let n = summaries.len();
+    let mut residual: Vec<[f64; OUTPUT_DIM]> = summaries
+        .iter()
+        .map(|s| std::array::from_fn(|o| ntk_kernel(s, s, o)))
+        .collect();
+    let scale: [f64; OUTPUT_DIM] = std::array::from_fn(|o| {
+        let mean = residual.iter().map(|r| r[o]).sum::<f64>() / n.max(1) as f64;
+        if mean > 0.0 { 1.0 / mean } else { 0.0 }
+    });
+    let score = |r: &[f64; OUTPUT_DIM]| (0..OUTPUT_DIM).map(|o| r[o] * scale[o]).sum::<f64>();
+    let prior = residual.iter().map(score).sum::<f64>();
+    // factor[o][k] is column k of output o's partial Cholesky factor (length n).
+    let mut factor: Vec<Vec<Vec<f64>>> = (0..OUTPUT_DIM).map(|_| Vec::with_capacity(m)).collect();
+    let mut picked = Vec::with_capacity(m);
+    let mut taken = vec![false; n];
+    for _ in 0..m.min(n) {
+        let Some((p, best)) = (0..n)
+            .filter(|&i| !taken[i])
+            .map(|i| (i, score(&residual[i])))
+            .fold(None, |acc: Option<(usize, f64)>, (i, s)| match acc {
+                Some((_, b)) if b >= s => acc,
+                _ => Some((i, s)),
+            })
+        else {
+            break;
+        };
+        if best.partial_cmp(&(1e-12 * prior)) != Some(std::cmp::Ordering::Greater) {
+            break;
+        }
+        taken[p] = true;
+        picked.push(p);
+        let columns = rows.row(&summaries[p]);
+        for o in 0..OUTPUT_DIM {
+            let pivot = residual[p][o];
+            let mut col: Vec<f64> = columns[o].iter().copied().collect();
+            for prev in &factor[o] {
+                let c = prev[p];
+                for (x, l) in col.iter_mut().zip(prev) {
+                    *x -= c * l;
+                }
+            }
+            if pivot > 0.0 {
+                let inv = 1.0 / pivot.sqrt();
+                for x in &mut col {
+                    *x *= inv;
+                }
+            } else {
+                // This output has nothing left at the pivot: no new direction for it.
+                col.fill(0.0);
+            }
+            for (r, x) in residual.iter_mut().zip(&col) {
+                r[o] = (r[o] - x * x).max(0.0);
+            }
+            factor[o].push(col);
+        }
+        residual[p] = [0.0; OUTPUT_DIM];
+    }
+    picked
 }
 
 /// Epistemic variances and prior self-kernels of one input.

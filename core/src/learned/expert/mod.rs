@@ -33,10 +33,14 @@ pub struct GpConfig {
     pub prior_variance: Option<f64>,
     /// Posterior form (auto: weight space when N ≥ P).
     pub form: PosteriorForm,
-    /// Function space only: condition on this many inducing views (evenly spaced over the
-    /// training views; DTC) instead of all N — O(M²) per prediction. `None`: the exact GP.
+    /// Function space only: condition on this many inducing views (DTC) instead of all N —
+    /// O(M²) per prediction. `None`: the exact GP.
     #[serde(default)]
     pub inducing: Option<usize>,
+    /// How the inducing views are chosen among the training views (files written before the
+    /// choice existed used an evenly spaced subsample).
+    #[serde(default = "InducingSelection::stride")]
+    pub inducing_selection: InducingSelection,
     /// Prior variances of H1's and H2's parameters relative to H3's; `None`: chosen from
     /// [`LAYER_WEIGHT_GRID`] by failure detection on the validation views (the value in use is
     /// [`Calibration::layer_weights`]).
@@ -51,8 +55,27 @@ impl Default for GpConfig {
             prior_variance: None,
             form: PosteriorForm::Auto,
             inducing: None,
+            inducing_selection: InducingSelection::Greedy,
             layer_weights: None,
         }
+    }
+}
+
+/// How a sparse GP picks its inducing views among the N training views.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "kebab-case")]
+pub enum InducingSelection {
+    /// Every (N/M)-th view in dataset order.
+    Stride,
+    /// Greedy variance selection (pivoted Cholesky of the kernel): each next view is the one
+    /// the views already picked explain least.
+    Greedy,
+}
+
+impl InducingSelection {
+    fn stride() -> Self {
+        Self::Stride
     }
 }
 
@@ -76,6 +99,18 @@ pub struct Calibration {
     pub conformal_std: [f64; OUTPUT_DIM],
     /// The fixed Σ of RT as a deterministic method: σ_t² (m²) and σ_ω² (rad²).
     pub isotropic: [f64; 2],
+    /// κ, the scale of the GP's pose covariance (`Σ = κ J diag(v) Jᵀ`, [`UncertaintyKind::Gp`]):
+    /// the maximum-likelihood scale on the validation views' pose errors, `κ = mean(δᵀΣ⁻¹δ) / 6`.
+    /// The per-output aleatoric fit leaves the 6-D pose Σ mis-scaled where the epistemic term
+    /// alone already exceeds the residuals (σ₀² is chosen for the OOD views too); κ corrects
+    /// that without moving the ranking within a mode, so β and the per-mode AUROC are unchanged.
+    /// 1 in files written before it existed.
+    #[serde(default = "unit_scale")]
+    pub gp_scale: f64,
+}
+
+fn unit_scale() -> f64 {
+    1.0
 }
 
 /// The uncertainty an expert attaches to its pose, for the ablation.
@@ -341,7 +376,9 @@ impl Expert {
     pub fn covariance(&self, p: &Prediction, kind: UncertaintyKind) -> Matrix6<f64> {
         let variances: [f64; OUTPUT_DIM] = match kind {
             UncertaintyKind::Gp => std::array::from_fn(|o| {
-                self.calibration.aleatoric[o].total_variance(p.epistemic[o], p.prior_kernel[o])
+                self.calibration.gp_scale
+                    * self.calibration.aleatoric[o]
+                        .total_variance(p.epistemic[o], p.prior_kernel[o])
             }),
             UncertaintyKind::GpHomoscedastic => std::array::from_fn(|o| {
                 p.epistemic[o] + self.calibration.homoscedastic[o].noise_variance
