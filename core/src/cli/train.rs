@@ -66,7 +66,9 @@ pub struct TrainArgs {
     inducing_selection: InducingSelection,
     /// Keep the networks of the experts in this folder and fit only their GP and calibration
     /// again (with the GP flags given here) on `--data` — which must be the dataset they were
-    /// trained on. Minutes instead of the networks' training; run `spirit calibrate` after.
+    /// trained on. Minutes instead of the networks' training; run `spirit calibrate` after. The
+    /// network and input flags (`--epochs`, `--voxel`, `--correspondences`, …) are then unused:
+    /// the experts keep their own.
     #[arg(long, value_name = "DIR")]
     refit_gp: Option<PathBuf>,
     /// Prior variances of H1's and H2's parameters relative to H3's, `λ1,λ2` (default: chosen

@@ -199,9 +199,10 @@ pub(super) fn build_gp(
 /// once. Each step takes the view with the largest residual `Σ_o r_o(i) / mean_i K_o(i, i)` — the
 /// prior variance the views picked so far leave unexplained, each output's in its own scale —
 /// and updates every output's partial factor with that view's kernel columns. The residual trace
-/// is what bounds the Nyström error `‖K − K_nm K_mm⁻¹ K_mn‖_*`, so this is the selection that
-/// keeps the sparse GP closest to the exact one; an evenly spaced subsample ignores where the
-/// kernel puts the views. Ties go to the lowest index; stops early when nothing is left
+/// is the Nyström error `tr(K − K_nm K_mm⁻¹ K_mn)`; pivoting on the largest residual diagonal is
+/// the classical cheap greedy rule for shrinking it (not the optimum over all M-subsets, nor
+/// the step that removes the most trace). An evenly spaced subsample ignores where the kernel
+/// puts the views. Ties go to the lowest index; stops early when nothing is left
 /// (residual ≤ 1e-12 of the prior), so it may return fewer than `m`.
 fn greedy_inducing(rows: &KernelRows, summaries: &[TangentSummary], m: usize) -> Vec<usize> {
     let n = summaries.len();
