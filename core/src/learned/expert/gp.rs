@@ -202,8 +202,10 @@ pub(super) fn build_gp(
 /// is the Nyström error `tr(K − K_nm K_mm⁻¹ K_mn)`; pivoting on the largest residual diagonal is
 /// the classical cheap greedy rule for shrinking it (not the optimum over all M-subsets, nor
 /// the step that removes the most trace). An evenly spaced subsample ignores where the kernel
-/// puts the views. Ties go to the lowest index; stops early when nothing is left
-/// (residual ≤ 1e-12 of the prior), so it may return fewer than `m`.
+/// puts the views. Ties go to the lowest index. Views that leave some output almost nothing
+/// (below 1e-9 of its mean prior variance) are skipped, since they would make that output's
+/// K_mm singular. The selection stops early when nothing is left (residual ≤ 1e-12 of the
+/// prior), so it may return fewer than `m`.
 fn greedy_inducing(rows: &KernelRows, summaries: &[TangentSummary], m: usize) -> Vec<usize> {
     let n = summaries.len();
     let mut residual: Vec<[f64; OUTPUT_DIM]> = summaries
@@ -221,8 +223,14 @@ fn greedy_inducing(rows: &KernelRows, summaries: &[TangentSummary], m: usize) ->
     let mut picked = Vec::with_capacity(m);
     let mut taken = vec![false; n];
     for _ in 0..m.min(n) {
+        // A view some output has (numerically) nothing left of would make that output's K_mm
+        // singular — its Cholesky pivot in pick order is exactly this residual — so it is not
+        // a candidate: 1e-9 of the output's mean prior variance stays far above the rounding
+        // of the factor and the 1e-10 jitter of `fit_sparse`.
+        let eligible =
+            |i: usize| (0..OUTPUT_DIM).all(|o| scale[o] == 0.0 || residual[i][o] * scale[o] > 1e-9);
         let Some((p, best)) = (0..n)
-            .filter(|&i| !taken[i])
+            .filter(|&i| !taken[i] && eligible(i))
             .map(|i| (i, score(&residual[i])))
             .fold(None, |acc: Option<(usize, f64)>, (i, s)| match acc {
                 Some((_, b)) if b >= s => acc,
