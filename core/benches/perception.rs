@@ -76,7 +76,7 @@ fn bench_icp() {
         let params = PipelineParams::for_voxel(voxel);
         let scene_setup = EvalSetup {
             camera,
-            ..setup_with(params)
+            ..setup_with(&params)
         };
         let scenes = scene_setup.scenes(8, None, 0).expect("scenes");
         let mut rng = ChaCha8Rng::seed_from_u64(1);
@@ -164,10 +164,10 @@ fn bench_icp() {
     }
 }
 
-fn setup_with(params: PipelineParams) -> EvalSetup {
+fn setup_with(params: &PipelineParams) -> EvalSetup {
     EvalSetup::new(
         DigitalTwin::mockup().expect("twin"),
-        params,
+        *params,
         DepthCamera::default(),
     )
     .expect("setup")
@@ -441,7 +441,7 @@ fn export_for_peers(dir: &std::path::Path) {
     };
     let setup = EvalSetup {
         camera,
-        ..setup_with(params)
+        ..setup_with(&params)
     };
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let text = |p: &Isometry3<f64>| {

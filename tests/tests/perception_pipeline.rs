@@ -89,3 +89,47 @@ fn ood_corruption_inflates_the_geometric_covariance() {
         );
     }
 }
+
+#[test]
+fn fgr_registers_a_sparse_partition_view_that_the_ratio_test_alone_rejects() {
+    // Scene 67 of `spirit eval registration --seed 7`: a place_cage view at 5 cm voxels, where
+    // Open3D's tuple test (edge lengths within 5 %) kept no triple of matches and FGR failed
+    // outright (issue #19, one of the "errors"). Voxel-sized edges are ±1 voxel long, so the
+    // tuple test now also accepts edges that agree to a voxel.
+    let setup = setup();
+    let scenes = setup.scenes(68, None, 7).expect("scenes render");
+    let scene = &scenes[67];
+    assert_eq!(scene.mode, TaskMode::PlaceCage);
+    let (target, truth) = setup.target_and_truth(scene, Scope::Partitioned);
+    let mut timings = StageTimings::default();
+    let source = PreparedCloud::prepare(
+        &scene.source,
+        CloudRole::Source,
+        &setup.params,
+        &Point3::origin(),
+        true,
+        &mut timings,
+    )
+    .expect("source prepares");
+    let mut ratio_only = setup.params;
+    ratio_only.fgr.tuple_tolerance_m = 0.0;
+    let identity = Isometry3::identity();
+    // Ratio-only: no tuple among the chosen matches, and the other set's tuples (the fallback)
+    // lead FGR astray.
+    if let Ok(o) = register_prepared(&source, target, &identity, Method::FgrIcp, &ratio_only) {
+        let pose = o.result.target_from_source;
+        assert!(
+            rotation_angle_between(&pose, &truth).to_degrees() > 5.0
+                || translation_between(&pose, &truth) > 0.1,
+            "the case no longer shows the ratio test's failure"
+        );
+    }
+    let out = register_prepared(&source, target, &identity, Method::FgrIcp, &setup.params)
+        .expect("FGR finds consistent tuples");
+    let pose = out.result.target_from_source;
+    let (rot, trans) = (
+        rotation_angle_between(&pose, &truth).to_degrees(),
+        translation_between(&pose, &truth),
+    );
+    assert!(rot < 2.0 && trans < 0.03, "{rot:.2}° {trans:.3} m");
+}

@@ -38,6 +38,10 @@ pub struct RegistrationArgs {
     /// Disable FGR's cross-check of feature matches.
     #[arg(long)]
     fgr_no_crosscheck: bool,
+    /// FGR's tuple test also accepts edges whose lengths agree to this many metres, and needs
+    /// edges at least this long (m) [default: 1 × voxel; 0 is Open3D's ratio-only test].
+    #[arg(long)]
+    fgr_tuple_tolerance: Option<f64>,
     /// Seed for views, noise and sampling.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -65,6 +69,7 @@ fn run_registration(args: RegistrationArgs) -> anyhow::Result<()> {
         icp_distance,
         ransac_alternatives,
         fgr_no_crosscheck,
+        fgr_tuple_tolerance,
         seed,
         json,
         camera,
@@ -78,8 +83,12 @@ fn run_registration(args: RegistrationArgs) -> anyhow::Result<()> {
     params.ransac.seed = seed;
     params.fgr.seed = seed;
     params.fgr.crosscheck = !fgr_no_crosscheck;
+    if let Some(t) = fgr_tuple_tolerance {
+        params.fgr.tuple_tolerance_m = t;
+    }
     params.ransac.alternatives = ransac_alternatives;
     // The paper's baselines (RG, RP, FG, FP) are Open3D's methods: RANSAC's hypotheses alone.
+    // FGR keeps spirit's tuple tolerance (Open3D's with `--fgr-tuple-tolerance 0`).
     params.consistency = None;
     let setup = EvalSetup::new(twin.load()?, params, camera.camera())
         .context("preparing the twin's reference clouds")?;

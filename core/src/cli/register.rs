@@ -66,6 +66,10 @@ pub struct RegisterArgs {
     /// Disable FGR's cross-check (mutual filter) of feature matches.
     #[arg(long)]
     fgr_no_crosscheck: bool,
+    /// FGR's tuple test also accepts edges whose lengths agree to this many metres, and needs
+    /// edges at least this long (m) [default: 1 × voxel; 0 is Open3D's ratio-only test].
+    #[arg(long)]
+    fgr_tuple_tolerance: Option<f64>,
     /// ICP correspondence distance (m) [default: 2 × voxel].
     #[arg(long)]
     icp_distance: Option<f64>,
@@ -104,6 +108,9 @@ impl RegisterArgs {
             p.consistency = None;
         }
         p.fgr.crosscheck = !self.fgr_no_crosscheck;
+        if let Some(t) = self.fgr_tuple_tolerance {
+            p.fgr.tuple_tolerance_m = t;
+        }
         if let Some(d) = self.icp_distance {
             p.icp_max_correspondence_m = d;
         }

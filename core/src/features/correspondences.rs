@@ -289,41 +289,83 @@ pub fn match_features_indexed(
     target_index: &FeatureIndex,
     mutual: bool,
 ) -> Vec<Correspondence> {
+    if !mutual {
+        return forward_matches(source, target, target_index);
+    }
+    cross_checked_matches(source, target, target_index)
+        .split_preferred()
+        .0
+}
+
+/// Every source descriptor's nearest target descriptor, in source order (none if either side is
+/// empty or a descriptor is not finite).
+fn forward_matches(
+    source: &[Fpfh],
+    target: &[Fpfh],
+    target_index: &FeatureIndex,
+) -> Vec<Correspondence> {
     if source.is_empty() || target.is_empty() {
         return Vec::new();
     }
-    let Some(forward) = source
+    source
         .par_iter()
         .map(|f| target_index.nearest(f))
         .collect::<Option<Vec<usize>>>()
-    else {
-        return Vec::new();
-    };
-    if !mutual {
-        return forward
-            .into_iter()
-            .enumerate()
-            .map(|(source, target)| Correspondence { source, target })
-            .collect();
+        .map_or_else(Vec::new, |forward| {
+            forward
+                .into_iter()
+                .enumerate()
+                .map(|(source, target)| Correspondence { source, target })
+                .collect()
+        })
+}
+
+/// Forward feature matches and their mutual subset, both in source order.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct CrossChecked {
+    /// Each source descriptor's nearest target descriptor.
+    pub forward: Vec<Correspondence>,
+    /// The forward matches whose target descriptor's nearest source descriptor is their source
+    /// (FGR's cross-check, Zhou et al. 2016 §3.1), however few.
+    pub mutual: Vec<Correspondence>,
+}
+
+impl CrossChecked {
+    /// The set [`match_features_indexed`] returns with `mutual` — the mutual matches, or the
+    /// forward ones when fewer than [`MUTUAL_MIN_FRACTION`] of the source survived the
+    /// cross-check — and then the other set, for an estimator to fall back on.
+    pub fn split_preferred(self) -> (Vec<Correspondence>, Vec<Correspondence>) {
+        let Self { forward, mutual } = self;
+        if (mutual.len() as f64) < MUTUAL_MIN_FRACTION * forward.len() as f64 {
+            tracing::debug!(
+                mutual = mutual.len(),
+                source = forward.len(),
+                "too few mutual feature matches, using all forward matches"
+            );
+            (forward, mutual)
+        } else {
+            (mutual, forward)
+        }
+    }
+}
+
+/// Both match sets of [`match_features_indexed`] with `mutual`, before it picks one
+/// ([`CrossChecked::split_preferred`]): FGR, whose tuple test finds no three consistent matches
+/// in one set on some sparse clouds, then tries the other.
+pub fn cross_checked_matches(
+    source: &[Fpfh],
+    target: &[Fpfh],
+    target_index: &FeatureIndex,
+) -> CrossChecked {
+    let forward = forward_matches(source, target, target_index);
+    if forward.is_empty() {
+        return CrossChecked::default();
     }
     let source_index = FeatureIndex::build(source);
-    let all: Vec<Correspondence> = forward
-        .into_iter()
-        .enumerate()
-        .map(|(source, target)| Correspondence { source, target })
-        .collect();
-    let mutual: Vec<Correspondence> = all
+    let mutual = forward
         .par_iter()
         .copied()
         .filter(|c| source_index.nearest(&target[c.target]) == Some(c.source))
         .collect();
-    if (mutual.len() as f64) < MUTUAL_MIN_FRACTION * source.len() as f64 {
-        tracing::debug!(
-            mutual = mutual.len(),
-            source = source.len(),
-            "too few mutual feature matches, using all forward matches"
-        );
-        return all;
-    }
-    mutual
+    CrossChecked { forward, mutual }
 }

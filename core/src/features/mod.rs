@@ -8,7 +8,8 @@ mod correspondences;
 pub(crate) mod fpfh;
 
 pub use correspondences::{
-    Correspondence, FeatureIndex, MUTUAL_MIN_FRACTION, match_features, match_features_indexed,
+    Correspondence, CrossChecked, FeatureIndex, MUTUAL_MIN_FRACTION, cross_checked_matches,
+    match_features, match_features_indexed,
 };
 pub use fpfh::{FPFH_BINS, Fpfh, FpfhParams, compute_fpfh, pair_features};
 

@@ -181,6 +181,19 @@ fn feature_matching_matches_brute_force_and_recovers_identity() {
     let few = match_features(&noise[..20], &noise[100..], true);
     assert!(few.len() == 20 || few.len() as f64 >= MUTUAL_MIN_FRACTION * 20.0);
     assert!(match_features(&[], &g, true).is_empty());
+    // Both sets before the choice: the mutual ones are forward ones, the preferred set is what
+    // `match_features` returned, and the other set comes second (FGR's fallback).
+    let both = cross_checked_matches(&f, &g, &FeatureIndex::build(&g));
+    assert_eq!(both.forward, all);
+    assert!(both.mutual.iter().all(|c| all.contains(c)));
+    let (preferred, other) = both.clone().split_preferred();
+    assert_eq!(preferred, mutual);
+    assert_eq!(other, all);
+    let sparse = CrossChecked {
+        forward: all.clone(),
+        mutual: mutual[..2].to_vec(),
+    };
+    assert_eq!(sparse.split_preferred(), (all, mutual[..2].to_vec()));
 }
 
 #[test]

@@ -21,8 +21,13 @@ pub struct FgrParams {
     pub division_factor: f64,
     /// Gauss–Newton iterations (64).
     pub iterations: usize,
-    /// Tuple test: edge lengths must agree to this ratio (0.95).
+    /// Tuple test: edge lengths must agree to this ratio (0.95)…
     pub tuple_scale: f64,
+    /// …or to this many metres, and both edges must be at least this long (m; 0 is Open3D's
+    /// ratio-only test). A voxel by default: down-sampled points sit anywhere in their voxel, so
+    /// a 20 cm edge between 5 cm voxels is ±5 cm long, and the 5 % ratio alone rejected every
+    /// triple of right matches on sparse single views (issue #19).
+    pub tuple_tolerance_m: f64,
     /// Tuples kept by the tuple test (1000).
     pub max_tuples: usize,
     /// Seed of the tuple sampler.
@@ -40,6 +45,7 @@ impl FgrParams {
             division_factor: 1.4,
             iterations: 64,
             tuple_scale: 0.95,
+            tuple_tolerance_m: voxel_m,
             max_tuples: 1000,
             seed: 0,
             crosscheck: true,
@@ -71,6 +77,7 @@ fn tuple_test(
     let mut out = Vec::with_capacity(params.max_tuples * 3);
     let mut accepted = 0;
     let (lo, hi) = (params.tuple_scale, 1.0 / params.tuple_scale);
+    let tolerance = params.tuple_tolerance_m;
     for _ in 0..n.saturating_mul(100) {
         let idx = [
             rng.random_range(0..n),
@@ -81,7 +88,10 @@ fn tuple_test(
             let (ca, cb) = (corr[idx[a]], corr[idx[b]]);
             let ls = (source[ca.source] - source[cb.source]).norm();
             let lt = (target[ca.target] - target[cb.target]).norm();
-            lt > 0.0 && (lo..=hi).contains(&(ls / lt))
+            lt > 0.0
+                && ls >= tolerance
+                && lt >= tolerance
+                && ((lo..=hi).contains(&(ls / lt)) || (ls - lt).abs() <= tolerance)
         });
         if ok {
             out.extend(idx.iter().map(|&i| corr[i]));
@@ -113,6 +123,13 @@ pub fn fgr(
         params.max_correspondence_m,
     )?;
     require_positive("FGR division factor", params.division_factor - 1.0)?;
+    if !(params.tuple_tolerance_m.is_finite() && params.tuple_tolerance_m >= 0.0) {
+        return Err(RegistrationError::InvalidParameter {
+            name: "FGR tuple tolerance",
+            value: params.tuple_tolerance_m,
+            reason: "must be a finite number of metres, 0 or more",
+        });
+    }
     let corr = tuple_test(source, target, correspondences, params);
     if corr.len() < 3 {
         return Err(RegistrationError::TooFewCorrespondences {

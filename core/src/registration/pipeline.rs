@@ -22,7 +22,7 @@ use crate::cloud::{
     NormalsParams, OccupancyGrid, PointCloud, SpatialIndex, estimate_normals, voxel_downsample,
 };
 use crate::features::{
-    FeatureIndex, Fpfh, FpfhParams, compute_fpfh, match_features, match_features_indexed,
+    FeatureIndex, Fpfh, FpfhParams, compute_fpfh, cross_checked_matches, match_features_indexed,
 };
 use crate::lie::{rotation_angle_between, translation_between};
 
@@ -348,13 +348,20 @@ pub fn register_prepared(
             });
         };
         let t = Instant::now();
-        let mutual = match method {
-            Method::Fgr | Method::FgrIcp => params.fgr.crosscheck,
-            _ => params.mutual_filter,
+        let is_fgr = matches!(method, Method::Fgr | Method::FgrIcp);
+        let built;
+        let index = if let Some(index) = &target.feature_index {
+            index
+        } else {
+            built = FeatureIndex::build(ft);
+            &built
         };
-        let corr = match &target.feature_index {
-            Some(index) => match_features_indexed(fs, ft, index, mutual),
-            None => match_features(fs, ft, mutual),
+        // FGR keeps the set it did not pick, for when its tuple test finds nothing (below).
+        let (corr, other) = if is_fgr && params.fgr.crosscheck {
+            cross_checked_matches(fs, ft, index).split_preferred()
+        } else {
+            let mutual = !is_fgr && params.mutual_filter;
+            (match_features_indexed(fs, ft, index, mutual), Vec::new())
         };
         timings.features += ms_since(t);
         correspondences = corr.len();
@@ -414,7 +421,26 @@ pub fn register_prepared(
                 (o.target_from_source, o.iterations, o.termination)
             }
             _ => {
-                let o = fgr(src_pts, dst_pts, &corr, &params.fgr)?;
+                let o = match fgr(src_pts, dst_pts, &corr, &params.fgr) {
+                    // On sparse or small clouds the chosen matches can hold no three that agree
+                    // in shape (issue #19: 12 of 200 partitioned views at 5 cm); FGR then tries
+                    // the other set (the mutual matches when it had fallen back to the forward
+                    // ones, and the reverse).
+                    Err(RegistrationError::TooFewCorrespondences { found, .. })
+                        if other.len() >= 3 =>
+                    {
+                        tracing::debug!(
+                            matches = corr.len(),
+                            tuples = found,
+                            other = other.len(),
+                            "no consistent FGR tuple among the chosen feature matches, \
+                             trying the other set"
+                        );
+                        correspondences = other.len();
+                        fgr(src_pts, dst_pts, &other, &params.fgr)?
+                    }
+                    other => other?,
+                };
                 (o.target_from_source, o.iterations, Termination::Completed)
             }
         };

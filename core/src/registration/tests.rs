@@ -306,6 +306,33 @@ fn global_methods_recover_large_motions() {
 }
 
 #[test]
+fn fgr_refuses_a_negative_or_non_finite_tuple_tolerance() {
+    let (source, target, _) = global_case();
+    for bad in [-0.01, f64::NAN, f64::INFINITY] {
+        let mut params = PipelineParams::for_voxel(0.05);
+        params.fgr.tuple_tolerance_m = bad;
+        let err = register(
+            &source,
+            &target,
+            &Isometry3::identity(),
+            Method::Fgr,
+            &params,
+        )
+        .expect_err("refused");
+        assert!(
+            matches!(
+                err,
+                RegistrationError::InvalidParameter {
+                    name: "FGR tuple tolerance",
+                    ..
+                }
+            ),
+            "{err}"
+        );
+    }
+}
+
+#[test]
 fn ransac_is_deterministic_across_thread_counts() {
     let (source, target, _) = global_case();
     let params = PipelineParams::for_voxel(0.05);
