@@ -437,6 +437,10 @@ impl ConsoleApp {
         if Arc::ptr_eq(&next, &self.model) {
             return;
         }
+        // The network as heard now, not at the last poll (up to 0.2 s ago): a model created at
+        // that poll may not yet know the robots heard since, and its strip would lack them on
+        // the first frame it is shown (issue #19: a flaky switch-back in `live.rs`).
+        NetworkSnapshot::of(link).apply(robot, &mut lock(&next), wall_clock_ns());
         let previous = std::mem::replace(&mut self.model, next);
         let previous = lock(&previous).robot.clone();
         // The cloud layer is keyed by the model's cloud generation: another model's may
@@ -671,39 +675,65 @@ impl eframe::App for ConsoleApp {
     }
 }
 
-/// The network's state into every model the link keeps: which robots and nodes are alive, every
-/// robot's newest authority state; a supervisor's link starts watching the robots it has not
-/// seen before (said in the shown model's events).
-fn poll_network(link: &mut LiveLink, shown: &Arc<Mutex<ConsoleModel>>) {
-    let now = wall_clock_ns();
-    let alive = link.alive();
-    let robots = link.robots();
-    let fleet = link.fleet();
-    let same_name = link.same_name();
-    let ros2_nodes = link.ros2_nodes();
-    let heard: std::collections::BTreeSet<String> =
-        robots.keys().chain(fleet.keys()).cloned().collect();
-    let said = link.watch(heard);
-    let home = link.home_robot().to_string();
-    for (robot, model) in link.models() {
+/// What the link has heard of the network, as one snapshot: which robots and nodes are alive,
+/// every robot's newest authority state, names used twice, the ROS 2 nodes.
+struct NetworkSnapshot {
+    home: String,
+    alive: std::collections::BTreeSet<String>,
+    robots: std::collections::BTreeMap<String, std::collections::BTreeSet<String>>,
+    fleet: std::collections::BTreeMap<String, spirit_core::net::RobotAuthority>,
+    same_name: std::collections::BTreeMap<String, std::collections::BTreeMap<String, usize>>,
+    ros2_nodes: Option<std::collections::BTreeSet<String>>,
+}
+
+impl NetworkSnapshot {
+    fn of(link: &LiveLink) -> Self {
+        Self {
+            home: link.home_robot().to_string(),
+            alive: link.alive(),
+            robots: link.robots(),
+            fleet: link.fleet(),
+            same_name: link.same_name(),
+            ros2_nodes: link.ros2_nodes(),
+        }
+    }
+
+    /// Writes the snapshot into `robot`'s model.
+    fn apply(&self, robot: &str, m: &mut ConsoleModel, now: i64) {
         // The home robot's nodes come from its own liveliness subscription (an operator's ACL
         // may not let it hear `spirit/*/alive/**`); the others' from the fleet's.
-        let nodes = if robot == home {
-            alive.clone()
+        let nodes = if robot == self.home {
+            self.alive.clone()
         } else {
-            robots.get(&robot).cloned().unwrap_or_default()
+            self.robots.get(robot).cloned().unwrap_or_default()
         };
-        let mut m = lock(&model);
         m.set_alive(nodes, now);
-        m.set_robots(robots.clone(), now);
-        m.fleet.clone_from(&fleet);
-        m.set_same_name(same_name.clone(), now);
+        m.set_robots(self.robots.clone(), now);
+        m.fleet.clone_from(&self.fleet);
+        m.set_same_name(self.same_name.clone(), now);
         // The ROS 2 link belongs to the console's own robot.
-        if robot == home
-            && let Some(nodes) = &ros2_nodes
+        if robot == self.home
+            && let Some(nodes) = &self.ros2_nodes
         {
             m.set_ros2_nodes(nodes.clone(), now);
         }
+    }
+}
+
+/// The network's state into every model the link keeps; a supervisor's link starts watching the
+/// robots it has not seen before (said in the shown model's events).
+fn poll_network(link: &mut LiveLink, shown: &Arc<Mutex<ConsoleModel>>) {
+    let now = wall_clock_ns();
+    let snapshot = NetworkSnapshot::of(link);
+    let heard: std::collections::BTreeSet<String> = snapshot
+        .robots
+        .keys()
+        .chain(snapshot.fleet.keys())
+        .cloned()
+        .collect();
+    let said = link.watch(heard);
+    for (robot, model) in link.models() {
+        snapshot.apply(&robot, &mut lock(&model), now);
     }
     if !said.is_empty() {
         let mut m = lock(shown);
