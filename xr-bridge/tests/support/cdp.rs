@@ -17,13 +17,16 @@ pub struct Chromium {
     socket: WebSocketStream<TcpStream>,
     session: String,
     next_id: u64,
-    _profile: PathBuf,
+    profile: PathBuf,
 }
 
 impl Drop for Chromium {
     fn drop(&mut self) {
         let _ = self.child.kill();
         let _ = self.child.wait();
+        // Killed, Chromium cannot remove its scoped temporary directories; they are in the
+        // profile (its `TMPDIR`), which goes with them.
+        let _ = std::fs::remove_dir_all(&self.profile);
     }
 }
 
@@ -56,8 +59,10 @@ impl Chromium {
         script: Option<&str>,
     ) -> Self {
         let _ = std::fs::remove_dir_all(&profile);
-        std::fs::create_dir_all(&profile).expect("profile dir");
+        let tmp = profile.join("tmp");
+        std::fs::create_dir_all(&tmp).expect("profile dir");
         let child = Command::new(binary)
+            .env("TMPDIR", &tmp)
             .args([
                 "--headless",
                 "--no-sandbox",
@@ -105,7 +110,7 @@ impl Chromium {
             socket,
             session: String::new(),
             next_id: 0,
-            _profile: profile,
+            profile,
         };
         let first = if script.is_some() { "about:blank" } else { url };
         let target = c.call("Target.createTarget", json!({ "url": first })).await;
