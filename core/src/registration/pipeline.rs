@@ -304,10 +304,16 @@ pub fn register(
         features,
         &mut timings,
     )?;
+    // Only ransac+icp screens poses with the target's occupancy grid; a one-shot target for
+    // another method is prepared without it.
+    let target_params = PipelineParams {
+        consistency: params.consistency.filter(|_| method == Method::RansacIcp),
+        ..*params
+    };
     let dst = PreparedCloud::prepare(
         target,
         CloudRole::Target,
-        params,
+        &target_params,
         &Point3::origin(),
         features,
         &mut timings,
