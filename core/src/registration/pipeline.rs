@@ -445,7 +445,7 @@ pub fn register_prepared(
                         correspondences = other.len();
                         fgr(src_pts, dst_pts, &other, &params.fgr)?
                     }
-                    other => other?,
+                    result => result?,
                 };
                 (o.target_from_source, o.iterations, Termination::Completed)
             }
