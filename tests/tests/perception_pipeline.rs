@@ -19,13 +19,13 @@ fn setup() -> EvalSetup {
     .expect("targets prepare")
 }
 
-fn localise(
+/// A scene's sensor cloud prepared as the runtime prepares it (normals facing the sensor, FPFH).
+fn prepared_source(
     setup: &EvalSetup,
     scene: &spirit_core::eval::registration::RegistrationScene,
-) -> (Isometry3<f64>, Isometry3<f64>, f64) {
-    let (target, truth) = setup.target_and_truth(scene, Scope::Partitioned);
+) -> PreparedCloud {
     let mut timings = StageTimings::default();
-    let source = PreparedCloud::prepare(
+    PreparedCloud::prepare(
         &scene.source,
         CloudRole::Source,
         &setup.params,
@@ -33,7 +33,15 @@ fn localise(
         true,
         &mut timings,
     )
-    .expect("source prepares");
+    .expect("source prepares")
+}
+
+fn localise(
+    setup: &EvalSetup,
+    scene: &spirit_core::eval::registration::RegistrationScene,
+) -> (Isometry3<f64>, Isometry3<f64>, f64) {
+    let (target, truth) = setup.target_and_truth(scene, Scope::Partitioned);
+    let source = prepared_source(setup, scene);
     let out = register_prepared(
         &source,
         target,
@@ -101,16 +109,7 @@ fn fgr_registers_a_sparse_partition_view_that_the_ratio_test_alone_rejects() {
     let scene = &scenes[67];
     assert_eq!(scene.mode, TaskMode::PlaceCage);
     let (target, truth) = setup.target_and_truth(scene, Scope::Partitioned);
-    let mut timings = StageTimings::default();
-    let source = PreparedCloud::prepare(
-        &scene.source,
-        CloudRole::Source,
-        &setup.params,
-        &Point3::origin(),
-        true,
-        &mut timings,
-    )
-    .expect("source prepares");
+    let source = prepared_source(&setup, scene);
     let mut ratio_only = setup.params;
     ratio_only.fgr.tuple_tolerance_m = 0.0;
     let identity = Isometry3::identity();
