@@ -325,6 +325,14 @@ fn nearest_tree_matches_brute_force_including_duplicates_and_planes() {
     let mut dup = vec![Point3::new(0.5, 0.5, 0.5); 40];
     dup.extend(random_points(30, 12));
     clouds.push(dup);
+    // A dense cluster far from one outlier: the cluster shares one Morton cell, so the tree
+    // splits it by medians.
+    let mut dense: Vec<Point3<f64>> = random_points(2000, 14)
+        .into_iter()
+        .map(|p| Point3::from(p.coords * 0.3 + Vector3::repeat(0.35)))
+        .collect();
+    dense.push(Point3::new(1e4, -1e4, 1e4));
+    clouds.push(dense);
     for pts in clouds {
         let tree = NearestTree::build(&pts);
         for q in random_points(300, 13) {
