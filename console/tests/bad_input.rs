@@ -197,6 +197,14 @@ fn a_peer_that_disappears_is_an_event_and_a_notice() {
     m.set_alive(["sim".to_string(), "perceive".to_string()].into(), 1);
     m.set_alive(["sim".to_string()].into(), 2);
     assert!(m.notices["node perceive"].text.contains("disappeared"));
+    // One event for one departure, on the link.
+    let departures: Vec<_> = m
+        .events
+        .iter()
+        .filter(|e| e.text.contains("perceive disappeared"))
+        .collect();
+    assert_eq!(departures.len(), 1, "{departures:?}");
+    assert_eq!(departures[0].kind, EventKind::Link);
     m.set_alive(["sim".to_string(), "perceive".to_string()].into(), 3);
     assert!(!m.notices.contains_key("node perceive"));
 }

@@ -143,6 +143,11 @@ impl ConsoleModel {
     }
 
     fn notice(&mut self, area: &str, stamp_ns: i64, text: String) {
+        self.notice_as(EventKind::Input, area, stamp_ns, text);
+    }
+
+    /// [`Self::notice`], logged as a `kind` event.
+    fn notice_as(&mut self, kind: EventKind, area: &str, stamp_ns: i64, text: String) {
         let entry = self.notices.entry(area.to_string()).or_insert(Notice {
             stamp_ns,
             text: String::new(),
@@ -153,7 +158,7 @@ impl ConsoleModel {
         entry.count += 1;
         if first {
             entry.text.clone_from(&text);
-            self.events.push(stamp_ns, EventKind::Input, text);
+            self.events.push(stamp_ns, kind, text);
         }
     }
 
@@ -196,12 +201,10 @@ impl ConsoleModel {
         for n in left {
             let seen = self.link.lost.get(&n).copied().unwrap_or(now_ns);
             let ago_s = now_ns.saturating_sub(seen) as f64 * 1e-9;
-            self.events.push(
-                now_ns,
+            // One event: the notice logs it (it had also been pushed here, so the log showed
+            // every departure twice).
+            self.notice_as(
                 EventKind::Link,
-                format!("node {n} disappeared (last seen {ago_s:.1} s before)"),
-            );
-            self.notice(
                 &format!("node {n}"),
                 now_ns,
                 format!(

@@ -101,10 +101,7 @@ impl ReplayPlayer {
                 continue;
             };
             let topic = &m.channel.topic;
-            let r = topic
-                .strip_prefix("spirit/")
-                .and_then(|rest| rest.split_once('/'))
-                .map(|(r, _)| r.to_string());
+            let r = spirit_core::msg::split_key(topic).map(|(r, _)| r.to_string());
             let (Some(r), Some(schema)) = (r, m.channel.schema.as_ref()) else {
                 skipped += 1;
                 continue;

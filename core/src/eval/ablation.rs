@@ -117,6 +117,12 @@ impl AblationMethod {
             _ => None,
         }
     }
+
+    /// Whether the method starts from the regressor's estimate (RT, RT+ICP, EL, CP, GP-homo, GP,
+    /// GP+ICP): what an [`AblationParams::uncertainty_only`] run keeps.
+    pub fn shares_the_regressor(self) -> bool {
+        self.classical().is_none() && self != Self::GR
+    }
 }
 
 /// One method on one view: what `--dump` writes.
@@ -168,6 +174,14 @@ pub struct AblationParams {
     /// Only the methods that share the regressor's estimate (RT, RT+ICP, EL, CP, GP-homo, GP,
     /// GP+ICP): the uncertainty comparison, without the registration baselines' cost.
     pub uncertainty_only: bool,
+}
+
+impl AblationParams {
+    /// Whether this run evaluates `method` (all of them, or with [`Self::uncertainty_only`]
+    /// those that share the regressor's estimate).
+    pub fn runs(&self, method: AblationMethod) -> bool {
+        !self.uncertainty_only || method.shares_the_regressor()
+    }
 }
 
 fn ms(t: Instant) -> f64 {
@@ -249,7 +263,7 @@ pub fn run_mode(
         let Some((method, partitioned)) = m.classical() else {
             continue;
         };
-        if m == AblationMethod::RpIcpGeometric || params.uncertainty_only {
+        if m == AblationMethod::RpIcpGeometric || !params.runs(m) {
             continue;
         }
         let errors: Vec<Vector6<f64>> = cal
@@ -281,7 +295,7 @@ pub fn run_mode(
     // The GR baseline's inlier head, on the expert's frozen encoder and the training views.
     let inlier_views: Vec<InlierView> = training_views
         .iter()
-        .filter(|_| !params.uncertainty_only)
+        .filter(|_| params.runs(AblationMethod::GR))
         .filter_map(|v| {
             let raw = v.raw.as_ref().ok()?;
             let (local, global) = gr_features(expert, raw)?;
@@ -292,10 +306,10 @@ pub fn run_mode(
             })
         })
         .collect();
-    let inliers = if params.uncertainty_only {
-        None
-    } else {
+    let inliers = if params.runs(AblationMethod::GR) {
         InlierHead::fit(&inlier_views, &params.inlier)
+    } else {
+        None
     };
     on_view();
     let gr = |raw: &DMatrix<f64>| -> Option<Isometry3<f64>> {
@@ -379,7 +393,7 @@ pub fn run_mode(
                 let Some((method, partitioned)) = m.classical() else {
                     continue;
                 };
-                if params.uncertainty_only {
+                if !params.runs(m) {
                     continue;
                 }
                 let t = Instant::now();
@@ -403,7 +417,7 @@ pub fn run_mode(
                 .as_ref()
                 .and_then(|s| correspondences_prepared(s, setup.partition, &expert.input).ok());
             let corr_ms = ms(t);
-            if !params.uncertainty_only {
+            if params.runs(AblationMethod::GR) {
                 let t = Instant::now();
                 let est = raw.as_ref().and_then(&gr).and_then(|pose| {
                     let sigma = isotropic.get(&AblationMethod::GR).copied().flatten()?;
@@ -603,4 +617,22 @@ pub fn summarize(records: &[AblationRecord]) -> Vec<AblationSummary> {
             }
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::AblationMethod;
+
+    #[test]
+    fn an_uncertainty_only_run_keeps_exactly_the_methods_on_the_regressors_estimate() {
+        let kept: Vec<&str> = AblationMethod::ALL
+            .into_iter()
+            .filter(|m| m.shares_the_regressor())
+            .map(AblationMethod::label)
+            .collect();
+        assert_eq!(
+            kept,
+            ["RT", "RT+ICP", "EL", "CP", "GP-homo", "GP", "GP+ICP"]
+        );
+    }
 }

@@ -22,7 +22,7 @@ pub mod v1;
 
 pub use decode_stats::DecodeStats;
 pub use sample::RawSample;
-pub use topic::Topic;
+pub use topic::{Topic, split_key};
 
 /// Why a message could not be turned into a domain value. Each variant names the field.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -16,18 +16,12 @@ pub struct RawSample {
 impl RawSample {
     /// The `<robot>` of this sample's key `spirit/<robot>/…`, or None outside spirit's key space.
     pub fn robot(&self) -> Option<&str> {
-        self.key
-            .strip_prefix("spirit/")?
-            .split_once('/')
-            .map(|(r, _)| r)
+        super::split_key(&self.key).map(|(robot, _)| robot)
     }
 
     /// The topic suffix of this sample's key under `spirit/<robot>/` (DESIGN §4), or None for a
     /// key of another robot or outside spirit's key space.
     pub fn suffix(&self, robot: &str) -> Option<&str> {
-        self.key
-            .strip_prefix("spirit/")?
-            .strip_prefix(robot)?
-            .strip_prefix('/')
+        super::split_key(&self.key).and_then(|(r, suffix)| (r == robot).then_some(suffix))
     }
 }

@@ -379,3 +379,35 @@ fn robot_and_haptic_states_round_trip_and_nan_device_poses_are_rejected() {
     let err = haptic_state_from_wire(&wire).expect_err("NaN hand pose");
     assert!(err.to_string().contains("world_from_hand"), "{err}");
 }
+
+#[test]
+fn keys_split_into_robot_and_suffix_only_inside_spirits_key_space() {
+    assert_eq!(
+        split_key("spirit/r1/authority/state"),
+        Some(("r1", "authority/state"))
+    );
+    assert_eq!(
+        split_key(&Topic::SensorPoints.key("demo")),
+        Some(("demo", Topic::SensorPoints.suffix()))
+    );
+    for bad in [
+        "spirit/r1",
+        "spirit//authority/state",
+        "spirit/r1/",
+        "other/r1/authority/state",
+        "",
+    ] {
+        assert_eq!(split_key(bad), None, "{bad}");
+    }
+    let sample = |key: &str| RawSample {
+        key: key.into(),
+        schema: None,
+        payload: Vec::new(),
+        received_ns: 0,
+    };
+    let s = sample("spirit/r1/robot/state");
+    assert_eq!(s.robot(), Some("r1"));
+    assert_eq!(s.suffix("r1"), Some("robot/state"));
+    assert_eq!(s.suffix("r"), None);
+    assert_eq!(sample("spirit/r1").robot(), None);
+}

@@ -113,6 +113,14 @@ impl Topic {
     }
 }
 
+/// Splits a key `spirit/<robot>/<suffix>` (DESIGN §4) into `(robot, suffix)`: `None` outside
+/// spirit's key space, or with an empty robot or suffix. Every reader of keys — samples, the
+/// liveliness and fleet subscribers, recordings, reports — parses them here.
+pub fn split_key(key: &str) -> Option<(&str, &str)> {
+    let (robot, suffix) = key.strip_prefix("spirit/")?.split_once('/')?;
+    (!robot.is_empty() && !suffix.is_empty()).then_some((robot, suffix))
+}
+
 #[cfg(test)]
 mod tests {
     use super::Topic;

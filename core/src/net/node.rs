@@ -252,9 +252,8 @@ impl Node {
             .history(true)
             .callback(move |sample: Sample| {
                 let key = sample.key_expr().as_str();
-                let Some((robot, token)) = key
-                    .strip_prefix("spirit/")
-                    .and_then(|rest| rest.split_once("/alive/"))
+                let Some((robot, token)) = crate::msg::split_key(key)
+                    .and_then(|(robot, suffix)| Some((robot, suffix.strip_prefix("alive/")?)))
                 else {
                     return;
                 };
@@ -279,18 +278,16 @@ impl Node {
     pub fn robots_authority(&self) -> Result<RobotsAuthority, NetError> {
         let latest = Arc::new(Mutex::new(BTreeMap::<String, RawSample>::new()));
         let sink = Arc::clone(&latest);
-        let suffix = format!("/{}", Topic::AuthorityState.suffix());
         let subscriber = self
             .session
-            .declare_subscriber(format!("spirit/*{suffix}"))
+            .declare_subscriber(Topic::AuthorityState.key("*"))
             .callback(move |sample: Sample| {
                 if sample.kind() != SampleKind::Put {
                     return;
                 }
                 let key = sample.key_expr().as_str();
-                let Some(robot) = key
-                    .strip_prefix("spirit/")
-                    .and_then(|rest| rest.strip_suffix(suffix.as_str()))
+                let Some(robot) = crate::msg::split_key(key)
+                    .and_then(|(robot, s)| (s == Topic::AuthorityState.suffix()).then_some(robot))
                 else {
                     return;
                 };

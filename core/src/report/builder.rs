@@ -141,10 +141,7 @@ impl ReportBuilder {
         self.messages += 1;
         self.first_ns = Some(self.first_ns.map_or(log_ns, |f| f.min(log_ns)));
         self.last_ns = self.last_ns.max(log_ns);
-        let Some((robot, suffix)) = key
-            .strip_prefix("spirit/")
-            .and_then(|rest| rest.split_once('/'))
-        else {
+        let Some((robot, suffix)) = crate::msg::split_key(key) else {
             *self.foreign.entry(key.to_string()).or_default() += 1;
             return;
         };

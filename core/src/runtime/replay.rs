@@ -79,12 +79,8 @@ pub fn replay(
                 break;
             }
         };
-        let suffix = message
-            .channel
-            .topic
-            .strip_prefix("spirit/")
-            .and_then(|rest| rest.split_once('/'))
-            .map(|(_, suffix)| suffix.to_string());
+        let suffix =
+            crate::msg::split_key(&message.channel.topic).map(|(_, suffix)| suffix.to_string());
         let schema = message.channel.schema.as_ref().map(|s| s.name.clone());
         let (Some(suffix), Some(schema)) = (suffix, schema) else {
             stats.skipped += 1;
