@@ -195,8 +195,8 @@ const RADIX: usize = 1 << MORTON_BITS;
 /// interleave the points' cells on a 1024³ grid over the bounding cube.
 ///
 /// The sort is written here rather than taken from a crate: the keys are 30-bit, so it is three
-/// counting passes of 10 bits (each a histogram and a scatter) — less code than the dependency,
-/// and 5–10× faster than a comparison sort of the same pairs.
+/// counting passes of 10 bits (each a histogram and a scatter, O(n)) — less code than the
+/// dependency would add.
 fn morton_order(points: &[Point3<f64>]) -> Vec<(u32, u32)> {
     let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
     for p in points {
