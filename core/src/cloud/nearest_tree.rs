@@ -263,13 +263,9 @@ fn build_node(
     if order.len() > LEAF && first == last {
         return median_subtree(points, order, offset, nodes);
     }
-    let id = nodes.len();
-    nodes.push(Node::Leaf {
-        start: offset as u32,
-        end: (offset + order.len()) as u32,
-    });
+    let id = push_leaf(nodes, offset, order.len());
     if order.len() <= LEAF {
-        return id as u32;
+        return id;
     }
     let bit = (first ^ last).ilog2(); // ≠ 0: the codes differ here
     // Sorted codes that agree above `bit`: those with it clear come first.
@@ -277,8 +273,18 @@ fn build_node(
     let (l, r) = order.split_at_mut(mid);
     let left = build_node(points, l, offset, nodes);
     let right = build_node(points, r, offset + mid, nodes);
-    nodes[id] = Node::Split { left, right };
-    id as u32
+    nodes[id as usize] = Node::Split { left, right };
+    id
+}
+
+/// Pushes the points at `offset..offset + len` as a leaf node and returns its id; a builder that
+/// splits them overwrites it once its children exist, so a parent precedes its children.
+fn push_leaf(nodes: &mut Vec<Node>, offset: usize, len: usize) -> u32 {
+    nodes.push(Node::Leaf {
+        start: offset as u32,
+        end: (offset + len) as u32,
+    });
+    (nodes.len() - 1) as u32
 }
 
 /// Median splits for points that share one Morton cell (dense clouds over a large extent),
@@ -306,13 +312,9 @@ fn median_subtree(
 
 /// Splits `order` (the points at `offset..`) at the median of its widest axis, recursively.
 fn build_median(order: &mut [([f32; 3], u32)], offset: usize, nodes: &mut Vec<Node>) -> u32 {
-    let id = nodes.len();
-    nodes.push(Node::Leaf {
-        start: offset as u32,
-        end: (offset + order.len()) as u32,
-    });
+    let id = push_leaf(nodes, offset, order.len());
     if order.len() <= LEAF {
-        return id as u32;
+        return id;
     }
     let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
     for (p, _) in order.iter() {
@@ -325,13 +327,13 @@ fn build_median(order: &mut [([f32; 3], u32)], offset: usize, nodes: &mut Vec<No
         .max_by(|&a, &b| (hi[a] - lo[a]).total_cmp(&(hi[b] - lo[b])))
         .unwrap_or(0);
     if hi[dim] <= lo[dim] {
-        return id as u32; // all points coincide (to f32): one (long) leaf
+        return id; // all points coincide (to f32): one (long) leaf
     }
     let mid = order.len() / 2;
     order.select_nth_unstable_by(mid, |a, b| a.0[dim].total_cmp(&b.0[dim]));
     let (l, r) = order.split_at_mut(mid);
     let left = build_median(l, offset, nodes);
     let right = build_median(r, offset + mid, nodes);
-    nodes[id] = Node::Split { left, right };
-    id as u32
+    nodes[id as usize] = Node::Split { left, right };
+    id
 }
