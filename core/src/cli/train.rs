@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context as _;
 use spirit_core::dataset::{ModeDataset, format};
-use spirit_core::learned::fit::{fit_expert, refit_gp};
+use spirit_core::learned::fit::{calibrate_on_dataset, fit_expert, refit_gp};
 use spirit_core::learned::input::prepare_target;
 use spirit_core::learned::model_file;
 use spirit_core::learned::train::TrainParams;
@@ -13,6 +13,7 @@ use spirit_core::learned::{
     BayesianLayers, GpConfig, InducingSelection, InputParams, LayerWeights,
 };
 use spirit_core::twin::TaskMode;
+use spirit_core::uncertainty::LogLinearParams;
 use spirit_core::uncertainty::PosteriorForm;
 
 use super::TwinSource;
@@ -75,6 +76,17 @@ pub struct TrainArgs {
     /// per mode from 1e-2 … 1e2 by failure-detection AUROC on the validation views).
     #[arg(long, value_name = "L1,L2", value_delimiter = ',')]
     layer_weights: Option<Vec<f64>>,
+    /// Calibrate the noise on every view of this dataset folder (`spirit dataset` with a seed
+    /// of its own, not the training seed and not one you evaluate on): the GP's Σ then uses
+    /// the log-linear noise (a scaled epistemic term plus noise log-linear in the view's
+    /// features), which the 96 validation views per mode are too few to fit. κ, σ_n², γ, CP
+    /// and the isotropic Σ are fitted on it too. Run `spirit calibrate` after.
+    #[arg(long, value_name = "DIR")]
+    calibration_data: Option<PathBuf>,
+    /// λ, the ridge weight on the log-linear noise's feature weights (with
+    /// `--calibration-data`).
+    #[arg(long, default_value_t = LogLinearParams::default().ridge)]
+    noise_ridge: f64,
     #[command(flatten)]
     twin: TwinSource,
 }
@@ -119,6 +131,15 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
                 .collect::<Vec<_>>()
                 .join(",")
         ),
+    };
+    anyhow::ensure!(
+        args.noise_ridge.is_finite() && args.noise_ridge >= 0.0,
+        "--noise-ridge must be a non-negative number, got {}",
+        args.noise_ridge
+    );
+    let noise_params = LogLinearParams {
+        ridge: args.noise_ridge,
+        ..LogLinearParams::default()
     };
     let twin = args.twin.load()?;
     let bvh = twin.bvh()?;
@@ -180,6 +201,21 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
             )
             .with_context(|| format!("training the {mode} expert"))?
         };
+        let mut expert = expert;
+        let mut calibration_views = None;
+        if let Some(dir) = &args.calibration_data {
+            let cal = read_dataset(dir, mode)?;
+            bar.set_message(format!(
+                "{mode}: calibrating the noise on {}",
+                dir.display()
+            ));
+            let target = prepare_target(&q, &expert.input)?;
+            calibration_views = Some(
+                calibrate_on_dataset(&mut expert, &cal, &target, &noise_params).with_context(
+                    || format!("calibrating the {mode} expert on {}", dir.display()),
+                )?,
+            );
+        }
         let bytes = model_file::encode(&expert)?;
         let path = args.out.join(format!("{mode}.safetensors"));
         std::fs::write(&path, &bytes).with_context(|| format!("writing {}", path.display()))?;
@@ -189,6 +225,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
             "bytes": bytes.len(),
             "train_views": expert.training.train_views,
             "validation_views": expert.training.validation_views,
+            "calibration_views": calibration_views,
             "final_train_loss": expert.training.final_train_loss,
             "final_validation_loss": expert.training.final_validation_loss,
             "posterior": expert.posterior_form(),

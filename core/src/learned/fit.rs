@@ -13,6 +13,7 @@ use super::{LearnedError, OutputCoding};
 use crate::dataset::{ModeDataset, Split};
 use crate::registration::pipeline::PreparedCloud;
 use crate::twin::OodParams;
+use crate::uncertainty::LogLinearParams;
 
 /// A mode's training, validation and stress (validation OOD-corrupted) views as examples, with
 /// the normaliser and coding they are expressed in: fitted on the training views (`None`) or an
@@ -58,13 +59,7 @@ fn mode_examples(
         let coding = OutputCoding::fit(&truths).ok_or(LearnedError::NoCorrespondences)?;
         (normalizer, coding)
     };
-    let examples = |vs: &[&ViewInput]| Examples {
-        inputs: vs
-            .iter()
-            .filter_map(|v| v.raw.as_ref().ok().map(|m| normalizer.apply(m)))
-            .collect(),
-        targets: vs.iter().map(|v| coding.encode(&v.truth)).collect(),
-    };
+    let examples = |vs: &[&ViewInput]| as_examples(vs, &normalizer, &coding);
     let train = examples(&train_raw);
     let validation = examples(&val_raw);
     let stress_views = view_inputs(
@@ -83,6 +78,32 @@ fn mode_examples(
         validation,
         stress,
     })
+}
+
+/// Views with correspondences as examples in `normalizer`'s inputs and `coding`'s targets.
+fn as_examples(
+    views: &[&ViewInput],
+    normalizer: &InputNormalizer,
+    coding: &OutputCoding,
+) -> Examples {
+    Examples {
+        inputs: views
+            .iter()
+            .filter_map(|v| v.raw.as_ref().ok().map(|m| normalizer.apply(m)))
+            .collect(),
+        targets: views.iter().map(|v| coding.encode(&v.truth)).collect(),
+    }
+}
+
+/// Refuses a dataset of another mode than `expert`'s (`doing`: what would have been done).
+fn same_mode(expert: &Expert, data: &ModeDataset, doing: &str) -> Result<(), LearnedError> {
+    if data.header.mode == expert.mode {
+        return Ok(());
+    }
+    Err(LearnedError::Calibration(format!(
+        "the {} expert cannot be {doing} on a {} dataset",
+        expert.mode, data.header.mode
+    )))
 }
 
 /// Trains and calibrates the expert of `data`'s mode; `target` is that mode's prepared partition
@@ -137,12 +158,7 @@ pub fn refit_gp(
     gp: GpConfig,
     command: &str,
 ) -> Result<Expert, LearnedError> {
-    if data.header.mode != expert.mode {
-        return Err(LearnedError::Calibration(format!(
-            "the {} expert cannot be refitted on a {} dataset",
-            expert.mode, data.header.mode
-        )));
-    }
+    same_mode(expert, data, "refitted")?;
     let ex = mode_examples(
         data,
         target,
@@ -164,4 +180,28 @@ pub fn refit_gp(
         &ex.stress,
         record,
     )
+}
+
+/// Calibrates `expert`'s noise on every view of `data` (all splits: a dataset of its own, from
+/// a seed the expert was not trained on), with the GP's log-linear noise
+/// ([`Expert::calibrate`]). Returns how many views had correspondences and were used. β and
+/// the ICP combination are cleared (`spirit calibrate` sets them again).
+pub fn calibrate_on_dataset(
+    expert: &mut Expert,
+    data: &ModeDataset,
+    target: &PreparedCloud,
+    params: &LogLinearParams,
+) -> Result<usize, LearnedError> {
+    same_mode(expert, data, "calibrated")?;
+    let views = view_inputs(
+        data,
+        target,
+        &expert.input,
+        &[Split::Train, Split::Validation, Split::Test],
+        None,
+    );
+    let usable: Vec<&ViewInput> = views.iter().filter(|v| v.raw.is_ok()).collect();
+    let examples = as_examples(&usable, &expert.normalizer, &expert.coding);
+    expert.calibrate(&examples, Some(params))?;
+    Ok(examples.inputs.len())
 }

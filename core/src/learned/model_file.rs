@@ -17,8 +17,8 @@ use std::collections::HashMap;
 use nalgebra::{DMatrix, DVector};
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 
-use super::expert::{Expert, ExpertConfig};
-use super::network::{Dense, GLOBAL_DIM, Regressor, ShapeError, layer_shapes};
+use super::expert::{Expert, ExpertConfig, HIDDEN_DIM};
+use super::network::{Dense, GLOBAL_DIM, OUTPUT_DIM, Regressor, ShapeError, layer_shapes};
 use crate::task_mode::TaskMode;
 
 /// The `format` field of every expert file.
@@ -230,6 +230,16 @@ pub fn decode(bytes: &[u8]) -> Result<Expert, ModelFileError> {
             found: header.mode_count,
             expected: TaskMode::ALL.len(),
         });
+    }
+    if let Some(noise) = &header.expert.calibration.noise {
+        let features = HIDDEN_DIM + 2;
+        if noise.len() != OUTPUT_DIM || !noise.iter().all(|n| n.is_well_formed(features)) {
+            return Err(ModelFileError::Header(format!(
+                "calibration.noise must hold {OUTPUT_DIM} log-linear noise models over {features} \
+                 features with positive scales and spreads, got {} model(s)",
+                noise.len()
+            )));
+        }
     }
     let st =
         SafeTensors::deserialize(bytes).map_err(|e| ModelFileError::Safetensors(e.to_string()))?;

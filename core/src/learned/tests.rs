@@ -373,6 +373,76 @@ mod expert_on_the_twin {
     }
 
     #[test]
+    fn calibrating_on_a_dataset_fits_the_log_linear_noise_and_rescales_kappa() {
+        let f = fixture();
+        let mut expert = f.expert.clone();
+        let params = crate::uncertainty::LogLinearParams::default();
+        let used =
+            super::super::fit::calibrate_on_dataset(&mut expert, &f.data, &f.target, &params)
+                .expect("calibrate");
+        assert!(used > 40, "{used} of 60 views used");
+        let noise = expert.calibration.noise.as_ref().expect("log-linear noise");
+        assert_eq!(noise.len(), 6);
+        assert!(
+            noise
+                .iter()
+                .all(|n| n.epistemic_scale > 0.0 && n.weights.len() == 18)
+        );
+        assert_eq!(
+            (expert.beta, expert.icp),
+            (None, None),
+            "β belonged to the old Σ"
+        );
+        // κ is the ML scale of the new Σ on the calibration views: there, mean δᵀΣ⁻¹δ = 6.
+        let views = super::super::views::view_inputs(
+            &f.data,
+            &f.target,
+            &expert.input,
+            &[Split::Train, Split::Validation, Split::Test],
+            None,
+        );
+        let distances: Vec<f64> = views
+            .iter()
+            .filter_map(|v| {
+                let p = expert.predict(v.raw.as_ref().ok()?).ok()?;
+                let sigma =
+                    crate::lie::Covariance6::new(expert.covariance(&p, UncertaintyKind::Gp))
+                        .expect("positive definite");
+                let e = crate::lie::pose_error(&p.partition_from_sensor, &v.truth);
+                Some(sigma.mahalanobis_sq(&e))
+            })
+            .collect();
+        let mean = distances.iter().sum::<f64>() / distances.len() as f64;
+        assert!((mean - 6.0).abs() < 1e-6, "mean δᵀΣ⁻¹δ = {mean}");
+        // A second calibration on the same views gives the same κ (it is not compounded).
+        let kappa = expert.calibration.gp_scale;
+        super::super::fit::calibrate_on_dataset(&mut expert, &f.data, &f.target, &params)
+            .expect("again");
+        assert!((expert.calibration.gp_scale - kappa).abs() < 1e-9 * kappa);
+        // The model file keeps the noise: the same Σ after a round trip.
+        let p = expert.predict(&test_input(f)).expect("predict");
+        let back =
+            model_file::decode(&model_file::encode(&expert).expect("encode")).expect("decode");
+        assert_eq!(
+            back.covariance(&p, UncertaintyKind::Gp),
+            expert.covariance(&p, UncertaintyKind::Gp)
+        );
+        // A file whose noise does not match the network's features is refused, by name.
+        let cut = rewrite(&model_file::encode(&expert).expect("encode"), |j| {
+            if let Some(w) = j["calibration"]["noise"][0]["weights"].as_array_mut() {
+                w.pop();
+            }
+        });
+        let e = model_file::decode(&cut).expect_err("a noise model over 17 features");
+        assert!(e.to_string().contains("calibration.noise"), "{e}");
+        // Features the noise cannot read make Σ non-finite, which the authority refuses.
+        let mut broken = p.clone();
+        broken.hidden[0] = f64::NAN;
+        let sigma = expert.covariance(&broken, UncertaintyKind::Gp);
+        assert!(sigma.iter().any(|v| !v.is_finite()));
+    }
+
+    #[test]
     fn greedy_inducing_views_stay_closer_to_the_exact_gp_than_a_stride() {
         let f = fixture();
         let config = f.expert.config();

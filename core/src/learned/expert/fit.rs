@@ -15,10 +15,10 @@ use crate::learned::ntk::{BayesianLayers, LayerWeights};
 use crate::learned::{LearnedError, OutputCoding};
 use crate::lie::pose_error;
 use crate::task_mode::TaskMode;
-use crate::uncertainty::AleatoricNoise;
 use crate::uncertainty::conformal::{CP_MISCOVERAGE, conformal_quantile, conformal_std};
 use crate::uncertainty::isotropic::fit_isotropic;
 use crate::uncertainty::metrics::auroc;
+use crate::uncertainty::{AleatoricNoise, LogLinearNoise, LogLinearParams};
 
 /// The prior variances σ₀² tried per output when [`GpConfig::prior_variance`] is `None`; the one
 /// with the lowest calibration NLL (after its own aleatoric fit) is kept.
@@ -381,6 +381,7 @@ impl Expert {
                 conformal_std: [1.0; OUTPUT_DIM],
                 isotropic: [1.0, 1.0],
                 gp_scale: 1.0,
+                noise: None,
             },
             beta: None,
             icp: None,
@@ -388,32 +389,50 @@ impl Expert {
             train_global,
             gp_state,
         };
+        expert.calibrate(validation, None)?;
+        Ok(expert)
+    }
+
+    /// Fits the noise and the baselines' fixed Σ on `views` (normalised inputs, standardised
+    /// targets): σ_n² and γ, the homoscedastic σ_n², the conformal quantile, the isotropic Σ,
+    /// with `log_linear` the GP's [`LogLinearNoise`] (else it is cleared), and last κ. β and the
+    /// ICP combination are cleared: they were set for the Σ this replaces (`spirit calibrate`).
+    /// [`Expert::fit`] calibrates on the training dataset's validation views; a larger
+    /// calibration set of its own (another dataset seed) is what the log-linear noise needs —
+    /// on 96 views per mode its 20 parameters follow the sample, not the noise.
+    pub fn calibrate(
+        &mut self,
+        views: &Examples,
+        log_linear: Option<&LogLinearParams>,
+    ) -> Result<(), LearnedError> {
+        if views.inputs.is_empty() {
+            return Err(LearnedError::Calibration("no calibration views".into()));
+        }
         let mut residuals = vec![Vec::new(); OUTPUT_DIM];
         let mut epistemic = vec![Vec::new(); OUTPUT_DIM];
         let mut kernel = vec![Vec::new(); OUTPUT_DIM];
         let mut errors: Vec<Vector6<f64>> = Vec::new();
-        let mut predictions = Vec::with_capacity(validation.inputs.len());
-        for (x, y) in validation.inputs.iter().zip(&validation.targets) {
-            let p = expert.predict_normalised(x)?;
+        let mut predictions = Vec::with_capacity(views.inputs.len());
+        let mut features = vec![Vec::new(); OUTPUT_DIM];
+        for (x, y) in views.inputs.iter().zip(&views.targets) {
+            let p = self.predict_normalised(x)?;
             for o in 0..OUTPUT_DIM {
                 residuals[o].push(y[o] - p.output[o]);
                 epistemic[o].push(p.epistemic[o]);
                 kernel[o].push(p.prior_kernel[o]);
+                features[o].push(p.noise_features(o));
             }
-            errors.push(pose_error(
-                &p.partition_from_sensor,
-                &expert.coding.decode(y),
-            ));
+            errors.push(pose_error(&p.partition_from_sensor, &self.coding.decode(y)));
             predictions.push(p);
         }
         let bad = |what: &str| {
             LearnedError::Calibration(format!("{what} could not be fitted (non-finite residuals)"))
         };
         for o in 0..OUTPUT_DIM {
-            expert.calibration.aleatoric[o] =
+            self.calibration.aleatoric[o] =
                 AleatoricNoise::fit(&residuals[o], &epistemic[o], &kernel[o])
                     .ok_or_else(|| bad("aleatoric noise"))?;
-            expert.calibration.homoscedastic[o] =
+            self.calibration.homoscedastic[o] =
                 AleatoricNoise::fit_homoscedastic(&residuals[o], &epistemic[o])
                     .ok_or_else(|| bad("homoscedastic noise"))?;
             let q = conformal_quantile(&residuals[o], CP_MISCOVERAGE).ok_or_else(|| {
@@ -424,12 +443,28 @@ impl Expert {
                     residuals[o].len()
                 ))
             })?;
-            expert.calibration.conformal_std[o] = conformal_std(q, CP_MISCOVERAGE).max(1e-9);
+            self.calibration.conformal_std[o] = conformal_std(q, CP_MISCOVERAGE).max(1e-9);
         }
+        self.calibration.noise = match log_linear {
+            Some(params) => Some(
+                (0..OUTPUT_DIM)
+                    .map(|o| {
+                        LogLinearNoise::fit(&residuals[o], &epistemic[o], &features[o], params)
+                            .ok_or_else(|| bad("the log-linear noise"))
+                    })
+                    .collect::<Result<_, _>>()?,
+            ),
+            None => None,
+        };
         let iso = fit_isotropic(&errors).ok_or_else(|| bad("the isotropic covariance"))?;
-        expert.calibration.isotropic = [iso.matrix()[(0, 0)], iso.matrix()[(3, 3)]];
-        expert.calibration.gp_scale = pose_scale(&expert, &predictions, &errors)
+        self.calibration.isotropic = [iso.matrix()[(0, 0)], iso.matrix()[(3, 3)]];
+        // κ is the scale of the Σ just fitted, not of one scaled before.
+        self.calibration.gp_scale = 1.0;
+        self.calibration.gp_scale = pose_scale(self, &predictions, &errors)
             .ok_or_else(|| bad("the GP's pose covariance scale"))?;
-        Ok(expert)
+        // β and the ICP combination were set for the Σ this replaces.
+        self.beta = None;
+        self.icp = None;
+        Ok(())
     }
 }

@@ -21,7 +21,7 @@ use super::ntk::{BayesianLayers, LayerWeights};
 use super::refinement::IcpCombination;
 use super::{LearnedError, OutputCoding};
 use crate::task_mode::TaskMode;
-use crate::uncertainty::{AleatoricNoise, GpPosterior, PosteriorForm};
+use crate::uncertainty::{AleatoricNoise, GpPosterior, LogLinearNoise, PosteriorForm};
 
 /// The GP's configuration.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -107,6 +107,12 @@ pub struct Calibration {
     /// 1 in files written before it existed.
     #[serde(default = "unit_scale")]
     pub gp_scale: f64,
+    /// The GP's noise when calibrated on a dataset of its own (`spirit train --calibration-data`):
+    /// per output, a scaled epistemic term plus noise log-linear in the view's features
+    /// ([`LogLinearNoise`], features [`Prediction::noise_features`]). Replaces `aleatoric` in
+    /// [`UncertaintyKind::Gp`]'s Σ; `None` in files without it (they keep σ_n² + γ k(x, x)).
+    #[serde(default)]
+    pub noise: Option<Vec<LogLinearNoise>>,
 }
 
 fn unit_scale() -> f64 {
@@ -137,6 +143,23 @@ pub struct Prediction {
     pub epistemic: [f64; OUTPUT_DIM],
     /// Prior self-kernel k(x, x) per output.
     pub prior_kernel: [f64; OUTPUT_DIM],
+    /// The network's last hidden layer (ReLU of H2): a feature of the noise model.
+    pub hidden: [f64; HIDDEN_DIM],
+}
+
+/// Width of the network's last hidden layer (H2).
+pub const HIDDEN_DIM: usize = crate::learned::network::HEAD_WIDTHS[1];
+
+impl Prediction {
+    /// The features `f(x)` the log-linear noise of output `o` reads
+    /// ([`crate::uncertainty::LogLinearNoise`]): the last hidden layer, ln k(x, x) and
+    /// ln var_epistemic(x) (floored at 10⁻¹², where a view sits on a training view).
+    pub fn noise_features(&self, o: usize) -> Vec<f64> {
+        let mut f = self.hidden.to_vec();
+        f.push(self.prior_kernel[o].max(1e-12).ln());
+        f.push(self.epistemic[o].max(1e-12).ln());
+        f
+    }
 }
 
 /// What the frozen encoder makes of one view's correspondences ([`Expert::encoder_features`]).
@@ -364,11 +387,14 @@ impl Expert {
         let (epistemic, prior_kernel) =
             gp_variances(&self.gp_state, &self.net, &act, self.gp.layers)?;
         let output: [f64; OUTPUT_DIM] = std::array::from_fn(|o| act.output[o]);
+        let hidden: [f64; HIDDEN_DIM] =
+            std::array::from_fn(|j| act.a2.get(j).copied().unwrap_or(0.0));
         Ok(Prediction {
             partition_from_sensor: self.coding.decode(&output),
             output,
             epistemic,
             prior_kernel,
+            hidden,
         })
     }
 
@@ -376,9 +402,17 @@ impl Expert {
     pub fn covariance(&self, p: &Prediction, kind: UncertaintyKind) -> Matrix6<f64> {
         let variances: [f64; OUTPUT_DIM] = match kind {
             UncertaintyKind::Gp => std::array::from_fn(|o| {
-                self.calibration.gp_scale
-                    * self.calibration.aleatoric[o]
-                        .total_variance(p.epistemic[o], p.prior_kernel[o])
+                let total = match &self.calibration.noise {
+                    // Features it cannot read (non-finite) give an infinite variance: the
+                    // authority then sees an unbounded tr Σ and switches guidance off.
+                    Some(noise) => noise
+                        .get(o)
+                        .and_then(|n| n.total_variance(p.epistemic[o], &p.noise_features(o)))
+                        .unwrap_or(f64::INFINITY),
+                    None => self.calibration.aleatoric[o]
+                        .total_variance(p.epistemic[o], p.prior_kernel[o]),
+                };
+                self.calibration.gp_scale * total
             }),
             UncertaintyKind::GpHomoscedastic => std::array::from_fn(|o| {
                 p.epistemic[o] + self.calibration.homoscedastic[o].noise_variance
