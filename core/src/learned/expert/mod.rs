@@ -403,8 +403,8 @@ impl Expert {
         let variances: [f64; OUTPUT_DIM] = match kind {
             UncertaintyKind::Gp => std::array::from_fn(|o| {
                 let total = match &self.calibration.noise {
-                    // Features it cannot read (non-finite) give an infinite variance: the
-                    // authority then sees an unbounded tr Σ and switches guidance off.
+                    // Features it cannot read (non-finite) give an infinite variance, so a
+                    // non-finite Σ, which the authority refuses (guidance off, logged).
                     Some(noise) => noise
                         .get(o)
                         .and_then(|n| n.total_variance(p.epistemic[o], &p.noise_features(o)))
