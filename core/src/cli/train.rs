@@ -174,7 +174,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         let data = read_dataset(&args.data, mode)?;
         bar.set_message(format!("{mode}: features"));
         let q = twin.partition_cloud(mode, &bvh)?;
-        let expert = if let Some(from) = &args.refit_gp {
+        let mut expert = if let Some(from) = &args.refit_gp {
             let old = super::models::read_expert(from, mode)?;
             let target = prepare_target(&q, &old.input)?;
             bar.set_message(format!("{mode}: refitting the GP"));
@@ -201,7 +201,6 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
             )
             .with_context(|| format!("training the {mode} expert"))?
         };
-        let mut expert = expert;
         let mut calibration_views = None;
         if let Some(dir) = &args.calibration_data {
             let cal = read_dataset(dir, mode)?;

@@ -80,19 +80,23 @@ fn mode_examples(
     })
 }
 
-/// Views with correspondences as examples in `normalizer`'s inputs and `coding`'s targets.
+/// The views with correspondences as examples in `normalizer`'s inputs and `coding`'s targets
+/// (a view without is left out of both, so inputs and targets stay paired).
 fn as_examples(
     views: &[&ViewInput],
     normalizer: &InputNormalizer,
     coding: &OutputCoding,
 ) -> Examples {
-    Examples {
-        inputs: views
-            .iter()
-            .filter_map(|v| v.raw.as_ref().ok().map(|m| normalizer.apply(m)))
-            .collect(),
-        targets: views.iter().map(|v| coding.encode(&v.truth)).collect(),
-    }
+    let (inputs, targets) = views
+        .iter()
+        .filter_map(|v| {
+            Some((
+                normalizer.apply(v.raw.as_ref().ok()?),
+                coding.encode(&v.truth),
+            ))
+        })
+        .unzip();
+    Examples { inputs, targets }
 }
 
 /// Refuses a dataset of another mode than `expert`'s (`doing`: what would have been done).
@@ -200,8 +204,8 @@ pub fn calibrate_on_dataset(
         &[Split::Train, Split::Validation, Split::Test],
         None,
     );
-    let usable: Vec<&ViewInput> = views.iter().filter(|v| v.raw.is_ok()).collect();
-    let examples = as_examples(&usable, &expert.normalizer, &expert.coding);
+    let all: Vec<&ViewInput> = views.iter().collect();
+    let examples = as_examples(&all, &expert.normalizer, &expert.coding);
     expert.calibrate(&examples, Some(params))?;
     Ok(examples.inputs.len())
 }

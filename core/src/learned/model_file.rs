@@ -17,7 +17,7 @@ use std::collections::HashMap;
 use nalgebra::{DMatrix, DVector};
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 
-use super::expert::{Expert, ExpertConfig, HIDDEN_DIM};
+use super::expert::{Expert, ExpertConfig, NOISE_FEATURES};
 use super::network::{Dense, GLOBAL_DIM, OUTPUT_DIM, Regressor, ShapeError, layer_shapes};
 use crate::task_mode::TaskMode;
 
@@ -232,7 +232,7 @@ pub fn decode(bytes: &[u8]) -> Result<Expert, ModelFileError> {
         });
     }
     if let Some(noise) = &header.expert.calibration.noise {
-        let features = HIDDEN_DIM + 2;
+        let features = NOISE_FEATURES;
         if noise.len() != OUTPUT_DIM || !noise.iter().all(|n| n.is_well_formed(features)) {
             return Err(ModelFileError::Header(format!(
                 "calibration.noise must hold {OUTPUT_DIM} log-linear noise models over {features} \

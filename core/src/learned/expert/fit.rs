@@ -420,7 +420,9 @@ impl Expert {
                 residuals[o].push(y[o] - p.output[o]);
                 epistemic[o].push(p.epistemic[o]);
                 kernel[o].push(p.prior_kernel[o]);
-                features[o].push(p.noise_features(o));
+                if log_linear.is_some() {
+                    features[o].push(p.noise_features(o).to_vec());
+                }
             }
             errors.push(pose_error(&p.partition_from_sensor, &self.coding.decode(y)));
             predictions.push(p);

@@ -150,15 +150,19 @@ pub struct Prediction {
 /// Width of the network's last hidden layer (H2).
 pub const HIDDEN_DIM: usize = crate::learned::network::HEAD_WIDTHS[1];
 
+/// How many features the log-linear noise reads ([`Prediction::noise_features`]).
+pub const NOISE_FEATURES: usize = HIDDEN_DIM + 2;
+
 impl Prediction {
     /// The features `f(x)` the log-linear noise of output `o` reads
     /// ([`crate::uncertainty::LogLinearNoise`]): the last hidden layer, ln k(x, x) and
     /// ln var_epistemic(x) (floored at 10⁻¹², where a view sits on a training view).
-    pub fn noise_features(&self, o: usize) -> Vec<f64> {
-        let mut f = self.hidden.to_vec();
-        f.push(self.prior_kernel[o].max(1e-12).ln());
-        f.push(self.epistemic[o].max(1e-12).ln());
-        f
+    pub fn noise_features(&self, o: usize) -> [f64; NOISE_FEATURES] {
+        std::array::from_fn(|j| match j {
+            j if j < HIDDEN_DIM => self.hidden[j],
+            j if j == HIDDEN_DIM => self.prior_kernel[o].max(1e-12).ln(),
+            _ => self.epistemic[o].max(1e-12).ln(),
+        })
     }
 }
 
